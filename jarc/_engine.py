@@ -1,0 +1,248 @@
+"""The sampled-data engine: controller at f_s, zero-order hold, plant integrated between samples."""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.tree_util as jtu
+
+from ._controller import AbstractController
+from ._custom_types import Array, Bool, Float, Key
+from ._hardware import CurrentDriver, SensorChain
+from ._plant import AbstractPlant
+from ._solver import FusedRK4, integrate_fixed
+from ._validation import check_tree_finite, whole_number_of_samples
+
+
+class Rollout(eqx.Module):
+    """One closed-loop run, sampled at the controller instants $t_k = kT_s$.
+
+    `states[k]` is the plant state at $t_k$ (before the sample's command acts), `commands[k]`
+    the command held over $[t_k, t_{k+1})$ after the driver (saturation, DAC), and
+    `requested_commands[k]` the controller's output before it. `signals` holds the controller's
+    diagnostics (for the quarter-car ARC: `force_demand` $F_d$, `filtered_force_demand` $F_d'$,
+    `filtered_force_demand_rate` $\\dot F_d'$, `force_error` $e_1$ as the controller sees it,
+    ...) and `outputs` the plant's named outputs. `ok` is False when the run diverged: a state
+    left the plant's envelope or a value became non-finite. From the failing sample on, the
+    stored trajectory is frozen at the last good sample (so metrics and gradients of a failed
+    member stay finite) and `failure_time` says when; it is `inf` for a good run.
+    """
+
+    ts: Float[Array, " time"]
+    states: Float[Array, "time state"]
+    final_state: Float[Array, " state"]
+    measurements: Float[Array, "time channel"]
+    commands: Float[Array, "time command"]
+    requested_commands: Float[Array, "time command"]
+    exogenous: Float[Array, "time exo"]
+    signals: dict[str, Float[Array, " time"]]
+    outputs: dict[str, Float[Array, " time"]]
+    ok: Bool[Array, ""]
+    failure_time: Float[Array, ""]
+    sample_rate: float = eqx.field(static=True)
+    command_limit: Float[Array, ""] | float = float("inf")
+
+    # --- quarter-car conveniences --------------------------------------------------------------
+    @property
+    def force_demand(self):
+        """$F_d$, N."""
+        return self.signals["force_demand"]
+
+    @property
+    def filtered_force_demand(self):
+        """$F_d'$, N."""
+        return self.signals["filtered_force_demand"]
+
+    @property
+    def force_error(self):
+        """$e_1 = F_a - F_d'$ with the true actuator force, N."""
+        return self.states[..., 4] - self.signals["filtered_force_demand"]
+
+
+def _closed_loop_term(plant: AbstractPlant, sensor: SensorChain):
+    """Plant plus sensor lags as one diffrax term; `args = (held input, held noise sample)`."""
+
+    def vector_field(t, y, args):
+        u, noise = args
+        yp, z = y
+        dyp = plant.vector_field(t, yp, u)
+        if sensor.lag:
+            return dyp, sensor.lag_vector_field(yp, z, noise)
+        return dyp, z
+
+    return diffrax.ODETerm(vector_field)
+
+
+def _tree_all_finite(tree) -> Array:
+    leaves = [jnp.all(jnp.isfinite(x)) for x in jtu.tree_leaves(tree)]
+    return jnp.all(jnp.stack(leaves)) if leaves else jnp.array(True)
+
+
+def simulate(
+    plant: AbstractPlant,
+    controller: AbstractController,
+    gains,
+    exogenous,
+    *,
+    horizon: float,
+    key: Key,
+    sensor: SensorChain | None = None,
+    driver: CurrentDriver | None = None,
+    reference=None,
+    y0: Float[Array, " state"] | None = None,
+    substeps: int = 10,
+    solver: diffrax.AbstractSolver | None = None,
+    method: str = "fixed",
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    checkpoint: bool = True,
+    unroll: int | bool = 1,
+    validate: bool = True,
+) -> Rollout:
+    """Run the sampled-data closed loop for `horizon` seconds.
+
+    Every controller sample $k$ (a `lax.scan` step): sample the sensors (lag state, noise from
+    `key`, quantisation) -> `controller.step` -> `driver` (saturation, DAC) -> hold the command
+    over $[t_k, t_k + T_s]$ -> integrate plant and sensor lags with `substeps` equal steps of
+    `solver` (default `jarc.FusedRK4`). The exogenous input (road) is evaluated at the interval
+    midpoint $t_k + T_s/2$ and held, which makes its integral second-order accurate while the
+    integrator never looks an input up by time.
+
+    **Arguments:**
+
+    - `plant`, `controller`, `gains`: the plant, the controller structure and its gains pytree.
+    - `exogenous`: a road (anything with `displacement(t)` and `velocity(t)`), or an object with
+      `inputs(t) -> (..., n_exo)`; its values fill the plant inputs after the commands.
+    - `horizon`: s; must be a whole number of sample periods.
+    - `key`: the only source of randomness (sensor noise and the controller's keys).
+    - `sensor`, `driver`: default `SensorChain.quarter_car()` and `CurrentDriver()`.
+    - `reference`: optional callable `reference(ts)` returning a pytree whose leaves have a leading
+      time axis; element $k$ is passed to the controller at sample $k$.
+    - `y0`: initial plant state (default `plant.equilibrium()`).
+    - `substeps`: integrator steps per sample (fixed path).
+    - `method`: `"fixed"` (fast path) or `"adaptive"`: a tight-tolerance `diffrax.Dopri8` solve
+      with a PID step-size controller on every sample interval (validation path; `rtol`, `atol`).
+    - `checkpoint`: rematerialise each sample's integration in the backward pass (memory
+      O(samples) instead of O(samples x substeps x stages)).
+
+    Works under `jit`, `vmap` (over gains, plant parameters, roads, keys), `grad` and `jvp`.
+    Shapes (horizon, sample rate, substeps) and flags are static; all numbers are traced.
+
+    **Returns:** a `jarc.Rollout`.
+    """
+    sensor = SensorChain.quarter_car() if sensor is None else sensor
+    driver = CurrentDriver() if driver is None else driver
+    solver = FusedRK4() if solver is None else solver
+    sample_period = controller.sample_period
+    sample_rate = 1.0 / sample_period
+    n = whole_number_of_samples(horizon, sample_rate)
+    if int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps must be an integer >= 1, got {substeps} substeps per sample")
+    if method not in ("fixed", "adaptive"):
+        raise ValueError(f"method must be 'fixed' or 'adaptive', got {method!r}")
+    if validate:
+        plant.validate()
+        sensor.validate()
+        driver.validate()
+        if hasattr(controller, "validate"):
+            controller.validate(gains)
+        else:
+            check_tree_finite(type(gains).__name__, gains)
+        if hasattr(exogenous, "validate"):
+            exogenous.validate()
+
+    ts = jnp.arange(n) * sample_period
+    if hasattr(exogenous, "inputs"):
+        exo_mid, exo_k = exogenous.inputs(ts + 0.5 * sample_period), exogenous.inputs(ts)
+    else:
+        exo_mid = jnp.stack(
+            [
+                exogenous.displacement(ts + 0.5 * sample_period),
+                exogenous.velocity(ts + 0.5 * sample_period),
+            ],
+            axis=-1,
+        )
+        exo_k = jnp.stack([exogenous.displacement(ts), exogenous.velocity(ts)], axis=-1)
+    refs = reference(ts) if reference is not None else None
+
+    noise_key, control_key = jax.random.split(key)
+    n_ch = len(sensor.channels)
+    if sensor.noise:
+        noise = jax.random.normal(noise_key, (n, n_ch)) * sensor.noise_std
+    else:
+        noise = jnp.zeros((n, n_ch))
+    control_keys = jax.random.split(control_key, n)
+
+    y_plant0 = plant.equilibrium() if y0 is None else jnp.asarray(y0, dtype=float)
+    lag0 = y_plant0[jnp.array(sensor.channels)] if sensor.lag else jnp.zeros(0)
+    term = _closed_loop_term(plant, sensor)
+    dt = sample_period / substeps
+
+    def measure(y, noise_k):
+        yp, z = y
+        return sensor.sample(yp, z, noise_k)
+
+    ref0 = jtu.tree_map(lambda r: r[0], refs) if refs is not None else None
+    ctrl0 = controller.init(gains, measure((y_plant0, lag0), noise[0]), ref0)
+
+    def integrate(y, t0, args):
+        if method == "fixed":
+            return integrate_fixed(solver, term, t0, dt, y, args, substeps, unroll)
+        sol = diffrax.diffeqsolve(
+            term,
+            diffrax.Dopri8(),
+            t0,
+            t0 + sample_period,
+            dt0=dt,
+            y0=y,
+            args=args,
+            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+            saveat=diffrax.SaveAt(t1=True),
+            max_steps=4096,
+            throw=False,
+        )
+        return jtu.tree_map(lambda a: a[-1], sol.ys)
+
+    def one_sample(carry, inputs):
+        y, ctrl, alive, failure_time = carry
+        k, noise_k, exo_m, ctrl_key, ref_k = inputs
+        t0 = k * sample_period
+        meas = measure(y, noise_k)
+        request, ctrl_new, signals = controller.step(gains, ctrl, meas, ref_k, ctrl_key)
+        command = driver(request)
+        u = jnp.concatenate([command, exo_m])
+        y_new = integrate(y, t0, (u, noise_k))
+        good = (
+            alive
+            & plant.envelope_ok(y_new[0])
+            & _tree_all_finite((y_new, ctrl_new, signals, command))
+        )
+        # A failed member keeps its last good state, so every later sample (and the backward
+        # pass) runs on finite numbers: no NaN reaches the batch's other members.
+        y_next = jtu.tree_map(lambda a, b: jnp.where(good, a, b), y_new, y)
+        ctrl_next = jtu.tree_map(lambda a, b: jnp.where(good, a, b), ctrl_new, ctrl)
+        failure_time = jnp.where(alive & ~good, t0, failure_time)
+        outputs = plant.outputs(t0, y[0], u)
+        record = (y[0], meas, command, request, signals, outputs)
+        return (y_next, ctrl_next, good, failure_time), record
+
+    step_fn = jax.checkpoint(one_sample) if checkpoint else one_sample
+    carry0 = ((y_plant0, lag0), ctrl0, jnp.array(True), jnp.array(jnp.inf))
+    xs = (jnp.arange(n), noise, exo_mid, control_keys, refs)
+    (y_final, _, alive, failure_time), record = jax.lax.scan(step_fn, carry0, xs)
+    states, meas, commands, requests, signals, outputs = record
+    return Rollout(
+        ts=ts,
+        states=states,
+        final_state=y_final[0],
+        measurements=meas,
+        commands=commands,
+        requested_commands=requests,
+        exogenous=exo_k,
+        signals=signals,
+        outputs=outputs,
+        ok=alive,
+        failure_time=failure_time,
+        sample_rate=sample_rate,
+        command_limit=driver.limit if driver.saturate else float("inf"),
+    )

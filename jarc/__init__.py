@@ -24,7 +24,15 @@ from ._lq import (
     lq_force_demand as lq_force_demand,
     lqr_gain as lqr_gain,
 )
+from ._metrics import (
+    current_saturation_fraction as current_saturation_fraction,
+    force_error_std as force_error_std,
+    instability_indicator as instability_indicator,
+    quarter_car_metrics as quarter_car_metrics,
+    rms as rms,
+)
 from ._plant import AbstractPlant as AbstractPlant
+from ._plots import plot_force_tracking as plot_force_tracking
 from ._quarter_car import QuarterCar as QuarterCar
 from ._roads import (
     ISO8608_CLASSES as ISO8608_CLASSES,

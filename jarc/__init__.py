@@ -46,3 +46,47 @@ from ._solver import FusedRK4 as FusedRK4
 
 
 __version__ = "0.1.0"
+
+# seed 1 remedies
+from ._arc_two_state import (
+    TwoStateARC as TwoStateARC,
+    TwoStateARCGains as TwoStateARCGains,
+    TwoStateModel as TwoStateModel,
+)
+from ._arc_variants import (
+    EpsilonAdaptation as EpsilonAdaptation,
+    EpsilonAdaptationGains as EpsilonAdaptationGains,
+    ValveCancellation as ValveCancellation,
+)
+from ._lyapunov import (
+    error_system_matrix as error_system_matrix,
+    lyapunov_rate_grid as lyapunov_rate_grid,
+    plot_lyapunov_rate as plot_lyapunov_rate,
+)
+
+# seed 1 study
+from ._seed1 import (  # noqa: E402
+    CONTROLLER_KINDS as CONTROLLER_KINDS,
+    DEFAULT_SAMPLE_RATES as DEFAULT_SAMPLE_RATES,
+    SamplingStudy as SamplingStudy,
+    Seed1Scenario as Seed1Scenario,
+    Seed1Setup as Seed1Setup,
+    candidate_designs as candidate_designs,
+    claim_cancellation_smoother as claim_cancellation_smoother,
+    claim_epsilon_adaptation as claim_epsilon_adaptation,
+    claim_large_input_instability as claim_large_input_instability,
+    claim_sampling_order as claim_sampling_order,
+    claim_two_state_smoother as claim_two_state_smoother,
+    evaluate_designs as evaluate_designs,
+    high_frequency_content as high_frequency_content,
+    instability_onset as instability_onset,
+    run_scenario as run_scenario,
+    sampling_study as sampling_study,
+    scenario_metrics as scenario_metrics,
+    seed1_scenarios as seed1_scenarios,
+    select_best as select_best,
+)
+from ._seed1_report import (  # noqa: E402
+    plot_sampling_study as plot_sampling_study,
+    reproduce_seed1 as reproduce_seed1,
+)

@@ -117,6 +117,14 @@ def simulate_quarter_car(args) -> dict:
     return payload
 
 
+def reproduce_seed1(args) -> dict:
+    """`jarc reproduce seed1`: the whole seed 1 study (figures, report.md, metrics.json)."""
+    _enable_x64()
+    import jarc
+
+    return jarc.reproduce_seed1(args.out, quick=args.quick)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jarc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -150,6 +158,13 @@ def build_parser() -> argparse.ArgumentParser:
     qc.add_argument("--no-saturation", action="store_true")
     qc.add_argument("--out", default="out", help="output directory")
     qc.set_defaults(func=simulate_quarter_car)
+
+    rep = sub.add_parser("reproduce", help="reproduce a seed paper's figures and claims")
+    rep_sub = rep.add_subparsers(dest="paper", required=True)
+    s1 = rep_sub.add_parser("seed1", help="seed 1: Figs. 4-16, claims, calibration")
+    s1.add_argument("--out", default="out/seed1", help="output directory")
+    s1.add_argument("--quick", action="store_true", help="shortened smoke run")
+    s1.set_defaults(func=reproduce_seed1)
     return parser
 
 

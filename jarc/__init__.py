@@ -58,11 +58,32 @@ from ._arc_variants import (
     EpsilonAdaptationGains as EpsilonAdaptationGains,
     ValveCancellation as ValveCancellation,
 )
+
+# seed 2
+from ._cylinder import (  # noqa: E402
+    SingleRodCylinder as SingleRodCylinder,
+    mismatch_load_force as mismatch_load_force,
+)
+from ._cylinder_arc import (  # noqa: E402
+    PAPER_GAMMA as PAPER_GAMMA,
+    TAMED_GAMMA as TAMED_GAMMA,
+    CylinderARC as CylinderARC,
+    CylinderARCGains as CylinderARCGains,
+    CylinderARCState as CylinderARCState,
+)
 from ._lyapunov import (
     error_system_matrix as error_system_matrix,
     lyapunov_rate_grid as lyapunov_rate_grid,
     plot_lyapunov_rate as plot_lyapunov_rate,
 )
+from ._network import (  # noqa: E402
+    AbstractNetwork as AbstractNetwork,
+    CongestionDropout as CongestionDropout,
+    IdealNetwork as IdealNetwork,
+    OccupationSchedule as OccupationSchedule,
+    RateCap as RateCap,
+)
+from ._references import SCurveReference as SCurveReference, SineReference as SineReference  # noqa: E402
 
 # seed 1 study
 from ._seed1 import (  # noqa: E402

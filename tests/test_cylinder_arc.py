@@ -1,0 +1,375 @@
+import jax
+
+
+jax.config.update("jax_enable_x64", True)
+
+import math  # noqa: E402
+
+import equinox as eqx  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from jarc._cylinder import SingleRodCylinder, smooth_sign  # noqa: E402
+from jarc._cylinder_arc import (  # noqa: E402
+    TAMED_GAMMA,
+    CylinderARC,
+    CylinderARCGains,
+    alpha2,
+    alpha2_derivatives,
+    alpha2_parts,
+    epsilon_from_occupation,
+    event_triggered,
+    nussbaum,
+    project_rate,
+    projected_update,
+    resolve_valve_branch,
+    trigger_thresholds,
+    valve_gain_branches,
+)
+from jarc._references import SCurveReference  # noqa: E402
+
+
+GAINS = CylinderARCGains.exp2()
+THETA = jnp.array([0.0131, 0.9, 1.2, -0.4, 1.1e9, 10.0, -5.0])
+POINTS = [
+    # x1, x2, x3, (xd, xd1, xd2, xd3)
+    (0.010, 0.120, 150.0, (0.0102, 0.118, 0.8, 10.0)),
+    (-0.100, -0.0004, -20.0, (-0.1, 0.0, 0.0, 0.0)),
+    (0.140, 0.250, 40.0, (0.1395, 0.249, -0.2, -10.0)),
+]
+
+
+def sheet_closed_form(gains, x1, x2, x3, th, ref):
+    """Sheet section 2.3, pragmatic alpha2s."""
+    xd, xd1, xd2, xd3 = ref
+    k1, K2, t1min = gains.k1, gains.K2, gains.theta_min[0]
+    dS = (2000 / math.pi) / (1 + (1000 * x2) ** 2)
+    S = 2 / math.pi * math.atan(1000 * x2)
+    d_dx1 = -K2 * k1 / t1min
+    d_dx2 = (th[1] + th[2] * dS - k1) / th[0] - K2 / t1min
+    d_dt = (xd3 + k1 * xd2) / th[0] + K2 * (xd2 + k1 * xd1) / t1min
+    x2hat_dot = th[0] * x3 - th[1] * x2 - th[2] * S + th[3]
+    xeq_ddot = xd2 - k1 * (x2 - xd1)
+    a2a = (th[1] * x2 + th[2] * S - th[3] + xeq_ddot) / th[0]
+    d_dth = [-a2a / th[0], x2 / th[0], S / th[0], -1 / th[0], 0, 0, 0]
+    return dict(
+        dalpha2_dx1=d_dx1,
+        dalpha2_dx2=d_dx2,
+        dalpha2_dt=d_dt,
+        alpha2c_dot=d_dx1 * x2 + d_dx2 * x2hat_dot + d_dt,
+        dalpha2_dtheta=np.array(d_dth, dtype=float),
+    )
+
+
+@pytest.mark.parametrize("point", POINTS)
+def test_alpha2_derivatives_vs_closed_form(point):
+    x1, x2, x3, ref = point
+    ours = alpha2_derivatives(GAINS, x1, x2, x3, THETA, ref)
+    sheet = sheet_closed_form(GAINS, x1, x2, x3, np.asarray(THETA), ref)
+    for key, value in sheet.items():
+        np.testing.assert_allclose(ours[key], value, rtol=1e-12, atol=1e-9, err_msg=key)
+    assert float(ours["alpha2"]) == pytest.approx(float(alpha2(GAINS, x1, x2, THETA, ref)))
+
+
+@pytest.mark.parametrize("robust", ["pragmatic", "full"])
+@pytest.mark.parametrize("point", POINTS)
+def test_alpha2_derivatives_vs_finite_differences(point, robust):
+    """jvp/grad against central differences, in both robust forms (the full one has
+    x2- and theta-dependent gains, so no simple closed form)."""
+    x1, x2, x3, ref = point
+    ours = alpha2_derivatives(GAINS, x1, x2, x3, THETA, ref, robust=robust)
+    fn = lambda a, b, th, r: float(alpha2(GAINS, a, b, th, r, robust=robust))
+    xd, xd1, xd2, xd3 = ref
+    h1, h2, ht = 1e-7, 1e-8, 1e-6
+    fd_x1 = (fn(x1 + h1, x2, THETA, ref) - fn(x1 - h1, x2, THETA, ref)) / (2 * h1)
+    fd_x2 = (fn(x1, x2 + h2, THETA, ref) - fn(x1, x2 - h2, THETA, ref)) / (2 * h2)
+
+    def shifted(s):  # the reference moved along its own derivatives
+        return (xd + s * xd1, xd1 + s * xd2, xd2 + s * xd3)
+
+    fd_t = (fn(x1, x2, THETA, shifted(ht)) - fn(x1, x2, THETA, shifted(-ht))) / (2 * ht)
+    for value, fd in [
+        (ours["dalpha2_dx1"], fd_x1),
+        (ours["dalpha2_dx2"], fd_x2),
+        (ours["dalpha2_dt"], fd_t),
+    ]:
+        assert float(value) == pytest.approx(fd, rel=2e-5, abs=1e-3 * (1 + abs(fd)) * 1e-3)
+    for i in range(7):
+        step = 1e-7 * abs(float(THETA[i])) + 1e-9
+        e = jnp.zeros(7).at[i].set(step)
+        fd = (fn(x1, x2, THETA + e, ref) - fn(x1, x2, THETA - e, ref)) / (2 * step)
+        assert float(ours["dalpha2_dtheta"][i]) == pytest.approx(fd, rel=1e-4, abs=1e-6)
+
+
+def test_full_robust_terms_are_dissipative():
+    """(P2) of Eqs. (16): z2 * alpha2s <= 0 in both forms, and the full form is at least
+    as strong as its linear part."""
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        x1, x2 = rng.uniform(-0.2, 0.2), rng.uniform(-0.3, 0.3)
+        ref = (x1 + rng.normal() * 1e-3, x2 + rng.normal() * 1e-2, rng.normal(), 0.0)
+        z2 = x2 - (ref[1] - GAINS.k1 * (x1 - ref[0]))
+        for robust in ("pragmatic", "full"):
+            _, a2s = alpha2_parts(GAINS, x1, x2, THETA, ref, robust=robust)
+            assert float(z2 * a2s) <= 0.0
+        _, full = alpha2_parts(GAINS, x1, x2, THETA, ref, robust="full")
+        _, prag = alpha2_parts(GAINS, x1, x2, THETA, ref, robust="pragmatic")
+        assert abs(float(full)) >= abs(float(prag))
+
+
+def test_projection_keeps_theta_in_bounds():
+    low, high = GAINS.theta_min, GAINS.theta_max
+    rng = np.random.default_rng(2)
+    theta = GAINS.theta_hat0
+    for _ in range(200):
+        rate = jnp.asarray(rng.normal(size=7)) * (high - low) * 1e4
+        theta = projected_update(theta, rate, low, high, 1e-3)
+        assert np.all(theta >= low) and np.all(theta <= high)
+    # at the upper bound an outward rate is blocked, an inward one passes
+    at_max = high
+    out = project_rate(at_max, jnp.ones(7), low, high)
+    inward = project_rate(at_max, -jnp.ones(7), low, high)
+    np.testing.assert_array_equal(out, 0.0)
+    np.testing.assert_array_equal(inward, -1.0)
+    np.testing.assert_array_equal(project_rate(low, -jnp.ones(7), low, high), 0.0)
+    mid = 0.5 * (low + high)
+    np.testing.assert_array_equal(project_rate(mid, jnp.ones(7), low, high), 1.0)
+
+
+def test_nussbaum_and_thresholds():
+    assert float(nussbaum(1.86)) == pytest.approx(1.86**2 * math.cos(1.86))
+    assert float(nussbaum(1.86)) == pytest.approx(-0.986, abs=1e-3)
+    # Eq. (37): p/100 on [10, 100], else 0.1
+    p = jnp.array([0.0, 5.0, 9.99, 10.0, 20.0, 80.0, 100.0])
+    np.testing.assert_allclose(
+        epsilon_from_occupation(p), [0.1, 0.1, 0.1, 0.1, 0.2, 0.8, 1.0], atol=1e-15
+    )
+    sigma_j, m_j = trigger_thresholds(0.8, 0.02, 0.02)
+    assert float(sigma_j) == pytest.approx(0.016) and float(m_j) == pytest.approx(0.016)
+    # Eq. (33): |u - mu| > sigma_j |u| + m_j
+    assert not bool(event_triggered(1.0, 1.02, 0.01, 0.015))  # 0.02 <= 0.025
+    assert bool(event_triggered(1.0, 1.03, 0.01, 0.015))  # 0.03 > 0.025
+    assert bool(event_triggered(0.0, -0.011, 0.0, 0.01))
+
+
+def test_valve_branch_resolution():
+    plant = SingleRodCylinder()
+    gp, gm, s1, s2 = valve_gain_branches(plant, 0.0, 1.5e6, 2.5e6)
+    assert float(s1) == pytest.approx(plant.piston_area / 4.14e-4)
+    kqv = 2.7e-8
+    expected_plus = s1 * kqv * math.sqrt(2.5e6) + s2 * kqv * math.sqrt(2.5e6)
+    expected_minus = s1 * kqv * math.sqrt(1.5e6) + s2 * kqv * math.sqrt(1.5e6)
+    assert float(gp) == pytest.approx(float(expected_plus))
+    assert float(gm) == pytest.approx(float(expected_minus))
+    assert 1.5e-4 < float(gp) < 2.6e-4 and 1.5e-4 < float(gm) < 2.6e-4  # sheet 1.3
+    # continuous: u = D/g_sign(D)
+    for bracket in (3e-4, -3e-4, 0.0):
+        u, g = resolve_valve_branch(jnp.asarray(bracket), 0.0, gp, gm)
+        assert float(g) == float(gp if bracket >= 0 else gm)
+        assert float(u) == pytest.approx(bracket / float(g))
+    # with an offset the chosen branch is self-consistent where possible
+    for bracket, offset in [(1e-6, -0.02), (1e-6, 0.02), (-1e-6, 0.02), (-1e-6, -0.02)]:
+        u, g = resolve_valve_branch(jnp.asarray(bracket), offset, gp, gm)
+        assert (float(u) >= 0) == (float(g) == float(gp))
+    # a chamber at a rail: g stays finite (floored)
+    gp, gm, _, _ = valve_gain_branches(plant, 0.0, 4e6, 0.0)
+    assert float(gp) > 0 and np.isfinite(1 / float(gp))
+
+
+def _measure(plant, y):
+    return y[:4]
+
+
+def test_step_time_trigger_and_signals():
+    ctrl = CylinderARC()
+    plant = SingleRodCylinder()
+    ref = SCurveReference.exp2()
+    y = plant.equilibrium_state(-0.15)
+    state = ctrl.init(GAINS, y, ref(0.0))
+    u, state2, sig = ctrl.step(GAINS, state, y, ref(0.0), None)
+    assert bool(sig["transmit"]) and int(state2.num_transmissions) == 1
+    assert float(sig["z3"]) == pytest.approx(0.0, abs=1e-6)  # sheet: z3(0) = 0 at rest
+    # the jerk is already on at t = 0 (xd3 = 10 m/s^3): a small feed-forward through
+    # d(alpha2)/dt; with a reference at rest the command is zero
+    assert u.shape == (1,) and 0.0 < float(u[0]) < 0.01
+    u_rest, _, _ = ctrl.step(GAINS, state, y, (-0.15, 0.0, 0.0, 0.0), None)
+    assert float(u_rest[0]) == pytest.approx(0.0, abs=1e-9)
+    y_moved = y.at[1].set(0.01)
+    u, state3, sig = ctrl.step(GAINS, state2, y_moved, ref(0.001), None)
+    assert bool(sig["transmit"]) and int(state3.sample_index) == 2
+    assert float(sig["alpha3a"] + sig["alpha3s"]) == pytest.approx(float(u[0]))
+    assert not np.array_equal(state3.theta_hat, state2.theta_hat)  # adaptation runs
+    rc = CylinderARC(adaptation=False)
+    _, s_rc, _ = rc.step(GAINS, state2, y_moved, ref(0.001), None)
+    np.testing.assert_array_equal(s_rc.theta_hat, state2.theta_hat)
+
+
+@pytest.mark.parametrize("trigger", ["c1", "c2", "etarc"])
+def test_event_triggers(trigger):
+    ctrl = CylinderARC(trigger=trigger)
+    plant = SingleRodCylinder()
+    y = plant.equilibrium_state(0.0)
+    ref = (0.0, 0.0, 0.0, 0.0)
+    state = ctrl.init(GAINS, y, ref)
+    _, state, sig = ctrl.step(GAINS, state, y, ref, None, occupation=80.0)
+    assert bool(sig["transmit"])  # t0 = 0 is always an event
+    eps = {"c1": 0.8, "c2": 0.5, "etarc": 0.8}[trigger]
+    assert float(state.epsilon) == pytest.approx(eps)
+    assert float(sig["m_j"]) == pytest.approx(eps * 0.02)
+    assert float(sig["sigma_j"]) == pytest.approx(eps * 0.02 if trigger == "etarc" else 0.0)
+    # at rest on the reference: z3 = 0, mu ~ 0, nothing to send
+    _, state, sig = ctrl.step(GAINS, state, y, ref, None, occupation=20.0)
+    assert not bool(sig["transmit"])
+    assert float(state.epsilon) == pytest.approx(eps)  # latched until the next event
+    # a position error: mu moves beyond the threshold, an event fires, epsilon re-latched
+    y_off = y.at[0].set(-1e-3)
+    _, state, sig = ctrl.step(GAINS, state, y_off, ref, None, occupation=20.0)
+    assert bool(sig["transmit"]) and int(state.num_transmissions) == 2
+    assert float(state.epsilon) == pytest.approx(0.5 if trigger == "c2" else 0.2)
+    assert float(sig["command"]) == pytest.approx(float(sig["mu"]))
+    assert abs(float(sig["trigger_error"])) > float(sig["threshold"])
+    nuss = float(sig["nussbaum"])
+    assert nuss == pytest.approx(float(nussbaum(1.86)) if trigger == "etarc" else -1.0, rel=1e-3)
+    # the occupation can ride as a fifth reference entry (engine's 5-argument call)
+    _, s5, sig5 = ctrl.step(GAINS, state, y_off, (*ref, 90.0), None)
+    assert float(sig5["occupation"]) == 90.0
+    # an acknowledgement replaces the controller's own record in the trigger
+    _, state_ack, sig_ack = ctrl.step(
+        GAINS, state, y_off, ref, None, occupation=20.0, actuator_command=0.0
+    )
+    assert bool(sig_ack["transmit"]) == bool(
+        abs(float(sig_ack["mu"])) > float(sig_ack["threshold"])
+    )
+
+
+def test_bad_inputs():
+    ctrl = CylinderARC(trigger="etarc")
+    y = SingleRodCylinder().equilibrium_state(0.0)
+    ref = (0.0, 0.0, 0.0, 0.0)
+    bad_min = GAINS.theta_min.at[2].set(3.0)
+    message = r"theta_min.*entry 2.*theta_min\[2\] = 3.0 m/s\^2 > theta_max"
+    with pytest.raises(ValueError, match=message):
+        ctrl.init(eqx.tree_at(lambda g: g.theta_min, GAINS, bad_min), y, ref)
+    bad_hat = GAINS.theta_hat0.at[4].set(5e9)
+    with pytest.raises(ValueError, match=r"theta_hat0.*entry 4.*= 5000000000.0 Pa not in"):
+        ctrl.init(eqx.tree_at(lambda g: g.theta_hat0, GAINS, bad_hat), y, ref)
+    for sigma in (0.0, 1.0, -0.1):
+        with pytest.raises(ValueError, match="sigma must lie in"):
+            ctrl.init(CylinderARCGains.exp2(sigma=sigma), y, ref)
+    CylinderARC(trigger="c1").init(CylinderARCGains.exp1(), y, ref)  # sigma = 0 fine for C1
+    with pytest.raises(ValueError, match=r"m must be > 0, got 0.0 V"):
+        ctrl.init(CylinderARCGains.exp2(m=0.0), y, ref)
+    bad_gamma = GAINS.Gamma.at[1].set(-1e-3)
+    with pytest.raises(ValueError, match="Gamma must be >= 0"):
+        ctrl.init(eqx.tree_at(lambda g: g.Gamma, GAINS, bad_gamma), y, ref)
+    with pytest.raises(ValueError, match="K3 must be > 0"):
+        ctrl.init(CylinderARCGains.exp2(K3=-1.0), y, ref)
+    state = ctrl.init(GAINS, y, ref)
+    for p in (-1.0, 150.0):
+        with pytest.raises(ValueError, match=r"occupation must lie in \[0.0, 100.0\] %"):
+            ctrl.step(GAINS, state, y, ref, None, occupation=p)
+    with pytest.raises(ValueError, match="trigger must be one of"):
+        CylinderARC(trigger="sometimes")
+    with pytest.raises(ValueError, match="gamma must be"):
+        CylinderARCGains.exp2(gamma="wild")
+    np.testing.assert_array_equal(CylinderARCGains.exp2("tamed").Gamma, TAMED_GAMMA)
+    assert float(CylinderARC(trigger="c1").default_gains().k1) == 50.0
+    assert float(CylinderARC().default_gains().k1) == 60.0
+    with pytest.raises(ValueError, match="occupation must lie in"):
+        ctrl.step(GAINS, state, y, (*ref, 101.0), None)
+
+
+def test_no_retrace_and_vmap_over_gains():
+    ctrl = CylinderARC(trigger="etarc")
+    y = SingleRodCylinder().equilibrium_state(0.0).at[0].set(1e-3)
+    ref = (0.0, 0.0, 0.0, 0.0)
+    state = ctrl.init(GAINS, y, ref)
+
+    @jax.jit
+    @eqx.debug.assert_max_traces(max_traces=1)
+    def step(gains, state, occupation):
+        return ctrl.step(gains, state, y, ref, None, occupation=occupation)
+
+    u1, _, _ = step(GAINS, state, 20.0)
+    u2, _, _ = step(CylinderARCGains.exp2(K3=80.0, m=0.03), state, 70.0)  # new numbers only
+    assert float(u1[0]) != float(u2[0])
+    k3 = jnp.array([40.0, 60.0, 80.0])
+    batch = jax.vmap(lambda k: CylinderARCGains.exp2(K3=k))(k3)
+    us = jax.jit(jax.vmap(lambda g: ctrl.step(g, state, y, ref, None)[0]))(batch)
+    assert us.shape == (3, 1) and np.all(np.diff(np.asarray(us[:, 0])) != 0)
+    # gradient of the command w.r.t. the gains pytree is finite
+    grads = jax.jit(jax.grad(lambda g: ctrl.step(g, state, y, ref, None)[0][0]))(GAINS)
+    assert all(np.all(np.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(grads))
+
+
+# --- closed-loop smoke run ---------------------------------------------------------------
+
+
+def closed_loop(plant, ctrl, gains, ref, horizon, substeps=10):
+    """Controller at 1/Ts, plant RK4 at Ts/substeps, ideal network (sent = applied)."""
+    ts = ctrl.sample_period
+    h = ts / substeps
+    n = int(round(horizon / ts))
+    y0 = plant.equilibrium_state(ref(0.0)[0])
+    state0 = ctrl.init(gains, y0[:4], ref(0.0))
+
+    def rk4(y, u, t):
+        f = lambda tt, yy: plant.vector_field(tt, yy, u)
+        k1 = f(t, y)
+        k2 = f(t + h / 2, y + h / 2 * k1)
+        k3 = f(t + h / 2, y + h / 2 * k2)
+        k4 = f(t + h, y + h * k3)
+        return y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    def sample(carry, k):
+        y, state = carry
+        t = k * ts
+        command, state, sig = ctrl.step(gains, state, y[:4], ref(t), None)
+        inp = jnp.concatenate([command, jnp.zeros(1)])
+        y, _ = jax.lax.scan(lambda yy, i: (rk4(yy, inp, t + i * h), None), y, jnp.arange(substeps))
+        theta = jnp.stack([sig[f"theta_hat_{i}"] for i in range(1, 8)])
+        out = dict(z1=sig["z1"], u=command[0], transmit=sig["transmit"], theta=theta)
+        return (y, state), out
+
+    return jax.jit(lambda: jax.lax.scan(sample, (y0, state0), jnp.arange(n)))()
+
+
+@pytest.mark.parametrize(
+    "label, ctrl, gains, bound_mm",
+    [
+        # Sheet section 5 (30 s, nominal plant, Exp 2): RC max |z1| 0.042 mm, ARC 0.041 mm.
+        # Measured here over the first 2 s: RC 0.0412 mm, ARC (paper Gamma) 0.0415 mm,
+        # ET-ARC (paper Gamma) 0.049 mm with 1464 of 2000 samples sent.
+        ("RC", CylinderARC(adaptation=False), CylinderARCGains.exp2(), 0.1),
+        ("ARC", CylinderARC(), CylinderARCGains.exp2(), 0.1),
+        ("ET-ARC", CylinderARC(trigger="etarc"), CylinderARCGains.exp2(), 0.2),
+    ],
+)
+def test_closed_loop_smoke_exp2(label, ctrl, gains, bound_mm):
+    plant = SingleRodCylinder()
+    ref = SCurveReference.exp2()
+    (y_end, state), out = closed_loop(plant, ctrl, gains, ref, 2.0)
+    z1 = np.asarray(out["z1"])
+    max_mm = 1e3 * np.abs(z1).max()
+    l1 = 1e3 * np.abs(z1).sum() * ctrl.sample_period
+    sent = int(np.asarray(out["transmit"]).sum())
+    print(f"{label}: max|z1| = {max_mm:.4f} mm, int|z1| = {l1:.4f} mm s, sent {sent}/2000, "
+          f"max|u| = {np.abs(np.asarray(out['u'])).max():.2f} V")
+    assert np.all(np.isfinite(z1)) and bool(plant.envelope_ok(y_end))
+    assert max_mm < bound_mm
+    # the reference moved 0.3 m and was tracked to the end
+    assert float(y_end[0]) == pytest.approx(0.15, abs=1e-4)
+    theta = np.asarray(out["theta"])
+    assert np.all(theta >= np.asarray(gains.theta_min)) and np.all(
+        theta <= np.asarray(gains.theta_max)
+    )
+    if label == "ET-ARC":
+        assert 10 < sent < 2000
+    else:
+        assert sent == 2000
+
+
+def test_smooth_sign_shared():
+    # the controller's friction shape is the plant's (same function, same sharpness)
+    assert float(smooth_sign(0.001)) == pytest.approx(2 / math.pi * math.atan(1.0))

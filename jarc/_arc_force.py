@@ -42,7 +42,8 @@ class ARCGains(eqx.Module):
     )
 
     def validate(self) -> None:
-        check_tree_finite("ARCGains", self)
+        # per-field checks first, so a NaN/inf is reported with its unit
+        check_finite("ARCGains.lq_gain", self.lq_gain, "(N/m, N s/m, N/m, N s/m)")
         check_positive("ARCGains.p1", self.p1, "1/s")
         check_positive("ARCGains.eps11", self.eps11, "N^2/s")
         check_positive("ARCGains.eps12", self.eps12, "N^2/s")
@@ -52,6 +53,7 @@ class ARCGains(eqx.Module):
         check_nonnegative(
             "ARCGains.adaptation_rate", self.adaptation_rate, "(theta1 units)/(N^2/s)"
         )
+        check_tree_finite("ARCGains", self)
 
 
 def valve_current(flow_command, measured_force, servo_valve_gain, supply_pressure, piston_area):

@@ -65,12 +65,18 @@ class AbstractPlant(eqx.Module):
     def numpy_vector_field(self, u) -> Callable[[float, np.ndarray], np.ndarray]:
         """A `scipy.integrate.solve_ivp` right-hand side `fun(t, y)` with `u` held constant.
 
-        The function is jit-compiled once per plant and returns float64 numpy arrays.
+        The vector field is jit-compiled once per plant class (the plant and `u` are traced
+        arguments, so a new `u` or new parameters do not recompile); returns numpy arrays.
         """
         u = jnp.asarray(u, dtype=float)
-        fn = jax.jit(self.vector_field)
 
         def fun(t, y):
-            return np.asarray(fn(jnp.asarray(t, dtype=float), jnp.asarray(y, dtype=float), u))
+            dy = _jit_vector_field(self, jnp.asarray(t, dtype=float), jnp.asarray(y, dtype=float), u)
+            return np.asarray(dy)
 
         return fun
+
+
+@jax.jit
+def _jit_vector_field(plant, t, y, u):
+    return plant.vector_field(t, y, u)

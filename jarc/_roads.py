@@ -49,9 +49,11 @@ class SineRoad(AbstractRoad):
         return self.amplitude * w * jnp.cos(w * t + self.phase)
 
     def validate(self):
-        super().validate()
+        # field checks first, so a NaN/inf is reported with its unit (not the generic "(SI)")
         check_nonnegative("SineRoad.amplitude", self.amplitude, "m")
         check_positive("SineRoad.frequency", self.frequency, "Hz")
+        check_finite("SineRoad.phase", self.phase, "rad")
+        super().validate()
 
 
 class BumpRoad(AbstractRoad):
@@ -78,8 +80,10 @@ class BumpRoad(AbstractRoad):
         )
 
     def validate(self):
-        super().validate()
+        check_finite("BumpRoad.height", self.height, "m")
+        check_finite("BumpRoad.start", self.start, "s")
         check_positive("BumpRoad.duration", self.duration, "s")
+        super().validate()
 
 
 # ISO 8608:2016 Table 1, geometric mean of each class: G_d(n0) in m^3 at n0 = 0.1 cycles/m.

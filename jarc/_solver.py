@@ -57,13 +57,20 @@ def integrate_fixed(solver, term, t0, dt, y0, args, substeps: int, unroll: int |
     """Advance `y0` over `[t0, t0 + substeps * dt]` with `substeps` equal steps of `solver`.
 
     Used between controller samples, so the held input in `args` is exact on every step.
+
+    The solver steps in local time `s = t - t0` in `[0, substeps * dt]` (the vector field still
+    sees `t0 + s`): a solver's step is `h = t1 - t0`, and on absolute times
+    `(t0 + i dt + dt) - (t0 + i dt)` is `dt` rounded to ulps of `t0`. In float32 at `t0 >= 1` s
+    (ulp 1.2e-7 s) that biased every 50 us step by up to 0.2% and the 3 s default rollout's
+    states by 0.35% (measured, `tests/test_precision.py`).
     """
-    state0 = solver.init(term, t0, t0 + dt, y0, args)
+    local = diffrax.ODETerm(lambda s, y, a: term.vf(t0 + s, y, a))
+    state0 = solver.init(local, 0.0, dt, y0, args)
 
     def body(i, carry):
         y, state = carry
-        ta = t0 + i * dt
-        y, _, _, state, _ = solver.step(term, ta, ta + dt, y, args, state, False)
+        sa = i * dt
+        y, _, _, state, _ = solver.step(local, sa, sa + dt, y, args, state, False)
         return y, state
 
     y, _ = jax.lax.fori_loop(0, substeps, body, (y0, state0), unroll=unroll)

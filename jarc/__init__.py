@@ -111,3 +111,22 @@ from ._seed1_report import (  # noqa: E402
     plot_sampling_study as plot_sampling_study,
     reproduce_seed1 as reproduce_seed1,
 )
+
+
+# seed 2 study
+# isort: split
+from ._networked import (  # noqa: E402
+    NetworkedController as NetworkedController,
+    NetworkedState as NetworkedState,
+    inter_event_times as inter_event_times,
+    network_summary as network_summary,
+)
+from ._seed2 import (  # noqa: E402
+    PAPER_TABLE1 as PAPER_TABLE1,
+    LoadForce as LoadForce,
+    Seed2Setup as Seed2Setup,
+    exp1_batch as exp1_batch,
+    exp2_batch as exp2_batch,
+    tracking_metrics as tracking_metrics,
+)
+from ._seed2_report import reproduce_seed2 as reproduce_seed2  # noqa: E402

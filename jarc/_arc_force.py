@@ -7,7 +7,7 @@ from ._controller import AbstractController
 from ._custom_types import Array, Float, ScalarLike
 from ._filters import DesiredForceFilter
 from ._lq import PAPER_LQ_GAIN, lq_force_demand
-from ._numerics import safe_sqrt
+from ._numerics import leaf, safe_sqrt
 from ._quarter_car import QuarterCar
 from ._validation import check_finite, check_nonnegative, check_positive, check_tree_finite
 
@@ -29,17 +29,16 @@ class ARCGains(eqx.Module):
     """
 
     lq_gain: Float[Array, " 4"] = eqx.field(
-        default_factory=lambda: jnp.array(PAPER_LQ_GAIN), converter=jnp.asarray
+        default_factory=lambda: jnp.asarray(PAPER_LQ_GAIN), converter=jnp.asarray
     )
-    p1: ScalarLike = 140.0  # 1/s
-    eps11: ScalarLike = 15000.0  # N^2/s
-    eps12: ScalarLike = 15000.0  # N^2/s
-    filter_frequency: ScalarLike = 30.0  # Hz
-    filter_damping: ScalarLike = 2**-0.5
-    theta1_hat0: ScalarLike = 0.95 * 4.4e7 / 1.16e-4  # N/m^5
-    adaptation_rate: ScalarLike = (
-        0.0  # gamma_theta, m^10 s / N^2 ... (units of theta1 / (phi1 e1 s))
-    )
+    p1: ScalarLike = leaf(140.0)  # 1/s
+    eps11: ScalarLike = leaf(15000.0)  # N^2/s
+    eps12: ScalarLike = leaf(15000.0)  # N^2/s
+    filter_frequency: ScalarLike = leaf(30.0)  # Hz
+    filter_damping: ScalarLike = leaf(2**-0.5)
+    theta1_hat0: ScalarLike = leaf(0.95 * 4.4e7 / 1.16e-4)  # N/m^5
+    # gamma_theta of Eq. (3.5), m^-10: (N/m^5)/s per phi1*e1 (N m^5/s)
+    adaptation_rate: ScalarLike = leaf(0.0)
 
     def validate(self) -> None:
         # per-field checks first, so a NaN/inf is reported with its unit
@@ -71,16 +70,18 @@ class ForceModel(eqx.Module):
     """The controller's knowledge of Eq. (3.1): $k_1, k_2, k_3$, the $\\theta_1$ bounds and the
     $|d|$ bound, plus what Eq. (3.9) needs. All leaves (a user can study model error)."""
 
-    k1: ScalarLike  # m^4
-    k2: ScalarLike  # m^5/(N s)
-    k3: ScalarLike  # m^5/(s N^0.5)
-    theta1_min: ScalarLike  # N/m^5
-    theta1_max: ScalarLike  # N/m^5
-    disturbance_bound: ScalarLike  # N/s, d_M
-    piston_area: ScalarLike  # m^2
-    supply_pressure: ScalarLike  # Pa
-    servo_valve_gain: ScalarLike  # m/A
-    theta1_initial: ScalarLike  # N/m^5, the paper's starting estimate (default gains use it)
+    k1: ScalarLike = leaf()  # m^4
+    k2: ScalarLike = leaf()  # m^5/(N s)
+    k3: ScalarLike = leaf()  # m^5/(s N^0.5)
+    theta1_min: ScalarLike = leaf()  # N/m^5
+    theta1_max: ScalarLike = leaf()  # N/m^5
+    disturbance_bound: ScalarLike = leaf()  # N/s, d_M
+    piston_area: ScalarLike = leaf()  # m^2
+    supply_pressure: ScalarLike = leaf()  # Pa
+    servo_valve_gain: ScalarLike = leaf()  # m/A
+    theta1_initial: ScalarLike = (
+        leaf()
+    )  # N/m^5, the paper's starting estimate (default gains use it)
 
     @classmethod
     def from_plant(

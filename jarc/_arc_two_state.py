@@ -9,7 +9,7 @@ from ._controller import AbstractController
 from ._custom_types import ScalarLike
 from ._filters import DesiredForceFilter
 from ._lq import lq_force_demand
-from ._numerics import safe_sqrt
+from ._numerics import leaf, safe_sqrt
 from ._quarter_car import QuarterCar
 from ._validation import check_nonnegative, check_positive, check_tree_finite
 
@@ -32,10 +32,10 @@ class TwoStateARCGains(eqx.Module):
     """
 
     one_state: ARCGains = eqx.field(default_factory=ARCGains)
-    p2: ScalarLike = 400.0  # 1/s
-    delta: ScalarLike = 1e6  # N
-    eps2: ScalarLike = 15000.0  # N^2/s
-    valve_time_constant: ScalarLike = 0.0046  # s
+    p2: ScalarLike = leaf(400.0)  # 1/s
+    delta: ScalarLike = leaf(1e6)  # N
+    eps2: ScalarLike = leaf(15000.0)  # N^2/s
+    valve_time_constant: ScalarLike = leaf(0.0046)  # s
 
     def validate(self) -> None:
         self.one_state.validate()
@@ -52,15 +52,19 @@ class TwoStateModel(eqx.Module):
     unknown part of $\\dot v$. All leaves."""
 
     force: ForceModel
-    sprung_mass: ScalarLike  # kg
-    unsprung_mass: ScalarLike  # kg
-    suspension_stiffness: ScalarLike  # N/m
-    suspension_damping: ScalarLike  # N s/m
-    tyre_stiffness: ScalarLike  # N/m
-    tyre_damping: ScalarLike  # N s/m
-    servo_valve_time_constant: ScalarLike  # s (the default of the gains' valve_time_constant)
-    current_limit: ScalarLike = 0.030  # A, used in the valve-state estimate (driver saturation)
-    rel_acceleration_bound: ScalarLike = 3.25  # m/s^2, Delta v_M = c_us |dx_r/dt|_max / m_us
+    sprung_mass: ScalarLike = leaf()  # kg
+    unsprung_mass: ScalarLike = leaf()  # kg
+    suspension_stiffness: ScalarLike = leaf()  # N/m
+    suspension_damping: ScalarLike = leaf()  # N s/m
+    tyre_stiffness: ScalarLike = leaf()  # N/m
+    tyre_damping: ScalarLike = leaf()  # N s/m
+    servo_valve_time_constant: ScalarLike = (
+        leaf()
+    )  # s (the default of the gains' valve_time_constant)
+    current_limit: ScalarLike = leaf(
+        0.030
+    )  # A, used in the valve-state estimate (driver saturation)
+    rel_acceleration_bound: ScalarLike = leaf(3.25)  # m/s^2, Delta v_M = c_us |dx_r/dt|_max / m_us
 
     @classmethod
     def from_plant(

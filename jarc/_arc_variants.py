@@ -9,7 +9,7 @@ from ._arc_force import ForceModel, valve_current
 from ._controller import AbstractController
 from ._custom_types import ScalarLike
 from ._filters import design_bandpass, sos_init, sos_step
-from ._numerics import safe_sqrt
+from ._numerics import leaf, safe_sqrt
 from ._validation import (
     _concrete,
     check_finite,
@@ -51,8 +51,8 @@ class ValveCancellation(AbstractController):
     """
 
     inner: AbstractController
-    time_constant: ScalarLike = 0.0046  # s
-    speedup: ScalarLike = 3.0
+    time_constant: ScalarLike = leaf(0.0046)  # s
+    speedup: ScalarLike = leaf(3.0)
     placement: str = eqx.field(static=True, default="current")
 
     def __check_init__(self):
@@ -116,12 +116,12 @@ class EpsilonAdaptationGains(eqx.Module):
     the paper's: 1000, 1000, 10 N, [15000, 100000], 15000."""
 
     inner: eqx.Module
-    eta1: ScalarLike = 1000.0
-    eta2: ScalarLike = 1000.0
-    force_offset: ScalarLike = 10.0  # N
-    eps_min: ScalarLike = 15000.0  # N^2/s
-    eps_max: ScalarLike = 100000.0  # N^2/s
-    eps0: ScalarLike = 15000.0  # N^2/s
+    eta1: ScalarLike = leaf(1000.0)
+    eta2: ScalarLike = leaf(1000.0)
+    force_offset: ScalarLike = leaf(10.0)  # N
+    eps_min: ScalarLike = leaf(15000.0)  # N^2/s
+    eps_max: ScalarLike = leaf(100000.0)  # N^2/s
+    eps0: ScalarLike = leaf(15000.0)  # N^2/s
 
     def validate(self) -> None:
         check_tree_finite("EpsilonAdaptationGains", self)

@@ -125,6 +125,15 @@ def reproduce_seed1(args) -> dict:
     return jarc.reproduce_seed1(args.out, quick=args.quick)
 
 
+def reproduce_seed2(args) -> dict:
+    """`jarc reproduce seed2`: Exp. 1, Exp. 2 (Table I), Zeno run (figures, report.md,
+    metrics.json)."""
+    _enable_x64()
+    import jarc
+
+    return jarc.reproduce_seed2(args.out, quick=args.quick)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jarc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -165,6 +174,10 @@ def build_parser() -> argparse.ArgumentParser:
     s1.add_argument("--out", default="out/seed1", help="output directory")
     s1.add_argument("--quick", action="store_true", help="shortened smoke run")
     s1.set_defaults(func=reproduce_seed1)
+    s2 = rep_sub.add_parser("seed2", help="seed 2: Table I, Figs. 4-10, claims, Zeno run")
+    s2.add_argument("--out", default="out/seed2", help="output directory")
+    s2.add_argument("--quick", action="store_true", help="shortened smoke run (6 s)")
+    s2.set_defaults(func=reproduce_seed2)
     return parser
 
 

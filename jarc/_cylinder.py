@@ -6,9 +6,10 @@ from typing import ClassVar
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._custom_types import Array, Input, ScalarLike, State
-from ._numerics import safe_sqrt
+from ._numerics import leaf, safe_sqrt
 from ._plant import AbstractPlant
 from ._validation import check_finite, check_nonnegative, check_positive
 
@@ -87,26 +88,26 @@ class SingleRodCylinder(AbstractPlant):
     keep a diverging run finite; `envelope_ok` flags such runs long before.
     """
 
-    bore_diameter: ScalarLike = 0.040  # m, D
-    rod_diameter: ScalarLike = 0.025  # m, d
-    stroke: ScalarLike = 0.5  # m, L (x in [-L/2, L/2])
-    supply_pressure: ScalarLike = 4.0e6  # Pa, Ps
-    return_pressure: ScalarLike = 0.0  # Pa, Pr (gauge)
-    mass: ScalarLike = 70.0  # kg, M
-    viscous_friction_coefficient: ScalarLike = 50.0  # N s/m, Bf
-    coulomb_friction_coefficient: ScalarLike = 98.0  # N, Af
-    friction_sharpness: ScalarLike = 1000.0  # s/m, k in S(v) = (2/pi) atan(k v)
-    bulk_modulus: ScalarLike = 1.0e9  # Pa, beta_e
-    dead_volume_1: ScalarLike = 4.14e-4  # m^3, V01
-    dead_volume_2: ScalarLike = 2.91e-4  # m^3, V02
-    valve_flow_gain_1: ScalarLike = 2.7e-8  # m^3/(s V Pa^0.5), kq1 kv
-    valve_flow_gain_2: ScalarLike = 2.7e-8  # m^3/(s V Pa^0.5), kq2 kv
-    leakage_flow_1: ScalarLike = 0.0  # m^3/s, D1 (into chamber 1)
-    leakage_flow_2: ScalarLike = 0.0  # m^3/s, D2 (out of chamber 2)
-    leakage_ripple_fraction: ScalarLike = 0.0  # -, D_i(t) = D_i (1 + r sin(2 pi f t))
-    leakage_ripple_frequency: ScalarLike = 1.0  # Hz, f of the leakage ripple
-    command_limit: ScalarLike = 10.0  # V, hard valve saturation
-    valve_time_constant: ScalarLike = 1.0 / (2.0 * math.pi * 35.0)  # s, tau_v (if valve_lag)
+    bore_diameter: ScalarLike = leaf(0.040)  # m, D
+    rod_diameter: ScalarLike = leaf(0.025)  # m, d
+    stroke: ScalarLike = leaf(0.5)  # m, L (x in [-L/2, L/2])
+    supply_pressure: ScalarLike = leaf(4.0e6)  # Pa, Ps
+    return_pressure: ScalarLike = leaf(0.0)  # Pa, Pr (gauge)
+    mass: ScalarLike = leaf(70.0)  # kg, M
+    viscous_friction_coefficient: ScalarLike = leaf(50.0)  # N s/m, Bf
+    coulomb_friction_coefficient: ScalarLike = leaf(98.0)  # N, Af
+    friction_sharpness: ScalarLike = leaf(1000.0)  # s/m, k in S(v) = (2/pi) atan(k v)
+    bulk_modulus: ScalarLike = leaf(1.0e9)  # Pa, beta_e
+    dead_volume_1: ScalarLike = leaf(4.14e-4)  # m^3, V01
+    dead_volume_2: ScalarLike = leaf(2.91e-4)  # m^3, V02
+    valve_flow_gain_1: ScalarLike = leaf(2.7e-8)  # m^3/(s V Pa^0.5), kq1 kv
+    valve_flow_gain_2: ScalarLike = leaf(2.7e-8)  # m^3/(s V Pa^0.5), kq2 kv
+    leakage_flow_1: ScalarLike = leaf(0.0)  # m^3/s, D1 (into chamber 1)
+    leakage_flow_2: ScalarLike = leaf(0.0)  # m^3/s, D2 (out of chamber 2)
+    leakage_ripple_fraction: ScalarLike = leaf(0.0)  # -, D_i(t) = D_i (1 + r sin(2 pi f t))
+    leakage_ripple_frequency: ScalarLike = leaf(1.0)  # Hz, f of the leakage ripple
+    command_limit: ScalarLike = leaf(10.0)  # V, hard valve saturation
+    valve_time_constant: ScalarLike = leaf(1.0 / (2.0 * math.pi * 35.0))  # s, tau_v (if valve_lag)
     valve_lag: bool = eqx.field(static=True, default=False)
 
     input_names: ClassVar[tuple[str, ...]] = ("valve_command [V]", "external_force [N]")
@@ -308,6 +309,43 @@ class SingleRodCylinder(AbstractPlant):
                     f"V2 > 0 over the stroke, got {v02!r} m^3"
                 )
 
+    def check_state(self, y0) -> None:
+        """Raise `ValueError` (naming the entry, value and unit) unless an initial state `y0`
+        is physical: position inside the stroke $[-L/2, L/2]$ (m), finite velocity (m/s), both
+        chamber pressures inside $[P_r, P_s]$ (Pa) and, with `valve_lag`, a finite spool
+        command (V). Skipped for traced values. The seed 2 scenario builders call it on
+        their `y0` (the engine accepts any `y0`)."""
+        values = _concrete_vector(y0)
+        if values is None:
+            return
+        if values.shape != (self.num_states,):
+            raise ValueError(
+                f"SingleRodCylinder initial state must have shape ({self.num_states},), "
+                f"got shape {values.shape}"
+            )
+        values = [float(v) for v in values]
+        for i, name in enumerate(self.state_names):
+            if not math.isfinite(values[i]):
+                raise ValueError(
+                    f"SingleRodCylinder initial {name} must be finite, got {values[i]!r}"
+                )
+        half = _concrete_float(self.stroke)
+        if half is not None:
+            half = 0.5 * half
+            if not (-half <= values[0] <= half):
+                raise ValueError(
+                    f"SingleRodCylinder initial position must lie inside the stroke "
+                    f"[{-half!r}, {half!r}] m, got {values[0]!r} m"
+                )
+        ps, pr = _concrete_float(self.supply_pressure), _concrete_float(self.return_pressure)
+        if ps is not None and pr is not None:
+            for i, label in ((2, "chamber_1_pressure"), (3, "chamber_2_pressure")):
+                if not (pr <= values[i] <= ps):
+                    raise ValueError(
+                        f"SingleRodCylinder initial {label} must lie in [Pr, Ps] = "
+                        f"[{pr!r}, {ps!r}] Pa, got {values[i]!r} Pa"
+                    )
+
     # --- helpers ----------------------------------------------------------------------------
     def equilibrium_state(self, position: ScalarLike = 0.0, external_force: ScalarLike = 0.0):
         """The sheet's initial state (section 1.2): at rest at `position` (m), with
@@ -354,6 +392,13 @@ class SingleRodCylinder(AbstractPlant):
         )
         values.update(overrides)
         return cls(**values)
+
+
+def _concrete_vector(value):
+    """`value` as a 1-D float numpy array, None for a tracer."""
+    if isinstance(value, jax.core.Tracer):
+        return None
+    return np.asarray(value, dtype=float)
 
 
 def _concrete_float(value) -> float | None:

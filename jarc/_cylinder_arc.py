@@ -19,7 +19,7 @@ import numpy as np
 from ._controller import AbstractController
 from ._custom_types import Array, Key, Scalar, ScalarLike
 from ._cylinder import SingleRodCylinder, smooth_sign
-from ._numerics import safe_sqrt
+from ._numerics import leaf, safe_sqrt
 from ._validation import check_in_range, check_nonnegative, check_positive
 
 
@@ -83,27 +83,25 @@ class CylinderARCGains(eqx.Module):
       `robust="full"`. Their defaults are not tuned (the paper does not run that form).
     """
 
-    k1: ScalarLike = 60.0
-    K2: ScalarLike = 60.0
-    K3: ScalarLike = 60.0
-    w2: ScalarLike = 1e8
-    w3: ScalarLike = 1.0
+    k1: ScalarLike = leaf(60.0)
+    K2: ScalarLike = leaf(60.0)
+    K3: ScalarLike = leaf(60.0)
+    w2: ScalarLike = leaf(1e8)
+    w3: ScalarLike = leaf(1.0)
     Gamma: Array = eqx.field(converter=_as_float_array, default=PAPER_GAMMA)
     theta_min: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_MIN)
     theta_max: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_MAX)
-    theta_hat0: Array = eqx.field(
-        converter=_as_float_array, default=PAPER_THETA_HAT0
-    )
-    sigma: ScalarLike = 0.02
-    m: ScalarLike = 0.02
-    xi0: ScalarLike = 1.86
-    static_epsilon: ScalarLike = 0.5
-    eps1: ScalarLike = 1e-2
-    eps2: ScalarLike = 1e8
-    delta1: ScalarLike = 1.0
-    delta2: ScalarLike = 1e4
-    young_d: ScalarLike = 1.0
-    young_d1: ScalarLike = 0.6
+    theta_hat0: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_HAT0)
+    sigma: ScalarLike = leaf(0.02)
+    m: ScalarLike = leaf(0.02)
+    xi0: ScalarLike = leaf(1.86)
+    static_epsilon: ScalarLike = leaf(0.5)
+    eps1: ScalarLike = leaf(1e-2)
+    eps2: ScalarLike = leaf(1e8)
+    delta1: ScalarLike = leaf(1.0)
+    delta2: ScalarLike = leaf(1e4)
+    young_d: ScalarLike = leaf(1.0)
+    young_d1: ScalarLike = leaf(0.6)
 
     @classmethod
     def exp1(cls, gamma: Literal["paper", "tamed"] = "paper", **overrides) -> "CylinderARCGains":
@@ -217,9 +215,7 @@ def tracking_errors(gains: CylinderARCGains, x1, x2, reference):
 def regressor_phi2(alpha2a, x2, friction_shape):
     """Eq. (15): $\\phi_2 = [\\alpha_{2a}, -x_2, -S(x_2), 1, 0, 0, 0]$."""
     zero = jnp.zeros_like(alpha2a)
-    return jnp.stack(
-        [alpha2a, -x2, -friction_shape, jnp.ones_like(alpha2a), zero, zero, zero]
-    )
+    return jnp.stack([alpha2a, -x2, -friction_shape, jnp.ones_like(alpha2a), zero, zero, zero])
 
 
 def alpha2_parts(
@@ -312,9 +308,7 @@ def alpha2_derivatives(
     x2hat_dot = th[0] * x3 - th[1] * x2 - th[2] * shape + th[3]
 
     def fn(a, b, ref):
-        return alpha2(
-            gains, a, b, th, ref, robust=robust, friction_sharpness=friction_sharpness
-        )
+        return alpha2(gains, a, b, th, ref, robust=robust, friction_sharpness=friction_sharpness)
 
     ref3 = (xd, xd1, xd2)
     ref_rate = (xd1, xd2, xd3)
@@ -498,13 +492,9 @@ class CylinderARC(AbstractController):
                 f"CylinderARC.trigger must be one of {_TRIGGERS}, got {self.trigger!r}"
             )
         if self.robust not in _ROBUST:
-            raise ValueError(
-                f"CylinderARC.robust must be one of {_ROBUST}, got {self.robust!r}"
-            )
+            raise ValueError(f"CylinderARC.robust must be one of {_ROBUST}, got {self.robust!r}")
         if not self.sample_period > 0:
-            raise ValueError(
-                f"CylinderARC.sample_period must be > 0, got {self.sample_period!r} s"
-            )
+            raise ValueError(f"CylinderARC.sample_period must be > 0, got {self.sample_period!r} s")
 
     def default_gains(self) -> CylinderARCGains:
         """The paper's gains: Experiment 1 (`CylinderARCGains.exp1()`) for the C1/C2

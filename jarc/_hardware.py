@@ -2,9 +2,10 @@
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 
 from ._custom_types import Array, Float, ScalarLike
-from ._numerics import quantize
+from ._numerics import leaf, quantize
 from ._validation import check_nonnegative, check_positive
 
 
@@ -27,7 +28,7 @@ class SensorChain(eqx.Module):
     names: tuple[str, ...] = eqx.field(static=True)
     noise_std: Float[Array, " channels"]
     full_scale: Float[Array, " channels"]
-    lag_frequency: ScalarLike = 500.0  # Hz
+    lag_frequency: ScalarLike = leaf(500.0)  # Hz
     bits: int = eqx.field(static=True, default=12)
     lag: bool = eqx.field(static=True, default=True)
     noise: bool = eqx.field(static=True, default=True)
@@ -46,8 +47,8 @@ class SensorChain(eqx.Module):
                 "body_velocity",
                 "actuator_force",
             ),
-            noise_std=jnp.array([1e-4, 2e-3, 1e-4, 2e-3, 2.0]),
-            full_scale=jnp.array([0.1, 2.0, 0.1, 2.0, 5000.0]),
+            noise_std=np.array([1e-4, 2e-3, 1e-4, 2e-3, 2.0]),
+            full_scale=np.array([0.1, 2.0, 0.1, 2.0, 5000.0]),
             lag=lag,
             noise=noise,
             quantize=quantize,
@@ -63,8 +64,8 @@ class SensorChain(eqx.Module):
         return cls(
             channels=tuple(channels),
             names=tuple(names or (f"y{i}" for i in channels)),
-            noise_std=jnp.zeros(n),
-            full_scale=jnp.full(n, jnp.inf),
+            noise_std=np.zeros(n),
+            full_scale=np.full(n, np.inf),
             lag=False,
             noise=False,
             quantize=False,
@@ -109,7 +110,7 @@ class CurrentDriver(eqx.Module):
     saturated); the DAC rounding has a straight-through gradient.
     """
 
-    limit: ScalarLike = 0.030  # A
+    limit: ScalarLike = leaf(0.030)  # A
     bits: int = eqx.field(static=True, default=12)
     saturate: bool = eqx.field(static=True, default=True)
     dac: bool = eqx.field(static=True, default=True)

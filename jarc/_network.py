@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from ._custom_types import ScalarLike
+from ._numerics import leaf
 from ._validation import check_in_range, check_positive
 
 
@@ -113,8 +114,8 @@ class CongestionDropout(AbstractNetwork):
     sample_period: float = eqx.field(static=True, default=1e-3)
     rate_window: float = eqx.field(static=True, default=1.0)
     occupation_schedule: OccupationSchedule = OccupationSchedule()
-    channel_capacity: ScalarLike = 2000.0  # packets/s, R_tot
-    load_threshold: ScalarLike = 0.75  # rho_thr
+    channel_capacity: ScalarLike = leaf(2000.0)  # packets/s, R_tot
+    load_threshold: ScalarLike = leaf(0.75)  # rho_thr
 
     def __check_init__(self):
         check_positive("CongestionDropout.channel_capacity", self.channel_capacity, "packets/s")
@@ -147,7 +148,7 @@ class RateCap(AbstractNetwork):
 
     sample_period: float = eqx.field(static=True, default=1e-3)
     rate_window: float = eqx.field(static=True, default=1.0)
-    max_rate: ScalarLike = 250.0  # updates/s
+    max_rate: ScalarLike = leaf(250.0)  # updates/s
     mode: str = eqx.field(static=True, default="stochastic")
     cap_window: float = eqx.field(static=True, default=0.1)
 

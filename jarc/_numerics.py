@@ -1,7 +1,11 @@
 """Gradient-safe elementary functions (the "double where" pattern)."""
 
+import dataclasses
+
+import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 
 def safe_sqrt(x):
@@ -46,3 +50,26 @@ def quantize(x, step, low, high):
     clipped = jnp.clip(x, low, high)
     hard = low + jnp.round((clipped - low) / step) * step
     return straight_through(hard, clipped)
+
+
+def as_leaf(value):
+    """Python numbers (and lists of them) become float64 numpy arrays; arrays and tracers pass
+    through.
+
+    Equinox's filters (`eqx.filter_jit`, `eqx.filter_grad`, `eqx.partition(..., eqx.is_array)`)
+    treat a Python float field as static structure: it would recompile on change and get no
+    gradient. A numpy array is an array leaf for every filter, and its dtype is resolved by JAX
+    at trace time (float64 under `jax_enable_x64`, float32 otherwise), as a Python float's is.
+    """
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return np.asarray(value, dtype=float)
+    if isinstance(value, (list, tuple)):
+        return np.asarray(value, dtype=float)
+    return value
+
+
+def leaf(default=dataclasses.MISSING):
+    """A numeric `eqx.Module` field that is always an array leaf (see `as_leaf`)."""
+    if default is dataclasses.MISSING:
+        return eqx.field(converter=as_leaf)
+    return eqx.field(default=default, converter=as_leaf)

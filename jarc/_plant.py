@@ -71,7 +71,9 @@ class AbstractPlant(eqx.Module):
         u = jnp.asarray(u, dtype=float)
 
         def fun(t, y):
-            dy = _jit_vector_field(self, jnp.asarray(t, dtype=float), jnp.asarray(y, dtype=float), u)
+            dy = _jit_vector_field(
+                self, jnp.asarray(t, dtype=float), jnp.asarray(y, dtype=float), u
+            )
             return np.asarray(dy)
 
         return fun

@@ -5,7 +5,7 @@ from typing import ClassVar
 import jax.numpy as jnp
 
 from ._custom_types import Array, Input, ScalarLike, State
-from ._numerics import safe_sqrt
+from ._numerics import leaf, safe_sqrt
 from ._plant import AbstractPlant
 from ._validation import check_nonnegative, check_positive
 
@@ -40,21 +40,21 @@ class QuarterCar(AbstractPlant):
     after Alleyne & Hedrick 1995) since the paper gives no value; pass 0 to remove it.
     """
 
-    sprung_mass: ScalarLike = 243.0  # kg
-    unsprung_mass: ScalarLike = 40.0  # kg
-    suspension_damping: ScalarLike = 370.0  # N s/m
-    tyre_damping: ScalarLike = 414.0  # N s/m
-    suspension_stiffness: ScalarLike = 14671.0  # N/m
-    tyre_stiffness: ScalarLike = 124660.0  # N/m
-    servo_valve_time_constant: ScalarLike = 0.0046  # s
-    piston_area: ScalarLike = 0.0011  # m^2
-    orifice_coefficient: ScalarLike = 0.0011  # m^3/(s N^0.5), K_xd
-    chamber_volume: ScalarLike = 1.16e-4  # m^3
-    bulk_modulus: ScalarLike = 4.4e7  # Pa
-    servo_valve_gain: ScalarLike = 0.0157  # m/A, K_sv
-    supply_pressure: ScalarLike = 1000.0 * PSI  # Pa
-    leakage_coefficient: ScalarLike = 1.16e-4 / 4.4e7  # m^5/(N s), k2
-    force_rate_disturbance: ScalarLike = 0.0  # N/s, d in Eq. (3.1)
+    sprung_mass: ScalarLike = leaf(243.0)  # kg
+    unsprung_mass: ScalarLike = leaf(40.0)  # kg
+    suspension_damping: ScalarLike = leaf(370.0)  # N s/m
+    tyre_damping: ScalarLike = leaf(414.0)  # N s/m
+    suspension_stiffness: ScalarLike = leaf(14671.0)  # N/m
+    tyre_stiffness: ScalarLike = leaf(124660.0)  # N/m
+    servo_valve_time_constant: ScalarLike = leaf(0.0046)  # s
+    piston_area: ScalarLike = leaf(0.0011)  # m^2
+    orifice_coefficient: ScalarLike = leaf(0.0011)  # m^3/(s N^0.5), K_xd
+    chamber_volume: ScalarLike = leaf(1.16e-4)  # m^3
+    bulk_modulus: ScalarLike = leaf(4.4e7)  # Pa
+    servo_valve_gain: ScalarLike = leaf(0.0157)  # m/A, K_sv
+    supply_pressure: ScalarLike = leaf(1000.0 * PSI)  # Pa
+    leakage_coefficient: ScalarLike = leaf(1.16e-4 / 4.4e7)  # m^5/(N s), k2
+    force_rate_disturbance: ScalarLike = leaf(0.0)  # N/s, d in Eq. (3.1)
 
     state_names: ClassVar[tuple[str, ...]] = (
         "tyre_deflection [m]",

@@ -6,6 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._custom_types import Array, ScalarLike
+from ._numerics import leaf
 from ._validation import check_finite, check_positive
 
 
@@ -58,11 +59,11 @@ class SCurveReference(eqx.Module):
     vectorised JAX: no loop over time.
     """
 
-    travel: ScalarLike  # m
-    max_velocity: ScalarLike  # m/s
-    max_acceleration: ScalarLike  # m/s^2
-    max_jerk: ScalarLike  # m/s^3
-    half_period: ScalarLike  # s, one move + dwell
+    travel: ScalarLike = leaf()  # m
+    max_velocity: ScalarLike = leaf()  # m/s
+    max_acceleration: ScalarLike = leaf()  # m/s^2
+    max_jerk: ScalarLike = leaf()  # m/s^3
+    half_period: ScalarLike = leaf()  # s, one move + dwell
     start: ScalarLike | None = None  # m; None means -travel/2
 
     @classmethod
@@ -187,10 +188,10 @@ class SineReference(eqx.Module):
     $\\varphi$ (rad). Call on a time array (s): `xd, xd1, xd2, xd3 = ref(t)`.
     """
 
-    amplitude: ScalarLike  # m
-    frequency: ScalarLike  # Hz
-    offset: ScalarLike = 0.0  # m
-    phase: ScalarLike = 0.0  # rad
+    amplitude: ScalarLike = leaf()  # m
+    frequency: ScalarLike = leaf()  # Hz
+    offset: ScalarLike = leaf(0.0)  # m
+    phase: ScalarLike = leaf(0.0)  # rad
 
     def __call__(self, t) -> tuple[Array, Array, Array, Array]:
         """$(x_d, \\dot x_d, \\ddot x_d, x_d^{(3)})$ at times `t` (s)."""

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from ._custom_types import Array, Float, Key, ScalarLike
+from ._numerics import leaf
 from ._validation import check_finite, check_nonnegative, check_positive
 
 
@@ -24,8 +25,8 @@ class AbstractRoad(eqx.Module):
         """$\\dot x_r(t)$, m/s."""
 
     def validate(self) -> None:
-        for name, leaf in vars(self).items():
-            check_finite(f"{type(self).__name__}.{name}", leaf, "(SI)")
+        for name, value in vars(self).items():
+            check_finite(f"{type(self).__name__}.{name}", value, "(SI)")
 
 
 class SineRoad(AbstractRoad):
@@ -37,9 +38,9 @@ class SineRoad(AbstractRoad):
     case.
     """
 
-    amplitude: ScalarLike = 0.01  # m
-    frequency: ScalarLike = 5.0  # Hz
-    phase: ScalarLike = 0.0  # rad
+    amplitude: ScalarLike = leaf(0.01)  # m
+    frequency: ScalarLike = leaf(5.0)  # Hz
+    phase: ScalarLike = leaf(0.0)  # rad
 
     def displacement(self, t):
         return self.amplitude * jnp.sin(2 * jnp.pi * self.frequency * t + self.phase)
@@ -61,9 +62,9 @@ class BumpRoad(AbstractRoad):
     $t_0 \\le t \\le t_0 + T$, zero elsewhere (height `height` m, duration `duration` s, which is
     bump length over vehicle speed)."""
 
-    height: ScalarLike = 0.05  # m
-    start: ScalarLike = 0.5  # s
-    duration: ScalarLike = 0.1  # s
+    height: ScalarLike = leaf(0.05)  # m
+    start: ScalarLike = leaf(0.5)  # s
+    duration: ScalarLike = leaf(0.1)  # s
 
     def _phase(self, t):
         inside = (t >= self.start) & (t <= self.start + self.duration)
@@ -104,7 +105,7 @@ class ISO8608Road(AbstractRoad):
     amplitudes: Float[Array, " waves"]  # m
     spatial_frequencies: Float[Array, " waves"]  # cycles/m
     phases: Float[Array, " waves"]  # rad
-    speed: ScalarLike  # m/s
+    speed: ScalarLike = leaf()  # m/s
 
     @classmethod
     def from_class(
@@ -155,7 +156,7 @@ class PiecewiseRoad(AbstractRoad):
 
     first: AbstractRoad
     second: AbstractRoad
-    switch_time: ScalarLike = 1.0  # s
+    switch_time: ScalarLike = leaf(1.0)  # s
 
     def displacement(self, t):
         return jnp.where(

@@ -121,7 +121,9 @@ def test_grad_finite_and_no_retrace(plant):
         assert np.all(np.isfinite(np.asarray(leaf)))
     assert float(jnp.abs(grads.p2)) > 0
     g2 = eqx.tree_at(
-        lambda x: (x.p2, x.delta, x.eps2), g, (jnp.array(300.0), jnp.array(2e6), jnp.array(3e4))
+        lambda x: (x.p2, x.delta, x.eps2),
+        g,
+        tuple(jnp.asarray(v, dtype=float) for v in (300.0, 2e6, 3e4)),
     )
     jax.grad(loss)(g2)
 

@@ -144,4 +144,6 @@ def test_grad_finite_and_no_retrace(plant, one, wrapper):
     for leaf in jax.tree_util.tree_leaves(grads):
         assert np.all(np.isfinite(np.asarray(leaf)))
     p1 = (lambda x: x.p1) if wrapper == "cancellation" else (lambda x: x.inner.p1)
-    jax.grad(loss)(eqx.tree_at(p1, g, jnp.array(150.0)))
+    # a strongly typed float64 like the converted defaults (a weak-typed jnp.array(150.0)
+    # would be a different leaf type, hence a new trace)
+    jax.grad(loss)(eqx.tree_at(p1, g, jnp.asarray(150.0, dtype=float)))

@@ -354,8 +354,10 @@ def test_closed_loop_smoke_exp2(label, ctrl, gains, bound_mm):
     max_mm = 1e3 * np.abs(z1).max()
     l1 = 1e3 * np.abs(z1).sum() * ctrl.sample_period
     sent = int(np.asarray(out["transmit"]).sum())
-    print(f"{label}: max|z1| = {max_mm:.4f} mm, int|z1| = {l1:.4f} mm s, sent {sent}/2000, "
-          f"max|u| = {np.abs(np.asarray(out['u'])).max():.2f} V")
+    print(
+        f"{label}: max|z1| = {max_mm:.4f} mm, int|z1| = {l1:.4f} mm s, sent {sent}/2000, "
+        f"max|u| = {np.abs(np.asarray(out['u'])).max():.2f} V"
+    )
     assert np.all(np.isfinite(z1)) and bool(plant.envelope_ok(y_end))
     assert max_mm < bound_mm
     # the reference moved 0.3 m and was tracked to the end

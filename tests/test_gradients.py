@@ -75,7 +75,11 @@ CASES = {
     "eps11": (_set_gain("eps11"), GAINS.eps11, lambda gg, gp: gg.eps11),
     "lq_gain[0]": (_set_gain("lq_gain", 0), float(GAINS.lq_gain[0]), lambda gg, gp: gg.lq_gain[0]),
     "lq_gain[3]": (_set_gain("lq_gain", 3), float(GAINS.lq_gain[3]), lambda gg, gp: gg.lq_gain[3]),
-    "bulk_modulus": (_set_plant("bulk_modulus"), PLANT.bulk_modulus, lambda gg, gp: gp.bulk_modulus),
+    "bulk_modulus": (
+        _set_plant("bulk_modulus"),
+        PLANT.bulk_modulus,
+        lambda gg, gp: gp.bulk_modulus,
+    ),
     "sprung_mass": (_set_plant("sprung_mass"), PLANT.sprung_mass, lambda gg, gp: gp.sprung_mass),
 }
 
@@ -146,6 +150,11 @@ def test_jvp_matches_grad(gradients):
 
 
 def test_no_recompilation_when_numbers_change():
+    # Numeric fields are float64 array leaves (constructors convert Python numbers); a value
+    # swapped in with `eqx.tree_at` is given as an array too, since a bare Python float is a
+    # weakly typed leaf of another type, which is a new trace by JAX's rules.
+    f64 = lambda x: np.asarray(x, dtype=float)
+
     @jax.jit
     @eqx.debug.assert_max_traces(max_traces=1)
     def run(gains, road, plant):
@@ -153,13 +162,26 @@ def test_no_recompilation_when_numbers_change():
 
     values = [
         run(GAINS, ROAD, PLANT),
-        run(eqx.tree_at(lambda g: g.p1, GAINS, 150.0), ROAD, PLANT),
-        run(eqx.tree_at(lambda g: (g.lq_gain, g.eps11), GAINS, (GAINS.lq_gain * 1.1, 2e4)), ROAD, PLANT),
+        run(eqx.tree_at(lambda g: g.p1, GAINS, f64(150.0)), ROAD, PLANT),
+        run(
+            eqx.tree_at(lambda g: (g.lq_gain, g.eps11), GAINS, (GAINS.lq_gain * 1.1, f64(2e4))),
+            ROAD,
+            PLANT,
+        ),
         run(GAINS, jarc.SineRoad(amplitude=0.005), PLANT),
         run(GAINS, jarc.SineRoad(amplitude=0.02, frequency=3.0), PLANT),
-        run(GAINS, ROAD, eqx.tree_at(lambda p: p.bulk_modulus, PLANT, 5e7)),
+        run(GAINS, ROAD, eqx.tree_at(lambda p: p.bulk_modulus, PLANT, f64(5e7))),
         run(GAINS, ROAD, jarc.QuarterCar(sprung_mass=260.0, tyre_stiffness=1.2e5)),
     ]
     values = np.asarray(values)
     assert np.all(np.isfinite(values))
     assert len(set(values.tolist())) == len(values)  # every call computed something new
+
+
+def test_equinox_filters_see_every_numeric_field():
+    """Numeric fields are array leaves, so `eqx.filter_grad` differentiates them and
+    `eqx.filter_jit` traces them (a Python-float field would be static for both)."""
+    leaves = jax.tree_util.tree_leaves(eqx.filter(PLANT, eqx.is_inexact_array))
+    assert len(leaves) == len(jax.tree_util.tree_leaves(PLANT))
+    grads = eqx.filter_grad(lambda g: cost(g, PLANT))(GAINS)
+    assert grads.p1 is not None and np.isfinite(float(grads.p1))

@@ -156,7 +156,8 @@ def test_rolling_std_equals_numpy_population_std(window):
 
 
 @pytest.mark.parametrize(
-    "corner, damping, sample_period", [(30.0, 2**-0.5, 5e-4), (30.0, 2**-0.5, 1e-3), (12.0, 0.3, 2e-4)]
+    "corner, damping, sample_period",
+    [(30.0, 2**-0.5, 5e-4), (30.0, 2**-0.5, 1e-3), (12.0, 0.3, 2e-4)],
 )
 def test_desired_force_filter_is_zoh_of_second_order_low_pass(corner, damping, sample_period):
     w = 2 * np.pi * corner
@@ -210,7 +211,9 @@ def test_sensor_chain_quantisation_step():
     np.testing.assert_allclose(step[4], 2.442, atol=5e-4)  # F_a LSB: 10 kN / 4095, sheet 2.44 N
     rng = np.random.default_rng(0)
     for _ in range(50):
-        y = np.concatenate([rng.uniform(-1.2, 1.2, 4) * full_scale[:4], [rng.uniform(-6e3, 6e3)], [0.0]])
+        y = np.concatenate(
+            [rng.uniform(-1.2, 1.2, 4) * full_scale[:4], [rng.uniform(-6e3, 6e3)], [0.0]]
+        )
         m = np.asarray(sensor.sample(jnp.asarray(y), jnp.zeros(0), jnp.zeros(5)))
         clipped = np.clip(y[:5], -full_scale, full_scale)
         assert np.all(np.abs(m - clipped) <= 0.5 * step * (1 + 1e-9))

@@ -85,7 +85,9 @@ def test_passive_and_ideal_force_lq_eigenvalues():
     a1, b1 = sheet_matrices(**TABLE1)
     eig_passive = np.linalg.eigvals(a1)
     print(f"\npassive A1 eigenvalues: {_sorted(eig_passive)}")
-    _assert_eigs(eig_passive, [-9.94 + 58.15j, -9.94 - 58.15j, -0.617 + 7.33j, -0.617 - 7.33j], 0.01)
+    _assert_eigs(
+        eig_passive, [-9.94 + 58.15j, -9.94 - 58.15j, -0.617 + 7.33j, -0.617 - 7.33j], 0.01
+    )
     k = np.array(jarc.PAPER_LQ_GAIN)
     eig_lq = np.linalg.eigvals(a1 - np.outer(b1[:, 0], k))
     print(f"ideal-force LQ eigenvalues: {_sorted(eig_lq)}")

@@ -112,8 +112,10 @@ def test_float32_against_float64(tmp_path):
     f64 = ns["run"](HORIZON)
     spread = ns["run"](HORIZON, key=1)["default"]["std_e1"]
 
-    print(f"\nfloat64 std(e1) key 0 vs key 1 (noise-realisation spread): "
-          f"{f64['default']['std_e1']:.4f} vs {spread:.4f} N")
+    print(
+        f"\nfloat64 std(e1) key 0 vs key 1 (noise-realisation spread): "
+        f"{f64['default']['std_e1']:.4f} vs {spread:.4f} N"
+    )
     for name in ("default", "noise_off", "ideal"):
         a, b = f32[name], f64[name]
         assert a["dtype"] == "float32" and b["dtype"] == "float64"
@@ -123,8 +125,10 @@ def test_float32_against_float64(tmp_path):
         scale = np.max(np.abs(states64), axis=0)
         state_diff = np.max(np.abs(states32 - states64), axis=0) / scale
         std_diff = abs(a["std_e1"] - b["std_e1"]) / b["std_e1"]
-        print(f"{name:9s}: std(e1) f64 {b['std_e1']:.4f} N, f32 {a['std_e1']:.4f} N, "
-              f"rel diff {std_diff:.2e}; max state diff / max state {state_diff}")
+        print(
+            f"{name:9s}: std(e1) f64 {b['std_e1']:.4f} N, f32 {a['std_e1']:.4f} N, "
+            f"rel diff {std_diff:.2e}; max state diff / max state {state_diff}"
+        )
         assert std_diff <= 0.05, (name, std_diff)
         if name == "ideal":
             assert np.all(state_diff <= 1e-4), state_diff

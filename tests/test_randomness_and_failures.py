@@ -43,9 +43,7 @@ def _leaves_equal(a, b):
 
 
 def test_same_key_bit_identical_different_key_different_noise():
-    run = jax.jit(
-        lambda key: jarc.simulate(PLANT, CTRL, GAINS, ROAD, horizon=0.1, key=key)
-    )
+    run = jax.jit(lambda key: jarc.simulate(PLANT, CTRL, GAINS, ROAD, horizon=0.1, key=key))
     a, b = run(jax.random.key(7)), run(jax.random.key(7))
     assert _leaves_equal(a, b)
     c = run(jax.random.key(8))
@@ -208,16 +206,16 @@ def test_absurd_eps_with_default_hardware_is_bounded_by_saturation():
     std = np.asarray(jnp.std(rollouts.force_error, axis=-1))
     peak_request = np.asarray(jnp.max(jnp.abs(rollouts.requested_commands), axis=(1, 2)))
     peak_command = np.asarray(jnp.max(jnp.abs(rollouts.commands), axis=(1, 2)))
-    print(f"\ndefault hardware, eps {np.asarray(eps)}: ok {ok}, std(e1) {std} N, "
-          f"max requested {peak_request} A, max applied {peak_command} A")
+    print(
+        f"\ndefault hardware, eps {np.asarray(eps)}: ok {ok}, std(e1) {std} N, "
+        f"max requested {peak_request} A, max applied {peak_command} A"
+    )
     assert np.all(ok)  # the 30 mA saturation bounds the loop: no divergence
     np.testing.assert_allclose(peak_command[1:], float(driver.limit), rtol=1e-12)
     assert np.all(peak_request[1:] > 1e3)  # the law asks for absurd currents
     assert std[1] > 2 * std[0]  # bang-bang chatter degrades tracking
     # both absurd eps values sit below EPS_FLOOR, so they are the same run
-    assert np.array_equal(
-        np.asarray(rollouts.states[1]), np.asarray(rollouts.states[2])
-    )
+    assert np.array_equal(np.asarray(rollouts.states[1]), np.asarray(rollouts.states[2]))
 
 
 EPS_BATCH = jnp.array([15000.0, 30000.0, 316.0, 1e-12, 1e-300])
@@ -232,8 +230,10 @@ def free_batch():
 def test_diverging_members_are_flagged(free_batch):
     ok = np.asarray(free_batch["ok"])
     failure_time = np.asarray(free_batch["failure_time"])
-    print(f"\nunsaturated driver, eps {np.asarray(EPS_BATCH)}: ok {ok}, "
-          f"failure_time {failure_time} s, std(e1) {np.asarray(free_batch['std_e1'])} N")
+    print(
+        f"\nunsaturated driver, eps {np.asarray(EPS_BATCH)}: ok {ok}, "
+        f"failure_time {failure_time} s, std(e1) {np.asarray(free_batch['std_e1'])} N"
+    )
     np.testing.assert_array_equal(ok, GOOD)
     assert np.all(np.isinf(failure_time[GOOD]))
     assert np.all(np.isfinite(failure_time[~GOOD]))

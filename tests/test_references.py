@@ -94,9 +94,7 @@ def test_derivatives_by_finite_differences(name):
     jump = np.abs(np.asarray(hi)[:3] - np.asarray(lo)[:3]) / scale[:, None]
     assert jump.max() < 1e-4
     # forward-mode derivative of the position function w.r.t. time
-    xdot = jax.jit(
-        jax.vmap(lambda s: jax.jvp(lambda u: ref(u)[0], (s,), (jnp.ones(()),))[1])
-    )(t)
+    xdot = jax.jit(jax.vmap(lambda s: jax.jvp(lambda u: ref(u)[0], (s,), (jnp.ones(()),))[1]))(t)
     np.testing.assert_allclose(xdot, mid[1], atol=1e-12)
 
 
@@ -114,9 +112,7 @@ def test_jit_vmap_and_no_retrace():
     b = evaluate(SCurveReference(0.2, 0.25, 1.0, 10.0, 2.5), t)  # new numbers, no retrace
     assert a.shape == (4, 11) and not np.allclose(a, b)
     travels = jnp.array([0.1, 0.2, 0.3])
-    batch = jax.jit(jax.vmap(lambda L: SCurveReference(L, 0.25, 1.0, 10.0, 2.5)(2.5)[0]))(
-        travels
-    )
+    batch = jax.jit(jax.vmap(lambda L: SCurveReference(L, 0.25, 1.0, 10.0, 2.5)(2.5)[0]))(travels)
     np.testing.assert_allclose(batch, travels / 2, atol=1e-14)
     # gradient of the position w.r.t. the travel is finite
     g = jax.jit(jax.grad(lambda L: SCurveReference(L, 0.25, 1.0, 10.0, 2.5)(1.0)[0]))(0.3)

@@ -1,0 +1,367 @@
+"""Benchmark of jarc's default quarter-car closed loop against two hand-written references.
+
+    .venv/bin/python benchmarks/bench_quarter_car.py [--quick]
+
+Default scenario: `QuarterCar()`, `OneStateARC.from_plant(plant)` (2 kHz), `SineRoad()`
+(0.01 m, 5 Hz), 3 s, 10 RK4 substeps per sample, `SensorChain.quarter_car()` (500 Hz lags,
+noise, 12-bit ADC) and `CurrentDriver()` (30 mA, 12-bit DAC); float64 unless stated. A batch is
+a `jax.vmap` over PRNG keys (sensor noise) with shared gains; the gains are a traced argument.
+
+The references (`_references.py`) are a hand-fused RK4 `lax.scan` ("fused") and a NumPy
+implementation vectorised over the batch ("numpy"); they are checked against jarc first (noise and
+quantisation off in all three, std(e1) to 1e-6 relative; also with noise and quantisation on for
+jarc vs fused, which share the noise draw). See README.md for the meaning of each column.
+Every timing is the best of several repeats after compilation; ratios are between timings taken
+in the same run. Peak memory and float32 are measured in fresh subprocesses.
+"""
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+
+HORIZON = 3.0
+SUBSTEPS = 10
+ROAD_AMPLITUDE, ROAD_FREQUENCY = 0.01, 5.0
+
+
+def _setup(x64=True):
+    import jax
+
+    jax.config.update("jax_enable_x64", x64)
+    import jarc
+    import _references as R
+
+    plant = jarc.QuarterCar()
+    ctrl = jarc.OneStateARC.from_plant(plant)
+    gains = ctrl.default_gains()
+    road = jarc.SineRoad(amplitude=ROAD_AMPLITUDE, frequency=ROAD_FREQUENCY)
+    return jax, jarc, R, plant, ctrl, gains, road
+
+
+def _jarc_e1(jarc, plant, ctrl, road, horizon=HORIZON, checkpoint=True, sensor=None, driver=None):
+    def f(gains, key):
+        r = jarc.simulate(
+            plant, ctrl, gains, road, horizon=horizon, key=key, substeps=SUBSTEPS,
+            sensor=sensor, driver=driver, checkpoint=checkpoint,
+        )
+        return r.force_error
+
+    return f
+
+
+def _fused_e1(R, consts, horizon=HORIZON, checkpoint=False, noise=True, quantize=True):
+    n = int(round(horizon * 2000))
+
+    def f(gains, key):
+        return R.fused_force_error(
+            consts, gains, key, ROAD_AMPLITUDE, ROAD_FREQUENCY, num_samples=n,
+            substeps=SUBSTEPS, noise=noise, quantize=quantize, checkpoint=checkpoint,
+        )
+
+    return f
+
+
+def _programs(jax, e1_fn):
+    """Forward (std(e1) per member) and gradient (mean-squared e1 w.r.t. the gains), jitted."""
+    import jax.numpy as jnp
+
+    batched = jax.vmap(e1_fn, in_axes=(None, 0))
+    fwd = jax.jit(lambda g, k: jnp.std(batched(g, k), axis=1))
+    grad = jax.jit(jax.grad(lambda g, k: jnp.mean(batched(g, k) ** 2)))
+    return fwd, grad
+
+
+def _time(jax, f, args, repeats):
+    """(first call incl. compile, best steady call) in seconds."""
+    t = time.perf_counter()
+    jax.block_until_ready(f(*args))
+    first = time.perf_counter() - t
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(f(*args))
+        best = min(best, time.perf_counter() - t)
+    return first, best
+
+
+# ------------------------------------------------------------------------------------------------
+# subprocess workers
+# ------------------------------------------------------------------------------------------------
+
+
+def worker_memory(cfg):
+    """Gradient at `batch` in a fresh process: XLA memory analysis, then (if `run`) one call
+    and the process peak RSS."""
+    jax, jarc, R, plant, ctrl, gains, road = _setup(True)
+    if cfg["impl"] == "jarc":
+        e1 = _jarc_e1(jarc, plant, ctrl, road, checkpoint=cfg["checkpoint"])
+    else:
+        consts = R.LoopConstants.from_jarc(
+            plant, ctrl, jarc.SensorChain.quarter_car(), jarc.CurrentDriver()
+        )
+        e1 = _fused_e1(R, consts, checkpoint=cfg["checkpoint"])
+    keys = jax.random.split(jax.random.PRNGKey(0), cfg["batch"])
+    _, grad = _programs(jax, e1)
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+    compiled = grad.lower(gains, keys).compile()
+    ma = compiled.memory_analysis()
+    out = {
+        "temp_gb": ma.temp_size_in_bytes / 1e9,
+        "args_gb": ma.argument_size_in_bytes / 1e9,
+        "out_gb": ma.output_size_in_bytes / 1e9,
+        "rss_before_gb": rss0,
+    }
+    if cfg["run"]:
+        t = time.perf_counter()
+        jax.block_until_ready(compiled(gains, keys))
+        out["wall_s"] = time.perf_counter() - t
+        out["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+    return out
+
+
+def worker_float(cfg):
+    """Forward throughput and std(e1) in float32 (x64 off) or float64, default scenario."""
+    import numpy as np
+
+    jax, jarc, R, plant, ctrl, gains, road = _setup(cfg["x64"])
+    keys = jax.random.split(jax.random.PRNGKey(0), cfg["batch"])
+    fwd, _ = _programs(jax, _jarc_e1(jarc, plant, ctrl, road))
+    first, best = _time(jax, fwd, (gains, keys), cfg["repeats"])
+    std = np.asarray(fwd(gains, keys), dtype=np.float64)
+    # the same closed loop without noise and quantisation: a deterministic comparison
+    ideal = _jarc_e1(
+        jarc, plant, ctrl, road,
+        sensor=jarc.SensorChain.quarter_car(noise=False, quantize=False),
+        driver=jarc.CurrentDriver(dac=False),
+    )
+    std_ideal = float(jax.jit(lambda g, k: jax.numpy.std(ideal(g, k)))(gains, keys[0]))
+    return {
+        "dtype": str(jax.numpy.zeros(()).dtype),
+        "steps_per_s": cfg["batch"] * HORIZON * 2000 / best,
+        "best_s": best,
+        "compile_s": first - best,
+        "std_e1_mean": float(std.mean()),
+        "std_e1_ideal": std_ideal,
+    }
+
+
+def _spawn(kind, cfg, timeout=400):
+    env = dict(os.environ)
+    env.pop("JAX_ENABLE_X64", None)
+    cmd = [sys.executable, os.path.abspath(__file__), "--worker", kind, json.dumps(cfg)]
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+    except subprocess.TimeoutExpired:
+        return {"error": f"timeout after {timeout} s"}
+    if p.returncode != 0:
+        return {"error": (p.stderr or p.stdout).strip().splitlines()[-1:]}
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+# ------------------------------------------------------------------------------------------------
+# main
+# ------------------------------------------------------------------------------------------------
+
+
+def main(quick: bool):
+    import numpy as np
+
+    t_start = time.perf_counter()
+    jax, jarc, R, plant, ctrl, gains, road = _setup(True)
+    import jax.numpy as jnp
+
+    consts = R.LoopConstants.from_jarc(
+        plant, ctrl, jarc.SensorChain.quarter_car(), jarc.CurrentDriver()
+    )
+    fwd_batches = (1, 256) if quick else (1, 256, 1024)
+    grad_batches = (64,) if quick else (256, 1024)
+    ref_batch = 256
+    reps_f = 2 if quick else 3
+    reps_g = 1 if quick else 2
+    np_horizon = 0.05 if quick else 0.25  # the NumPy loop is slow; throughput needs no 3 s
+    mem_batch = 256 if quick else 1024
+    rows = []
+    notes = []
+
+    def say(msg):
+        print(msg, flush=True)
+
+    say(f"jarc quarter-car benchmark ({'quick' if quick else 'full'}), {os.cpu_count()} CPUs, "
+        f"jax {jax.__version__}, backend {jax.default_backend()}, float64")
+
+    # --- 1. agreement ----------------------------------------------------------------------------
+    v_h = 0.5 if quick else HORIZON
+    key = jax.random.PRNGKey(7)
+    ideal_sensor = jarc.SensorChain.quarter_car(noise=False, quantize=False)
+    ideal_driver = jarc.CurrentDriver(dac=False)
+    c_ideal = R.LoopConstants.from_jarc(plant, ctrl, ideal_sensor, ideal_driver)
+    e_j = jax.jit(_jarc_e1(jarc, plant, ctrl, road, v_h, sensor=ideal_sensor,
+                           driver=ideal_driver))(gains, key)
+    e_f = jax.jit(_fused_e1(R, c_ideal, v_h, noise=False, quantize=False))(gains, key)
+    e_n = R.numpy_force_error(c_ideal, gains, np.zeros((1, int(round(v_h * 2000)), 5)),
+                              ROAD_AMPLITUDE, ROAD_FREQUENCY, num_samples=int(round(v_h * 2000)),
+                              substeps=SUBSTEPS, quantize=False)[0]
+    s_j, s_f, s_n = float(jnp.std(e_j)), float(jnp.std(e_f)), float(np.std(e_n))
+    e_jd = jax.jit(_jarc_e1(jarc, plant, ctrl, road, v_h))(gains, key)
+    e_fd = jax.jit(_fused_e1(R, consts, v_h))(gains, key)
+    s_jd, s_fd = float(jnp.std(e_jd)), float(jnp.std(e_fd))
+    agree = {
+        "std_e1_jarc": s_j, "rel_fused": s_f / s_j - 1, "rel_numpy": s_n / s_j - 1,
+        "std_e1_jarc_default": s_jd, "rel_fused_default": s_fd / s_jd - 1,
+    }
+    ok_agree = abs(agree["rel_fused"]) < 1e-6 and abs(agree["rel_numpy"]) < 1e-6
+    say(f"\n[agreement, {v_h} s, noise+quantisation off] std(e1): jarc {s_j:.9g} N, "
+        f"fused {s_f:.9g} (rel {agree['rel_fused']:+.1e}), numpy {s_n:.9g} "
+        f"(rel {agree['rel_numpy']:+.1e})  -> {'OK' if ok_agree else 'MISMATCH'}")
+    say(f"[agreement, default scenario incl. noise+quantisation] jarc {s_jd:.9g} N, fused "
+        f"{s_fd:.9g} (rel {agree['rel_fused_default']:+.1e})")
+
+    # --- 2. forward throughput -------------------------------------------------------------------
+    say("\n[forward] control steps/s = batch x samples / best wall time")
+    fwd_j, grad_j = _programs(jax, _jarc_e1(jarc, plant, ctrl, road))
+    fwd_f, _ = _programs(jax, _fused_e1(R, consts))
+    _, grad_fc = _programs(jax, _fused_e1(R, consts, checkpoint=True))
+    n_samples = int(round(HORIZON * 2000))
+    fwd_res = {}
+    for b in fwd_batches:
+        keys = jax.random.split(jax.random.PRNGKey(0), b)
+        for name, f in (("jarc", fwd_j), ("fused", fwd_f)):
+            first, best = _time(jax, f, (gains, keys), reps_f)
+            fwd_res[(name, b)] = (first, best)
+            rows.append((f"forward {name}", b, b * n_samples / best, best, first - best))
+            say(f"  {name:6s} batch {b:5d}: {b * n_samples / best:10.4g} steps/s  "
+                f"(best {best:.3f} s, compile {first - best:.2f} s)")
+    # NumPy at the reference batch, shorter horizon
+    n_np = int(round(np_horizon * 2000))
+    rng = np.random.default_rng(0)
+    noise_np = rng.standard_normal((ref_batch, n_np, 5)) * np.array(consts.noise_std)
+    best_np = float("inf")
+    for _ in range(2 if quick else 2):
+        t = time.perf_counter()
+        R.numpy_force_error(consts, gains, noise_np, ROAD_AMPLITUDE, ROAD_FREQUENCY,
+                            num_samples=n_np, substeps=SUBSTEPS)
+        best_np = min(best_np, time.perf_counter() - t)
+    np_rate = ref_batch * n_np / best_np
+    rows.append(("forward numpy", ref_batch, np_rate, best_np, 0.0))
+    say(f"  numpy  batch {ref_batch:5d}: {np_rate:10.4g} steps/s  (best {best_np:.3f} s for "
+        f"{np_horizon} s horizon)")
+    rb = ref_batch if ("jarc", ref_batch) in fwd_res else fwd_batches[-1]
+    jarc_rate = rb * n_samples / fwd_res[("jarc", rb)][1]
+    fused_rate = rb * n_samples / fwd_res[("fused", rb)][1]
+
+    # --- 3. gradient -----------------------------------------------------------------------------
+    say("\n[gradient] grad of mean(e1^2) w.r.t. ARCGains; ratio = grad wall / forward wall")
+    grad_res = {}
+    for b in grad_batches:
+        keys = jax.random.split(jax.random.PRNGKey(0), b)
+        if ("jarc", b) not in fwd_res:
+            for name, f in (("jarc", fwd_j), ("fused", fwd_f)):
+                fwd_res[(name, b)] = _time(jax, f, (gains, keys), reps_f)
+        # the fused reference's gradient only at the reference batch (time budget)
+        grads = (("jarc", grad_j, "jarc"),) if quick or b != ref_batch else (
+            ("jarc", grad_j, "jarc"), ("fused+ckpt", grad_fc, "fused"))
+        for name, g, fname in grads:
+            first, best = _time(jax, g, (gains, keys), reps_g if b <= ref_batch else 1)
+            ratio = best / fwd_res[(fname, b)][1]
+            grad_res[(name, b)] = (first, best, ratio)
+            rows.append((f"grad {name}", b, b * n_samples / best, best, first - best))
+            say(f"  {name:10s} batch {b:5d}: {best:.3f} s, {ratio:.2f} x forward, "
+                f"compile {first - best:.2f} s")
+
+    # --- 4. memory (fresh subprocesses) ----------------------------------------------------------
+    say(f"\n[memory] gradient, batch {mem_batch} x {HORIZON} s, fresh subprocess each")
+    mem_cfgs = [
+        ("jarc checkpoint=True", dict(impl="jarc", checkpoint=True, batch=mem_batch, run=True)),
+        ("jarc checkpoint=False", dict(impl="jarc", checkpoint=False, batch=mem_batch, run=False)),
+    ]
+    if not quick:
+        mem_cfgs.append(("fused checkpoint=True",
+                         dict(impl="fused", checkpoint=True, batch=mem_batch, run=True)))
+    mem_res = {}
+    for label, cfg in mem_cfgs:
+        r = _spawn("memory", cfg)
+        mem_res[label] = r
+        if "error" in r:
+            say(f"  {label:24s}: error {r['error']}")
+            continue
+        peak = f"peak RSS {r['peak_rss_gb']:.2f} GB (run {r['wall_s']:.1f} s)" if "peak_rss_gb" in r \
+            else "not run (XLA analysis only)"
+        say(f"  {label:24s}: XLA temp {r['temp_gb']:.3f} GB + args {r['args_gb']:.4f} GB + out "
+            f"{r['out_gb']:.6f} GB; {peak}")
+
+    # --- 5. float32 vs float64 -------------------------------------------------------------------
+    fb = 64 if quick else 256
+    say(f"\n[float32 vs float64] jarc forward, batch {fb}, fresh subprocess each")
+    f64 = _spawn("float", dict(x64=True, batch=fb, repeats=reps_f))
+    f32 = _spawn("float", dict(x64=False, batch=fb, repeats=reps_f))
+    if "error" in f64 or "error" in f32:
+        say(f"  error: {f64.get('error')} {f32.get('error')}")
+        fl = None
+    else:
+        fl = {
+            "speedup": f32["steps_per_s"] / f64["steps_per_s"],
+            "rel_std": f32["std_e1_mean"] / f64["std_e1_mean"] - 1,
+            "rel_std_ideal": f32["std_e1_ideal"] / f64["std_e1_ideal"] - 1,
+        }
+        for r in (f64, f32):
+            say(f"  {r['dtype']}: {r['steps_per_s']:.4g} steps/s, compile {r['compile_s']:.2f} s, "
+                f"mean std(e1) {r['std_e1_mean']:.6g} N, std(e1) ideal sensors "
+                f"{r['std_e1_ideal']:.6g} N")
+        say(f"  float32/float64 throughput {fl['speedup']:.2f}x; std(e1) rel. difference "
+            f"{fl['rel_std']:+.2e} (default), {fl['rel_std_ideal']:+.2e} (no noise/quantisation)")
+
+    # --- summary table ---------------------------------------------------------------------------
+    say("\n| measurement | batch | control steps/s | best wall (s) | compile (s) |")
+    say("|---|---:|---:|---:|---:|")
+    for name, b, rate, best, comp in rows:
+        say(f"| {name} | {b} | {rate:.3g} | {best:.3f} | {comp:.2f} |")
+
+    say("\n| target | measured | met |")
+    say("|---|---|---|")
+
+    def target(label, value, ok):
+        say(f"| {label} | {value} | {'yes' if ok else 'NO'} |")
+
+    target("agreement jarc/fused/numpy std(e1) <= 1e-6 rel",
+           f"{agree['rel_fused']:+.1e}, {agree['rel_numpy']:+.1e}", ok_agree)
+    target(f"jarc >= 70% of hand-fused (batch {rb})", f"{jarc_rate / fused_rate:.0%}",
+           jarc_rate >= 0.7 * fused_rate)
+    target(f"jarc >= 20x NumPy (batch {ref_batch})", f"{jarc_rate / np_rate:.0f}x",
+           jarc_rate >= 20 * np_rate)
+    for (name, b), (_, _, ratio) in grad_res.items():
+        if name == "jarc":
+            target(f"jarc gradient <= 4x forward (batch {b})", f"{ratio:.2f}x", ratio <= 4)
+    comp_f = fwd_res[("jarc", rb)][0] - fwd_res[("jarc", rb)][1]
+    gb = grad_batches[0]
+    comp_g = grad_res[("jarc", gb)][0] - grad_res[("jarc", gb)][1]
+    target(f"jarc compile <= 10 s (forward b{rb} / gradient b{gb})",
+           f"{comp_f:.1f} s / {comp_g:.1f} s", max(comp_f, comp_g) <= 10)
+    m = mem_res.get("jarc checkpoint=True", {})
+    if "peak_rss_gb" in m:
+        target(f"gradient batch {mem_batch} x 3 s within 4 GB",
+               f"peak RSS {m['peak_rss_gb']:.2f} GB, XLA temp {m['temp_gb']:.2f} GB",
+               m["peak_rss_gb"] <= 4.0)
+    if fl is not None:
+        say(f"| float32 vs float64 (info) | {fl['speedup']:.2f}x throughput, std(e1) "
+            f"{fl['rel_std']:+.1e} rel | - |")
+    say(f"\ntotal wall time {time.perf_counter() - t_start:.0f} s")
+    del notes
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "--worker":
+        kind, cfg = sys.argv[2], json.loads(sys.argv[3])
+        res = worker_memory(cfg) if kind == "memory" else worker_float(cfg)
+        print(json.dumps(res))
+        sys.exit(0)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="smaller batches, fewer repeats (< 2 min)")
+    main(ap.parse_args().quick)

@@ -36,8 +36,9 @@ def _setup(x64=True):
     import jax
 
     jax.config.update("jax_enable_x64", x64)
-    import jarc
     import _references as R
+
+    import jarc
 
     plant = jarc.QuarterCar()
     ctrl = jarc.OneStateARC.from_plant(plant)

@@ -2,10 +2,11 @@
 
 import argparse
 import json
-import math
 import pathlib
 import sys
 import time
+
+from ._report_format import jsonable
 
 
 def _enable_x64():
@@ -20,11 +21,6 @@ def _print_table(rows: dict[str, float], title: str) -> None:
     print("-" * (width + 16))
     for name, value in rows.items():
         print(f"{name:<{width}}  {value:>13.6g}")
-
-
-def _jsonable(x):
-    value = float(x)
-    return value if math.isfinite(value) else str(value)
 
 
 def _build_road(args):
@@ -108,7 +104,7 @@ def simulate_quarter_car(args) -> dict:
             "substeps": args.substeps,
             "seed": args.seed,
         },
-        "metrics": {k: _jsonable(v) for k, v in metrics.items()},
+        "metrics": jsonable(metrics),
     }
     (out / "metrics.json").write_text(json.dumps(payload, indent=2))
     fig, _ = jarc.plot_force_tracking(rollout, title="LQ + one-state ARC force tracking")

@@ -14,6 +14,7 @@ import numpy as np
 from ._arc_force import ARCGains
 from ._engine import simulate
 from ._metrics import force_error_std, instability_indicator
+from ._report_format import format_value, jsonable
 from ._roads import SineRoad
 from ._seed1 import (
     DEFAULT_SAMPLE_RATES,
@@ -233,30 +234,6 @@ def plot_sampling_study(study: SamplingStudy):
 # --- report ----------------------------------------------------------------------------------
 
 
-def _fmt(x):
-    if isinstance(x, float):
-        return "inf" if math.isinf(x) else ("nan" if math.isnan(x) else f"{x:.4g}")
-    if isinstance(x, dict):
-        return "{" + ", ".join(f"{k}: {_fmt(v)}" for k, v in x.items()) + "}"
-    if isinstance(x, list):
-        return "[" + ", ".join(_fmt(v) for v in x) + "]"
-    return str(x)
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, bool | str) or x is None:
-        return x
-    try:
-        value = float(x)
-    except (TypeError, ValueError):
-        return str(x)
-    return value if math.isfinite(value) else str(value)
-
-
 def _write_report(out, setup, metrics, claims, calibration, study, timings, figures, quick):
     lines = [
         "# jarc reproduction of seed 1 (Chantranuwathana & Peng)",
@@ -271,14 +248,16 @@ def _write_report(out, setup, metrics, claims, calibration, study, timings, figu
         "|---|---|---|---|",
     ]
     for name, c in claims.items():
-        lines.append(f"| {name} | {c['holds']} | {_fmt(c['measured'])} | {_fmt(c['paper'])} |")
+        lines.append(
+            f"| {name} | {c['holds']} | {format_value(c['measured'])} | {format_value(c['paper'])} |"
+        )
     lines += ["", "## Figures", "", "| figure | paper states | jarc measured |", "|---|---|---|"]
     for name, m in metrics.items():
         keys = ("force_error_std", "force_error_std_final", "high_frequency_rms",
                 "band_70_150_rms", "indicator_max", "instability_onset", "epsilon_max",
                 "epsilon_final", "max_current_mA")  # fmt: skip
         shown = {k: m[k] for k in keys if k in m}
-        lines.append(f"| {name} | {_FIGURE_TEXT.get(name, '')} | {_fmt(shown)} |")
+        lines.append(f"| {name} | {_FIGURE_TEXT.get(name, '')} | {format_value(shown)} |")
     lines += [
         "",
         "Figs. 4-6: contours of the rebuilt Eq. (4.5), `fig04_06_lyapunov.png` "
@@ -296,7 +275,7 @@ def _write_report(out, setup, metrics, claims, calibration, study, timings, figu
     for kind in study.kinds:
         err = study.errors.get(kind, "")
         lines.append(
-            f"| {kind} | {_fmt(study.best_std.get(kind, []))} {err} | "
+            f"| {kind} | {format_value(study.best_std.get(kind, []))} {err} | "
             f"{study.feasible.get(kind, [])} |"
         )
     lines += [
@@ -428,7 +407,7 @@ def reproduce_seed1(
         "timings_s": timings,
     }
     _write_report(out, setup, metrics, claims, calibration, study, timings, figures, quick)
-    (out / "metrics.json").write_text(json.dumps(_jsonable(payload), indent=2))
+    (out / "metrics.json").write_text(json.dumps(jsonable(payload), indent=2))
     if verbose:
         for name, c in claims.items():
             print(f"[seed1] claim {name}: holds={c['holds']}")

@@ -2,7 +2,6 @@
 
 import dataclasses
 import json
-import math
 import pathlib
 import time
 
@@ -10,6 +9,7 @@ import jax
 import numpy as np
 
 from ._cylinder_arc import CylinderARCGains
+from ._report_format import format_value, jsonable
 from ._seed2 import (
     DECIDING_METRICS,
     PAPER_TABLE1,
@@ -278,33 +278,6 @@ def plot_inter_event_histogram(coarse, fine):
 # --- report ----------------------------------------------------------------------------------
 
 
-def _fmt(x):
-    if isinstance(x, bool):
-        return str(x)
-    if isinstance(x, float | int):
-        x = float(x)
-        return "inf" if math.isinf(x) else ("nan" if math.isnan(x) else f"{x:.4g}")
-    if isinstance(x, dict):
-        return "{" + ", ".join(f"{k}: {_fmt(v)}" for k, v in x.items()) + "}"
-    if isinstance(x, list | tuple):
-        return "[" + ", ".join(_fmt(v) for v in x) + "]"
-    return str(x)
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, bool | str) or x is None:
-        return x
-    try:
-        value = float(x)
-    except (TypeError, ValueError):
-        return str(x)
-    return value if math.isfinite(value) else str(value)
-
-
 def _table_lines(table: dict, title: str):
     lines = [
         title, "",
@@ -344,7 +317,7 @@ def _write_report(out, setup, table, table_other, sensitivity, exp1, zeno, claim
     for name, c in claims.items():
         other = claims_other.get(name, {}).get("holds", "n/a")
         lines.append(
-            f"| {name} | {c['holds']} | {other} | {_fmt(c['measured'])} | {_fmt(c['paper'])} |"
+            f"| {name} | {c['holds']} | {other} | {format_value(c['measured'])} | {format_value(c['paper'])} |"
         )
     lines += [""]
     lines += _table_lines(table, f"## Table I, {g} Gamma, f_cap = {setup.rate_cap:g} Hz")
@@ -381,7 +354,7 @@ def _write_report(out, setup, table, table_other, sensitivity, exp1, zeno, claim
             f"{z['transmissions_per_s']:.1f} |"
         )
     lines += ["", "## Other observations", ""]
-    lines += [f"- {k}: {_fmt(v)}" for k, v in extras.items()]
+    lines += [f"- {k}: {format_value(v)}" for k, v in extras.items()]
     lines += ["", "## Assumptions this run depends on", "", "| item | value | source |",
               "|---|---|---|"]  # fmt: skip
     lines += [f"| {a} | {b} | {c} |" for a, b, c in ASSUMPTIONS]
@@ -585,7 +558,7 @@ def reproduce_seed2(
     }
     _write_report(out, setup, table, table_other, sensitivity, exp1, zeno, claims,
                   claims_other, extras, timings, figures, quick)  # fmt: skip
-    (out / "metrics.json").write_text(json.dumps(_jsonable(payload), indent=2))
+    (out / "metrics.json").write_text(json.dumps(jsonable(payload), indent=2))
     if verbose:
         for name, c in claims.items():
             print(f"[seed2] claim {name}: holds={c['holds']}")

@@ -1,0 +1,33 @@
+"""Formatting shared by the reproduction reports: Markdown cells and JSON-safe values."""
+
+import math
+
+
+def format_value(x) -> str:
+    """A compact Markdown cell: numbers to 4 significant digits, dicts and lists inline."""
+    if isinstance(x, bool):
+        return str(x)
+    if isinstance(x, float | int):
+        x = float(x)
+        return "inf" if math.isinf(x) else ("nan" if math.isnan(x) else f"{x:.4g}")
+    if isinstance(x, dict):
+        return "{" + ", ".join(f"{k}: {format_value(v)}" for k, v in x.items()) + "}"
+    if isinstance(x, list | tuple):
+        return "[" + ", ".join(format_value(v) for v in x) + "]"
+    return str(x)
+
+
+def jsonable(x):
+    """`x` with every number as a Python float (non-finite ones as strings: "inf", "nan"),
+    so `json.dumps` writes strict JSON."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [jsonable(v) for v in x]
+    if isinstance(x, bool | str) or x is None:
+        return x
+    try:
+        value = float(x)
+    except (TypeError, ValueError):
+        return str(x)
+    return value if math.isfinite(value) else str(value)

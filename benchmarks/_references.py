@@ -131,9 +131,10 @@ def _filter_matrices_jnp(gains, sample_period):
     over a rollout)."""
     w = 2.0 * jnp.pi * gains.filter_frequency
     zeta = gains.filter_damping
-    aug = jnp.array(
-        [[0.0, 1.0, 0.0], [-(w**2), -2.0 * zeta * w, w**2], [0.0, 0.0, 0.0]]
-    ) * sample_period
+    aug = (
+        jnp.array([[0.0, 1.0, 0.0], [-(w**2), -2.0 * zeta * w, w**2], [0.0, 0.0, 0.0]])
+        * sample_period
+    )
     phi = jax.scipy.linalg.expm(aug)
     return phi[:2, :2], phi[:2, 2]
 
@@ -201,9 +202,7 @@ def fused_force_error(
         k2 = vf(*add(y, k1, half), cur, vr, n)
         k3 = vf(*add(y, k2, half), cur, vr, n)
         k4 = vf(*add(y, k3, dt), cur, vr, n)
-        return tuple(
-            y[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in range(2)
-        )
+        return tuple(y[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in range(2))
 
     def measure(z):
         if quantize:
@@ -235,9 +234,7 @@ def fused_force_error(
             cur = jnp.clip(cur, -c.dac_limit, c.dac_limit)
         nf0 = ad[0, 0] * filt0 + ad[0, 1] * filt1 + bd[0] * fd
         nf1 = ad[1, 0] * filt0 + ad[1, 1] * filt1 + bd[1] * fd
-        ntheta = jnp.clip(
-            theta + ts_ * (gains.adaptation_rate * phi1 * e1c), c.th_min, c.th_max
-        )
+        ntheta = jnp.clip(theta + ts_ * (gains.adaptation_rate * phi1 * e1c), c.th_min, c.th_max)
         yn = jax.lax.fori_loop(
             0, substeps, lambda _, yy: rk4(yy, cur, vr, n), y, unroll=unroll_substeps
         )

@@ -55,6 +55,7 @@ def build(horizon):
             r_k, f_k, t_k = x
             command, state, _ = ctrl.step(g, state, y, r_k, None)
             u = jnp.concatenate([jnp.clip(command, -10.0, 10.0), f_k])
+
             # the plant's leakage ripple is time-varying: keep t exact per substep
             def sub(yy, i):
                 t = t_k + i * h

@@ -50,8 +50,16 @@ def _setup(x64=True):
 def _jarc_e1(jarc, plant, ctrl, road, horizon=HORIZON, checkpoint=True, sensor=None, driver=None):
     def f(gains, key):
         r = jarc.simulate(
-            plant, ctrl, gains, road, horizon=horizon, key=key, substeps=SUBSTEPS,
-            sensor=sensor, driver=driver, checkpoint=checkpoint,
+            plant,
+            ctrl,
+            gains,
+            road,
+            horizon=horizon,
+            key=key,
+            substeps=SUBSTEPS,
+            sensor=sensor,
+            driver=driver,
+            checkpoint=checkpoint,
         )
         return r.force_error
 
@@ -63,8 +71,16 @@ def _fused_e1(R, consts, horizon=HORIZON, checkpoint=False, noise=True, quantize
 
     def f(gains, key):
         return R.fused_force_error(
-            consts, gains, key, ROAD_AMPLITUDE, ROAD_FREQUENCY, num_samples=n,
-            substeps=SUBSTEPS, noise=noise, quantize=quantize, checkpoint=checkpoint,
+            consts,
+            gains,
+            key,
+            ROAD_AMPLITUDE,
+            ROAD_FREQUENCY,
+            num_samples=n,
+            substeps=SUBSTEPS,
+            noise=noise,
+            quantize=quantize,
+            checkpoint=checkpoint,
         )
 
     return f
@@ -139,7 +155,10 @@ def worker_float(cfg):
     std = np.asarray(fwd(gains, keys), dtype=np.float64)
     # the same closed loop without noise and quantisation: a deterministic comparison
     ideal = _jarc_e1(
-        jarc, plant, ctrl, road,
+        jarc,
+        plant,
+        ctrl,
+        road,
         sensor=jarc.SensorChain.quarter_car(noise=False, quantize=False),
         driver=jarc.CurrentDriver(dac=False),
     )
@@ -195,8 +214,10 @@ def main(quick: bool):
     def say(msg):
         print(msg, flush=True)
 
-    say(f"jarc quarter-car benchmark ({'quick' if quick else 'full'}), {os.cpu_count()} CPUs, "
-        f"jax {jax.__version__}, backend {jax.default_backend()}, float64")
+    say(
+        f"jarc quarter-car benchmark ({'quick' if quick else 'full'}), {os.cpu_count()} CPUs, "
+        f"jax {jax.__version__}, backend {jax.default_backend()}, float64"
+    )
 
     # --- 1. agreement ----------------------------------------------------------------------------
     v_h = 0.5 if quick else HORIZON
@@ -204,26 +225,41 @@ def main(quick: bool):
     ideal_sensor = jarc.SensorChain.quarter_car(noise=False, quantize=False)
     ideal_driver = jarc.CurrentDriver(dac=False)
     c_ideal = R.LoopConstants.from_jarc(plant, ctrl, ideal_sensor, ideal_driver)
-    e_j = jax.jit(_jarc_e1(jarc, plant, ctrl, road, v_h, sensor=ideal_sensor,
-                           driver=ideal_driver))(gains, key)
+    e_j = jax.jit(_jarc_e1(jarc, plant, ctrl, road, v_h, sensor=ideal_sensor, driver=ideal_driver))(
+        gains, key
+    )
     e_f = jax.jit(_fused_e1(R, c_ideal, v_h, noise=False, quantize=False))(gains, key)
-    e_n = R.numpy_force_error(c_ideal, gains, np.zeros((1, int(round(v_h * 2000)), 5)),
-                              ROAD_AMPLITUDE, ROAD_FREQUENCY, num_samples=int(round(v_h * 2000)),
-                              substeps=SUBSTEPS, quantize=False)[0]
+    e_n = R.numpy_force_error(
+        c_ideal,
+        gains,
+        np.zeros((1, int(round(v_h * 2000)), 5)),
+        ROAD_AMPLITUDE,
+        ROAD_FREQUENCY,
+        num_samples=int(round(v_h * 2000)),
+        substeps=SUBSTEPS,
+        quantize=False,
+    )[0]
     s_j, s_f, s_n = float(jnp.std(e_j)), float(jnp.std(e_f)), float(np.std(e_n))
     e_jd = jax.jit(_jarc_e1(jarc, plant, ctrl, road, v_h))(gains, key)
     e_fd = jax.jit(_fused_e1(R, consts, v_h))(gains, key)
     s_jd, s_fd = float(jnp.std(e_jd)), float(jnp.std(e_fd))
     agree = {
-        "std_e1_jarc": s_j, "rel_fused": s_f / s_j - 1, "rel_numpy": s_n / s_j - 1,
-        "std_e1_jarc_default": s_jd, "rel_fused_default": s_fd / s_jd - 1,
+        "std_e1_jarc": s_j,
+        "rel_fused": s_f / s_j - 1,
+        "rel_numpy": s_n / s_j - 1,
+        "std_e1_jarc_default": s_jd,
+        "rel_fused_default": s_fd / s_jd - 1,
     }
     ok_agree = abs(agree["rel_fused"]) < 1e-6 and abs(agree["rel_numpy"]) < 1e-6
-    say(f"\n[agreement, {v_h} s, noise+quantisation off] std(e1): jarc {s_j:.9g} N, "
+    say(
+        f"\n[agreement, {v_h} s, noise+quantisation off] std(e1): jarc {s_j:.9g} N, "
         f"fused {s_f:.9g} (rel {agree['rel_fused']:+.1e}), numpy {s_n:.9g} "
-        f"(rel {agree['rel_numpy']:+.1e})  -> {'OK' if ok_agree else 'MISMATCH'}")
-    say(f"[agreement, default scenario incl. noise+quantisation] jarc {s_jd:.9g} N, fused "
-        f"{s_fd:.9g} (rel {agree['rel_fused_default']:+.1e})")
+        f"(rel {agree['rel_numpy']:+.1e})  -> {'OK' if ok_agree else 'MISMATCH'}"
+    )
+    say(
+        f"[agreement, default scenario incl. noise+quantisation] jarc {s_jd:.9g} N, fused "
+        f"{s_fd:.9g} (rel {agree['rel_fused_default']:+.1e})"
+    )
 
     # --- 2. forward throughput -------------------------------------------------------------------
     say("\n[forward] control steps/s = batch x samples / best wall time")
@@ -238,8 +274,10 @@ def main(quick: bool):
             first, best = _time(jax, f, (gains, keys), reps_f)
             fwd_res[(name, b)] = (first, best)
             rows.append((f"forward {name}", b, b * n_samples / best, best, first - best))
-            say(f"  {name:6s} batch {b:5d}: {b * n_samples / best:10.4g} steps/s  "
-                f"(best {best:.3f} s, compile {first - best:.2f} s)")
+            say(
+                f"  {name:6s} batch {b:5d}: {b * n_samples / best:10.4g} steps/s  "
+                f"(best {best:.3f} s, compile {first - best:.2f} s)"
+            )
     # NumPy at the reference batch, shorter horizon
     n_np = int(round(np_horizon * 2000))
     rng = np.random.default_rng(0)
@@ -247,13 +285,22 @@ def main(quick: bool):
     best_np = float("inf")
     for _ in range(2 if quick else 2):
         t = time.perf_counter()
-        R.numpy_force_error(consts, gains, noise_np, ROAD_AMPLITUDE, ROAD_FREQUENCY,
-                            num_samples=n_np, substeps=SUBSTEPS)
+        R.numpy_force_error(
+            consts,
+            gains,
+            noise_np,
+            ROAD_AMPLITUDE,
+            ROAD_FREQUENCY,
+            num_samples=n_np,
+            substeps=SUBSTEPS,
+        )
         best_np = min(best_np, time.perf_counter() - t)
     np_rate = ref_batch * n_np / best_np
     rows.append(("forward numpy", ref_batch, np_rate, best_np, 0.0))
-    say(f"  numpy  batch {ref_batch:5d}: {np_rate:10.4g} steps/s  (best {best_np:.3f} s for "
-        f"{np_horizon} s horizon)")
+    say(
+        f"  numpy  batch {ref_batch:5d}: {np_rate:10.4g} steps/s  (best {best_np:.3f} s for "
+        f"{np_horizon} s horizon)"
+    )
     rb = ref_batch if ("jarc", ref_batch) in fwd_res else fwd_batches[-1]
     jarc_rate = rb * n_samples / fwd_res[("jarc", rb)][1]
     fused_rate = rb * n_samples / fwd_res[("fused", rb)][1]
@@ -267,15 +314,20 @@ def main(quick: bool):
             for name, f in (("jarc", fwd_j), ("fused", fwd_f)):
                 fwd_res[(name, b)] = _time(jax, f, (gains, keys), reps_f)
         # the fused reference's gradient only at the reference batch (time budget)
-        grads = (("jarc", grad_j, "jarc"),) if quick or b != ref_batch else (
-            ("jarc", grad_j, "jarc"), ("fused+ckpt", grad_fc, "fused"))
+        grads = (
+            (("jarc", grad_j, "jarc"),)
+            if quick or b != ref_batch
+            else (("jarc", grad_j, "jarc"), ("fused+ckpt", grad_fc, "fused"))
+        )
         for name, g, fname in grads:
             first, best = _time(jax, g, (gains, keys), reps_g if b <= ref_batch else 1)
             ratio = best / fwd_res[(fname, b)][1]
             grad_res[(name, b)] = (first, best, ratio)
             rows.append((f"grad {name}", b, b * n_samples / best, best, first - best))
-            say(f"  {name:10s} batch {b:5d}: {best:.3f} s, {ratio:.2f} x forward, "
-                f"compile {first - best:.2f} s")
+            say(
+                f"  {name:10s} batch {b:5d}: {best:.3f} s, {ratio:.2f} x forward, "
+                f"compile {first - best:.2f} s"
+            )
 
     # --- 4. memory (fresh subprocesses) ----------------------------------------------------------
     say(f"\n[memory] gradient, batch {mem_batch} x {HORIZON} s, fresh subprocess each")
@@ -284,8 +336,12 @@ def main(quick: bool):
         ("jarc checkpoint=False", dict(impl="jarc", checkpoint=False, batch=mem_batch, run=False)),
     ]
     if not quick:
-        mem_cfgs.append(("fused checkpoint=True",
-                         dict(impl="fused", checkpoint=True, batch=mem_batch, run=True)))
+        mem_cfgs.append(
+            (
+                "fused checkpoint=True",
+                dict(impl="fused", checkpoint=True, batch=mem_batch, run=True),
+            )
+        )
     mem_res = {}
     for label, cfg in mem_cfgs:
         r = _spawn("memory", cfg)
@@ -293,10 +349,15 @@ def main(quick: bool):
         if "error" in r:
             say(f"  {label:24s}: error {r['error']}")
             continue
-        peak = f"peak RSS {r['peak_rss_gb']:.2f} GB (run {r['wall_s']:.1f} s)" if "peak_rss_gb" in r \
+        peak = (
+            f"peak RSS {r['peak_rss_gb']:.2f} GB (run {r['wall_s']:.1f} s)"
+            if "peak_rss_gb" in r
             else "not run (XLA analysis only)"
-        say(f"  {label:24s}: XLA temp {r['temp_gb']:.3f} GB + args {r['args_gb']:.4f} GB + out "
-            f"{r['out_gb']:.6f} GB; {peak}")
+        )
+        say(
+            f"  {label:24s}: XLA temp {r['temp_gb']:.3f} GB + args {r['args_gb']:.4f} GB + out "
+            f"{r['out_gb']:.6f} GB; {peak}"
+        )
 
     # --- 5. float32 vs float64 -------------------------------------------------------------------
     fb = 64 if quick else 256
@@ -313,11 +374,15 @@ def main(quick: bool):
             "rel_std_ideal": f32["std_e1_ideal"] / f64["std_e1_ideal"] - 1,
         }
         for r in (f64, f32):
-            say(f"  {r['dtype']}: {r['steps_per_s']:.4g} steps/s, compile {r['compile_s']:.2f} s, "
+            say(
+                f"  {r['dtype']}: {r['steps_per_s']:.4g} steps/s, compile {r['compile_s']:.2f} s, "
                 f"mean std(e1) {r['std_e1_mean']:.6g} N, std(e1) ideal sensors "
-                f"{r['std_e1_ideal']:.6g} N")
-        say(f"  float32/float64 throughput {fl['speedup']:.2f}x; std(e1) rel. difference "
-            f"{fl['rel_std']:+.2e} (default), {fl['rel_std_ideal']:+.2e} (no noise/quantisation)")
+                f"{r['std_e1_ideal']:.6g} N"
+            )
+        say(
+            f"  float32/float64 throughput {fl['speedup']:.2f}x; std(e1) rel. difference "
+            f"{fl['rel_std']:+.2e} (default), {fl['rel_std_ideal']:+.2e} (no noise/quantisation)"
+        )
 
     # --- summary table ---------------------------------------------------------------------------
     say("\n| measurement | batch | control steps/s | best wall (s) | compile (s) |")
@@ -331,28 +396,44 @@ def main(quick: bool):
     def target(label, value, ok):
         say(f"| {label} | {value} | {'yes' if ok else 'NO'} |")
 
-    target("agreement jarc/fused/numpy std(e1) <= 1e-6 rel",
-           f"{agree['rel_fused']:+.1e}, {agree['rel_numpy']:+.1e}", ok_agree)
-    target(f"jarc >= 70% of hand-fused (batch {rb})", f"{jarc_rate / fused_rate:.0%}",
-           jarc_rate >= 0.7 * fused_rate)
-    target(f"jarc >= 20x NumPy (batch {ref_batch})", f"{jarc_rate / np_rate:.0f}x",
-           jarc_rate >= 20 * np_rate)
+    target(
+        "agreement jarc/fused/numpy std(e1) <= 1e-6 rel",
+        f"{agree['rel_fused']:+.1e}, {agree['rel_numpy']:+.1e}",
+        ok_agree,
+    )
+    target(
+        f"jarc >= 70% of hand-fused (batch {rb})",
+        f"{jarc_rate / fused_rate:.0%}",
+        jarc_rate >= 0.7 * fused_rate,
+    )
+    target(
+        f"jarc >= 20x NumPy (batch {ref_batch})",
+        f"{jarc_rate / np_rate:.0f}x",
+        jarc_rate >= 20 * np_rate,
+    )
     for (name, b), (_, _, ratio) in grad_res.items():
         if name == "jarc":
             target(f"jarc gradient <= 4x forward (batch {b})", f"{ratio:.2f}x", ratio <= 4)
     comp_f = fwd_res[("jarc", rb)][0] - fwd_res[("jarc", rb)][1]
     gb = grad_batches[0]
     comp_g = grad_res[("jarc", gb)][0] - grad_res[("jarc", gb)][1]
-    target(f"jarc compile <= 10 s (forward b{rb} / gradient b{gb})",
-           f"{comp_f:.1f} s / {comp_g:.1f} s", max(comp_f, comp_g) <= 10)
+    target(
+        f"jarc compile <= 10 s (forward b{rb} / gradient b{gb})",
+        f"{comp_f:.1f} s / {comp_g:.1f} s",
+        max(comp_f, comp_g) <= 10,
+    )
     m = mem_res.get("jarc checkpoint=True", {})
     if "peak_rss_gb" in m:
-        target(f"gradient batch {mem_batch} x 3 s within 4 GB",
-               f"peak RSS {m['peak_rss_gb']:.2f} GB, XLA temp {m['temp_gb']:.2f} GB",
-               m["peak_rss_gb"] <= 4.0)
+        target(
+            f"gradient batch {mem_batch} x 3 s within 4 GB",
+            f"peak RSS {m['peak_rss_gb']:.2f} GB, XLA temp {m['temp_gb']:.2f} GB",
+            m["peak_rss_gb"] <= 4.0,
+        )
     if fl is not None:
-        say(f"| float32 vs float64 (info) | {fl['speedup']:.2f}x throughput, std(e1) "
-            f"{fl['rel_std']:+.1e} rel | - |")
+        say(
+            f"| float32 vs float64 (info) | {fl['speedup']:.2f}x throughput, std(e1) "
+            f"{fl['rel_std']:+.1e} rel | - |"
+        )
     say(f"\ntotal wall time {time.perf_counter() - t_start:.0f} s")
     del notes
 

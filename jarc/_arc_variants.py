@@ -194,6 +194,7 @@ class EpsilonAdaptation(AbstractController):
         return self.inner.sample_period
 
     def bandpass_sos(self) -> np.ndarray:
+        """The indicator's band-pass as second-order sections at the controller rate."""
         low, high = self.band
         return design_bandpass(float(low), float(high), 1.0 / self.sample_period, self.order)
 

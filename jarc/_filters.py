@@ -39,6 +39,7 @@ class DesiredForceFilter(eqx.Module):
     sample_period: float = eqx.field(static=True)
 
     def matrices(self, corner_frequency, damping):
+        """ZOH matrices $(A_d, B_d)$ of the filter for a corner (Hz) and damping ratio."""
         w = 2.0 * jnp.pi * corner_frequency
         a = jnp.array([[0.0, 1.0], [-(w**2), -2.0 * damping * w]])
         b = jnp.array([[0.0], [w**2]])
@@ -51,6 +52,7 @@ class DesiredForceFilter(eqx.Module):
         return state[0], state[1], second
 
     def update(self, state, force_demand, corner_frequency, damping):
+        """The state at the next sample with $F_d$ (N) held over the period."""
         ad, bd = self.matrices(corner_frequency, damping)
         return ad @ state + bd[:, 0] * force_demand
 

@@ -122,6 +122,7 @@ class CongestionDropout(AbstractNetwork):
         check_in_range("CongestionDropout.load_threshold", self.load_threshold, 0.0, 0.999, "")
 
     def loss_probability(self, state, t):
+        """$q(t)$ for the next packet, given the own rate in `state` and $p(t)$."""
         load = self.occupation_schedule(t) / 100.0 + self.own_rate(state) / self.channel_capacity
         return jnp.clip((load - self.load_threshold) / (1.0 - self.load_threshold), 0.0, 1.0)
 

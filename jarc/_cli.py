@@ -66,6 +66,10 @@ def simulate_quarter_car(args) -> dict:
     driver = jarc.CurrentDriver(
         saturate=not args.no_saturation, dac=not (args.no_saturation or args.no_dac)
     )
+    # Inside `jax.jit` the leaves are tracers and `simulate` cannot check them: check here.
+    for component in (plant, sensor, driver, road):
+        component.validate()
+    controller.validate(gains)
     run = jax.jit(
         lambda g, key: jarc.simulate(
             plant,

@@ -128,6 +128,11 @@ def simulate(
     Works under `jit`, `vmap` (over gains, plant parameters, roads, keys), `grad` and `jvp`.
     Shapes (horizon, sample rate, substeps) and flags are static; all numbers are traced.
 
+    With `validate=True` the plant, sensor, driver, road and gains are checked (a `ValueError`
+    naming the field, the value and the unit) where their values are concrete; inside `jit` or
+    `vmap` they are tracers and the checks are skipped, so call `controller.validate(gains)`
+    and `plant.validate()` before jitting a batch (a bad member is then flagged by `ok`).
+
     **Returns:** a `jarc.Rollout`.
     """
     sensor = SensorChain.quarter_car() if sensor is None else sensor

@@ -20,7 +20,7 @@ from ._controller import AbstractController
 from ._custom_types import Array, Key, Scalar, ScalarLike
 from ._cylinder import SingleRodCylinder, smooth_sign
 from ._numerics import leaf, safe_sqrt
-from ._validation import check_in_range, check_nonnegative, check_positive
+from ._validation import _concrete, check_in_range, check_nonnegative, check_positive
 
 
 NUM_PARAMETERS = 7
@@ -43,16 +43,6 @@ _ROBUST = ("pragmatic", "full")
 
 def _as_float_array(value):
     return jnp.asarray(value, dtype=float)
-
-
-def _concrete(value):
-    """A numpy array for a concrete value, None for a tracer."""
-    if isinstance(value, jax.core.Tracer):
-        return None
-    try:
-        return np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        return None
 
 
 class CylinderARCGains(eqx.Module):

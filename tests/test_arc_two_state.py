@@ -16,9 +16,7 @@ HORIZON = 0.5
 
 def _hf_force(rollout, settle=0.1):
     """RMS of the true actuator force in the 70-150 Hz band (N), after `settle` s."""
-    sos = jnp.asarray(jarc.design_bandpass(70.0, 150.0, rollout.sample_rate))
-    y = jarc.sos_filter(sos, rollout.states[:, 4])
-    return float(jnp.sqrt(jnp.mean(y[rollout.ts >= settle] ** 2)))
+    return float(jarc.high_frequency_content(rollout, band=(70.0, 150.0), settle=settle))
 
 
 @pytest.fixture(scope="module")

@@ -47,23 +47,14 @@ class TwoStateARCGains(eqx.Module):
 
 
 class TwoStateModel(eqx.Module):
-    """What the two-state ARC knows: the force model of Eq. (3.1) (`jarc.ForceModel`) plus the
-    quarter-car mechanics (for $\\dot v$), the driver limit and the bound $\\Delta v_M$ on the
+    """What the two-state ARC knows: the force model of Eq. (3.1) (`jarc.ForceModel`), the
+    quarter car `mechanics` (its Eqs. 2.1-2.2 give $\\hat{\\dot v}$, its servo-valve time constant
+    the default of the gains' $\\tau$), the driver limit and the bound $\\Delta v_M$ on the
     unknown part of $\\dot v$. All leaves."""
 
     force: ForceModel
-    sprung_mass: ScalarLike = leaf()  # kg
-    unsprung_mass: ScalarLike = leaf()  # kg
-    suspension_stiffness: ScalarLike = leaf()  # N/m
-    suspension_damping: ScalarLike = leaf()  # N s/m
-    tyre_stiffness: ScalarLike = leaf()  # N/m
-    tyre_damping: ScalarLike = leaf()  # N s/m
-    servo_valve_time_constant: ScalarLike = (
-        leaf()
-    )  # s (the default of the gains' valve_time_constant)
-    current_limit: ScalarLike = leaf(
-        0.030
-    )  # A, used in the valve-state estimate (driver saturation)
+    mechanics: QuarterCar
+    current_limit: ScalarLike = leaf(0.030)  # A, used in the valve-state estimate (saturation)
     rel_acceleration_bound: ScalarLike = leaf(3.25)  # m/s^2, Delta v_M = c_us |dx_r/dt|_max / m_us
 
     @classmethod
@@ -80,45 +71,30 @@ class TwoStateModel(eqx.Module):
         `road_velocity_bound` (m/s; default that of the 0.01 m, 5 Hz road: 3.25 m/s^2)."""
         return cls(
             force=ForceModel.from_plant(plant, **force_kwargs),
-            sprung_mass=plant.sprung_mass,
-            unsprung_mass=plant.unsprung_mass,
-            suspension_stiffness=plant.suspension_stiffness,
-            suspension_damping=plant.suspension_damping,
-            tyre_stiffness=plant.tyre_stiffness,
-            tyre_damping=plant.tyre_damping,
-            servo_valve_time_constant=plant.servo_valve_time_constant,
+            mechanics=plant,
             current_limit=current_limit,
             rel_acceleration_bound=plant.tyre_damping * road_velocity_bound / plant.unsprung_mass,
         )
 
+    @property
+    def servo_valve_time_constant(self):
+        """The model's $\\tau$, s (the default of `TwoStateARCGains.valve_time_constant`)."""
+        return self.mechanics.servo_valve_time_constant
+
     def relative_acceleration(self, x, force):
-        """$\\hat{\\dot v} = \\ddot x_c - \\ddot x_w$ from the model with $\\dot x_r = 0$ (sheet
-        section 5), m/s^2."""
-        spring = self.suspension_stiffness * x[2]
-        damper = self.suspension_damping * (x[3] - x[1])
-        body = (-spring - damper + force) / self.sprung_mass
-        wheel = (
-            spring + damper - self.tyre_stiffness * x[0] - self.tyre_damping * x[1] - force
-        ) / self.unsprung_mass
-        return body - wheel
+        """$\\hat{\\dot v} = \\ddot x_c - \\ddot x_w$ from the model's Eqs. (2.1)-(2.2) with
+        $\\dot x_r = 0$ (sheet section 5), m/s^2."""
+        y = jnp.concatenate([x, jnp.stack([force, 0.0 * force])])
+        dy = self.mechanics.vector_field(0.0, y, jnp.zeros(3))
+        return dy[3] - dy[1]
 
     def validate(self) -> None:
         self.force.validate()
-        for name, unit in [
-            ("sprung_mass", "kg"),
-            ("unsprung_mass", "kg"),
-            ("suspension_stiffness", "N/m"),
-            ("tyre_stiffness", "N/m"),
-            ("servo_valve_time_constant", "s"),
-            ("current_limit", "A"),
-        ]:
-            check_positive(f"TwoStateModel.{name}", getattr(self, name), unit)
-        for name, unit in [
-            ("suspension_damping", "N s/m"),
-            ("tyre_damping", "N s/m"),
-            ("rel_acceleration_bound", "m/s^2"),
-        ]:
-            check_nonnegative(f"TwoStateModel.{name}", getattr(self, name), unit)
+        self.mechanics.validate()
+        check_positive("TwoStateModel.current_limit", self.current_limit, "A")
+        check_nonnegative(
+            "TwoStateModel.rel_acceleration_bound", self.rel_acceleration_bound, "m/s^2"
+        )
 
 
 def _pressure_root(model: ForceModel, spool, force):

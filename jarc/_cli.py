@@ -1,6 +1,7 @@
 """`jarc` command line: thin wrappers that parse, call the library, print a table, write files."""
 
 import argparse
+import dataclasses
 import json
 import pathlib
 import sys
@@ -48,16 +49,12 @@ def simulate_quarter_car(args) -> dict:
 
     plant = jarc.QuarterCar()
     controller = jarc.OneStateARC.from_plant(plant, sample_rate=args.fs)
-    gains = controller.default_gains()
-    gains = jarc.ARCGains(
-        lq_gain=gains.lq_gain,
+    gains = dataclasses.replace(
+        controller.default_gains(),
         p1=args.p1,
         eps11=args.eps,
         eps12=args.eps,
         filter_frequency=args.filter_frequency,
-        filter_damping=gains.filter_damping,
-        theta1_hat0=gains.theta1_hat0,
-        adaptation_rate=gains.adaptation_rate,
     )
     road = _build_road(args)
     sensor = jarc.SensorChain.quarter_car(

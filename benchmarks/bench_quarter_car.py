@@ -47,7 +47,17 @@ def _setup(x64=True):
     return jax, jarc, R, plant, ctrl, gains, road
 
 
-def _jarc_e1(jarc, plant, ctrl, road, horizon=HORIZON, checkpoint=True, sensor=None, driver=None):
+def _jarc_e1(
+    jarc,
+    plant,
+    ctrl,
+    road,
+    horizon=HORIZON,
+    checkpoint=None,
+    sensor=None,
+    driver=None,
+    adjoint="auto",
+):
     def f(gains, key):
         r = jarc.simulate(
             plant,
@@ -60,6 +70,7 @@ def _jarc_e1(jarc, plant, ctrl, road, horizon=HORIZON, checkpoint=True, sensor=N
             sensor=sensor,
             driver=driver,
             checkpoint=checkpoint,
+            adjoint=adjoint,
         )
         return r.force_error
 
@@ -114,12 +125,28 @@ def _time(jax, f, args, repeats):
 # ------------------------------------------------------------------------------------------------
 
 
+def _peak_rss_gb():
+    """This process's peak resident set, GB: `VmHWM` (Linux), whose high-water mark starts at
+    exec. `ru_maxrss` is not used where `VmHWM` exists: Linux carries it over from the parent
+    at fork, so a worker spawned by a big benchmark process would report the parent's peak."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024**2
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+
+
 def worker_memory(cfg):
     """Gradient at `batch` in a fresh process: XLA memory analysis, then (if `run`) one call
     and the process peak RSS."""
     jax, jarc, R, plant, ctrl, gains, road = _setup(True)
     if cfg["impl"] == "jarc":
-        e1 = _jarc_e1(jarc, plant, ctrl, road, checkpoint=cfg["checkpoint"])
+        e1 = _jarc_e1(
+            jarc, plant, ctrl, road, checkpoint=cfg["checkpoint"], adjoint=cfg["adjoint"]
+        )
     else:
         consts = R.LoopConstants.from_jarc(
             plant, ctrl, jarc.SensorChain.quarter_car(), jarc.CurrentDriver()
@@ -127,7 +154,7 @@ def worker_memory(cfg):
         e1 = _fused_e1(R, consts, checkpoint=cfg["checkpoint"])
     keys = jax.random.split(jax.random.PRNGKey(0), cfg["batch"])
     _, grad = _programs(jax, e1)
-    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+    rss0 = _peak_rss_gb()
     compiled = grad.lower(gains, keys).compile()
     ma = compiled.memory_analysis()
     out = {
@@ -140,7 +167,7 @@ def worker_memory(cfg):
         t = time.perf_counter()
         jax.block_until_ready(compiled(gains, keys))
         out["wall_s"] = time.perf_counter() - t
-        out["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+        out["peak_rss_gb"] = _peak_rss_gb()
     return out
 
 
@@ -264,6 +291,7 @@ def main(quick: bool):
     # --- 2. forward throughput -------------------------------------------------------------------
     say("\n[forward] control steps/s = batch x samples / best wall time")
     fwd_j, grad_j = _programs(jax, _jarc_e1(jarc, plant, ctrl, road))
+    _, grad_ja = _programs(jax, _jarc_e1(jarc, plant, ctrl, road, adjoint="autodiff"))
     fwd_f, _ = _programs(jax, _fused_e1(R, consts))
     _, grad_fc = _programs(jax, _fused_e1(R, consts, checkpoint=True))
     n_samples = int(round(HORIZON * 2000))
@@ -306,18 +334,26 @@ def main(quick: bool):
     fused_rate = rb * n_samples / fwd_res[("fused", rb)][1]
 
     # --- 3. gradient -----------------------------------------------------------------------------
-    say("\n[gradient] grad of mean(e1^2) w.r.t. ARCGains; ratio = grad wall / forward wall")
+    say(
+        "\n[gradient] grad of mean(e1^2) w.r.t. ARCGains; ratio = grad wall / forward wall; "
+        "jarc = default (discrete adjoint, controller-only checkpoint), jarc-autodiff = "
+        "adjoint='autodiff' (per-sample checkpoint)"
+    )
     grad_res = {}
     for b in grad_batches:
         keys = jax.random.split(jax.random.PRNGKey(0), b)
         if ("jarc", b) not in fwd_res:
             for name, f in (("jarc", fwd_j), ("fused", fwd_f)):
                 fwd_res[(name, b)] = _time(jax, f, (gains, keys), reps_f)
-        # the fused reference's gradient only at the reference batch (time budget)
+        # the references' gradients only at the reference batch (time budget)
         grads = (
             (("jarc", grad_j, "jarc"),)
             if quick or b != ref_batch
-            else (("jarc", grad_j, "jarc"), ("fused+ckpt", grad_fc, "fused"))
+            else (
+                ("jarc", grad_j, "jarc"),
+                ("jarc-autodiff", grad_ja, "jarc"),
+                ("fused+ckpt", grad_fc, "fused"),
+            )
         )
         for name, g, fname in grads:
             first, best = _time(jax, g, (gains, keys), reps_g if b <= ref_batch else 1)
@@ -325,15 +361,17 @@ def main(quick: bool):
             grad_res[(name, b)] = (first, best, ratio)
             rows.append((f"grad {name}", b, b * n_samples / best, best, first - best))
             say(
-                f"  {name:10s} batch {b:5d}: {best:.3f} s, {ratio:.2f} x forward, "
+                f"  {name:13s} batch {b:5d}: {best:.3f} s, {ratio:.2f} x forward, "
                 f"compile {first - best:.2f} s"
             )
 
     # --- 4. memory (fresh subprocesses) ----------------------------------------------------------
     say(f"\n[memory] gradient, batch {mem_batch} x {HORIZON} s, fresh subprocess each")
+    jarc_mem = dict(impl="jarc", batch=mem_batch)
     mem_cfgs = [
-        ("jarc checkpoint=True", dict(impl="jarc", checkpoint=True, batch=mem_batch, run=True)),
-        ("jarc checkpoint=False", dict(impl="jarc", checkpoint=False, batch=mem_batch, run=False)),
+        ("jarc default", dict(jarc_mem, adjoint="auto", checkpoint=None, run=True)),
+        ("jarc autodiff, ckpt", dict(jarc_mem, adjoint="autodiff", checkpoint=True, run=True)),
+        ("jarc discrete, no ckpt", dict(jarc_mem, adjoint="auto", checkpoint=False, run=False)),
     ]
     if not quick:
         mem_cfgs.append(
@@ -422,7 +460,7 @@ def main(quick: bool):
         f"{comp_f:.1f} s / {comp_g:.1f} s",
         max(comp_f, comp_g) <= 10,
     )
-    m = mem_res.get("jarc checkpoint=True", {})
+    m = mem_res.get("jarc default", {})
     if "peak_rss_gb" in m:
         target(
             f"gradient batch {mem_batch} x 3 s within 4 GB",

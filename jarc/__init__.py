@@ -1,5 +1,6 @@
 """jarc: differentiable simulation of electro-hydraulic systems under Adaptive Robust Control."""
 
+from ._adjoint import rk4_adjoint_integrate as rk4_adjoint_integrate
 from ._arc_force import (
     ARCGains as ARCGains,
     ForceModel as ForceModel,

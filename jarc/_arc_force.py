@@ -192,6 +192,9 @@ class OneStateARC(AbstractController):
         fd = lq_force_demand(gains.lq_gain, measurement[:4])
         return {
             "filter": jnp.stack([fd, 0.0 * fd]),
+            "filter_matrices": self.force_filter.matrices(
+                gains.filter_frequency, gains.filter_damping
+            ),
             "theta1_hat": jnp.asarray(gains.theta1_hat0, dtype=float),
         }
 
@@ -223,9 +226,8 @@ class OneStateARC(AbstractController):
             self.model.piston_area,
         )
         new_state = {
-            "filter": filt.update(
-                state["filter"], fd, gains.filter_frequency, gains.filter_damping
-            ),
+            "filter": filt.advance(state["filter_matrices"], state["filter"], fd),
+            "filter_matrices": state["filter_matrices"],
             "theta1_hat": project_theta1(
                 self.model,
                 state["theta1_hat"],

@@ -154,6 +154,9 @@ class TwoStateARC(AbstractController):
         fd = lq_force_demand(gains.one_state.lq_gain, measurement[:4])
         return {
             "filter": jnp.stack([fd, 0.0 * fd]),
+            "filter_matrices": self.force_filter.matrices(
+                gains.one_state.filter_frequency, gains.one_state.filter_damping
+            ),
             "theta1_hat": jnp.asarray(gains.one_state.theta1_hat0, dtype=float),
             "spool": 0.0 * fd,
         }
@@ -226,7 +229,8 @@ class TwoStateARC(AbstractController):
         decay = jnp.exp(-self.sample_period / tau)
         spool_next = decay * spool + (1.0 - decay) * fm.servo_valve_gain * applied
         new_state = {
-            "filter": filt.update(state["filter"], fd, g1.filter_frequency, g1.filter_damping),
+            "filter": filt.advance(state["filter_matrices"], state["filter"], fd),
+            "filter_matrices": state["filter_matrices"],
             "theta1_hat": theta1_next,
             "spool": spool_next,
         }

@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import jax.tree_util as jtu
 
+from ._adjoint import rk4_adjoint_integrate
 from ._controller import AbstractController
 from ._custom_types import Array, Bool, Float, Key
 from ._hardware import CurrentDriver, SensorChain
@@ -73,6 +74,38 @@ def _closed_loop_term(plant: AbstractPlant, sensor: SensorChain):
     return diffrax.ODETerm(vector_field)
 
 
+def _closed_loop_adjoint_parts(plant: AbstractPlant, sensor: SensorChain):
+    """`(params, vf, vf_vjp)` of plant plus sensor lags for `rk4_adjoint_integrate`: the array
+    leaves of `(plant, sensor)` as the traced parameters, the rest closed over."""
+    params, static = eqx.partition((plant, sensor), eqx.is_inexact_array)
+
+    def vf(params, t, y, args):
+        plant, sensor = eqx.combine(params, static)
+        u, noise = args
+        yp, z = y
+        dyp = plant.vector_field(t, yp, u)
+        if sensor.lag:
+            return dyp, sensor.lag_vector_field(yp, z, noise)
+        return dyp, z
+
+    def vf_vjp(params, t, y, args, cotangent):
+        plant, sensor = eqx.combine(params, static)
+        u, noise = args
+        yp, z = y
+        g_plant, g_lag = cotangent
+        yp_bar, u_bar = plant.vector_field_vjp(t, yp, u, g_plant)
+        if not sensor.lag:
+            return (yp_bar, g_lag), (u_bar, jnp.zeros_like(noise))
+        # dz/dt = w (y[channels] + n - z): the channel columns of y get w g, z gets -w g.
+        wg = 2.0 * jnp.pi * sensor.lag_frequency * g_lag
+        columns = [yp_bar[i] for i in range(yp_bar.shape[0])]
+        for j, c in enumerate(sensor.channels):
+            columns[c] = columns[c] + wg[j]
+        return (jnp.stack(columns), -wg), (u_bar, wg)
+
+    return params, vf, vf_vjp
+
+
 def _tree_all_finite(tree) -> Array:
     leaves = [jnp.all(jnp.isfinite(x)) for x in jtu.tree_leaves(tree)]
     return jnp.all(jnp.stack(leaves)) if leaves else jnp.array(True)
@@ -95,7 +128,8 @@ def simulate(
     method: str = "fixed",
     rtol: float = 1e-10,
     atol: float = 1e-12,
-    checkpoint: bool = True,
+    checkpoint: bool | str | None = None,
+    adjoint: str = "auto",
     unroll: int | bool = 1,
     validate: bool = True,
 ) -> Rollout:
@@ -122,10 +156,21 @@ def simulate(
     - `substeps`: integrator steps per sample (fixed path).
     - `method`: `"fixed"` (fast path) or `"adaptive"`: a tight-tolerance `diffrax.Dopri8` solve
       with a PID step-size controller on every sample interval (validation path; `rtol`, `atol`).
-    - `checkpoint`: rematerialise each sample's integration in the backward pass (memory
-      O(samples) instead of O(samples x substeps x stages)).
+    - `adjoint`: how reverse mode goes through the integration between samples. `"discrete"`:
+      the hand-written discrete adjoint of `FusedRK4` (`jarc.rk4_adjoint_integrate`: the same
+      gradient as autodiff to round-off, 1.7x faster at batch 256, reverse mode only);
+      `"autodiff"`: JAX autodiff through the stages (needed for `jax.jvp`/`jax.jacfwd`);
+      `"auto"` (default): `"discrete"` where the plant writes out `vector_field_vjp` and the
+      fixed path runs `FusedRK4`, else `"autodiff"`.
+    - `checkpoint`: what the backward pass rematerialises (`jax.checkpoint`). `True`: each whole
+      sample, so only the per-sample carries are kept; `"controller"`: the sensor sampling,
+      controller step and driver only; `False`: nothing. Default (`None`): `True` with the
+      autodiff adjoint (whose residuals are O(samples x substeps x stages)), `"controller"`
+      with the discrete one (which keeps one state per sample itself). Measured in
+      `benchmarks/`: fastest of the three, and within 4 GB at batch 1024 x 3 s.
 
-    Works under `jit`, `vmap` (over gains, plant parameters, roads, keys), `grad` and `jvp`.
+    Works under `jit`, `vmap` (over gains, plant parameters, roads, keys) and `grad`; under
+    `jvp` with `adjoint="autodiff"`.
     Shapes (horizon, sample rate, substeps) and flags are static; all numbers are traced.
 
     With `validate=True` the plant, sensor, driver, road and gains are checked (a `ValueError`
@@ -145,6 +190,21 @@ def simulate(
         raise ValueError(f"substeps must be an integer >= 1, got {substeps} substeps per sample")
     if method not in ("fixed", "adaptive"):
         raise ValueError(f"method must be 'fixed' or 'adaptive', got {method!r}")
+    if adjoint not in ("auto", "discrete", "autodiff"):
+        raise ValueError(f"adjoint must be 'auto', 'discrete' or 'autodiff', got {adjoint!r}")
+    rk4 = isinstance(solver, FusedRK4)
+    if adjoint == "discrete" and not (method == "fixed" and rk4):
+        raise ValueError(
+            "adjoint='discrete' is the adjoint of FusedRK4 on the fixed path; got "
+            f"method={method!r}, solver={type(solver).__name__}"
+        )
+    discrete = adjoint == "discrete" or (
+        adjoint == "auto" and method == "fixed" and rk4 and plant.has_hand_written_vjp()
+    )
+    if checkpoint is None:
+        checkpoint = "controller" if discrete else True
+    if checkpoint not in (True, False, "controller"):
+        raise ValueError(f"checkpoint must be True, False, 'controller' or None, got {checkpoint!r}")
     if validate:
         plant.validate()
         sensor.validate()
@@ -182,6 +242,8 @@ def simulate(
     lag0 = y_plant0[jnp.array(sensor.channels)] if sensor.lag else jnp.zeros(0)
     term = _closed_loop_term(plant, sensor)
     dt = sample_period / substeps
+    if discrete:
+        adjoint_params, adjoint_vf, adjoint_vjp = _closed_loop_adjoint_parts(plant, sensor)
 
     def measure(y, noise_k):
         yp, z = y
@@ -191,6 +253,10 @@ def simulate(
     ctrl0 = controller.init(gains, measure((y_plant0, lag0), noise[0]), ref0)
 
     def integrate(y, t0, args):
+        if discrete:
+            return rk4_adjoint_integrate(
+                adjoint_vf, adjoint_vjp, dt, substeps, adjoint_params, t0, y, args
+            )
         if method == "fixed":
             return integrate_fixed(solver, term, t0, dt, y, args, substeps, unroll)
         sol = diffrax.diffeqsolve(
@@ -208,13 +274,20 @@ def simulate(
         )
         return jtu.tree_map(lambda a: a[-1], sol.ys)
 
+    def control(y, ctrl, noise_k, ref_k, ctrl_key):
+        meas = measure(y, noise_k)
+        request, ctrl_new, signals = controller.step(gains, ctrl, meas, ref_k, ctrl_key)
+        return meas, request, ctrl_new, signals, driver(request)
+
+    # With the discrete adjoint the integration keeps O(state) residuals per sample itself, so
+    # only the controller's many small intermediates are rematerialised.
+    control_fn = jax.checkpoint(control) if checkpoint == "controller" else control
+
     def one_sample(carry, inputs):
         y, ctrl, alive, failure_time = carry
         k, noise_k, exo_m, ctrl_key, ref_k = inputs
         t0 = k * sample_period
-        meas = measure(y, noise_k)
-        request, ctrl_new, signals = controller.step(gains, ctrl, meas, ref_k, ctrl_key)
-        command = driver(request)
+        meas, request, ctrl_new, signals, command = control_fn(y, ctrl, noise_k, ref_k, ctrl_key)
         u = jnp.concatenate([command, exo_m])
         y_new = integrate(y, t0, (u, noise_k))
         good = (
@@ -231,7 +304,7 @@ def simulate(
         record = (y[0], meas, command, request, signals, outputs)
         return (y_next, ctrl_next, good, failure_time), record
 
-    step_fn = jax.checkpoint(one_sample) if checkpoint else one_sample
+    step_fn = jax.checkpoint(one_sample) if checkpoint is True else one_sample
     carry0 = ((y_plant0, lag0), ctrl0, jnp.array(True), jnp.array(jnp.inf))
     xs = (jnp.arange(n), noise, exo_mid, control_keys, refs)
     (y_final, _, alive, failure_time), record = jax.lax.scan(step_fn, carry0, xs)

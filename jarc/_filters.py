@@ -53,7 +53,15 @@ class DesiredForceFilter(eqx.Module):
 
     def update(self, state, force_demand, corner_frequency, damping):
         """The state at the next sample with $F_d$ (N) held over the period."""
-        ad, bd = self.matrices(corner_frequency, damping)
+        return self.advance(self.matrices(corner_frequency, damping), state, force_demand)
+
+    @staticmethod
+    def advance(matrices, state, force_demand):
+        """`update` with the ZOH `matrices` computed beforehand. Controllers compute them once in
+        `init` and carry them in their state: the gains are fixed over a rollout, and a matrix
+        exponential inside the per-sample step is transposed again at every sample of the
+        reverse pass (measured: ~60 of ~500 kernel launches per sample of the gradient)."""
+        ad, bd = matrices
         return ad @ state + bd[:, 0] * force_demand
 
 

@@ -47,6 +47,23 @@ class AbstractPlant(eqx.Module):
         """Raise `ValueError` naming the field, value and unit of any non-physical parameter.
         Skipped for traced leaves."""
 
+    def vector_field_vjp(self, t, y: State, u: Input, cotangent: State) -> tuple[State, Input]:
+        """$(\\bar y, \\bar u) = (v^\\top\\partial f/\\partial y, v^\\top\\partial f/\\partial u)$ for the
+        cotangent $v$ of $\\dot y$ (the parameters' cotangent is not part of it).
+
+        This default is reverse-mode autodiff. A plant that overrides it with the derivative
+        written out gets jarc's discrete-adjoint integrator (`jarc.simulate(adjoint="auto")`),
+        whose backward pass XLA fuses far better than the autodiff transpose (see
+        `benchmarks/`). An override must equal this default to round-off (tested per plant).
+        """
+        _, pullback = jax.vjp(lambda y, u: self.vector_field(t, y, u), y, u)
+        return pullback(cotangent)
+
+    @classmethod
+    def has_hand_written_vjp(cls) -> bool:
+        """Whether the class overrides `vector_field_vjp`."""
+        return cls.vector_field_vjp is not AbstractPlant.vector_field_vjp
+
     def linearize(
         self, y0: State, u0: Input, t: float = 0.0
     ) -> tuple[Float[Array, "state state"], Float[Array, "state input"]]:

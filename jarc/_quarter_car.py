@@ -115,6 +115,45 @@ class QuarterCar(AbstractPlant):
         spool_rate = (self.servo_valve_gain * current - spool) / self.servo_valve_time_constant
         return jnp.stack([x2 - road_velocity, wheel_acc, x4 - x2, body_acc, force_rate, spool_rate])
 
+    def vector_field_vjp(self, t, y: State, u: Input, cotangent: State) -> tuple[State, Input]:
+        """The VJP of `vector_field` in `(y, u)`, written out (see `AbstractPlant`).
+
+        With $D = P_s - \\mathrm{sgn}(x_{sp})F_a/A_p$ and $u_v = x_{sp}\\sqrt{D}$ for $D > 0$
+        (else 0): $\\partial u_v/\\partial x_{sp} = \\sqrt D$ (the sign's derivative is zero) and
+        $\\partial u_v/\\partial F_a = -|x_{sp}|/(2A_p\\sqrt D)$, both 0 where $D \\le 0$, as
+        the double-where square root of `valve_flow_variable` differentiates.
+        """
+        del t
+        force, spool = y[4], y[5]
+        v0, v1, v2, v3, v4, v5 = (cotangent[i] for i in range(6))
+        mus, ms = self.unsprung_mass, self.sprung_mass
+        ks, cs = self.suspension_stiffness, self.suspension_damping
+        kus, cus = self.tyre_stiffness, self.tyre_damping
+        theta1, tau = self.theta1, self.servo_valve_time_constant
+        drop = self.supply_pressure - jnp.sign(spool) * force / self.piston_area
+        positive = drop > 0
+        root = jnp.sqrt(jnp.where(positive, drop, 1.0))
+        dflow_dspool = jnp.where(positive, root, 0.0)
+        dflow_dforce = jnp.where(positive, -0.5 * jnp.abs(spool) / (self.piston_area * root), 0.0)
+        wheel = v1 / mus  # cotangent of the wheel acceleration's numerator
+        body = v3 / ms
+        rate = theta1 * v4
+        suspension = cs * (wheel - body)  # through the damper term c_s (x4 - x2)
+        y_bar = jnp.stack(
+            [
+                -kus * wheel,
+                v0 - suspension - cus * wheel - v2 + self.k1 * rate,
+                ks * (wheel - body),
+                suspension + v2 - self.k1 * rate,
+                -wheel + body + rate * (self.k3 * dflow_dforce - self.leakage_coefficient),
+                rate * self.k3 * dflow_dspool - v5 / tau,
+            ]
+        )
+        u_bar = jnp.stack(
+            [self.servo_valve_gain * v5 / tau, jnp.zeros_like(v0), cus * wheel - v0]
+        )
+        return y_bar, u_bar
+
     def outputs(self, t, y: State, u: Input) -> dict[str, Array]:
         """Body acceleration (m/s^2), suspension deflection (m), dynamic tyre load (N,
         positive in compression), actuator force (N) and the valve flow variable (N^0.5)."""

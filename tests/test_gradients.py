@@ -38,14 +38,22 @@ DRIVER = jarc.CurrentDriver(dac=False)
 ROAD = jarc.SineRoad()
 
 
-def rollout(gains, plant, road=ROAD, key=KEY):
+def rollout(gains, plant, road=ROAD, key=KEY, adjoint="auto"):
     return jarc.simulate(
-        plant, CTRL, gains, road, horizon=HORIZON, key=key, sensor=SENSOR, driver=DRIVER
+        plant,
+        CTRL,
+        gains,
+        road,
+        horizon=HORIZON,
+        key=key,
+        sensor=SENSOR,
+        driver=DRIVER,
+        adjoint=adjoint,
     )
 
 
-def cost(gains, plant):
-    return jnp.mean(rollout(gains, plant).force_error ** 2)
+def cost(gains, plant, adjoint="auto"):
+    return jnp.mean(rollout(gains, plant, adjoint=adjoint).force_error ** 2)
 
 
 cost_jit = jax.jit(cost)
@@ -130,7 +138,8 @@ def test_jit_equals_eager():
 
 
 def test_jvp_matches_grad(gradients):
-    """Forward mode works through the rollout and agrees with reverse mode on a mixed tangent."""
+    """Forward mode works through the rollout (with `adjoint="autodiff"`: the default discrete
+    adjoint is reverse-only) and agrees with reverse mode on a mixed tangent."""
     zeros = lambda tree: jax.tree_util.tree_map(lambda x: jnp.zeros_like(jnp.asarray(x)), tree)
     tg = eqx.tree_at(
         lambda g: (g.p1, g.eps11, g.lq_gain),
@@ -138,7 +147,8 @@ def test_jvp_matches_grad(gradients):
         (1.0, 10.0, jnp.array([100.0, 0.0, 0.0, 10.0])),
     )
     tp = eqx.tree_at(lambda p: p.bulk_modulus, zeros(PLANT), 1e5)
-    primal, tangent = jax.jit(lambda g, p, tg, tp: jax.jvp(cost, (g, p), (tg, tp)))(
+    forward = lambda g, p: cost(g, p, adjoint="autodiff")  # noqa: E731
+    primal, tangent = jax.jit(lambda g, p, tg, tp: jax.jvp(forward, (g, p), (tg, tp)))(
         GAINS, PLANT, tg, tp
     )
     gg, gp = gradients

@@ -1,0 +1,166 @@
+"""The discrete adjoint of `FusedRK4` over one sample interval, with a hand-written VJP.
+
+Reverse-mode autodiff through the RK4 stages saves every intermediate of the vector field per
+stage and per substep, and XLA's CPU backend fuses the transposed program far worse than the
+forward one (measured on the quarter car, batch 256: the plant + lag integration's backward was
+7-14x its forward). Here the backward pass is written out instead: the forward saves only the
+interval's start (state, held input, time, parameters), the backward recomputes the interval's substep
+states, then runs the exact adjoint of each RK4 step backwards, calling the plant's hand-written
+`vector_field_vjp` at the four stage points. The result is the same gradient as autodiff of the
+same discrete scheme (tested to round-off), not an approximation of a continuous adjoint.
+
+Reverse mode only (a `jax.custom_vjp`): forward mode (`jax.jvp`, `jax.jacfwd`) raises, as it does
+through diffrax's default `RecursiveCheckpointAdjoint`; `jarc.simulate(..., adjoint="autodiff")`
+keeps the autodiff path for it.
+"""
+
+from collections.abc import Callable
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import jax.tree_util as jtu
+from jax.custom_derivatives import CustomVJPPrimal, SymbolicZero
+
+
+def _axpy(c, x, y):
+    """`y + c x` over matching pytrees."""
+    return jtu.tree_map(lambda a, b: b + c * a, x, y)
+
+
+def _rk4_stages(vf, params, t, h, y, args):
+    """One RK4 step: `(y_next, (Y_1, Y_2, Y_3, Y_4))`, the stage points with it."""
+    k1 = vf(params, t, y, args)
+    y2 = _axpy(0.5 * h, k1, y)
+    k2 = vf(params, t + 0.5 * h, y2, args)
+    y3 = _axpy(0.5 * h, k2, y)
+    k3 = vf(params, t + 0.5 * h, y3, args)
+    y4 = _axpy(h, k3, y)
+    k4 = vf(params, t + h, y4, args)
+    y_next = jtu.tree_map(
+        lambda y, a, b, c, d: y + (h / 6.0) * (a + 2.0 * (b + c) + d), y, k1, k2, k3, k4
+    )
+    return y_next, (y, y2, y3, y4)
+
+
+def _rk4_step_adjoint(vf, vf_vjp, params, t, h, stages, args, g, with_params):
+    """Cotangents `(y_bar, args_bar, params_bar)` of one RK4 step for the output cotangent `g`,
+    given its stage points `stages` (from `_rk4_stages`).
+
+    With $Y_1 = y$, $Y_2 = y + \\tfrac h2 k_1$, $Y_3 = y + \\tfrac h2 k_2$, $Y_4 = y + h k_3$,
+    $k_i = f(Y_i)$ and $y' = y + \\tfrac h6(k_1 + 2k_2 + 2k_3 + k_4)$, the stage cotangents are
+    $a_4 = \\tfrac h6 g$, $a_3 = \\tfrac h3 g + h\\lambda_4$, $a_2 = \\tfrac h3 g + \\tfrac h2\\lambda_3$,
+    $a_1 = \\tfrac h6 g + \\tfrac h2\\lambda_2$ with $\\lambda_i = a_i^\\top\\partial f/\\partial y(Y_i)$,
+    and $\\bar y = g + \\sum_i \\lambda_i$.
+    """
+    half = 0.5 * h
+    times = (t, t + half, t + half, t + h)
+
+    def stage(i, a):
+        lam, a_args = vf_vjp(params, times[i], stages[i], args, a)
+        if with_params:
+            _, pullback = jax.vjp(lambda p: vf(p, times[i], stages[i], args), params)
+            (a_params,) = pullback(a)
+        else:
+            a_params = None
+        return lam, a_args, a_params
+
+    scale = lambda c, x: jtu.tree_map(lambda v: c * v, x)  # noqa: E731
+    lam4, args4, p4 = stage(3, scale(h / 6.0, g))
+    lam3, args3, p3 = stage(2, _axpy(h, lam4, scale(h / 3.0, g)))
+    lam2, args2, p2 = stage(1, _axpy(half, lam3, scale(h / 3.0, g)))
+    lam1, args1, p1 = stage(0, _axpy(half, lam2, scale(h / 6.0, g)))
+    total = lambda *xs: jtu.tree_map(lambda *v: sum(v[1:], v[0]), *xs)  # noqa: E731
+    y_bar = total(g, lam1, lam2, lam3, lam4)
+    args_bar = total(args1, args2, args3, args4)
+    params_bar = total(p1, p2, p3, p4) if with_params else None
+    return y_bar, args_bar, params_bar
+
+
+def _loop(vf, params, t0, dt, substeps, y0, args):
+    return jax.lax.fori_loop(
+        0, substeps, lambda i, y: _rk4_stages(vf, params, t0 + i * dt, dt, y, args)[0], y0
+    )
+
+
+@partial(jax.custom_vjp, nondiff_argnums=(0, 1, 2, 3))
+def rk4_adjoint_integrate(
+    vf: Callable, vf_vjp: Callable, dt: float, substeps: int, params, t0, y0, args
+):
+    """`substeps` classical RK4 steps of size `dt` from `(t0, y0)` with `args` held, in local time
+    (the vector field sees `t0 + i dt`, the step is exactly `dt`, as `integrate_fixed`).
+
+    - `vf(params, t, y, args) -> dy/dt` and `vf_vjp(params, t, y, args, cotangent) ->
+      (y_bar, args_bar)` (the VJP in the state and the held arguments only).
+    - `params`: a pytree of arrays the vector field reads. Its cotangent is computed only when
+      it is differentiated (by autodiff of `vf` at the stage points: correct, not fast).
+
+    The time `t0` gets a zero cotangent (sample instants are not differentiated).
+    """
+    return _loop(vf, params, t0, dt, substeps, y0, args)
+
+
+def _value(x):
+    return jtu.tree_map(lambda p: p.value, x, is_leaf=lambda p: isinstance(p, CustomVJPPrimal))
+
+
+def _perturbed(x):
+    leaves = jtu.tree_leaves(x, is_leaf=lambda p: isinstance(p, CustomVJPPrimal))
+    return any(p.perturbed for p in leaves)
+
+
+def _fwd(vf, vf_vjp, dt, substeps, params, t0, y0, args):
+    with_params = _perturbed(params)
+    params, t0, y0, args = _value(params), _value(t0), _value(y0), _value(args)
+    y1 = _loop(vf, params, t0, dt, substeps, y0, args)
+    # `()` / `None` carries the static "parameters differentiated" flag through the residuals.
+    return y1, (params, t0, y0, args, () if with_params else None)
+
+
+def _instantiate(ct, like):
+    return jtu.tree_map(
+        lambda c, x: jnp.zeros(jnp.shape(x), jnp.result_type(x)) if isinstance(c, SymbolicZero) else c,
+        ct,
+        like,
+        is_leaf=lambda c: isinstance(c, SymbolicZero),
+    )
+
+
+def _bwd(vf, vf_vjp, dt, substeps, res, g):
+    params, t0, y0, args, flag = res
+    with_params = flag is not None
+    g = _instantiate(g, y0)
+
+    # Recompute the interval's substep states; each adjoint step recomputes its stage points.
+    # (Keeping the stage points from this pass instead measured the same within noise, with 4x
+    # the transient memory.)
+    def forward(y, i):
+        return _rk4_stages(vf, params, t0 + i * dt, dt, y, args)[0], y
+
+    steps = jnp.arange(substeps)
+    _, ys = jax.lax.scan(forward, y0, steps)
+
+    def backward(carry, inputs):
+        g, args_bar, params_bar = carry
+        i, y = inputs
+        t = t0 + i * dt
+        stage_points = _rk4_stages(vf, params, t, dt, y, args)[1]
+        y_bar, a_bar, p_bar = _rk4_step_adjoint(
+            vf, vf_vjp, params, t, dt, stage_points, args, g, with_params
+        )
+        args_bar = jtu.tree_map(jnp.add, args_bar, a_bar)
+        if with_params:
+            params_bar = jtu.tree_map(jnp.add, params_bar, p_bar)
+        return (y_bar, args_bar, params_bar), None
+
+    zeros = lambda x: jtu.tree_map(jnp.zeros_like, x)  # noqa: E731
+    carry0 = (g, zeros(args), zeros(params) if with_params else None)
+    (y_bar, args_bar, params_bar), _ = jax.lax.scan(
+        backward, carry0, (steps, ys), reverse=True
+    )
+    if not with_params:
+        params_bar = zeros(params)
+    return params_bar, jnp.zeros_like(t0), y_bar, args_bar
+
+
+rk4_adjoint_integrate.defvjp(_fwd, _bwd, symbolic_zeros=True)

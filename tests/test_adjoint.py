@@ -1,0 +1,202 @@
+"""The discrete adjoint of FusedRK4 (`adjoint="discrete"`, the default for the quarter car).
+
+References are independent of the code under test: JAX reverse-mode autodiff of the same
+scheme (`integrate_fixed` with `FusedRK4`, and `adjoint="autodiff"` in `simulate`), and the
+autodiff VJP of the vector field for the hand-written `QuarterCar.vector_field_vjp`.
+"""
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jarc
+from jarc._solver import integrate_fixed
+
+
+def _max_rel(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
+
+
+def test_quarter_car_vjp_matches_autodiff():
+    """Random states, including x_sp = 0 (sign kink) and a force beyond A_p P_s (pressure drop
+    <= 0, where the flow and its derivative are clamped to 0)."""
+    plant = jarc.QuarterCar()
+    rng = np.random.default_rng(0)
+    scale = np.array([0.01, 0.3, 0.02, 0.3, 2000.0, 5e-4])
+    cases = {"random": 0, "spool zero": 0, "drop <= 0": 0}
+    worst = dict.fromkeys(cases, 0.0)
+    hand_vjp = jax.jit(lambda y, u, v: plant.vector_field_vjp(0.0, y, u, v))
+    auto_vjp = jax.jit(lambda y, u, v: jarc.AbstractPlant.vector_field_vjp(plant, 0.0, y, u, v))
+    for trial in range(60):
+        y = rng.normal(size=6) * scale
+        kind = ("random", "spool zero", "drop <= 0")[trial % 3]
+        if kind == "spool zero":
+            y[5] = 0.0
+        elif kind == "drop <= 0":
+            y[4] = np.sign(y[5]) * float(plant.max_force) * rng.uniform(1.01, 1.5)
+        u = rng.normal(size=3) * np.array([0.01, 0.01, 0.3])
+        v = rng.normal(size=6)
+        hand, auto = hand_vjp(y, u, v), auto_vjp(y, u, v)
+        for h, a in zip(hand, auto):
+            worst[kind] = max(worst[kind], _max_rel(h, a))
+    print(f"\nQuarterCar.vector_field_vjp vs autodiff, worst relative: {worst}")
+    assert jarc.QuarterCar.has_hand_written_vjp()
+    assert max(worst.values()) <= 1e-13
+
+
+class _Duffing(jarc.AbstractPlant):
+    """A forced Duffing oscillator with a hand-written VJP, to test the adjoint apart from the
+    quarter car: x'' = -c x' - k x - a x^3 + b u cos(w t)."""
+
+    stiffness: jax.Array
+    cubic: jax.Array
+    damping: float = 0.3
+    gain: float = 2.0
+    omega: float = 5.0
+    state_names = ("x", "v")
+    input_names = ("u",)
+    num_commands = 1
+
+    def vector_field(self, t, y, u):
+        x, v = y[0], y[1]
+        force = self.gain * u[0] * jnp.cos(self.omega * t)
+        return jnp.stack([v, -self.damping * v - self.stiffness * x - self.cubic * x**3 + force])
+
+    def vector_field_vjp(self, t, y, u, g):
+        x = y[0]
+        y_bar = jnp.stack(
+            [-(self.stiffness + 3.0 * self.cubic * x**2) * g[1], g[0] - self.damping * g[1]]
+        )
+        u_bar = jnp.stack([self.gain * jnp.cos(self.omega * t) * g[1]])
+        return y_bar, u_bar
+
+    def outputs(self, t, y, u):
+        return {}
+
+    def envelope_ok(self, y):
+        return jnp.all(jnp.isfinite(y))
+
+    def validate(self):
+        pass
+
+
+def _duffing_parts(plant):
+    def vf(p, t, y, args):
+        return p.vector_field(t, y, args)
+
+    def vjp(p, t, y, args, g):
+        return p.vector_field_vjp(t, y, args, g)
+
+    return vf, vjp
+
+
+@pytest.mark.parametrize("substeps", [1, 7])
+def test_rk4_adjoint_equals_autodiff_of_the_same_scheme(substeps):
+    """State, held input and parameter cotangents, with a time-dependent field and t0 != 0."""
+    plant = _Duffing(stiffness=jnp.asarray(4.0), cubic=jnp.asarray(1.5))
+    vf, vjp = _duffing_parts(plant)
+    t0, dt = jnp.asarray(0.37), 0.013
+    y0, u = jnp.array([0.4, -0.2]), jnp.array([0.8])
+    weights = jnp.array([1.3, -0.7])
+
+    def adjoint_cost(p, y0, u):
+        y1 = jarc.rk4_adjoint_integrate(vf, vjp, dt, substeps, p, t0, y0, u)
+        return jnp.sum(weights * y1**2)
+
+    def autodiff_cost(p, y0, u):
+        term = diffrax.ODETerm(lambda t, y, a: p.vector_field(t, y, a))
+        y1 = integrate_fixed(jarc.FusedRK4(), term, t0, dt, y0, u, substeps)
+        return jnp.sum(weights * y1**2)
+
+    args = (plant, y0, u)
+    va, ga = jax.jit(jax.value_and_grad(adjoint_cost, argnums=(0, 1, 2)))(*args)
+    vr, gr = jax.jit(jax.value_and_grad(autodiff_cost, argnums=(0, 1, 2)))(*args)
+    np.testing.assert_allclose(float(va), float(vr), rtol=1e-15)
+    errors = {
+        "stiffness": _max_rel(ga[0].stiffness, gr[0].stiffness),
+        "cubic": _max_rel(ga[0].cubic, gr[0].cubic),
+        "y0": _max_rel(ga[1], gr[1]),
+        "u": _max_rel(ga[2], gr[2]),
+    }
+    print(f"\nsubsteps {substeps}: adjoint vs autodiff relative errors {errors}")
+    assert max(errors.values()) <= 1e-13
+    # only the state differentiated (parameters closed over): same state cotangent
+    grad_y0 = jax.jit(jax.grad(lambda y: adjoint_cost(plant, y, u)))
+    np.testing.assert_allclose(np.asarray(grad_y0(y0)), np.asarray(gr[1]), rtol=1e-13)
+    # vmapped over the initial state
+    ys = jnp.stack([y0, 2.0 * y0, -y0])
+    batched = jax.jit(jax.vmap(jax.grad(lambda y: adjoint_cost(plant, y, u))))(ys)
+    reference = jax.jit(jax.grad(lambda y: autodiff_cost(plant, y, u)))
+    singles = jnp.stack([reference(y) for y in ys])
+    np.testing.assert_allclose(np.asarray(batched), np.asarray(singles), rtol=1e-13)
+
+
+PLANT = jarc.QuarterCar()
+KEY = jax.random.key(3)
+
+
+def _cost(controller, gains, plant, sensor, adjoint, horizon=0.05):
+    r = jarc.simulate(
+        plant,
+        controller,
+        gains,
+        jarc.SineRoad(),
+        horizon=horizon,
+        key=KEY,
+        sensor=sensor,
+        adjoint=adjoint,
+    )
+    return jnp.mean(r.force_error**2)
+
+
+def test_simulate_discrete_adjoint_equals_autodiff():
+    """Every leaf of the gains, the plant and the sensor chain (lag, noise level), default
+    sensors and driver (noise, 12-bit ADC/DAC, saturation). The controller does not enter the
+    integrator's adjoint (the one-state ARC stands for all)."""
+    ctrl = jarc.OneStateARC.from_plant(PLANT)
+    gains = ctrl.default_gains()
+    sensor = jarc.SensorChain.quarter_car()
+    def grad(adjoint):
+        cost = lambda g, p, s: _cost(ctrl, g, p, s, adjoint)  # noqa: E731
+        return jax.jit(jax.grad(cost, argnums=(0, 1, 2)))(gains, PLANT, sensor)
+
+    discrete, autodiff = grad("discrete"), grad("autodiff")
+    flat_d = jax.tree_util.tree_flatten_with_path(discrete)[0]
+    flat_a = jax.tree_util.tree_leaves(autodiff)
+    worst, nonzero = 0.0, 0
+    for (path, d), a in zip(flat_d, flat_a):
+        if np.any(np.asarray(a) != 0):
+            nonzero += 1
+            err = _max_rel(d, a)
+            assert err <= 1e-11, (jax.tree_util.keystr(path), err)
+            worst = max(worst, err)
+        else:
+            np.testing.assert_array_equal(np.asarray(d), 0.0)
+    print(f"\n{nonzero} non-zero gradient leaves, worst relative difference {worst:.1e}")
+    assert nonzero >= 20
+
+
+def test_adjoint_choice_and_errors():
+    ctrl = jarc.OneStateARC.from_plant(PLANT)
+    gains = ctrl.default_gains()
+    sensor = jarc.SensorChain.quarter_car()
+    cost = lambda g, adjoint: _cost(ctrl, g, PLANT, sensor, adjoint, horizon=0.005)  # noqa: E731
+    tangent = jax.tree_util.tree_map(jnp.zeros_like, gains)
+    # the default takes the discrete adjoint for the quarter car: reverse mode only (forward
+    # mode through adjoint="autodiff" is tested in test_gradients.py::test_jvp_matches_grad)
+    with pytest.raises(TypeError, match="custom_vjp"):
+        jax.jit(lambda g, t: jax.jvp(lambda g: cost(g, "auto"), (g,), (t,)))(gains, tangent)
+    with pytest.raises(ValueError, match="checkpoint must be"):
+        jarc.simulate(
+            PLANT, ctrl, gains, jarc.SineRoad(), horizon=0.005, key=KEY, checkpoint="stages"
+        )
+    with pytest.raises(ValueError, match="adjoint must be"):
+        cost(gains, "backsolve")
+    with pytest.raises(ValueError, match="FusedRK4 on the fixed path"):
+        jarc.simulate(
+            PLANT, ctrl, gains, jarc.SineRoad(), horizon=0.005, key=KEY, method="adaptive",
+            adjoint="discrete",
+        )

@@ -28,22 +28,32 @@ def _axpy(c, x, y):
     return jtu.tree_map(lambda a, b: b + c * a, x, y)
 
 
-def _rk4_stages(vf, params, t, h, y, args):
+def _substep(t0, i, dt):
+    """Stage times and step size of substep `i`, rounded as `integrate_fixed` + `FusedRK4` round
+    them: local step ends `s = i dt`, `s + dt`, the step `h = (s + dt) - s`, times `t0 + ...`."""
+    s = i * dt
+    s1 = s + dt
+    h = s1 - s
+    mid = t0 + (s + 0.5 * h)
+    return (t0 + s, mid, mid, t0 + s1), h
+
+
+def _rk4_stages(vf, params, times, h, y, args):
     """One RK4 step: `(y_next, (Y_1, Y_2, Y_3, Y_4))`, the stage points with it."""
-    k1 = vf(params, t, y, args)
+    k1 = vf(params, times[0], y, args)
     y2 = _axpy(0.5 * h, k1, y)
-    k2 = vf(params, t + 0.5 * h, y2, args)
+    k2 = vf(params, times[1], y2, args)
     y3 = _axpy(0.5 * h, k2, y)
-    k3 = vf(params, t + 0.5 * h, y3, args)
+    k3 = vf(params, times[2], y3, args)
     y4 = _axpy(h, k3, y)
-    k4 = vf(params, t + h, y4, args)
+    k4 = vf(params, times[3], y4, args)
     y_next = jtu.tree_map(
         lambda y, a, b, c, d: y + (h / 6.0) * (a + 2.0 * (b + c) + d), y, k1, k2, k3, k4
     )
     return y_next, (y, y2, y3, y4)
 
 
-def _rk4_step_adjoint(vf, vf_vjp, params, t, h, stages, args, g, with_params):
+def _rk4_step_adjoint(vf, vf_vjp, params, times, h, stages, args, g, with_params):
     """Cotangents `(y_bar, args_bar, params_bar)` of one RK4 step for the output cotangent `g`,
     given its stage points `stages` (from `_rk4_stages`).
 
@@ -54,7 +64,6 @@ def _rk4_step_adjoint(vf, vf_vjp, params, t, h, stages, args, g, with_params):
     and $\\bar y = g + \\sum_i \\lambda_i$.
     """
     half = 0.5 * h
-    times = (t, t + half, t + half, t + h)
 
     def stage(i, a):
         lam, a_args = vf_vjp(params, times[i], stages[i], args, a)
@@ -79,7 +88,10 @@ def _rk4_step_adjoint(vf, vf_vjp, params, t, h, stages, args, g, with_params):
 
 def _loop(vf, params, t0, dt, substeps, y0, args):
     return jax.lax.fori_loop(
-        0, substeps, lambda i, y: _rk4_stages(vf, params, t0 + i * dt, dt, y, args)[0], y0
+        0,
+        substeps,
+        lambda i, y: _rk4_stages(vf, params, *_substep(t0, i, dt), y, args)[0],
+        y0,
     )
 
 
@@ -88,7 +100,8 @@ def rk4_adjoint_integrate(
     vf: Callable, vf_vjp: Callable, dt: float, substeps: int, params, t0, y0, args
 ):
     """`substeps` classical RK4 steps of size `dt` from `(t0, y0)` with `args` held, in local time
-    (the vector field sees `t0 + i dt`, the step is exactly `dt`, as `integrate_fixed`).
+    as `integrate_fixed` (the step is exactly `dt`, the vector field sees `t0 + s`), so the
+    forward values equal `integrate_fixed` with `FusedRK4` bit for bit.
 
     - `vf(params, t, y, args) -> dy/dt` and `vf_vjp(params, t, y, args, cotangent) ->
       (y_bar, args_bar)` (the VJP in the state and the held arguments only).
@@ -135,7 +148,7 @@ def _bwd(vf, vf_vjp, dt, substeps, res, g):
     # (Keeping the stage points from this pass instead measured the same within noise, with 4x
     # the transient memory.)
     def forward(y, i):
-        return _rk4_stages(vf, params, t0 + i * dt, dt, y, args)[0], y
+        return _rk4_stages(vf, params, *_substep(t0, i, dt), y, args)[0], y
 
     steps = jnp.arange(substeps)
     _, ys = jax.lax.scan(forward, y0, steps)
@@ -143,10 +156,10 @@ def _bwd(vf, vf_vjp, dt, substeps, res, g):
     def backward(carry, inputs):
         g, args_bar, params_bar = carry
         i, y = inputs
-        t = t0 + i * dt
-        stage_points = _rk4_stages(vf, params, t, dt, y, args)[1]
+        times, h = _substep(t0, i, dt)
+        stage_points = _rk4_stages(vf, params, times, h, y, args)[1]
         y_bar, a_bar, p_bar = _rk4_step_adjoint(
-            vf, vf_vjp, params, t, dt, stage_points, args, g, with_params
+            vf, vf_vjp, params, times, h, stage_points, args, g, with_params
         )
         args_bar = jtu.tree_map(jnp.add, args_bar, a_bar)
         if with_params:

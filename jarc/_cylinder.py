@@ -208,6 +208,61 @@ class SingleRodCylinder(AbstractPlant):
             rates.append((self.saturated_command(u[0]) - y[4]) / self.valve_time_constant)
         return jnp.stack(rates)
 
+    def vector_field_vjp(self, t, y: State, u: Input, cotangent: State) -> tuple[State, Input]:
+        """The VJP of `vector_field` in `(y, u)`, written out (see `AbstractPlant`).
+
+        The chain through Eqs. (1)-(5) by hand; the scalar derivatives of the piecewise pieces
+        (pressure and command clips, square roots, volume floors, friction shape) are
+        element-wise forward-mode derivatives of the very functions `vector_field` uses, so
+        kinks and ties differentiate exactly as autodiff does.
+        """
+        x, v, p1, p2 = y[0], y[1], y[2], y[3]
+        g = [cotangent[i] for i in range(self.num_states)]
+        ps, pr = self.supply_pressure, self.return_pressure
+        a1, a2, beta, m = self.piston_area, self.annulus_area, self.bulk_modulus, self.mass
+
+        def slope(f, z):
+            return jax.jvp(f, (z,), (jnp.ones_like(z),))[1]
+
+        command = y[4] if self.valve_lag else u[0]
+        opening = self.saturated_command(command)
+        open_side = opening >= 0
+        p1c, p2c = jnp.clip(p1, pr, ps), jnp.clip(p2, pr, ps)
+        q1, q2 = self.valve_flows(opening, p1, p2)
+        d1, d2 = self.leakage_flows(t)
+        v1, v2 = self.chamber_volumes(x)
+        n1 = -a1 * v + q1 + d1
+        n2 = a2 * v - q2 - d2
+        # cotangents of the two flow balances and of the volumes
+        c1, c2 = g[2] * beta / v1, g[3] * beta / v2
+        x_bar = -c1 * n1 / v1 * slope(lambda z: self.chamber_volumes(z)[0], x) - c2 * n2 / v2 * (
+            slope(lambda z: self.chamber_volumes(z)[1], x)
+        )
+        friction_slope = self.viscous_friction_coefficient + self.coulomb_friction_coefficient * (
+            slope(lambda z: smooth_sign(z, self.friction_sharpness), v)
+        )
+        v_bar = g[0] - g[1] * friction_slope / m - a1 * c1 + a2 * c2
+        root_1 = jnp.where(open_side, safe_sqrt(ps - p1c), safe_sqrt(p1c - pr))
+        root_2 = jnp.where(open_side, safe_sqrt(p2c - pr), safe_sqrt(ps - p2c))
+        droot_1 = slope(
+            lambda z: jnp.where(open_side, safe_sqrt(ps - z), safe_sqrt(z - pr)), p1c
+        ) * slope(lambda z: jnp.clip(z, pr, ps), p1)
+        droot_2 = slope(
+            lambda z: jnp.where(open_side, safe_sqrt(z - pr), safe_sqrt(ps - z)), p2c
+        ) * slope(lambda z: jnp.clip(z, pr, ps), p2)
+        p1_bar = g[1] * a1 / m + c1 * self.valve_flow_gain_1 * opening * droot_1
+        p2_bar = -g[1] * a2 / m - c2 * self.valve_flow_gain_2 * opening * droot_2
+        opening_bar = c1 * self.valve_flow_gain_1 * root_1 - c2 * self.valve_flow_gain_2 * root_2
+        command_bar = opening_bar * slope(self.saturated_command, command)
+        rows = [x_bar, v_bar, p1_bar, p2_bar]
+        if self.valve_lag:
+            tau = self.valve_time_constant
+            rows.append(command_bar - g[4] / tau)
+            u0_bar = g[4] / tau * slope(self.saturated_command, u[0])
+        else:
+            u0_bar = command_bar
+        return jnp.stack(rows), jnp.stack([u0_bar, g[1] / m])
+
     def outputs(self, t, y: State, u: Input) -> dict[str, Array]:
         """Load force $x_3$ (N), acceleration (m/s^2), valve flows $Q_1, Q_2$ (m^3/s), the
         saturated valve command that sets the opening (V) and the chamber volumes (m^3)."""

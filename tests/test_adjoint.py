@@ -200,3 +200,88 @@ def test_adjoint_choice_and_errors():
             PLANT, ctrl, gains, jarc.SineRoad(), horizon=0.005, key=KEY, method="adaptive",
             adjoint="discrete",
         )
+
+
+def test_discrete_path_forward_is_bit_identical_to_autodiff_path():
+    """The discrete adjoint's primal loop rounds step sizes and times as `integrate_fixed` +
+    `FusedRK4` do, so switching `adjoint` changes no forward number."""
+    ctrl = jarc.OneStateARC.from_plant(PLANT)
+    runs = {
+        adjoint: jax.jit(
+            lambda g, adjoint=adjoint: jarc.simulate(
+                PLANT, ctrl, g, jarc.SineRoad(), horizon=0.05, key=KEY, adjoint=adjoint
+            ).states
+        )(ctrl.default_gains())
+        for adjoint in ("discrete", "autodiff")
+    }
+    np.testing.assert_array_equal(np.asarray(runs["discrete"]), np.asarray(runs["autodiff"]))
+
+
+@pytest.mark.parametrize("valve_lag", [False, True])
+def test_cylinder_vjp_matches_autodiff(valve_lag):
+    """Random states across the pressure clips (below P_r, above P_s), zero velocity and zero
+    command (kinks), saturated commands, with the time-varying leakage on."""
+    plant = jarc.SingleRodCylinder(
+        valve_lag=valve_lag, leakage_flow_1=2e-6, leakage_flow_2=1e-6, leakage_ripple_fraction=0.3
+    )
+    assert jarc.SingleRodCylinder.has_hand_written_vjp()
+    hand = jax.jit(lambda t, y, u, v: plant.vector_field_vjp(t, y, u, v))
+    auto = jax.jit(lambda t, y, u, v: jarc.AbstractPlant.vector_field_vjp(plant, t, y, u, v))
+    ps, pr = float(plant.supply_pressure), float(plant.return_pressure)
+    rng = np.random.default_rng(2)
+    worst = 0.0
+    for trial in range(40):
+        y = [rng.uniform(-0.3, 0.3), rng.normal() * 0.3]
+        y += list(rng.uniform(pr - 1e6, ps + 1e6, size=2))
+        y += [rng.normal() * 8.0] if valve_lag else []
+        y, u = np.array(y), np.array([rng.normal() * 8.0, rng.normal() * 100.0])
+        if trial % 4 == 1:
+            y[1] = 0.0
+        if trial % 4 == 3:
+            u[0] = 0.0
+            if valve_lag:
+                y[4] = 0.0
+        t, v = rng.uniform(0.0, 5.0), rng.normal(size=plant.num_states)
+        for h, a in zip(hand(t, y, u, v), auto(t, y, u, v)):
+            worst = max(worst, _max_rel(h, a))
+    print(f"\nSingleRodCylinder(valve_lag={valve_lag}) VJP vs autodiff, worst relative {worst:.1e}")
+    assert worst <= 1e-13
+
+
+def test_cylinder_rollout_discrete_adjoint_equals_autodiff():
+    """Seed 2's Exp. 2 loop (ARC with its 7 adapted parameters), 50 ms: gradient of the
+    tracking cost w.r.t. every gain leaf, and the plant's bulk modulus."""
+    from jarc._seed2 import LoadForce, initial_state, make_driver, make_reference
+
+    plant = jarc.SingleRodCylinder.true_plant()
+    reference, load = make_reference(2), LoadForce()
+    ctrl = jarc.CylinderARC()
+    gains = jarc.CylinderARCGains.exp2("tamed")
+    y0 = initial_state(plant, reference, load)
+
+    def grad(adjoint):
+        def cost(g, p):
+            r = jarc.simulate(
+                p,
+                ctrl,
+                g,
+                load,
+                horizon=0.05,
+                key=KEY,
+                sensor=jarc.SensorChain.ideal((0, 1, 2, 3)),
+                driver=make_driver(),
+                reference=reference,
+                y0=y0,
+                validate=False,
+                adjoint=adjoint,
+            )
+            return jnp.mean((r.states[:, 0] - reference(r.ts)[0]) ** 2)
+
+        return jax.jit(jax.grad(cost, argnums=(0, 1)))(gains, plant)
+
+    discrete, autodiff = grad("discrete"), grad("autodiff")
+    pairs = list(zip(jax.tree_util.tree_leaves(discrete), jax.tree_util.tree_leaves(autodiff)))
+    worst = max(_max_rel(d, a) for d, a in pairs if np.any(np.asarray(a) != 0))
+    print(f"\ncylinder rollout gradient, discrete vs autodiff: worst relative {worst:.1e}")
+    assert worst <= 1e-10
+    assert float(discrete[1].bulk_modulus) != 0.0

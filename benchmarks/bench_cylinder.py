@@ -7,7 +7,8 @@ cylinder ARC (Exp. 2 gains, tamed Gamma) at 1 kHz, ideal sensors, +-10 V saturat
 0.1 ms. The reference loop inlines RK4 on `plant.vector_field` and calls `CylinderARC.step`
 directly (no engine, no sensor chain, no failure flags, no checkpoint). It first checks that
 both compute the same tracking error, then prints control steps per second at each batch size
-(vmapped over the gain K3) and the ratio, measured in the same run.
+(vmapped over the gain K3) and the ratio, measured in the same run; then the gradient of the
+mean squared tracking error with `adjoint="discrete"` (the default) and `"autodiff"`.
 """
 
 import argparse
@@ -36,11 +37,12 @@ def build(horizon):
     ts = ctrl.sample_period
     h = ts / substeps
 
-    def engine(k3):
+    def engine(k3, adjoint="auto"):
         g = eqx.tree_at(lambda x: x.K3, gains, k3)
         r = jarc.simulate(plant, ctrl, g, load, horizon=horizon, key=jax.random.key(0),
                           sensor=jarc.SensorChain.ideal((0, 1, 2, 3)), driver=make_driver(),
-                          reference=ref, y0=y0, substeps=substeps, validate=False)  # fmt: skip
+                          reference=ref, y0=y0, substeps=substeps, validate=False,
+                          adjoint=adjoint)  # fmt: skip
         return r.states[:, 0] - ref(r.ts)[0]
 
     def fused(k3):
@@ -89,6 +91,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--horizon", type=float, default=1.0)
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 64, 256])
+    parser.add_argument("--grad-batch", type=int, default=64)
     args = parser.parse_args()
     engine, fused, n = build(args.horizon)
     z_engine = np.asarray(jax.jit(engine)(60.0))
@@ -104,6 +107,18 @@ def main():
         t_f = timed(jax.jit(jax.vmap(fused)), k3)
         se, sf = b * n / t_e, b * n / t_f
         print(f"{b:>6} {se:>14.4g} {sf:>14.4g} {se / sf:>11.3f}")
+    # gradient of the mean squared tracking error w.r.t. the batch's K3 values, both adjoints
+    b = args.grad_batch
+    k3 = jnp.linspace(50.0, 70.0, b)
+    t_fwd = timed(jax.jit(lambda k: jnp.mean(jax.vmap(engine)(k) ** 2)), k3)
+    print(f"\ngradient, batch {b}: forward {t_fwd:.3f} s")
+    for adjoint in ("discrete", "autodiff"):
+        def cost(k, a=adjoint):
+            return jnp.mean(jax.vmap(lambda q: engine(q, a))(k) ** 2)
+
+        grad = jax.jit(jax.grad(cost))
+        t_g = timed(grad, k3)
+        print(f"  adjoint={adjoint:9s}: {t_g:.3f} s, {t_g / t_fwd:.2f} x forward")
 
 
 if __name__ == "__main__":

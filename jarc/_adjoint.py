@@ -29,13 +29,14 @@ def _axpy(c, x, y):
 
 
 def _substep(t0, i, dt):
-    """Stage times and step size of substep `i`, rounded as `integrate_fixed` + `FusedRK4` round
-    them: local step ends `s = i dt`, `s + dt`, the step `h = (s + dt) - s`, times `t0 + ...`."""
+    """Stage times and step of substep `i`: the times in local time as `integrate_fixed` sums
+    them (`t0 + s`, `s = i dt`), the step exactly `dt`. (`FusedRK4` inside `integrate_fixed`
+    takes `h = (s + dt) - s`, which differs from `dt` by an ulp of `s`; a traced `h` like that
+    made this adjoint's gradient ~15 % slower, measured, so the two paths agree to round-off
+    rather than bit for bit.)"""
     s = i * dt
-    s1 = s + dt
-    h = s1 - s
-    mid = t0 + (s + 0.5 * h)
-    return (t0 + s, mid, mid, t0 + s1), h
+    mid = t0 + (s + 0.5 * dt)
+    return (t0 + s, mid, mid, t0 + (s + dt)), dt
 
 
 def _rk4_stages(vf, params, times, h, y, args):
@@ -100,8 +101,8 @@ def rk4_adjoint_integrate(
     vf: Callable, vf_vjp: Callable, dt: float, substeps: int, params, t0, y0, args
 ):
     """`substeps` classical RK4 steps of size `dt` from `(t0, y0)` with `args` held, in local time
-    as `integrate_fixed` (the step is exactly `dt`, the vector field sees `t0 + s`), so the
-    forward values equal `integrate_fixed` with `FusedRK4` bit for bit.
+    as `integrate_fixed` (the vector field sees `t0 + s`; the step is exactly `dt`), so the
+    forward values equal `integrate_fixed` with `FusedRK4` to round-off.
 
     - `vf(params, t, y, args) -> dy/dt` and `vf_vjp(params, t, y, args, cotangent) ->
       (y_bar, args_bar)` (the VJP in the state and the held arguments only).

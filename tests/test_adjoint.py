@@ -202,9 +202,9 @@ def test_adjoint_choice_and_errors():
         )
 
 
-def test_discrete_path_forward_is_bit_identical_to_autodiff_path():
-    """The discrete adjoint's primal loop rounds step sizes and times as `integrate_fixed` +
-    `FusedRK4` do, so switching `adjoint` changes no forward number."""
+def test_discrete_path_forward_equals_autodiff_path():
+    """Switching `adjoint` changes the forward numbers by round-off only (the discrete loop
+    steps exactly `dt`, `FusedRK4` in `integrate_fixed` takes `(s + dt) - s`)."""
     ctrl = jarc.OneStateARC.from_plant(PLANT)
     runs = {
         adjoint: jax.jit(
@@ -214,7 +214,11 @@ def test_discrete_path_forward_is_bit_identical_to_autodiff_path():
         )(ctrl.default_gains())
         for adjoint in ("discrete", "autodiff")
     }
-    np.testing.assert_array_equal(np.asarray(runs["discrete"]), np.asarray(runs["autodiff"]))
+    d, a = np.asarray(runs["discrete"]), np.asarray(runs["autodiff"])
+    scale = np.max(np.abs(a), axis=0)
+    error = np.max(np.abs(d - a), axis=0) / scale
+    print(f"\nforward, discrete vs autodiff path, relative per state: {error}")
+    assert np.all(error <= 1e-13)
 
 
 @pytest.mark.parametrize("valve_lag", [False, True])

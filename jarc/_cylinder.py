@@ -212,13 +212,13 @@ class SingleRodCylinder(AbstractPlant):
         """The VJP of `vector_field` in `(y, u)`, written out (see `AbstractPlant`).
 
         The chain through Eqs. (1)-(5) by hand; the scalar derivatives of the piecewise pieces
-        (pressure and command clips, square roots, volume floors, friction shape) are
+        (valve flows with their pressure clips and roots, command saturation, volume floors,
+        friction shape) are
         element-wise forward-mode derivatives of the very functions `vector_field` uses, so
         kinks and ties differentiate exactly as autodiff does.
         """
         x, v, p1, p2 = y[0], y[1], y[2], y[3]
         g = [cotangent[i] for i in range(self.num_states)]
-        ps, pr = self.supply_pressure, self.return_pressure
         a1, a2, beta, m = self.piston_area, self.annulus_area, self.bulk_modulus, self.mass
 
         def slope(f, z):
@@ -226,8 +226,6 @@ class SingleRodCylinder(AbstractPlant):
 
         command = y[4] if self.valve_lag else u[0]
         opening = self.saturated_command(command)
-        open_side = opening >= 0
-        p1c, p2c = jnp.clip(p1, pr, ps), jnp.clip(p2, pr, ps)
         q1, q2 = self.valve_flows(opening, p1, p2)
         d1, d2 = self.leakage_flows(t)
         v1, v2 = self.chamber_volumes(x)
@@ -242,17 +240,13 @@ class SingleRodCylinder(AbstractPlant):
             slope(lambda z: smooth_sign(z, self.friction_sharpness), v)
         )
         v_bar = g[0] - g[1] * friction_slope / m - a1 * c1 + a2 * c2
-        root_1 = jnp.where(open_side, safe_sqrt(ps - p1c), safe_sqrt(p1c - pr))
-        root_2 = jnp.where(open_side, safe_sqrt(p2c - pr), safe_sqrt(ps - p2c))
-        droot_1 = slope(
-            lambda z: jnp.where(open_side, safe_sqrt(ps - z), safe_sqrt(z - pr)), p1c
-        ) * slope(lambda z: jnp.clip(z, pr, ps), p1)
-        droot_2 = slope(
-            lambda z: jnp.where(open_side, safe_sqrt(z - pr), safe_sqrt(ps - z)), p2c
-        ) * slope(lambda z: jnp.clip(z, pr, ps), p2)
-        p1_bar = g[1] * a1 / m + c1 * self.valve_flow_gain_1 * opening * droot_1
-        p2_bar = -g[1] * a2 / m - c2 * self.valve_flow_gain_2 * opening * droot_2
-        opening_bar = c1 * self.valve_flow_gain_1 * root_1 - c2 * self.valve_flow_gain_2 * root_2
+        # Eqs. (4)-(5): Q1 depends on (opening, P1) only, Q2 on (opening, P2)
+        dq1_dp1 = slope(lambda z: self.valve_flows(opening, z, p2)[0], p1)
+        dq2_dp2 = slope(lambda z: self.valve_flows(opening, p1, z)[1], p2)
+        dq_dopening = slope(lambda c: jnp.stack(self.valve_flows(c, p1, p2)), opening)
+        p1_bar = g[1] * a1 / m + c1 * dq1_dp1
+        p2_bar = -g[1] * a2 / m - c2 * dq2_dp2
+        opening_bar = c1 * dq_dopening[0] - c2 * dq_dopening[1]
         command_bar = opening_bar * slope(self.saturated_command, command)
         rows = [x_bar, v_bar, p1_bar, p2_bar]
         if self.valve_lag:

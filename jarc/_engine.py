@@ -60,18 +60,20 @@ class Rollout(eqx.Module):
         return self.states[..., 4] - self.signals["filtered_force_demand"]
 
 
+def _closed_loop_vector_field(plant: AbstractPlant, sensor: SensorChain, t, y, args):
+    """Plant plus sensor lags: `y = (plant state, lag state)`, `args = (held input, held noise
+    sample)`."""
+    u, noise = args
+    yp, z = y
+    dyp = plant.vector_field(t, yp, u)
+    if sensor.lag:
+        return dyp, sensor.lag_vector_field(yp, z, noise)
+    return dyp, z
+
+
 def _closed_loop_term(plant: AbstractPlant, sensor: SensorChain):
-    """Plant plus sensor lags as one diffrax term; `args = (held input, held noise sample)`."""
-
-    def vector_field(t, y, args):
-        u, noise = args
-        yp, z = y
-        dyp = plant.vector_field(t, yp, u)
-        if sensor.lag:
-            return dyp, sensor.lag_vector_field(yp, z, noise)
-        return dyp, z
-
-    return diffrax.ODETerm(vector_field)
+    """`_closed_loop_vector_field` as one diffrax term."""
+    return diffrax.ODETerm(lambda t, y, args: _closed_loop_vector_field(plant, sensor, t, y, args))
 
 
 def _closed_loop_adjoint_parts(plant: AbstractPlant, sensor: SensorChain):
@@ -80,13 +82,7 @@ def _closed_loop_adjoint_parts(plant: AbstractPlant, sensor: SensorChain):
     params, static = eqx.partition((plant, sensor), eqx.is_inexact_array)
 
     def vf(params, t, y, args):
-        plant, sensor = eqx.combine(params, static)
-        u, noise = args
-        yp, z = y
-        dyp = plant.vector_field(t, yp, u)
-        if sensor.lag:
-            return dyp, sensor.lag_vector_field(yp, z, noise)
-        return dyp, z
+        return _closed_loop_vector_field(*eqx.combine(params, static), t, y, args)
 
     def vf_vjp(params, t, y, args, cotangent):
         plant, sensor = eqx.combine(params, static)

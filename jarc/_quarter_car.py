@@ -116,7 +116,9 @@ class QuarterCar(AbstractPlant):
         return jnp.stack([x2 - road_velocity, wheel_acc, x4 - x2, body_acc, force_rate, spool_rate])
 
     def vector_field_vjp(self, t, y: State, u: Input, cotangent: State) -> tuple[State, Input]:
-        """The VJP of `vector_field` in `(y, u)`, written out (see `AbstractPlant`).
+        """The VJP of `vector_field` (Eqs. 2.1, 2.2, 3.1, 3.2, 4.2) in `(y, u)`, written out (see
+        `AbstractPlant`): `cotangent` pairs with dy/dt (SI, per state), the results with `y`
+        and `u`.
 
         With $D = P_s - \\mathrm{sgn}(x_{sp})F_a/A_p$ and $u_v = x_{sp}\\sqrt{D}$ for $D > 0$
         (else 0): $\\partial u_v/\\partial x_{sp} = \\sqrt D$ (the sign's derivative is zero) and

@@ -133,7 +133,9 @@ def _fwd(vf, vf_vjp, dt, substeps, params, t0, y0, args):
 
 def _instantiate(ct, like):
     return jtu.tree_map(
-        lambda c, x: jnp.zeros(jnp.shape(x), jnp.result_type(x)) if isinstance(c, SymbolicZero) else c,
+        lambda c, x: (
+            jnp.zeros(jnp.shape(x), jnp.result_type(x)) if isinstance(c, SymbolicZero) else c
+        ),
         ct,
         like,
         is_leaf=lambda c: isinstance(c, SymbolicZero),
@@ -169,9 +171,7 @@ def _bwd(vf, vf_vjp, dt, substeps, res, g):
 
     zeros = lambda x: jtu.tree_map(jnp.zeros_like, x)  # noqa: E731
     carry0 = (g, zeros(args), zeros(params) if with_params else None)
-    (y_bar, args_bar, params_bar), _ = jax.lax.scan(
-        backward, carry0, (steps, ys), reverse=True
-    )
+    (y_bar, args_bar, params_bar), _ = jax.lax.scan(backward, carry0, (steps, ys), reverse=True)
     if not with_params:
         params_bar = zeros(params)
     return params_bar, jnp.zeros_like(t0), y_bar, args_bar

@@ -200,7 +200,9 @@ def simulate(
     if checkpoint is None:
         checkpoint = "controller" if discrete else True
     if checkpoint not in (True, False, "controller"):
-        raise ValueError(f"checkpoint must be True, False, 'controller' or None, got {checkpoint!r}")
+        raise ValueError(
+            f"checkpoint must be True, False, 'controller' or None, got {checkpoint!r}"
+        )
     if validate:
         plant.validate()
         sensor.validate()

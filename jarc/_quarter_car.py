@@ -151,9 +151,7 @@ class QuarterCar(AbstractPlant):
                 rate * self.k3 * dflow_dspool - v5 / tau,
             ]
         )
-        u_bar = jnp.stack(
-            [self.servo_valve_gain * v5 / tau, jnp.zeros_like(v0), cus * wheel - v0]
-        )
+        u_bar = jnp.stack([self.servo_valve_gain * v5 / tau, jnp.zeros_like(v0), cus * wheel - v0])
         return y_bar, u_bar
 
     def outputs(self, t, y: State, u: Input) -> dict[str, Array]:

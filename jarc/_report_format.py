@@ -31,3 +31,12 @@ def jsonable(x):
     except (TypeError, ValueError):
         return str(x)
     return value if math.isfinite(value) else str(value)
+
+
+def write_report(path, lines, timings: dict, figures) -> None:
+    """Write `lines` plus the closing sections every reproduction report ends with (wall times
+    in s on the machine that ran it, and the files written) to `path` as Markdown."""
+    lines = list(lines) + ["", "## Timings (s, this machine)", ""]
+    lines += [f"- {k}: {v:.1f}" for k, v in timings.items()]
+    lines += ["", "## Files", ""] + [f"- `{f}`" for f in figures]
+    path.write_text("\n".join(lines) + "\n")

@@ -14,7 +14,7 @@ import numpy as np
 from ._arc_force import ARCGains
 from ._engine import simulate
 from ._metrics import force_error_std, instability_indicator
-from ._report_format import format_value, jsonable
+from ._report_format import format_value, jsonable, write_report
 from ._roads import SineRoad
 from ._seed1 import (
     DEFAULT_SAMPLE_RATES,
@@ -301,10 +301,7 @@ def _write_report(out, setup, metrics, claims, calibration, study, timings, figu
             f"{r['indicator_max_N']:.1f} | {r['max_current_mA']:.1f} | "
             f"{r['force_demand_max_N']:.0f} | {bool(r['ok'])} |"
         )
-    lines += ["", "## Timings (s)", ""]
-    lines += [f"- {k}: {v:.1f}" for k, v in timings.items()]
-    lines += ["", "## Files", ""] + [f"- `{f}`" for f in figures]
-    (out / "report.md").write_text("\n".join(lines) + "\n")
+    write_report(out / "report.md", lines, timings, figures)
 
 
 def reproduce_seed1(

@@ -9,7 +9,7 @@ import jax
 import numpy as np
 
 from ._cylinder_arc import CylinderARCGains
-from ._report_format import format_value, jsonable
+from ._report_format import format_value, jsonable, write_report
 from ._seed2 import (
     DECIDING_METRICS,
     PAPER_TABLE1,
@@ -358,10 +358,7 @@ def _write_report(out, setup, table, table_other, sensitivity, exp1, zeno, claim
     lines += ["", "## Assumptions this run depends on", "", "| item | value | source |",
               "|---|---|---|"]  # fmt: skip
     lines += [f"| {a} | {b} | {c} |" for a, b, c in ASSUMPTIONS]
-    lines += ["", "## Timings (s, this machine)", ""]
-    lines += [f"- {k}: {v:.1f}" for k, v in timings.items()]
-    lines += ["", "## Files", ""] + [f"- `{f}`" for f in figures]
-    (out / "report.md").write_text("\n".join(lines) + "\n")
+    write_report(out / "report.md", lines, timings, figures)
 
 
 # --- the study -------------------------------------------------------------------------------

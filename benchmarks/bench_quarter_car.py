@@ -120,6 +120,22 @@ def _time(jax, f, args, repeats):
     return first, best
 
 
+def _paired_ratio(jax, fwd, grad, args, pairs):
+    """Median, min and max over `pairs` back-to-back (forward, gradient) calls of gradient wall /
+    forward wall. This VM's speed drifts by 15-25 % over minutes, so best-of timings taken
+    minutes apart can pair a fast gradient with a slow forward; adjacent pairs cannot."""
+    ratios = []
+    for _ in range(pairs):
+        walls = []
+        for f in (fwd, grad):
+            t = time.perf_counter()
+            jax.block_until_ready(f(*args))
+            walls.append(time.perf_counter() - t)
+        ratios.append(walls[1] / walls[0])
+    ratios.sort()
+    return ratios[len(ratios) // 2], ratios[0], ratios[-1]
+
+
 # ------------------------------------------------------------------------------------------------
 # subprocess workers
 # ------------------------------------------------------------------------------------------------
@@ -339,7 +355,7 @@ def main(quick: bool):
         "jarc = default (discrete adjoint, controller-only checkpoint), jarc-autodiff = "
         "adjoint='autodiff' (per-sample checkpoint)"
     )
-    grad_res = {}
+    grad_res, paired = {}, {}
     for b in grad_batches:
         keys = jax.random.split(jax.random.PRNGKey(0), b)
         if ("jarc", b) not in fwd_res:
@@ -364,6 +380,11 @@ def main(quick: bool):
                 f"  {name:13s} batch {b:5d}: {best:.3f} s, {ratio:.2f} x forward, "
                 f"compile {first - best:.2f} s"
             )
+        paired[b] = _paired_ratio(jax, fwd_j, grad_j, (gains, keys), 5 if b <= ref_batch else 2)
+        say(
+            "  jarc          batch {:5d}: gradient/forward in back-to-back pairs: median "
+            "{:.2f}x (range {:.2f}-{:.2f})".format(b, *paired[b])
+        )
 
     # --- 4. memory (fresh subprocesses) ----------------------------------------------------------
     say(f"\n[memory] gradient, batch {mem_batch} x {HORIZON} s, fresh subprocess each")
@@ -449,9 +470,12 @@ def main(quick: bool):
         f"{jarc_rate / np_rate:.0f}x",
         jarc_rate >= 20 * np_rate,
     )
-    for (name, b), (_, _, ratio) in grad_res.items():
-        if name == "jarc":
-            target(f"jarc gradient <= 4x forward (batch {b})", f"{ratio:.2f}x", ratio <= 4)
+    for b, (median, low, high) in paired.items():
+        target(
+            f"jarc gradient <= 4x forward (batch {b}, median of paired runs)",
+            f"{median:.2f}x ({low:.2f}-{high:.2f})",
+            median <= 4,
+        )
     comp_f = fwd_res[("jarc", rb)][0] - fwd_res[("jarc", rb)][1]
     gb = grad_batches[0]
     comp_g = grad_res[("jarc", gb)][0] - grad_res[("jarc", gb)][1]

@@ -9,6 +9,11 @@ states, then runs the exact adjoint of each RK4 step backwards, calling the plan
 `vector_field_vjp` at the four stage points. The result is the same gradient as autodiff of the
 same discrete scheme (tested to round-off), not an approximation of a continuous adjoint.
 
+Under `jax.vmap` both the primal loop and the backward sweep run with the batch axis last
+(`jax.custom_batching.custom_vmap`, see `_batch_last`): each state component is then one
+contiguous row, which saves XLA's CPU backend a layout transpose per RK4 stage (forward 17 %,
+gradient 20-25 % faster for the quarter car's integration at batch 256, measured).
+
 Reverse mode only (a `jax.custom_vjp`): forward mode (`jax.jvp`, `jax.jacfwd`) raises, as it does
 through diffrax's default `RecursiveCheckpointAdjoint`; `jarc.simulate(..., adjoint="autodiff")`
 keeps the autodiff path for it.
@@ -16,6 +21,7 @@ keeps the autodiff path for it.
 
 from collections.abc import Callable
 from functools import partial
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -54,7 +60,7 @@ def _rk4_stages(vf, params, times, h, y, args):
     return y_next, (y, y2, y3, y4)
 
 
-def _rk4_step_adjoint(vf, vf_vjp, params, times, h, stages, args, g, with_params):
+def _rk4_step_adjoint(vf_vjp, param_vjp, params, times, h, stages, args, g):
     """Cotangents `(y_bar, args_bar, params_bar)` of one RK4 step for the output cotangent `g`,
     given its stage points `stages` (from `_rk4_stages`).
 
@@ -68,11 +74,7 @@ def _rk4_step_adjoint(vf, vf_vjp, params, times, h, stages, args, g, with_params
 
     def stage(i, a):
         lam, a_args = vf_vjp(params, times[i], stages[i], args, a)
-        if with_params:
-            _, pullback = jax.vjp(lambda p: vf(p, times[i], stages[i], args), params)
-            (a_params,) = pullback(a)
-        else:
-            a_params = None
+        a_params = None if param_vjp is None else param_vjp(params, times[i], stages[i], args, a)
         return lam, a_args, a_params
 
     scale = lambda c, x: jtu.tree_map(lambda v: c * v, x)  # noqa: E731
@@ -83,17 +85,107 @@ def _rk4_step_adjoint(vf, vf_vjp, params, times, h, stages, args, g, with_params
     total = lambda *xs: jtu.tree_map(lambda *v: sum(v[1:], v[0]), *xs)  # noqa: E731
     y_bar = total(g, lam1, lam2, lam3, lam4)
     args_bar = total(args1, args2, args3, args4)
-    params_bar = total(p1, p2, p3, p4) if with_params else None
+    params_bar = None if param_vjp is None else total(p1, p2, p3, p4)
     return y_bar, args_bar, params_bar
 
 
-def _loop(vf, params, t0, dt, substeps, y0, args):
+class _Fields(NamedTuple):
+    """The per-member functions the loops call: the vector field, its VJP in `(y, args)`, its
+    VJP in the parameters (`None`: parameters not differentiated) and the zero parameter
+    cotangent, each batch-last under `vmap` (see `_batch_last`)."""
+
+    vf: Callable
+    vf_vjp: Callable | None
+    param_vjp: Callable | None
+    param_zeros: Callable
+
+
+def _param_vjp(vf):
+    def param_vjp(params, t, y, args, cotangent):
+        _, pullback = jax.vjp(lambda p: vf(p, t, y, args), params)
+        return pullback(cotangent)[0]
+
+    return param_vjp
+
+
+def _zeros(tree):
+    return jtu.tree_map(jnp.zeros_like, tree)
+
+
+def _batch_last(impl, fields: _Fields, batched_out):
+    """`impl(fields, params, t0, y0, args, *states)` with a `vmap` rule that runs it on
+    batch-last arrays.
+
+    Under `jax.vmap` every batched operand arrives as `(batch, ...)`, and a state built with
+    `jnp.stack` inside the vector field is a `(batch, n)` array whose components are strided
+    columns: XLA's CPU backend then computes each stage's `stack` as `(n, batch)` and copies it
+    back into the carried layout, three extra kernels per RK4 substep. The rule instead moves
+    the batch axis last (broadcasting `y0`, `args` and the state-shaped `states` to batched),
+    `vmap`s the fields over that axis and runs `impl` on the result, so each component is one
+    contiguous `(batch,)` row. Measured on the quarter car at batch 256: plant + lag
+    integration forward 17 % and gradient 20-25 % faster. Unbatched `params` are not broadcast
+    (the vector field's constants stay constants); their cotangent comes back per member, as a
+    `vmap` of a gradient needs it (JAX sums it where the batch is inside the differentiation).
+
+    `batched_out(params_batched)` gives the output's batched flags (a pytree of bools); every
+    output leaf flagged batched comes back as `(batch, ...)`.
+    """
+
+    @jax.custom_batching.custom_vmap
+    def run(params, t0, y0, args, *states):
+        return impl(fields, params, t0, y0, args, *states)
+
+    @run.def_vmap
+    def _rule(axis_size, in_batched, params, t0, y0, args, *states):
+        p_in, t_in = in_batched[0], in_batched[1]
+
+        def last(x, batched):
+            if batched:
+                return jnp.moveaxis(x, 0, -1)
+            return jnp.broadcast_to(jnp.asarray(x)[..., None], jnp.shape(x) + (axis_size,))
+
+        params = jtu.tree_map(lambda x, b: jnp.moveaxis(x, 0, -1) if b else x, params, p_in)
+        t0 = jnp.moveaxis(t0, 0, -1) if t_in else t0
+        y0, args, *states = (
+            jtu.tree_map(last, x, b) for x, b in zip((y0, args, *states), in_batched[2:])
+        )
+        p_axes = jtu.tree_map(lambda b: -1 if b else None, p_in)
+        axes = (p_axes, -1 if t_in else None, -1, -1)
+        vmapped = lambda f, *extra: jax.vmap(f, in_axes=axes + extra, out_axes=-1)  # noqa: E731
+        batched_fields = _Fields(
+            vf=vmapped(fields.vf),
+            vf_vjp=None if fields.vf_vjp is None else vmapped(fields.vf_vjp, -1),
+            param_vjp=None if fields.param_vjp is None else vmapped(fields.param_vjp, -1),
+            param_zeros=lambda p: jtu.tree_map(
+                lambda x, b: jnp.zeros_like(x) if b else jnp.zeros(jnp.shape(x) + (axis_size,)),
+                p,
+                p_in,
+            ),
+        )
+        out = impl(batched_fields, params, t0, y0, args, *states)
+        flags = batched_out(p_in)
+        out = jtu.tree_map(lambda x, b: jnp.moveaxis(x, -1, 0) if b else x, out, flags)
+        return out, flags
+
+    return run
+
+
+def _loop_impl(dt, substeps, fields, params, t0, y0, args):
     return jax.lax.fori_loop(
         0,
         substeps,
-        lambda i, y: _rk4_stages(vf, params, *_substep(t0, i, dt), y, args)[0],
+        lambda i, y: _rk4_stages(fields.vf, params, *_substep(t0, i, dt), y, args)[0],
         y0,
     )
+
+
+def _loop(vf, params, t0, dt, substeps, y0, args):
+    run = _batch_last(
+        partial(_loop_impl, dt, substeps),
+        _Fields(vf, None, None, _zeros),
+        lambda p_in: jtu.tree_map(lambda _: True, y0),
+    )
+    return run(params, t0, y0, args)
 
 
 @partial(jax.custom_vjp, nondiff_argnums=(0, 1, 2, 3))
@@ -142,38 +234,49 @@ def _instantiate(ct, like):
     )
 
 
-def _bwd(vf, vf_vjp, dt, substeps, res, g):
-    params, t0, y0, args, flag = res
-    with_params = flag is not None
-    g = _instantiate(g, y0)
+def _sweep_impl(dt, substeps, fields, params, t0, y0, args, g):
+    """`(params_bar, y_bar, args_bar)` of the interval for the output cotangent `g`."""
 
     # Recompute the interval's substep states; each adjoint step recomputes its stage points.
     # (Keeping the stage points from this pass instead measured the same within noise, with 4x
     # the transient memory.)
     def forward(y, i):
-        return _rk4_stages(vf, params, *_substep(t0, i, dt), y, args)[0], y
+        return _rk4_stages(fields.vf, params, *_substep(t0, i, dt), y, args)[0], y
 
     steps = jnp.arange(substeps)
     _, ys = jax.lax.scan(forward, y0, steps)
+    with_params = fields.param_vjp is not None
 
     def backward(carry, inputs):
         g, args_bar, params_bar = carry
         i, y = inputs
         times, h = _substep(t0, i, dt)
-        stage_points = _rk4_stages(vf, params, times, h, y, args)[1]
+        stage_points = _rk4_stages(fields.vf, params, times, h, y, args)[1]
         y_bar, a_bar, p_bar = _rk4_step_adjoint(
-            vf, vf_vjp, params, times, h, stage_points, args, g, with_params
+            fields.vf_vjp, fields.param_vjp, params, times, h, stage_points, args, g
         )
         args_bar = jtu.tree_map(jnp.add, args_bar, a_bar)
         if with_params:
             params_bar = jtu.tree_map(jnp.add, params_bar, p_bar)
         return (y_bar, args_bar, params_bar), None
 
-    zeros = lambda x: jtu.tree_map(jnp.zeros_like, x)  # noqa: E731
-    carry0 = (g, zeros(args), zeros(params) if with_params else None)
+    carry0 = (g, _zeros(args), fields.param_zeros(params) if with_params else None)
     (y_bar, args_bar, params_bar), _ = jax.lax.scan(backward, carry0, (steps, ys), reverse=True)
     if not with_params:
-        params_bar = zeros(params)
+        params_bar = fields.param_zeros(params)
+    return params_bar, y_bar, args_bar
+
+
+def _bwd(vf, vf_vjp, dt, substeps, res, g):
+    params, t0, y0, args, flag = res
+    g = _instantiate(g, y0)
+    everything = lambda tree: jtu.tree_map(lambda _: True, tree)  # noqa: E731
+    sweep = _batch_last(
+        partial(_sweep_impl, dt, substeps),
+        _Fields(vf, vf_vjp, None if flag is None else _param_vjp(vf), _zeros),
+        lambda p_in: (everything(p_in), everything(y0), everything(args)),
+    )
+    params_bar, y_bar, args_bar = sweep(params, t0, y0, args, g)
     return params_bar, jnp.zeros_like(t0), y_bar, args_bar
 
 

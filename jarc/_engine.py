@@ -154,7 +154,7 @@ def simulate(
       with a PID step-size controller on every sample interval (validation path; `rtol`, `atol`).
     - `adjoint`: how reverse mode goes through the integration between samples. `"discrete"`:
       the hand-written discrete adjoint of `FusedRK4` (`jarc.rk4_adjoint_integrate`: the same
-      gradient as autodiff to round-off, 1.7x faster at batch 256, reverse mode only);
+      gradient as autodiff to round-off, 1.5-1.7x faster at batch 256, reverse mode only);
       `"autodiff"`: JAX autodiff through the stages (needed for `jax.jvp`/`jax.jacfwd`);
       `"auto"` (default): `"discrete"` where the plant writes out `vector_field_vjp` and the
       fixed path runs `FusedRK4`, else `"autodiff"`.

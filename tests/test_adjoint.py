@@ -134,6 +134,86 @@ def test_rk4_adjoint_equals_autodiff_of_the_same_scheme(substeps):
     np.testing.assert_allclose(np.asarray(batched), np.asarray(singles), rtol=1e-13)
 
 
+def _duffing_costs(substeps=3, dt=0.013):
+    """`(adjoint, autodiff)` costs of one interval as functions of (stiffness, t0, y0, u)."""
+    weights = jnp.array([1.3, -0.7])
+
+    def adjoint_cost(k, t0, y0, u):
+        params = _Duffing(stiffness=k, cubic=jnp.asarray(1.5))
+        vf, vjp = _duffing_parts(params)
+        y1 = jarc.rk4_adjoint_integrate(vf, vjp, dt, substeps, params, t0, y0, u)
+        return jnp.sum(weights * y1**2)
+
+    def autodiff_cost(k, t0, y0, u):
+        p = _Duffing(stiffness=k, cubic=jnp.asarray(1.5))
+        term = diffrax.ODETerm(lambda t, y, a: p.vector_field(t, y, a))
+        return jnp.sum(
+            weights * integrate_fixed(jarc.FusedRK4(), term, t0, dt, y0, u, substeps) ** 2
+        )
+
+    return adjoint_cost, autodiff_cost
+
+
+@pytest.mark.parametrize("batched", ["y0", "u", "params", "t0", "y0 u", "all"])
+def test_rk4_adjoint_under_vmap(batched):
+    """The adjoint's batch-last `vmap` rule, for each set of batched operands: values and the
+    cotangents of (stiffness, y0, u) equal autodiff of the same scheme member by member."""
+    adjoint_cost, autodiff_cost = _duffing_costs()
+    n = 3
+    members = {
+        "params": jnp.array([4.0, 2.5, 7.0]),
+        "t0": jnp.array([0.37, 0.0, 1.1]),
+        "y0": jnp.array([[0.4, -0.2], [0.8, 0.1], [-0.3, 0.5]]),
+        "u": jnp.array([[0.8], [-0.4], [1.7]]),
+    }
+    shared = {"params": jnp.asarray(4.0), "t0": jnp.asarray(0.37), "y0": members["y0"][0],
+              "u": members["u"][0]}  # fmt: skip
+    names = ("params", "t0", "y0", "u")
+    on = set(names) if batched == "all" else set(batched.split())
+    operands = [members[k] if k in on else shared[k] for k in names]
+    axes = tuple(0 if k in on else None for k in names)
+    value_grad = jax.value_and_grad(adjoint_cost, argnums=(0, 2, 3))
+    values, grads = jax.jit(jax.vmap(value_grad, in_axes=axes))(*operands)
+    reference = jax.jit(jax.value_and_grad(autodiff_cost, argnums=(0, 2, 3)))
+    for m in range(n):
+        member = [members[k][m] if k in on else shared[k] for k in names]
+        v, g = reference(*member)
+        np.testing.assert_allclose(float(values[m]), float(v), rtol=1e-14)
+        for got, want in zip(grads, g):
+            np.testing.assert_allclose(np.asarray(got[m]), np.asarray(want), rtol=1e-12, atol=1e-15)
+    # an unbatched parameter's cotangent through a batch: the sum of the members'
+    if "params" not in on:
+        total = jax.jit(
+            jax.grad(lambda k: jnp.sum(jax.vmap(adjoint_cost, in_axes=axes)(k, *operands[1:])))
+        )(shared["params"])
+        want = sum(
+            reference(
+                shared["params"], *[members[k][m] if k in on else shared[k] for k in names[1:]]
+            )[1][0]
+            for m in range(n)
+        )
+        np.testing.assert_allclose(float(total), float(want), rtol=1e-12)
+
+
+def test_rk4_adjoint_under_nested_vmap():
+    """vmap over initial states of vmap over inputs (the rule runs at the inner level; the outer
+    level batches its body): values and state cotangents equal autodiff member by member."""
+    adjoint_cost, autodiff_cost = _duffing_costs()
+    k, t0 = jnp.asarray(4.0), jnp.asarray(0.2)
+    ys = jnp.array([[0.4, -0.2], [0.8, 0.1]])
+    us = jnp.array([[0.8], [-0.4], [1.7]])
+    value_grad = jax.value_and_grad(adjoint_cost, argnums=(2, 3))
+    inner = jax.vmap(value_grad, in_axes=(None, None, None, 0))
+    values, (gy, gu) = jax.jit(jax.vmap(inner, in_axes=(None, None, 0, None)))(k, t0, ys, us)
+    reference = jax.jit(jax.value_and_grad(autodiff_cost, argnums=(2, 3)))
+    for i in range(2):
+        for j in range(3):
+            v, (ry, ru) = reference(k, t0, ys[i], us[j])
+            np.testing.assert_allclose(float(values[i, j]), float(v), rtol=1e-14)
+            np.testing.assert_allclose(np.asarray(gy[i, j]), np.asarray(ry), rtol=1e-12)
+            np.testing.assert_allclose(np.asarray(gu[i, j]), np.asarray(ru), rtol=1e-12)
+
+
 PLANT = jarc.QuarterCar()
 KEY = jax.random.key(3)
 
@@ -159,6 +239,7 @@ def test_simulate_discrete_adjoint_equals_autodiff():
     ctrl = jarc.OneStateARC.from_plant(PLANT)
     gains = ctrl.default_gains()
     sensor = jarc.SensorChain.quarter_car()
+
     def grad(adjoint):
         cost = lambda g, p, s: _cost(ctrl, g, p, s, adjoint)  # noqa: E731
         return jax.jit(jax.grad(cost, argnums=(0, 1, 2)))(gains, PLANT, sensor)
@@ -197,7 +278,13 @@ def test_adjoint_choice_and_errors():
         cost(gains, "backsolve")
     with pytest.raises(ValueError, match="FusedRK4 on the fixed path"):
         jarc.simulate(
-            PLANT, ctrl, gains, jarc.SineRoad(), horizon=0.005, key=KEY, method="adaptive",
+            PLANT,
+            ctrl,
+            gains,
+            jarc.SineRoad(),
+            horizon=0.005,
+            key=KEY,
+            method="adaptive",
             adjoint="discrete",
         )
 
@@ -208,9 +295,11 @@ def test_discrete_path_forward_equals_autodiff_path():
     ctrl = jarc.OneStateARC.from_plant(PLANT)
     runs = {
         adjoint: jax.jit(
-            lambda g, adjoint=adjoint: jarc.simulate(
-                PLANT, ctrl, g, jarc.SineRoad(), horizon=0.05, key=KEY, adjoint=adjoint
-            ).states
+            lambda g, adjoint=adjoint: (
+                jarc.simulate(
+                    PLANT, ctrl, g, jarc.SineRoad(), horizon=0.05, key=KEY, adjoint=adjoint
+                ).states
+            )
         )(ctrl.default_gains())
         for adjoint in ("discrete", "autodiff")
     }

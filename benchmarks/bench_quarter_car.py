@@ -160,9 +160,7 @@ def worker_memory(cfg):
     and the process peak RSS."""
     jax, jarc, R, plant, ctrl, gains, road = _setup(True)
     if cfg["impl"] == "jarc":
-        e1 = _jarc_e1(
-            jarc, plant, ctrl, road, checkpoint=cfg["checkpoint"], adjoint=cfg["adjoint"]
-        )
+        e1 = _jarc_e1(jarc, plant, ctrl, road, checkpoint=cfg["checkpoint"], adjoint=cfg["adjoint"])
     else:
         consts = R.LoopConstants.from_jarc(
             plant, ctrl, jarc.SensorChain.quarter_car(), jarc.CurrentDriver()
@@ -385,6 +383,34 @@ def main(quick: bool):
             "  jarc          batch {:5d}: gradient/forward in back-to-back pairs: median "
             "{:.2f}x (range {:.2f}-{:.2f})".format(b, *paired[b])
         )
+
+    # --- 3b. a plant without a written-out VJP (a user's plant) -----------------------------------
+    nb = 64 if quick else ref_batch
+    say(
+        f"\n[plant without vector_field_vjp] QuarterCar with the autodiff VJP, batch {nb}: "
+        "default (discrete adjoint, autodiff VJP at the stage points) vs adjoint='autodiff'"
+    )
+
+    class QuarterCarWithoutVJP(jarc.QuarterCar):
+        vector_field_vjp = jarc.AbstractPlant.vector_field_vjp
+
+    user_plant = QuarterCarWithoutVJP()
+    keys = jax.random.split(jax.random.PRNGKey(0), nb)
+    user = {}
+    for adjoint in ("auto", "autodiff"):
+        f, g = _programs(jax, _jarc_e1(jarc, user_plant, ctrl, road, adjoint=adjoint))
+        user[adjoint] = (
+            _time(jax, f, (gains, keys), reps_f)[1],
+            _time(jax, g, (gains, keys), reps_g)[1],
+        )
+        say(
+            f"  {adjoint:8s}: forward {user[adjoint][0]:.3f} s, gradient {user[adjoint][1]:.3f} s "
+            f"({user[adjoint][1] / user[adjoint][0]:.2f}x)"
+        )
+    say(
+        f"  default / autodiff wall: forward {user['auto'][0] / user['autodiff'][0]:.2f}, "
+        f"gradient {user['auto'][1] / user['autodiff'][1]:.2f}"
+    )
 
     # --- 4. memory (fresh subprocesses) ----------------------------------------------------------
     say(f"\n[memory] gradient, batch {mem_batch} x {HORIZON} s, fresh subprocess each")

@@ -154,10 +154,13 @@ def simulate(
       with a PID step-size controller on every sample interval (validation path; `rtol`, `atol`).
     - `adjoint`: how reverse mode goes through the integration between samples. `"discrete"`:
       the hand-written discrete adjoint of `FusedRK4` (`jarc.rk4_adjoint_integrate`: the same
-      gradient as autodiff to round-off, 1.5-1.7x faster at batch 256, reverse mode only);
-      `"autodiff"`: JAX autodiff through the stages (needed for `jax.jvp`/`jax.jacfwd`);
-      `"auto"` (default): `"discrete"` where the plant writes out `vector_field_vjp` and the
-      fixed path runs `FusedRK4`, else `"autodiff"`.
+      gradient as autodiff to round-off, reverse mode only), calling the plant's
+      `vector_field_vjp` (written out for both jarc plants: gradient 1.5-1.7x faster than
+      `"autodiff"` at batch 256; for a plant without one, autodiff of its vector field at the
+      stage points: forward 13-15 % faster than `"autodiff"`, gradient 0.84-1.05x its time,
+      measured on the quarter car); `"autodiff"`: JAX autodiff through the stages (needed for
+      `jax.jvp`/`jax.jacfwd`); `"auto"` (default): `"discrete"` where the fixed path runs
+      `FusedRK4`, else `"autodiff"`.
     - `checkpoint`: what the backward pass rematerialises (`jax.checkpoint`). `True`: each whole
       sample, so only the per-sample carries are kept; `"controller"`: the sensor sampling,
       controller step and driver only; `False`: nothing. Default (`None`): `True` with the
@@ -194,9 +197,7 @@ def simulate(
             "adjoint='discrete' is the adjoint of FusedRK4 on the fixed path; got "
             f"method={method!r}, solver={type(solver).__name__}"
         )
-    discrete = adjoint == "discrete" or (
-        adjoint == "auto" and method == "fixed" and rk4 and plant.has_hand_written_vjp()
-    )
+    discrete = adjoint == "discrete" or (adjoint == "auto" and method == "fixed" and rk4)
     if checkpoint is None:
         checkpoint = "controller" if discrete else True
     if checkpoint not in (True, False, "controller"):

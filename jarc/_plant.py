@@ -51,10 +51,13 @@ class AbstractPlant(eqx.Module):
         """$(\\bar y, \\bar u) = (v^\\top\\partial f/\\partial y, v^\\top\\partial f/\\partial u)$ for the
         cotangent $v$ of $\\dot y$ (the parameters' cotangent is not part of it).
 
-        This default is reverse-mode autodiff. A plant that overrides it with the derivative
-        written out gets jarc's discrete-adjoint integrator (`jarc.simulate(adjoint="auto")`),
-        whose backward pass XLA fuses far better than the autodiff transpose (see
-        `benchmarks/`). An override must equal this default to round-off (tested per plant).
+        This default is reverse-mode autodiff. jarc's discrete-adjoint integrator
+        (`jarc.simulate`'s default on the fixed `FusedRK4` path) calls it at every RK4 stage
+        point in the backward pass. With it, the gradient costs about what `adjoint="autodiff"`
+        costs. Overriding it with the derivative written out as element-wise code, which XLA
+        fuses far better than the autodiff transpose, made the quarter car's gradient 1.5-1.7x
+        faster (see `benchmarks/`). An override must equal this default to round-off (tested
+        per plant).
         """
         _, pullback = jax.vjp(lambda y, u: self.vector_field(t, y, u), y, u)
         return pullback(cotangent)

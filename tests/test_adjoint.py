@@ -289,6 +289,47 @@ def test_adjoint_choice_and_errors():
         )
 
 
+class _QuarterCarWithoutVJP(jarc.QuarterCar):
+    """A user plant as one would import it: the vector field only, no written-out VJP."""
+
+    vector_field_vjp = jarc.AbstractPlant.vector_field_vjp
+
+
+def test_plant_without_hand_written_vjp_takes_the_discrete_adjoint():
+    """The default (`"auto"`) runs the discrete adjoint with the autodiff VJP at the stage
+    points for a plant that writes out no VJP (reverse mode only, so `jvp` raises), and its
+    gradient equals `adjoint="autodiff"` to round-off."""
+    plant = _QuarterCarWithoutVJP()
+    assert not plant.has_hand_written_vjp()
+    ctrl = jarc.OneStateARC.from_plant(plant)
+    gains = ctrl.default_gains()
+    sensor = jarc.SensorChain.quarter_car()
+    tangent = jax.tree_util.tree_map(jnp.zeros_like, gains)
+    cost = lambda g, adjoint: _cost(ctrl, g, plant, sensor, adjoint, horizon=0.02)  # noqa: E731
+    with pytest.raises(TypeError, match="custom_vjp"):
+        jax.jit(lambda g, t: jax.jvp(lambda g: cost(g, "auto"), (g,), (t,)))(gains, tangent)
+    auto = jax.jit(jax.grad(lambda g: cost(g, "auto")))(gains)
+    reference = jax.jit(jax.grad(lambda g: cost(g, "autodiff")))(gains)
+    leaves = zip(jax.tree_util.tree_leaves(auto), jax.tree_util.tree_leaves(reference))
+    worst = max(_max_rel(a, b) for a, b in leaves if np.any(np.asarray(b) != 0))
+    print(
+        f"\nplant without a written VJP, default vs autodiff gradient: worst relative {worst:.1e}"
+    )
+    assert worst <= 1e-11
+    # under vmap over initial states (the batch-last rule with the autodiff VJP)
+    y0s = plant.equilibrium() + jnp.array([[0.0] * 6, [1e-3, 0.0, 2e-3, 0.0, 50.0, 0.0]])
+
+    def cost_y0(y0, adjoint):
+        r = jarc.simulate(plant, ctrl, gains, jarc.SineRoad(), horizon=0.02, key=KEY,
+                          sensor=sensor, y0=y0, adjoint=adjoint)  # fmt: skip
+        return jnp.mean(r.force_error**2)
+
+    batched = jax.jit(jax.vmap(jax.grad(lambda y: cost_y0(y, "auto"))))(y0s)
+    single = jax.jit(jax.grad(lambda y: cost_y0(y, "autodiff")))
+    for y0, got in zip(y0s, batched):
+        assert _max_rel(got, single(y0)) <= 1e-11
+
+
 def test_discrete_path_forward_equals_autodiff_path():
     """Switching `adjoint` changes the forward numbers by round-off only (the discrete loop
     steps exactly `dt`, `FusedRK4` in `integrate_fixed` takes `(s + dt) - s`)."""

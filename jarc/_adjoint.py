@@ -112,6 +112,11 @@ def _zeros(tree):
     return jtu.tree_map(jnp.zeros_like, tree)
 
 
+def _all_batched(tree):
+    """`batched_out` flags for a pytree every leaf of which comes back batched."""
+    return jtu.tree_map(lambda _: True, tree)
+
+
 def _batch_last(impl, fields: _Fields, batched_out):
     """`impl(fields, params, t0, y0, args, *states)` with a `vmap` rule that runs it on
     batch-last arrays.
@@ -183,7 +188,7 @@ def _loop(vf, params, t0, dt, substeps, y0, args):
     run = _batch_last(
         partial(_loop_impl, dt, substeps),
         _Fields(vf, None, None, _zeros),
-        lambda p_in: jtu.tree_map(lambda _: True, y0),
+        lambda p_in: _all_batched(y0),
     )
     return run(params, t0, y0, args)
 
@@ -201,7 +206,9 @@ def rk4_adjoint_integrate(
     - `params`: a pytree of arrays the vector field reads. Its cotangent is computed only when
       it is differentiated (by autodiff of `vf` at the stage points: correct, not fast).
 
-    The time `t0` gets a zero cotangent (sample instants are not differentiated).
+    The time `t0` gets a zero cotangent (sample instants are not differentiated). Under
+    `jax.vmap` the loops run with the batch axis last (`_batch_last`); unbatched `params` are
+    not broadcast. Units are those of `vf` (`dt` in the unit of `t`).
     """
     return _loop(vf, params, t0, dt, substeps, y0, args)
 
@@ -270,11 +277,10 @@ def _sweep_impl(dt, substeps, fields, params, t0, y0, args, g):
 def _bwd(vf, vf_vjp, dt, substeps, res, g):
     params, t0, y0, args, flag = res
     g = _instantiate(g, y0)
-    everything = lambda tree: jtu.tree_map(lambda _: True, tree)  # noqa: E731
     sweep = _batch_last(
         partial(_sweep_impl, dt, substeps),
         _Fields(vf, vf_vjp, None if flag is None else _param_vjp(vf), _zeros),
-        lambda p_in: (everything(p_in), everything(y0), everything(args)),
+        lambda p_in: (_all_batched(p_in), _all_batched(y0), _all_batched(args)),
     )
     params_bar, y_bar, args_bar = sweep(params, t0, y0, args, g)
     return params_bar, jnp.zeros_like(t0), y_bar, args_bar

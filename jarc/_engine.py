@@ -166,7 +166,8 @@ def simulate(
       controller step and driver only; `False`: nothing. Default (`None`): `True` with the
       autodiff adjoint (whose residuals are O(samples x substeps x stages)), `"controller"`
       with the discrete one (which keeps one state per sample itself). Measured in
-      `benchmarks/`: fastest of the three, and within 4 GB at batch 1024 x 3 s.
+      `benchmarks/` with the discrete adjoint: as fast as `False` (which needs 3.5 GB of XLA
+      temp at batch 1024 x 3 s, against 2.1 GB) and faster than `True`.
 
     Works under `jit`, `vmap` (over gains, plant parameters, roads, keys) and `grad`; under
     `jvp` with `adjoint="autodiff"`.

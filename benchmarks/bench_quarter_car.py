@@ -13,7 +13,8 @@ quantisation off in all three, std(e1) to 1e-6 relative; also with noise and qua
 jarc vs fused, which share the noise draw). See README.md for the meaning of each column.
 Every timing is the best of several repeats after compilation; ratios are between timings taken
 in the same run. Peak memory, float32, and the runtime on all cores, on one core
-(`jarc.use_cpu_cores(1)`) and with the batch sharded over one CPU device per core are measured
+(`jarc.use_cpu_cores(1)`) and with the batch split over one CPU device per core
+(`jarc.use_cpu_devices`, `jarc.batch_map`) are measured
 in fresh subprocesses.
 """
 
@@ -24,6 +25,7 @@ import resource
 import subprocess
 import sys
 import time
+from functools import partial
 
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -99,30 +101,21 @@ def _fused_e1(R, consts, horizon=HORIZON, checkpoint=False, noise=True, quantize
     return f
 
 
-def _programs(jax, e1_fn, per_member_gains=False):
+def _programs(jax, e1_fn, split=False):
     """Forward (std(e1) per member) and gradient (mean-squared e1 w.r.t. the gains), jitted.
 
-    `per_member_gains`: the gradient broadcasts the gains to the batch before the `vmap`, so
-    each member's gains cotangent stays its own through the loop and the batch sum happens
-    once, after it (the same gradient; with a sharded batch it avoids a cross-device sum at
-    every sample)."""
+    `split`: the batch through `jarc.batch_map` (split over the devices JAX has, the gains
+    broadcast per member) instead of a plain `jax.vmap` with shared gains."""
     import jax.numpy as jnp
 
-    batched = jax.vmap(e1_fn, in_axes=(None, 0))
-    fwd = jax.jit(lambda g, k: jnp.std(batched(g, k), axis=1))
-    if per_member_gains:
+    import jarc
 
-        def loss(g, k):
-            n = k.shape[0]
-            g = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), g)
-            return jnp.mean(jax.vmap(e1_fn)(g, k) ** 2)
-
+    if split:
+        batched = partial(jarc.batch_map, e1_fn)
     else:
-
-        def loss(g, k):
-            return jnp.mean(batched(g, k) ** 2)
-
-    return fwd, jax.jit(jax.grad(loss))
+        batched = jax.vmap(e1_fn, in_axes=(None, 0))
+    fwd = jax.jit(lambda g, k: jnp.std(batched(g, k), axis=1))
+    return fwd, jax.jit(jax.grad(lambda g, k: jnp.mean(batched(g, k) ** 2)))
 
 
 def _time(jax, f, args, repeats):
@@ -178,6 +171,27 @@ def _numpy_rate(R, consts, gains, batch, horizon, repeats=2):
         )
         best = min(best, time.perf_counter() - t)
     return batch * n_np / best, best
+
+
+def _numpy_paired(jax, R, consts, fwd, gains, keys, horizon_np, pairs):
+    """jarc forward against NumPy in `pairs` back-to-back (NumPy, jarc) calls at the same batch:
+    `(median, min, max)` of the throughput ratio, and the medians of both throughputs. NumPy's
+    speed on this VM varies by 25 % between minutes; adjacent calls see the same machine."""
+    n = keys.shape[0] * int(round(HORIZON * 2000))
+    rates = []
+    for _ in range(pairs):
+        numpy_rate = _numpy_rate(R, consts, gains, keys.shape[0], horizon_np, repeats=1)[0]
+        t = time.perf_counter()
+        jax.block_until_ready(fwd(gains, keys))
+        rates.append((n / (time.perf_counter() - t), numpy_rate))
+    ratios = sorted(j / p for j, p in rates)
+    mid = len(rates) // 2
+    return {
+        "ratio": ratios[mid],
+        "ratio_range": (ratios[0], ratios[-1]),
+        "jarc_steps_per_s": sorted(j for j, _ in rates)[mid],
+        "numpy_steps_per_s": sorted(p for _, p in rates)[mid],
+    }
 
 
 # ------------------------------------------------------------------------------------------------
@@ -261,35 +275,22 @@ def worker_float(cfg):
 def worker_cores(cfg):
     """Forward and gradient of the default scenario with XLA's CPU runtime on `cores` cores
     (`jarc.use_cpu_cores`, called before the backend starts; `None`: every core, XLA's
-    default), and with the batch sharded over `devices` CPU devices (`jax_num_cpu_devices`;
-    default 1): per batch, `pairs` back-to-back (forward, gradient) calls after a warm-up."""
-    import jax
+    default), and with the batch split over `devices` CPU devices (`jarc.use_cpu_devices` and
+    `jarc.batch_map`; default 1, a plain `vmap`): per batch, `pairs` back-to-back (forward,
+    gradient) calls after a warm-up; with `numpy_pairs`, the forward against NumPy in
+    back-to-back pairs at `numpy_batch`."""
+    import jarc
 
     devices = cfg.get("devices", 1)
     if devices > 1:
-        jax.config.update("jax_num_cpu_devices", devices)
+        jarc.use_cpu_devices(devices)
     if cfg["cores"] is not None:
-        import jarc
-
         jarc.use_cpu_cores(cfg["cores"])
     jax, jarc, R, plant, ctrl, gains, road = _setup(True)
-    fwd, grad = _programs(jax, _jarc_e1(jarc, plant, ctrl, road), devices > 1)
+    fwd, grad = _programs(jax, _jarc_e1(jarc, plant, ctrl, road), split=devices > 1)
     out = {"cpus": len(os.sched_getaffinity(0)), "devices": len(jax.devices())}
-    if cfg.get("numpy_batch"):
-        consts = R.LoopConstants.from_jarc(
-            plant, ctrl, jarc.SensorChain.quarter_car(), jarc.CurrentDriver()
-        )
-        out["numpy_steps_per_s"] = _numpy_rate(
-            R, consts, gains, cfg["numpy_batch"], cfg["numpy_horizon"]
-        )[0]
-    if devices > 1:
-        from jax.sharding import AxisType, NamedSharding, PartitionSpec
-
-        mesh = jax.make_mesh((devices,), ("batch",), axis_types=(AxisType.Auto,))
-        sharding = NamedSharding(mesh, PartitionSpec("batch"))
     for b, pairs in cfg["batches"]:
-        keys = jax.random.split(jax.random.PRNGKey(0), b)
-        args = (gains, jax.device_put(keys, sharding) if devices > 1 else keys)
+        args = (gains, jax.random.split(jax.random.PRNGKey(0), b))
         _pairs(jax, fwd, grad, args, 1)  # compile and warm up
         f_walls, g_walls = _pairs(jax, fwd, grad, args, pairs)
         ratios = sorted(g / f for f, g in zip(f_walls, g_walls))
@@ -299,6 +300,15 @@ def worker_cores(cfg):
             "ratio": ratios[len(ratios) // 2],
             "ratio_range": (ratios[0], ratios[-1]),
         }
+    if cfg.get("numpy_pairs"):
+        consts = R.LoopConstants.from_jarc(
+            plant, ctrl, jarc.SensorChain.quarter_car(), jarc.CurrentDriver()
+        )
+        keys = jax.random.split(jax.random.PRNGKey(0), cfg["numpy_batch"])
+        jax.block_until_ready(fwd(gains, keys))
+        out["numpy"] = _numpy_paired(
+            jax, R, consts, fwd, gains, keys, cfg["numpy_horizon"], cfg["numpy_pairs"]
+        )
     return out
 
 
@@ -336,6 +346,7 @@ def main(quick: bool):
     reps_f = 2 if quick else 3
     reps_g = 1 if quick else 2
     np_horizon = 0.05 if quick else 0.25  # the NumPy loop is slow; throughput needs no 3 s
+    numpy_pairs = 3 if quick else 5
     mem_batch = 256 if quick else 1024
     rows = []
     notes = []
@@ -408,12 +419,26 @@ def main(quick: bool):
                 f"  {name:6s} batch {b:5d}: {b * n_samples / best:10.4g} steps/s  "
                 f"(best {best:.3f} s, compile {first - best:.2f} s)"
             )
-    # NumPy at the reference batch, shorter horizon
-    np_rate, best_np = _numpy_rate(R, consts, gains, ref_batch, np_horizon)
-    rows.append(("forward numpy", ref_batch, np_rate, best_np, 0.0))
+    # NumPy at the reference batch (shorter horizon), in back-to-back pairs with jarc's forward
+    np_pair = _numpy_paired(
+        jax,
+        R,
+        consts,
+        fwd_j,
+        gains,
+        jax.random.split(jax.random.PRNGKey(0), ref_batch),
+        np_horizon,
+        numpy_pairs,
+    )
+    np_rate = np_pair["numpy_steps_per_s"]
+    np_wall = ref_batch * int(round(np_horizon * 2000)) / np_rate
+    rows.append(("forward numpy", ref_batch, np_rate, np_wall, 0.0))
     say(
-        f"  numpy  batch {ref_batch:5d}: {np_rate:10.4g} steps/s  (best {best_np:.3f} s for "
-        f"{np_horizon} s horizon)"
+        f"  numpy  batch {ref_batch:5d}: {np_rate:10.4g} steps/s  (median of {numpy_pairs} "
+        f"calls, {np_wall:.3f} s for {np_horizon} s horizon); jarc / numpy in back-to-back "
+        "pairs: median {:.1f}x (range {:.1f}-{:.1f})".format(
+            np_pair["ratio"], *np_pair["ratio_range"]
+        )
     )
     rb = ref_batch if ("jarc", ref_batch) in fwd_res else fwd_batches[-1]
     jarc_rate = rb * n_samples / fwd_res[("jarc", rb)][1]
@@ -546,9 +571,8 @@ def main(quick: bool):
     n_cpu = len(os.sched_getaffinity(0))
     say(
         "\n[XLA runtime threads] jarc forward and gradient: all cores (XLA's default), one "
-        f"core (jarc.use_cpu_cores(1)), and the batch sharded over {n_cpu} CPU devices "
-        "(jax_num_cpu_devices; the gradient with per-member gains); fresh subprocess each, "
-        "back-to-back pairs"
+        f"core (jarc.use_cpu_cores(1)), and the batch split over {n_cpu} CPU devices "
+        "(jarc.use_cpu_devices + jarc.batch_map); fresh subprocess each, back-to-back pairs"
     )
     configs = [("all cores", dict(cores=None)), ("one core", dict(cores=1))]
     if n_cpu > 1:
@@ -560,6 +584,7 @@ def main(quick: bool):
                     devices=n_cpu,
                     numpy_batch=ref_batch,
                     numpy_horizon=np_horizon,
+                    numpy_pairs=numpy_pairs,
                 ),
             )
         )
@@ -576,7 +601,7 @@ def main(quick: bool):
             say(
                 f"  {label:9s} ({r['cpus']} CPU, {r['devices']} device) batch {b:5d}: forward "
                 f"{m['forward_s']:.3f} s ({b * n_samples / m['forward_s']:.3g} steps/s, "
-                f"{b * n_samples / m['forward_s'] / r.get('numpy_steps_per_s', np_rate):.1f}x "
+                f"{b * n_samples / m['forward_s'] / np_rate:.1f}x the main process's "
                 f"NumPy), gradient {m['gradient_s']:.3f} s, paired ratio {m['ratio']:.2f}x "
                 f"({m['ratio_range'][0]:.2f}-{m['ratio_range'][1]:.2f})"
             )
@@ -616,9 +641,9 @@ def main(quick: bool):
         jarc_rate >= 0.7 * fused_rate,
     )
     target(
-        f"jarc >= 20x NumPy (batch {ref_batch})",
-        f"{jarc_rate / np_rate:.0f}x",
-        jarc_rate >= 20 * np_rate,
+        f"jarc >= 20x NumPy (batch {ref_batch}, one device, median of back-to-back pairs)",
+        "{:.1f}x ({:.1f}-{:.1f})".format(np_pair["ratio"], *np_pair["ratio_range"]),
+        np_pair["ratio"] >= 20,
     )
     for b, (median, low, high) in paired.items():
         target(
@@ -627,14 +652,18 @@ def main(quick: bool):
             median <= 4,
         )
     for label, r in cores_res.items():
-        if label.endswith("devices") and str(ref_batch) in r:
-            rate = ref_batch * n_samples / r[str(ref_batch)]["forward_s"]
-            np_here = r["numpy_steps_per_s"]
+        if "numpy" in r:
+            p = r["numpy"]
             target(
-                f"jarc >= 20x NumPy (batch {ref_batch}, sharded over {label}; NumPy in the "
-                "same subprocess)",
-                f"{rate / np_here:.1f}x ({rate:.3g} vs {np_here:.3g} steps/s)",
-                rate >= 20 * np_here,
+                f"jarc >= 20x NumPy (batch {ref_batch}, split over {label} by jarc.batch_map; "
+                "median of back-to-back pairs)",
+                "{:.1f}x ({:.1f}-{:.1f}; {:.3g} vs {:.3g} steps/s)".format(
+                    p["ratio"],
+                    *p["ratio_range"],
+                    p["jarc_steps_per_s"],
+                    p["numpy_steps_per_s"],
+                ),
+                p["ratio"] >= 20,
             )
     for label, r in cores_res.items():
         for b, _ in core_batches:
@@ -677,5 +706,5 @@ if __name__ == "__main__":
         print(json.dumps(res))
         sys.exit(0)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="smaller batches, fewer repeats (< 2 min)")
+    ap.add_argument("--quick", action="store_true", help="smaller batches, fewer repeats (~4 min)")
     main(ap.parse_args().quick)

@@ -8,6 +8,7 @@ from ._arc_force import (
     one_state_arc_law as one_state_arc_law,
     valve_current as valve_current,
 )
+from ._batch import batch_map as batch_map
 from ._controller import AbstractController as AbstractController
 from ._engine import Rollout as Rollout, simulate as simulate
 from ._filters import (
@@ -43,7 +44,7 @@ from ._roads import (
     PiecewiseRoad as PiecewiseRoad,
     SineRoad as SineRoad,
 )
-from ._runtime import use_cpu_cores as use_cpu_cores
+from ._runtime import use_cpu_cores as use_cpu_cores, use_cpu_devices as use_cpu_devices
 from ._solver import FusedRK4 as FusedRK4
 
 

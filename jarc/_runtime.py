@@ -1,4 +1,4 @@
-"""How many CPU cores XLA's CPU runtime runs on."""
+"""How many CPU cores XLA's CPU runtime runs on, and as how many devices."""
 
 import operator
 import os
@@ -10,6 +10,54 @@ def _backend_started() -> bool:
     except ImportError:  # a JAX without this private module: the check is skipped
         return False
     return bool(xla_bridge.backends_are_initialized())
+
+
+def _count(value, name: str) -> int:
+    """`value` as an integer >= 1; otherwise a ValueError in units of `name` (bools refused)."""
+    try:
+        count = None if isinstance(value, bool) else operator.index(value)
+    except TypeError:
+        count = None
+    if count is None or count < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r} {name}")
+    return count
+
+
+def _usable_cores() -> int:
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def use_cpu_devices(devices: int | None = None) -> int:
+    """Make XLA's CPU backend `devices` devices (default: one per core this process may use),
+    for `jarc.batch_map` to split a batch over.
+
+    Each CPU device runs its own programs; the devices share the backend's thread pool, one
+    thread per core. A batch split over them (`jarc.batch_map`) runs as independent programs on
+    the cores, which on a 2-core machine measured the fastest for both passes (quarter car,
+    batch 256, 2 kHz; `benchmarks/README.md`): forward 0.6-0.7x and gradient 0.35-0.4x the wall
+    time of XLA's default single device, where the gradient's many small concurrent kernels
+    cost more in hand-offs between the two threads than the second core gives. More devices
+    than cores measured no faster (4 devices on 2 cores: forward 1.1x, gradient 1.1x the
+    time of 2). Programs that are not split run on the first device as before.
+
+    This is `jax.config.update("jax_num_cpu_devices", devices)`, which must come before the
+    first JAX computation (importing `jax` and `jarc` is fine): once the backend has started
+    this raises `RuntimeError` and changes nothing.
+
+    **Returns:** the number of CPU devices the backend will have.
+    """
+    count = _usable_cores() if devices is None else _count(devices, "devices")
+    if _backend_started():
+        raise RuntimeError(
+            "use_cpu_devices must be called before the first JAX computation: XLA's CPU "
+            "backend has already started with its devices"
+        )
+    import jax
+
+    jax.config.update("jax_num_cpu_devices", count)
+    return count
 
 
 def use_cpu_cores(cores: int) -> tuple[int, ...]:
@@ -26,10 +74,9 @@ def use_cpu_cores(cores: int) -> tuple[int, ...]:
     Measured on a 2-core VM (quarter car, 2 kHz, back-to-back runs; `benchmarks/README.md`),
     one core against two: the gradient 1.15-1.7x faster at batch 256-1024 and 2-2.7x at batch
     1-16; the forward as fast or faster at batch 1 and 5-34 % slower at batch 64-1024; the
-    cylinder's gradient 1.4x faster. Faster still, for both, is to shard the batch over two CPU
-    devices (`jax.config.update("jax_num_cpu_devices", 2)`, the gains broadcast to the batch
-    in a gradient; the README's Performance section): the two devices' programs keep the pool
-    busy with independent work. With more cores the balance may differ;
+    cylinder's gradient 1.4x faster. Faster still, for both, is a batch split over one CPU device
+    per core (`jarc.use_cpu_devices` and `jarc.batch_map`): the devices' programs keep the
+    pool busy with independent work. With more cores the balance may differ;
     `benchmarks/bench_quarter_car.py` measures all three settings on the machine at hand.
 
     Call it before the first JAX computation (importing `jax` and `jarc` is fine): once the
@@ -40,12 +87,7 @@ def use_cpu_cores(cores: int) -> tuple[int, ...]:
 
     **Returns:** the CPU ids the process now runs on.
     """
-    try:
-        count = None if isinstance(cores, bool) else operator.index(cores)
-    except TypeError:
-        count = None
-    if count is None or count < 1:
-        raise ValueError(f"cores must be an integer >= 1, got {cores!r} cores")
+    count = _count(cores, "cores")
     if not hasattr(os, "sched_setaffinity"):
         raise RuntimeError(
             "use_cpu_cores needs os.sched_setaffinity (Linux); on this platform start the "

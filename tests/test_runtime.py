@@ -1,8 +1,10 @@
-"""`jarc.use_cpu_cores`: the process runs on the cores asked for, results do not change, bad
-input and a late call are clear errors; a batch sharded over two CPU devices computes the same."""
+"""`jarc.use_cpu_cores`, `jarc.use_cpu_devices` and `jarc.batch_map`: the process runs on the
+cores asked for and results do not change; a batch split over two CPU devices computes the same
+and sums the gains' gradient once; bad input and a late call are clear errors."""
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -95,29 +97,33 @@ def test_after_the_backend_started_it_raises_and_changes_nothing(tmp_path, capsy
 _SHARDED = """
 import json
 import jax
-jax.config.update("jax_num_cpu_devices", 2)
+import jarc
+jarc.use_cpu_devices(2)
 jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp
-import numpy as np
-from jax.sharding import AxisType, NamedSharding, PartitionSpec
-import jarc
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 plant = jarc.QuarterCar()
 controller = jarc.OneStateARC.from_plant(plant)
 gains = controller.default_gains()
 keys = jax.random.split(jax.random.PRNGKey(3), 4)
-mesh = jax.make_mesh((2,), ("batch",), axis_types=(AxisType.Auto,))
-sharded = jax.device_put(keys, NamedSharding(mesh, PartitionSpec("batch")))
 def e1(g, key):
     return jarc.simulate(plant, controller, g, jarc.SineRoad(), horizon=0.05, key=key).force_error
-def loss(g, k):
+def loss(g, k):  # one device: the plain vmap runs where its inputs are, on the first
     e = jax.vmap(e1, in_axes=(None, 0))(g, k)
     return jnp.mean(e**2), e
-def loss_per_member(g, k):
-    g = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (k.shape[0],) + jnp.shape(x)), g)
-    e = jax.vmap(e1)(g, k)
+def loss_split(g, k):
+    e = jarc.batch_map(e1, g, k)
     return jnp.mean(e**2), e
+def loss_split_unbatched_gains(g, k):  # the pitfall batch_map avoids
+    spread = NamedSharding(Mesh(jax.devices(), ("batch",)), PartitionSpec("batch"))
+    return loss(g, jax.lax.with_sharding_constraint(k, spread))[0]
 (_, a), ga = jax.jit(jax.value_and_grad(loss, has_aux=True))(gains, keys)
-(_, b), gb = jax.jit(jax.value_and_grad(loss_per_member, has_aux=True))(gains, sharded)
+(_, b), gb = jax.jit(jax.value_and_grad(loss_split, has_aux=True))(gains, keys)
+hlo = {
+    name: jax.jit(jax.grad(f)).lower(gains, keys).compile().as_text()
+    for name, f in [("batch_map", lambda g, k: loss_split(g, k)[0]),
+                    ("unbatched", loss_split_unbatched_gains)]
+}
 rel = lambda x, y: float(jnp.max(jnp.abs(x - y)) / (jnp.max(jnp.abs(x)) + 1e-300))
 print(json.dumps({
     "devices": len(jax.devices()),
@@ -125,11 +131,27 @@ print(json.dumps({
     "forward": rel(a, b),
     "gradient": [rel(x, y) for x, y in zip(jax.tree_util.tree_leaves(ga),
                                              jax.tree_util.tree_leaves(gb))],
+    "hlo": hlo,
 }))
 """
 
 
-def test_batch_sharded_over_two_cpu_devices_computes_the_same():
+def _loop_computations(hlo: str) -> dict[str, str]:
+    """The computations of an optimised HLO module that run inside a while loop: the bodies and
+    conditions, and what they call, transitively."""
+    blocks = dict(re.findall(r"^(?:ENTRY )?%(\S+) .*?\{\n(.*?)^\}", hlo, flags=re.M | re.S))
+    calls = re.compile(r"(?:calls|to_apply|body|condition)=%([\w.\-]+)")
+    pending = re.findall(r"(?:body|condition)=%([\w.\-]+)", hlo)
+    inside = {}
+    while pending:
+        name = pending.pop()
+        if name not in inside and name in blocks:
+            inside[name] = blocks[name]
+            pending.extend(calls.findall(blocks[name]))
+    return inside
+
+
+def test_batch_map_over_two_cpu_devices_computes_the_same_without_a_sum_per_sample():
     out = subprocess.run(
         [sys.executable, "-c", _SHARDED], capture_output=True, text=True, timeout=300, check=True
     )
@@ -138,3 +160,74 @@ def test_batch_sharded_over_two_cpu_devices_computes_the_same():
     # the two halves run as batches of 2 instead of 4: the same arithmetic up to round-off
     assert res["forward"] <= 1e-12
     assert len(res["gradient"]) == 8 and max(res["gradient"]) <= 1e-10
+
+    def sums_in_loops(hlo):
+        return sum(body.count("all-reduce(") for body in _loop_computations(hlo).values())
+
+    # gains broadcast per member: the cross-device sum happens once, after the loops; the
+    # unbatched-gains version (the check can see it) sums inside the backward loop
+    assert "all-reduce(" in res["hlo"]["batch_map"]
+    assert sums_in_loops(res["hlo"]["batch_map"]) == 0
+    assert sums_in_loops(res["hlo"]["unbatched"]) >= 1
+
+
+def _rollout_e1(gains, key):
+    plant = jarc.QuarterCar()
+    controller = jarc.OneStateARC.from_plant(plant)
+    return jarc.simulate(
+        plant, controller, gains, jarc.SineRoad(), horizon=0.01, key=key
+    ).force_error
+
+
+def test_batch_map_on_one_device_is_the_plain_vmap():
+    gains = jarc.OneStateARC.from_plant(jarc.QuarterCar()).default_gains()
+    keys = jax.random.split(jax.random.PRNGKey(0), 3)
+
+    def loss(run):
+        return lambda g: jnp.mean(run(g) ** 2)
+
+    plain = jax.vmap(_rollout_e1, in_axes=(None, 0))
+    split = lambda g: jarc.batch_map(_rollout_e1, g, keys)  # noqa: E731
+    assert len(jax.devices()) == 1
+    np.testing.assert_array_equal(split(gains), plain(gains, keys))
+    g_split = jax.jit(jax.grad(loss(split)))(gains)
+    g_plain = jax.jit(jax.grad(loss(lambda g: plain(g, keys))))(gains)
+    for x, y in zip(jax.tree_util.tree_leaves(g_split), jax.tree_util.tree_leaves(g_plain)):
+        np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize(
+    "members, message",
+    [
+        ({}, "at least one array"),
+        ({"a": jnp.zeros(3), "b": jnp.zeros(4)}, r"got leading sizes \[3, 4\] members"),
+        ({"a": jnp.zeros(())}, "needs a leading .batch. axis, got a scalar leaf"),
+        ({"a": jnp.zeros((0, 2))}, r"at least 1 member, got leading sizes \[0\] members"),
+    ],
+)
+def test_batch_map_bad_members_are_a_clear_error(members, message):
+    with pytest.raises(ValueError, match=message):
+        jarc.batch_map(lambda s, m: m, None, members)
+
+
+@pytest.mark.parametrize(
+    "size, available, used", [(256, 2, 2), (255, 2, 1), (6, 4, 3), (1, 2, 1), (7, 1, 1)]
+)
+def test_batch_map_splits_over_the_most_devices_that_divide_the_batch(size, available, used):
+    from jarc._batch import _devices_used
+
+    assert _devices_used(size, available) == used
+
+
+@pytest.mark.parametrize("devices", [0, -1, 1.5, True, "2"])
+def test_bad_device_count_is_a_clear_error(devices):
+    with pytest.raises(ValueError, match=r"devices must be an integer >= 1, got .* devices"):
+        jarc.use_cpu_devices(devices)
+
+
+def test_devices_after_the_backend_started_raise_and_change_nothing():
+    jnp.zeros(1).block_until_ready()
+    before = len(jax.devices())
+    with pytest.raises(RuntimeError, match="use_cpu_devices must be called before the first"):
+        jarc.use_cpu_devices(2)
+    assert len(jax.devices()) == before

@@ -12,10 +12,10 @@ implementation vectorised over the batch ("numpy"); they are checked against jar
 quantisation off in all three, std(e1) to 1e-6 relative; also with noise and quantisation on for
 jarc vs fused, which share the noise draw). See README.md for the meaning of each column.
 Every timing is the best of several repeats after compilation; ratios are between timings taken
-in the same run. Peak memory, float32, and the runtime on all cores, on one core
-(`jarc.use_cpu_cores(1)`) and with the batch split over one CPU device per core
-(`jarc.use_cpu_devices`, `jarc.batch_map`) are measured
-in fresh subprocesses.
+in the same run; NumPy against jarc in back-to-back pairs. Peak memory, float32, and the
+runtime on all cores, on one core (`jarc.use_cpu_cores(1)`) and with the batch split over one
+CPU device per core (`jarc.use_cpu_devices`, `jarc.batch_map`) are measured in fresh
+subprocesses.
 """
 
 import argparse
@@ -175,8 +175,8 @@ def _numpy_rate(R, consts, gains, batch, horizon, repeats=2):
 
 def _numpy_paired(jax, R, consts, fwd, gains, keys, horizon_np, pairs):
     """jarc forward against NumPy in `pairs` back-to-back (NumPy, jarc) calls at the same batch:
-    `(median, min, max)` of the throughput ratio, and the medians of both throughputs. NumPy's
-    speed on this VM varies by 25 % between minutes; adjacent calls see the same machine."""
+    the median throughput ratio, its range, and the median throughput of each. NumPy's speed on
+    this VM varies by 25 % between minutes; adjacent calls see the same machine."""
     n = keys.shape[0] * int(round(HORIZON * 2000))
     rates = []
     for _ in range(pairs):

@@ -30,8 +30,9 @@ def batch_map(
     summed inside the loop, which across devices is an all-reduce at every controller sample
     (3.8x slower than one device, measured at batch 64; `benchmarks/README.md`).
 
-    Measured on a 2-core machine (quarter car, 2 kHz, batch 256, `benchmarks/`): over two CPU
-    devices the forward took 0.6-0.7x and the gradient 0.35-0.4x the wall time of one device.
+    Measured on a 2-core machine (quarter car, 2 kHz, 3 s, batch 256 and 1024, two full runs of
+    `benchmarks/bench_quarter_car.py`): over two CPU devices the forward took 0.70-0.75x and the
+    gradient 0.35-0.44x the wall time of one device.
 
     The results are those of the plain `vmap` up to round-off: each device runs the same
     arithmetic on a smaller batch (forward within 1e-12, gradients within 1e-10 relative in

@@ -36,9 +36,10 @@ def use_cpu_devices(devices: int | None = None) -> int:
     Each CPU device runs its own programs; the devices share the backend's thread pool, one
     thread per core. A batch split over them (`jarc.batch_map`) runs as independent programs on
     the cores, which on a 2-core machine measured the fastest for both passes (quarter car,
-    batch 256, 2 kHz; `benchmarks/README.md`): forward 0.6-0.7x and gradient 0.35-0.4x the wall
-    time of XLA's default single device, where the gradient's many small concurrent kernels
-    cost more in hand-offs between the two threads than the second core gives. More devices
+    2 kHz, batch 256 and 1024; `benchmarks/README.md`): forward 0.70-0.75x and gradient
+    0.35-0.44x the wall time of XLA's default single device, where the gradient's many small
+    concurrent kernels cost more in hand-offs between the two threads than the second core
+    gives. More devices
     than cores measured no faster (4 devices on 2 cores: forward 1.1x, gradient 1.1x the
     time of 2). Programs that are not split run on the first device as before.
 

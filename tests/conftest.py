@@ -1,4 +1,5 @@
-"""Test configuration: float64 everywhere (validation runs), headless matplotlib."""
+"""Test configuration: float64 everywhere (validation runs), headless matplotlib, the longest
+checks first."""
 
 import jax
 import matplotlib
@@ -6,3 +7,12 @@ import matplotlib
 
 jax.config.update("jax_enable_x64", True)
 matplotlib.use("Agg")
+
+
+# The two quick seed reproductions are the longest tests (70-100 s each on 2 cores). Collected
+# last (alphabetically), one of them could end alone on one worker of `-n 2`: they start first.
+_LONGEST = ("test_seed1_study.py", "test_seed2_claims.py")
+
+
+def pytest_collection_modifyitems(items):
+    items.sort(key=lambda item: item.path.name not in _LONGEST)

@@ -9,6 +9,10 @@ import pytest
 import jarc
 
 
+# the module fixture is expensive: its tests share one worker under `-n 2`
+pytestmark = pytest.mark.xdist_group("arc_two_state")
+
+
 jax.config.update("jax_enable_x64", True)
 
 HORIZON = 0.5

@@ -25,6 +25,10 @@ import pytest
 import jarc
 
 
+# the module fixture is expensive: its tests share one worker under `-n 2`
+pytestmark = pytest.mark.xdist_group("gradients")
+
+
 HORIZON = 0.25  # s
 FD_STEP = 1e-5  # relative
 FD_SWEEP = (1e-4, 1e-5, 1e-6)

@@ -29,6 +29,10 @@ import scipy.integrate
 import jarc
 
 
+# the module fixture is expensive: its tests share one worker under `-n 2`
+pytestmark = pytest.mark.xdist_group("integration_accuracy")
+
+
 HORIZON = 1.0  # s
 SUBSTEPS = 10  # RK4 steps per 0.5 ms sample (h = 50 us), the engine's default
 TARGET = 1e-6

@@ -7,6 +7,7 @@ import os
 import re
 import subprocess
 import sys
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -170,27 +171,23 @@ def test_batch_map_over_two_cpu_devices_computes_the_same_without_a_sum_per_samp
     assert sums_in_loops(res["hlo"]["control"]) >= 1
 
 
-def _rollout_e1(gains, key):
-    plant = jarc.QuarterCar()
-    controller = jarc.OneStateARC.from_plant(plant)
-    return jarc.simulate(
-        plant, controller, gains, jarc.SineRoad(), horizon=0.01, key=key
-    ).force_error
-
-
 def test_batch_map_on_one_device_is_the_plain_vmap():
-    gains = jarc.OneStateARC.from_plant(jarc.QuarterCar()).default_gains()
-    keys = jax.random.split(jax.random.PRNGKey(0), 3)
+    # the rollout itself is checked on two devices above; here the one-device path, values and
+    # gradients, on a function cheap to compile
+    def fn(shared, member):
+        return jnp.sin(shared["a"] * member["x"]) + shared["b"] * member["y"] ** 2
+
+    shared = {"a": jnp.array(1.3), "b": jnp.array([0.5, -2.0])}
+    members = {"x": jnp.linspace(0.0, 1.0, 5), "y": jnp.arange(10.0).reshape(5, 2)}
+    plain = jax.vmap(fn, in_axes=(None, 0))
 
     def loss(run):
-        return lambda g: jnp.mean(run(g) ** 2)
+        return lambda s: jnp.sum(run(s, members) ** 2)
 
-    plain = jax.vmap(_rollout_e1, in_axes=(None, 0))
-    split = lambda g: jarc.batch_map(_rollout_e1, g, keys)  # noqa: E731
     assert len(jax.devices()) == 1
-    np.testing.assert_array_equal(split(gains), plain(gains, keys))
-    g_split = jax.jit(jax.grad(loss(split)))(gains)
-    g_plain = jax.jit(jax.grad(loss(lambda g: plain(g, keys))))(gains)
+    np.testing.assert_array_equal(jarc.batch_map(fn, shared, members), plain(shared, members))
+    g_split = jax.grad(loss(partial(jarc.batch_map, fn)))(shared)
+    g_plain = jax.grad(loss(plain))(shared)
     for x, y in zip(jax.tree_util.tree_leaves(g_split), jax.tree_util.tree_leaves(g_plain)):
         np.testing.assert_array_equal(x, y)
 

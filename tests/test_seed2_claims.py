@@ -15,6 +15,10 @@ import pytest
 from jarc._seed2_report import CLAIM_KEYS, reproduce_seed2
 
 
+# the module fixture is expensive: its tests share one worker under `-n 2`
+pytestmark = pytest.mark.xdist_group("seed2_claims")
+
+
 @pytest.fixture(scope="module")
 def payload(tmp_path_factory):
     out = tmp_path_factory.mktemp("seed2")

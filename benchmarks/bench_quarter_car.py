@@ -142,12 +142,17 @@ def _pairs(jax, fwd, grad, args, pairs):
     return walls
 
 
+def _median_range(values):
+    """`(median, min, max)` of `values` (the upper median for an even count)."""
+    ordered = sorted(values)
+    return ordered[len(ordered) // 2], ordered[0], ordered[-1]
+
+
 def _paired_ratio(jax, fwd, grad, args, pairs):
     """Median, min and max over `pairs` back-to-back (forward, gradient) calls of gradient wall /
     forward wall. This VM's speed drifts by 15-25 % over minutes, so best-of timings taken
     minutes apart can pair a fast gradient with a slow forward; adjacent pairs cannot."""
-    ratios = sorted(g / f for f, g in zip(*_pairs(jax, fwd, grad, args, pairs)))
-    return ratios[len(ratios) // 2], ratios[0], ratios[-1]
+    return _median_range(g / f for f, g in zip(*_pairs(jax, fwd, grad, args, pairs)))
 
 
 def _numpy_rate(R, consts, gains, batch, horizon, repeats=2):
@@ -174,9 +179,10 @@ def _numpy_rate(R, consts, gains, batch, horizon, repeats=2):
 
 
 def _numpy_paired(jax, R, consts, fwd, gains, keys, horizon_np, pairs):
-    """jarc forward against NumPy in `pairs` back-to-back (NumPy, jarc) calls at the same batch:
-    the median throughput ratio, its range, and the median throughput of each. NumPy's speed on
-    this VM varies by 25 % between minutes; adjacent calls see the same machine."""
+    """jarc forward (`fwd`, over `HORIZON`) against NumPy in `pairs` back-to-back (NumPy, jarc)
+    calls at the same batch: the median throughput ratio, its range, and the median throughput
+    of each. NumPy's speed on this VM varies by 25 % between minutes; adjacent calls see the
+    same machine."""
     n = keys.shape[0] * int(round(HORIZON * 2000))
     rates = []
     for _ in range(pairs):
@@ -184,13 +190,12 @@ def _numpy_paired(jax, R, consts, fwd, gains, keys, horizon_np, pairs):
         t = time.perf_counter()
         jax.block_until_ready(fwd(gains, keys))
         rates.append((n / (time.perf_counter() - t), numpy_rate))
-    ratios = sorted(j / p for j, p in rates)
-    mid = len(rates) // 2
+    ratio, low, high = _median_range(j / p for j, p in rates)
     return {
-        "ratio": ratios[mid],
-        "ratio_range": (ratios[0], ratios[-1]),
-        "jarc_steps_per_s": sorted(j for j, _ in rates)[mid],
-        "numpy_steps_per_s": sorted(p for _, p in rates)[mid],
+        "ratio": ratio,
+        "ratio_range": (low, high),
+        "jarc_steps_per_s": _median_range(j for j, _ in rates)[0],
+        "numpy_steps_per_s": _median_range(p for _, p in rates)[0],
     }
 
 
@@ -293,12 +298,12 @@ def worker_cores(cfg):
         args = (gains, jax.random.split(jax.random.PRNGKey(0), b))
         _pairs(jax, fwd, grad, args, 1)  # compile and warm up
         f_walls, g_walls = _pairs(jax, fwd, grad, args, pairs)
-        ratios = sorted(g / f for f, g in zip(f_walls, g_walls))
+        ratio, low, high = _median_range(g / f for f, g in zip(f_walls, g_walls))
         out[str(b)] = {
             "forward_s": min(f_walls),
             "gradient_s": min(g_walls),
-            "ratio": ratios[len(ratios) // 2],
-            "ratio_range": (ratios[0], ratios[-1]),
+            "ratio": ratio,
+            "ratio_range": (low, high),
         }
     if cfg.get("numpy_pairs"):
         consts = R.LoopConstants.from_jarc(

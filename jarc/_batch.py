@@ -79,4 +79,4 @@ def batch_map(
 
 def _devices_used(size: int, available: int) -> int:
     """The largest device count <= `available` that splits `size` members evenly."""
-    return max(n for n in range(1, max(available, 1) + 1) if size % n == 0 and n <= size)
+    return max([1] + [n for n in range(2, min(available, size) + 1) if size % n == 0])

@@ -4,12 +4,18 @@ import operator
 import os
 
 
-def _backend_started() -> bool:
+def _require_fresh_backend(caller: str, why: str) -> None:
+    """RuntimeError if XLA's backend has started (JAX has no public query: the private one is
+    used, and the check is skipped where it has moved)."""
     try:
         from jax._src import xla_bridge
-    except ImportError:  # a JAX without this private module: the check is skipped
-        return False
-    return bool(xla_bridge.backends_are_initialized())
+    except ImportError:
+        return
+    if xla_bridge.backends_are_initialized():
+        raise RuntimeError(
+            f"{caller} must be called before the first JAX computation: XLA's CPU backend has "
+            f"already started {why}"
+        )
 
 
 def _count(value, name: str) -> int:
@@ -39,9 +45,9 @@ def use_cpu_devices(devices: int | None = None) -> int:
     2 kHz, batch 256 and 1024; `benchmarks/README.md`): forward 0.70-0.75x and gradient
     0.35-0.44x the wall time of XLA's default single device, where the gradient's many small
     concurrent kernels cost more in hand-offs between the two threads than the second core
-    gives. More devices
-    than cores measured no faster (4 devices on 2 cores: forward 1.1x, gradient 1.1x the
-    time of 2). Programs that are not split run on the first device as before.
+    gives. More devices than cores measured no faster (4 devices on 2 cores: forward 1.1x,
+    gradient 1.1x the time of 2). Programs that are not split run on the first device as
+    before.
 
     This is `jax.config.update("jax_num_cpu_devices", devices)`, which must come before the
     first JAX computation (importing `jax` and `jarc` is fine): once the backend has started
@@ -50,11 +56,7 @@ def use_cpu_devices(devices: int | None = None) -> int:
     **Returns:** the number of CPU devices the backend will have.
     """
     count = _usable_cores() if devices is None else _count(devices, "devices")
-    if _backend_started():
-        raise RuntimeError(
-            "use_cpu_devices must be called before the first JAX computation: XLA's CPU "
-            "backend has already started with its devices"
-        )
+    _require_fresh_backend("use_cpu_devices", "with its devices")
     import jax
 
     jax.config.update("jax_num_cpu_devices", count)
@@ -100,11 +102,7 @@ def use_cpu_cores(cores: int) -> tuple[int, ...]:
             f"cores must be at most the {len(available)} CPU cores this process may use, got "
             f"{count} cores"
         )
-    if _backend_started():
-        raise RuntimeError(
-            "use_cpu_cores must be called before the first JAX computation: XLA's CPU backend "
-            "has already started and sized its thread pool"
-        )
+    _require_fresh_backend("use_cpu_cores", "and sized its thread pool")
     chosen = available[:count]
     os.sched_setaffinity(0, chosen)
     return tuple(chosen)

@@ -39,9 +39,9 @@ def test_readme_batch_split_over_cpu_devices_runs():
         assert printed in code
         code = code.replace(printed, quick)
     code += (
-        "\nimport json, os\nprint(json.dumps({'devices': len(jax.devices()), "
-        "'cores': len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') "
-        "else os.cpu_count(), 'value': float(value), "
+        "\nimport json\nfrom jarc._runtime import _usable_cores\n"
+        "print(json.dumps({'devices': len(jax.devices()), 'cores': _usable_cores(), "
+        "'value': float(value), "
         "'grads': [float(x) for x in jax.tree_util.tree_leaves(grads)[1:]]}))\n"
     )
     out = subprocess.run(

@@ -25,7 +25,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jarc  # noqa: E402
-from jarc._seed2 import LoadForce, initial_state, make_driver, make_reference  # noqa: E402
+from jarc import LoadForce  # noqa: E402
+from jarc.seeds.seed2 import initial_state, make_driver, make_reference  # noqa: E402
 
 
 def build(horizon):

@@ -1,135 +1,191 @@
-"""jarc: differentiable simulation of electro-hydraulic systems under Adaptive Robust Control."""
+"""jarc: differentiable simulation of electro-hydraulic systems under Adaptive Robust Control.
 
-from ._adjoint import rk4_adjoint_integrate as rk4_adjoint_integrate
-from ._arc_force import (
-    ARCGains as ARCGains,
-    ForceModel as ForceModel,
-    OneStateARC as OneStateARC,
-    one_state_arc_law as one_state_arc_law,
-    valve_current as valve_current,
-)
-from ._batch import batch_map as batch_map
-from ._controller import AbstractController as AbstractController
-from ._engine import Rollout as Rollout, simulate as simulate
-from ._filters import (
-    DesiredForceFilter as DesiredForceFilter,
-    design_bandpass as design_bandpass,
-    rolling_std as rolling_std,
-    sos_filter as sos_filter,
-    sos_init as sos_init,
-    sos_step as sos_step,
-    zoh_discretize as zoh_discretize,
-)
-from ._hardware import CurrentDriver as CurrentDriver, SensorChain as SensorChain
-from ._lq import (
-    PAPER_LQ_GAIN as PAPER_LQ_GAIN,
-    lq_force_demand as lq_force_demand,
-    lqr_gain as lqr_gain,
-)
-from ._metrics import (
-    current_saturation_fraction as current_saturation_fraction,
-    force_error_std as force_error_std,
-    instability_indicator as instability_indicator,
-    quarter_car_metrics as quarter_car_metrics,
-    rms as rms,
-)
-from ._plant import AbstractPlant as AbstractPlant
-from ._plots import plot_force_tracking as plot_force_tracking
-from ._quarter_car import QuarterCar as QuarterCar
-from ._roads import (
-    ISO8608_CLASSES as ISO8608_CLASSES,
-    AbstractRoad as AbstractRoad,
-    BumpRoad as BumpRoad,
-    ISO8608Road as ISO8608Road,
-    PiecewiseRoad as PiecewiseRoad,
-    SineRoad as SineRoad,
-)
-from ._runtime import use_cpu_cores as use_cpu_cores, use_cpu_devices as use_cpu_devices
-from ._solver import FusedRK4 as FusedRK4
+The core API: engine, plants, signals, control laws, metrics and figures. The two papers'
+studies live in `jarc.seeds.seed1` and `jarc.seeds.seed2`; the command line in `jarc.cli`.
+"""
 
-
-__version__ = "0.1.0"
-
-# seed 1 remedies
-from ._arc_two_state import (
-    TwoStateARC as TwoStateARC,
-    TwoStateARCGains as TwoStateARCGains,
-    TwoStateModel as TwoStateModel,
-)
-from ._arc_variants import (
-    EpsilonAdaptation as EpsilonAdaptation,
-    EpsilonAdaptationGains as EpsilonAdaptationGains,
-    ValveCancellation as ValveCancellation,
-)
-
-# seed 2
-from ._cylinder import (  # noqa: E402
-    SingleRodCylinder as SingleRodCylinder,
-    mismatch_load_force as mismatch_load_force,
-)
-from ._cylinder_arc import (  # noqa: E402
+from ._control import (
     PAPER_GAMMA as PAPER_GAMMA,
+    PAPER_LQ_GAIN as PAPER_LQ_GAIN,
     TAMED_GAMMA as TAMED_GAMMA,
+    AbstractController as AbstractController,
+    ARCGains as ARCGains,
     CylinderARC as CylinderARC,
     CylinderARCGains as CylinderARCGains,
     CylinderARCState as CylinderARCState,
-)
-from ._lyapunov import (
-    error_system_matrix as error_system_matrix,
-    lyapunov_rate_grid as lyapunov_rate_grid,
-    plot_lyapunov_rate as plot_lyapunov_rate,
-)
-from ._network import (  # noqa: E402
-    AbstractNetwork as AbstractNetwork,
-    CongestionDropout as CongestionDropout,
-    IdealNetwork as IdealNetwork,
-    OccupationSchedule as OccupationSchedule,
-    RateCap as RateCap,
-)
-from ._references import SCurveReference as SCurveReference, SineReference as SineReference  # noqa: E402
-
-# seed 1 study
-from ._seed1 import (  # noqa: E402
-    CONTROLLER_KINDS as CONTROLLER_KINDS,
-    DEFAULT_SAMPLE_RATES as DEFAULT_SAMPLE_RATES,
-    SamplingStudy as SamplingStudy,
-    Seed1Scenario as Seed1Scenario,
-    Seed1Setup as Seed1Setup,
-    candidate_designs as candidate_designs,
-    claim_cancellation_smoother as claim_cancellation_smoother,
-    claim_epsilon_adaptation as claim_epsilon_adaptation,
-    claim_large_input_instability as claim_large_input_instability,
-    claim_sampling_order as claim_sampling_order,
-    claim_two_state_smoother as claim_two_state_smoother,
-    evaluate_designs as evaluate_designs,
-    high_frequency_content as high_frequency_content,
-    instability_onset as instability_onset,
-    run_scenario as run_scenario,
-    sampling_study as sampling_study,
-    scenario_metrics as scenario_metrics,
-    seed1_scenarios as seed1_scenarios,
-    select_best as select_best,
-)
-from ._seed1_report import (  # noqa: E402
-    plot_sampling_study as plot_sampling_study,
-    reproduce_seed1 as reproduce_seed1,
-)
-
-
-# seed 2 study
-# isort: split
-from ._networked import (  # noqa: E402
+    DesiredForceFilter as DesiredForceFilter,
+    EpsilonAdaptation as EpsilonAdaptation,
+    EpsilonAdaptationGains as EpsilonAdaptationGains,
+    ForceModel as ForceModel,
     NetworkedController as NetworkedController,
     NetworkedState as NetworkedState,
+    OneStateARC as OneStateARC,
+    TwoStateARC as TwoStateARC,
+    TwoStateARCGains as TwoStateARCGains,
+    TwoStateModel as TwoStateModel,
+    ValveCancellation as ValveCancellation,
+    alpha2 as alpha2,
+    alpha2_derivatives as alpha2_derivatives,
+    alpha2_parts as alpha2_parts,
+    design_bandpass as design_bandpass,
+    epsilon_from_occupation as epsilon_from_occupation,
+    error_system_matrix as error_system_matrix,
+    lqr_gain as lqr_gain,
+    lyapunov_rate_grid as lyapunov_rate_grid,
+    nussbaum as nussbaum,
+    one_state_arc_law as one_state_arc_law,
+    plot_lyapunov_rate as plot_lyapunov_rate,
+    project_rate as project_rate,
+    projected_update as projected_update,
+    resolve_valve_branch as resolve_valve_branch,
+    rolling_std as rolling_std,
+    sos_filter as sos_filter,
+    valve_current as valve_current,
+)
+from ._engine import (
+    FusedRK4 as FusedRK4,
+    Rollout as Rollout,
+    batch_map as batch_map,
+    check_finite as check_finite,
+    check_in_range as check_in_range,
+    check_nonnegative as check_nonnegative,
+    check_positive as check_positive,
+    integrate_fixed as integrate_fixed,
+    num_samples as num_samples,
+    rk4_adjoint_integrate as rk4_adjoint_integrate,
+    simulate as simulate,
+    usable_cores as usable_cores,
+    use_cpu_cores as use_cpu_cores,
+    use_cpu_devices as use_cpu_devices,
+    validate as validate,
+)
+from ._metrics import (
+    current_saturation_fraction as current_saturation_fraction,
+    cylinder_metrics as cylinder_metrics,
+    force_error_std as force_error_std,
+    instability_indicator as instability_indicator,
     inter_event_times as inter_event_times,
+    masked_mean as masked_mean,
+    masked_rms as masked_rms,
+    masked_std as masked_std,
     network_summary as network_summary,
+    quarter_car_metrics as quarter_car_metrics,
+    rms as rms,
 )
-from ._seed2 import (  # noqa: E402
-    PAPER_TABLE1 as PAPER_TABLE1,
+from ._plants import (
+    AbstractPlant as AbstractPlant,
+    QuarterCar as QuarterCar,
+    SingleRodCylinder as SingleRodCylinder,
+    smooth_sign as smooth_sign,
+    smooth_sign_derivative as smooth_sign_derivative,
+)
+from ._plots import (
+    plot_force_tracking as plot_force_tracking,
+)
+from ._signals import (
+    ISO8608_CLASSES as ISO8608_CLASSES,
+    AbstractNetwork as AbstractNetwork,
+    AbstractRoad as AbstractRoad,
+    BumpRoad as BumpRoad,
+    CongestionDropout as CongestionDropout,
+    CurrentDriver as CurrentDriver,
+    IdealNetwork as IdealNetwork,
+    ISO8608Road as ISO8608Road,
     LoadForce as LoadForce,
-    Seed2Setup as Seed2Setup,
-    exp1_batch as exp1_batch,
-    exp2_batch as exp2_batch,
-    tracking_metrics as tracking_metrics,
+    OccupationSchedule as OccupationSchedule,
+    PiecewiseRoad as PiecewiseRoad,
+    RateCap as RateCap,
+    SCurveReference as SCurveReference,
+    SensorChain as SensorChain,
+    SineReference as SineReference,
+    SineRoad as SineRoad,
 )
-from ._seed2_report import reproduce_seed2 as reproduce_seed2  # noqa: E402
+from ._version import __version__ as __version__
+
+
+__all__ = [
+    "ARCGains",
+    "AbstractController",
+    "AbstractNetwork",
+    "AbstractPlant",
+    "AbstractRoad",
+    "BumpRoad",
+    "CongestionDropout",
+    "CurrentDriver",
+    "CylinderARC",
+    "CylinderARCGains",
+    "CylinderARCState",
+    "DesiredForceFilter",
+    "EpsilonAdaptation",
+    "EpsilonAdaptationGains",
+    "ForceModel",
+    "FusedRK4",
+    "ISO8608Road",
+    "ISO8608_CLASSES",
+    "IdealNetwork",
+    "LoadForce",
+    "NetworkedController",
+    "NetworkedState",
+    "OccupationSchedule",
+    "OneStateARC",
+    "PAPER_GAMMA",
+    "PAPER_LQ_GAIN",
+    "PiecewiseRoad",
+    "QuarterCar",
+    "RateCap",
+    "Rollout",
+    "SCurveReference",
+    "SensorChain",
+    "SineReference",
+    "SineRoad",
+    "SingleRodCylinder",
+    "TAMED_GAMMA",
+    "TwoStateARC",
+    "TwoStateARCGains",
+    "TwoStateModel",
+    "ValveCancellation",
+    "alpha2",
+    "alpha2_derivatives",
+    "alpha2_parts",
+    "batch_map",
+    "check_finite",
+    "check_in_range",
+    "check_nonnegative",
+    "check_positive",
+    "current_saturation_fraction",
+    "cylinder_metrics",
+    "design_bandpass",
+    "epsilon_from_occupation",
+    "error_system_matrix",
+    "force_error_std",
+    "instability_indicator",
+    "integrate_fixed",
+    "inter_event_times",
+    "lqr_gain",
+    "lyapunov_rate_grid",
+    "masked_mean",
+    "masked_rms",
+    "masked_std",
+    "network_summary",
+    "num_samples",
+    "nussbaum",
+    "one_state_arc_law",
+    "plot_force_tracking",
+    "plot_lyapunov_rate",
+    "project_rate",
+    "projected_update",
+    "quarter_car_metrics",
+    "resolve_valve_branch",
+    "rk4_adjoint_integrate",
+    "rms",
+    "rolling_std",
+    "simulate",
+    "smooth_sign",
+    "smooth_sign_derivative",
+    "sos_filter",
+    "usable_cores",
+    "use_cpu_cores",
+    "use_cpu_devices",
+    "validate",
+    "valve_current",
+]

@@ -1,10 +1,14 @@
 """Metrics: pure functions of a `jarc.Rollout` (vmappable, differentiable where the metric is)."""
 
+import math
+
+import jax
 import jax.numpy as jnp
 
-from ._engine import Rollout
-from ._filters import design_bandpass, rolling_std, sos_filter
-from ._validation import check_nonnegative
+from ._control.filters import design_bandpass, rolling_std, sos_filter
+from ._custom_types import Array, Bool, Float
+from ._engine.engine import Rollout
+from ._engine.validation import check_nonnegative
 
 
 def _window_mask(rollout: Rollout, final_window: float | None):
@@ -15,14 +19,21 @@ def _window_mask(rollout: Rollout, final_window: float | None):
     return rollout.ts >= horizon - final_window - 0.5 / rollout.sample_rate
 
 
-def _masked_std(x, mask):
+def masked_mean(x, mask):
+    """Mean of `x` over the last axis where `mask` is True (NaN where no entry is)."""
+    return jnp.sum(jnp.where(mask, x, 0.0), axis=-1) / jnp.sum(mask, axis=-1)
+
+
+def masked_std(x, mask):
+    """Population standard deviation (ddof 0) of `x` over the last axis where `mask` is True."""
     count = jnp.sum(mask, axis=-1)
     mean = jnp.sum(jnp.where(mask, x, 0.0), axis=-1) / count
     var = jnp.sum(jnp.where(mask, (x - mean[..., None]) ** 2, 0.0), axis=-1) / count
     return jnp.sqrt(var)
 
 
-def _masked_rms(x, mask):
+def masked_rms(x, mask):
+    """Root mean square of `x` over the last axis where `mask` is True."""
     return jnp.sqrt(jnp.sum(jnp.where(mask, x**2, 0.0), axis=-1) / jnp.sum(mask, axis=-1))
 
 
@@ -30,7 +41,7 @@ def force_error_std(rollout: Rollout, final_window: float | None = None):
     """Standard deviation (ddof 0) of the force-tracking error $F_a - F_d'$ (true force), N,
     over the whole run or its last `final_window` seconds (seed 1 reports the last 1 s:
     26.2 N with $\\varepsilon$ adaptation, 35.7 N with constant $\\varepsilon = 60000$)."""
-    return _masked_std(rollout.force_error, _window_mask(rollout, final_window))
+    return masked_std(rollout.force_error, _window_mask(rollout, final_window))
 
 
 def instability_indicator(
@@ -57,7 +68,7 @@ def instability_indicator(
 
 def rms(x, rollout: Rollout, final_window: float | None = None):
     """Root mean square of a recorded series over the run or its last `final_window` s."""
-    return _masked_rms(x, _window_mask(rollout, final_window))
+    return masked_rms(x, _window_mask(rollout, final_window))
 
 
 def current_saturation_fraction(rollout: Rollout):
@@ -88,12 +99,102 @@ def quarter_car_metrics(
         "force_error_std_final": force_error_std(rollout, final_window),
         "indicator_max": jnp.max(jnp.where(settled, ind, 0.0)),
         "indicator_max_final": jnp.max(jnp.where(final, ind, 0.0)),
-        "body_acceleration_rms": _masked_rms(out["body_acceleration"], everywhere),
+        "body_acceleration_rms": masked_rms(out["body_acceleration"], everywhere),
         "suspension_travel_max": jnp.max(jnp.abs(out["suspension_deflection"])),
-        "suspension_travel_rms": _masked_rms(out["suspension_deflection"], everywhere),
-        "tyre_load_rms": _masked_rms(out["tyre_load"], everywhere),
+        "suspension_travel_rms": masked_rms(out["suspension_deflection"], everywhere),
+        "tyre_load_rms": masked_rms(out["tyre_load"], everywhere),
         "current_saturation_fraction": current_saturation_fraction(rollout),
         "max_current": jnp.max(jnp.abs(rollout.commands)),
         "ok": rollout.ok.astype(float),
         "failure_time": rollout.failure_time,
     }
+
+
+def inter_event_times(
+    transmit: Bool[Array, " time"], sample_period: float
+) -> Float[Array, " time"]:
+    """Inter-event times from a per-sample transmit flag, s: entry $k$ is
+    $t_k - t_{j}$ for the previous event $t_j$ when sample $k$ transmits (and an earlier one
+    did), NaN elsewhere. Fixed shape, so it works under `vmap`."""
+    transmit = jnp.asarray(transmit, dtype=bool)
+    index = jnp.arange(transmit.shape[-1])
+    last = jax.lax.cummax(jnp.where(transmit, index, -1), axis=transmit.ndim - 1)
+    previous = jnp.concatenate([jnp.full(transmit.shape[:-1] + (1,), -1), last[..., :-1]], axis=-1)
+    valid = transmit & (previous >= 0)
+    return jnp.where(valid, (index - previous) * sample_period, jnp.nan)
+
+
+def network_summary(
+    transmit: Bool[Array, " time"],
+    delivered: Bool[Array, " time"] | None,
+    sample_period: float,
+    mask: Bool[Array, " time"] | None = None,
+) -> dict[str, Array]:
+    """Per-rollout network statistics over the samples where `mask` is True (all by default).
+
+    **Returns** a dict: `transmissions`, `deliveries`, `drops` (counts), `duration_s`,
+    `transmissions_per_s`, `deliveries_per_s`, `drop_fraction` (of the sent packets),
+    `inter_event_mean_s`, `inter_event_min_s`, `inter_event_p1_s` (1st percentile) from
+    the transmit flags (an interval counts when its closing event lies in `mask`; NaN when
+    fewer than two events). Works under `vmap` (one time axis per member).
+    """
+    transmit = jnp.asarray(transmit, dtype=bool)
+    delivered = transmit if delivered is None else jnp.asarray(delivered, dtype=bool)
+    mask = jnp.ones(transmit.shape, dtype=bool) if mask is None else jnp.asarray(mask, bool)
+    sent = jnp.sum(transmit & mask)
+    got = jnp.sum(delivered & mask)
+    duration = jnp.sum(mask) * sample_period
+    gaps = inter_event_times(transmit, sample_period)
+    gaps = jnp.where(mask, gaps, jnp.nan)
+    count = jnp.sum(jnp.isfinite(gaps))
+    return {
+        "transmissions": sent,
+        "deliveries": got,
+        "drops": sent - got,
+        "duration_s": duration,
+        "transmissions_per_s": sent / duration,
+        "deliveries_per_s": got / duration,
+        "drop_fraction": jnp.where(sent > 0, (sent - got) / jnp.maximum(sent, 1), 0.0),
+        "inter_event_mean_s": jnp.where(count > 0, jnp.nansum(gaps) / count, jnp.nan),
+        "inter_event_min_s": jnp.nanmin(jnp.where(count > 0, gaps, jnp.nan)),
+        "inter_event_p1_s": jnp.nanpercentile(gaps, 1.0),
+    }
+
+
+def cylinder_metrics(rollout: Rollout, reference, t0: float = 0.0, t1: float = math.inf):
+    """Tracking and network metrics of one cylinder rollout (seed 2, Table I) over the samples $t_k \\in [t_0, t_1)$ (vmappable):
+
+    - `l1_mm_s` $=\\int|z_1|dt$ (mm s), `l2sq_mm2_s` $=\\int z_1^2dt$ (mm^2 s), `l2_mm_s05`
+      its square root (mm s^0.5), `max_mm` $=\\max|z_1|$ (mm), `mean_abs_mm` (mm), with the
+      true position error $z_1 = x - x_d$;
+    - `u_rms_V`, `u_abs_integral_V_s` ($\\int|u|dt$), `saturation_fraction` of the applied
+      (held) command $|u| \\ge 10$ V; `max_abs_u_V`;
+    - the network statistics of `network_summary` (transmissions per second, drops,
+      inter-event times);
+    - `ok` of the rollout.
+    """
+    ts = rollout.ts
+    dt = 1.0 / rollout.sample_rate
+    mask = (ts >= t0 - 0.5 * dt) & (ts < t1 - 0.5 * dt)
+    xd = reference(ts)[0]
+    z1 = rollout.states[..., 0] - xd
+    u_req = rollout.requested_commands[..., 0]
+    u = rollout.commands[..., 0]
+    az = jnp.where(mask, jnp.abs(z1), 0.0)
+    l2sq = 1e6 * jnp.sum(az**2) * dt
+    n = jnp.sum(mask)
+    out = {
+        "l1_mm_s": 1e3 * jnp.sum(az) * dt,
+        "l2sq_mm2_s": l2sq,
+        "l2_mm_s05": jnp.sqrt(l2sq),
+        "max_mm": 1e3 * jnp.max(az),
+        "mean_abs_mm": 1e3 * jnp.sum(az) / n,
+        "u_rms_V": jnp.sqrt(jnp.sum(jnp.where(mask, u**2, 0.0)) / n),
+        "u_abs_integral_V_s": jnp.sum(jnp.where(mask, jnp.abs(u), 0.0)) * dt,
+        "max_abs_u_V": jnp.max(jnp.where(mask, jnp.abs(u), 0.0)),
+        "saturation_fraction": jnp.sum(mask & (jnp.abs(u_req) >= rollout.command_limit)) / n,
+        "ok": rollout.ok,
+    }
+    sig = rollout.signals
+    out.update(network_summary(sig["transmit"], sig.get("delivered"), dt, mask))
+    return out

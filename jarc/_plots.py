@@ -1,19 +1,17 @@
-"""Figures. Each function returns `(fig, axes)`; the caller saves or shows it."""
+"""Figures. Each function returns `(fig, axes)`; the caller saves or shows it. matplotlib is
+imported when a figure is drawn, never by `import jarc`."""
 
-import matplotlib
+import numpy as np
 
-
-matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ._engine import Rollout  # noqa: E402
-from ._metrics import instability_indicator  # noqa: E402
+from ._engine.engine import Rollout
+from ._metrics import instability_indicator
 
 
 def plot_force_tracking(rollout: Rollout, title: str = "Force tracking"):
     """Seed 1 Figs. 7-10 style: $F_a$ against $F_d'$, the error $e_1$, the valve current and
     the instability indicator."""
+    import matplotlib.pyplot as plt
+
     t = np.asarray(rollout.ts)
     fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True, constrained_layout=True)
     axes[0].plot(t, np.asarray(rollout.filtered_force_demand), label="$F_d'$ (desired, filtered)")

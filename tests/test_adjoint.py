@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 import jarc
-from jarc._solver import integrate_fixed
 
 
 def _max_rel(a, b):
@@ -108,7 +107,7 @@ def test_rk4_adjoint_equals_autodiff_of_the_same_scheme(substeps):
 
     def autodiff_cost(p, y0, u):
         term = diffrax.ODETerm(lambda t, y, a: p.vector_field(t, y, a))
-        y1 = integrate_fixed(jarc.FusedRK4(), term, t0, dt, y0, u, substeps)
+        y1 = jarc.integrate_fixed(jarc.FusedRK4(), term, t0, dt, y0, u, substeps)
         return jnp.sum(weights * y1**2)
 
     args = (plant, y0, u)
@@ -148,7 +147,7 @@ def _duffing_costs(substeps=3, dt=0.013):
         p = _Duffing(stiffness=k, cubic=jnp.asarray(1.5))
         term = diffrax.ODETerm(lambda t, y, a: p.vector_field(t, y, a))
         return jnp.sum(
-            weights * integrate_fixed(jarc.FusedRK4(), term, t0, dt, y0, u, substeps) ** 2
+            weights * jarc.integrate_fixed(jarc.FusedRK4(), term, t0, dt, y0, u, substeps) ** 2
         )
 
     return adjoint_cost, autodiff_cost
@@ -385,10 +384,10 @@ def test_cylinder_vjp_matches_autodiff(valve_lag):
 def test_cylinder_rollout_discrete_adjoint_equals_autodiff():
     """Seed 2's Exp. 2 loop (ARC with its 7 adapted parameters), 50 ms: gradient of the
     tracking cost w.r.t. every gain leaf, and the plant's bulk modulus."""
-    from jarc._seed2 import LoadForce, initial_state, make_driver, make_reference
+    from jarc.seeds.seed2 import initial_state, make_driver, make_reference
 
     plant = jarc.SingleRodCylinder.true_plant()
-    reference, load = make_reference(2), LoadForce()
+    reference, load = make_reference(2), jarc.LoadForce()
     ctrl = jarc.CylinderARC()
     gains = jarc.CylinderARCGains.exp2("tamed")
     y0 = initial_state(plant, reference, load)

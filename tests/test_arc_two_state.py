@@ -8,8 +8,10 @@ import pytest
 
 import jarc
 
-
 # the module fixture is expensive: its tests share one worker under `-n 2`
+from jarc.seeds import seed1  # noqa: E402
+
+
 pytestmark = pytest.mark.xdist_group("arc_two_state")
 
 
@@ -20,7 +22,7 @@ HORIZON = 0.5
 
 def _hf_force(rollout, settle=0.1):
     """RMS of the true actuator force in the 70-150 Hz band (N), after `settle` s."""
-    return float(jarc.high_frequency_content(rollout, band=(70.0, 150.0), settle=settle))
+    return float(seed1.high_frequency_content(rollout, band=(70.0, 150.0), settle=settle))
 
 
 @pytest.fixture(scope="module")

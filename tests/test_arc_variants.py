@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import jarc
+from jarc.seeds import seed1
 
 
 jax.config.update("jax_enable_x64", True)
@@ -16,7 +17,7 @@ HORIZON = 0.5
 
 def _hf_force(rollout, settle=0.1):
     """RMS of the true actuator force in the 70-150 Hz band (N), after `settle` s."""
-    return float(jarc.high_frequency_content(rollout, band=(70.0, 150.0), settle=settle))
+    return float(seed1.high_frequency_content(rollout, band=(70.0, 150.0), settle=settle))
 
 
 @pytest.fixture(scope="module")

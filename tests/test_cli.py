@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from jarc._cli import main
+from jarc.cli import main
 
 
 def test_simulate_writes_metrics_and_figure(tmp_path, capsys):

@@ -10,24 +10,27 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from jarc._cylinder import SingleRodCylinder, smooth_sign  # noqa: E402
-from jarc._cylinder_arc import (  # noqa: E402
+from jarc import (  # noqa: E402
     TAMED_GAMMA,
     CylinderARC,
     CylinderARCGains,
+    SCurveReference,
+    SingleRodCylinder,
     alpha2,
     alpha2_derivatives,
     alpha2_parts,
     epsilon_from_occupation,
-    event_triggered,
     nussbaum,
     project_rate,
     projected_update,
     resolve_valve_branch,
+    smooth_sign,
+)
+from jarc._control.cylinder_arc import (  # noqa: E402
+    event_triggered,
     trigger_thresholds,
     valve_gain_branches,
 )
-from jarc._references import SCurveReference  # noqa: E402
 
 
 GAINS = CylinderARCGains.exp2()

@@ -11,9 +11,9 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import scipy.integrate  # noqa: E402
 
-from jarc._cylinder import (  # noqa: E402
+from jarc import (  # noqa: E402
+    LoadForce,
     SingleRodCylinder,
-    mismatch_load_force,
     smooth_sign,
     smooth_sign_derivative,
 )
@@ -94,7 +94,7 @@ def test_true_plant_matches_sheet():
     assert SingleRodCylinder.true_plant(mass=80.0).mass == 80.0
     t = np.linspace(0, 4, 9)
     np.testing.assert_allclose(
-        mismatch_load_force(t), -50 + 20 * np.sin(2 * np.pi * 0.5 * t), atol=1e-12
+        LoadForce().force(t), -50 + 20 * np.sin(2 * np.pi * 0.5 * t), atol=1e-12
     )
 
 
@@ -141,7 +141,7 @@ def test_rk4_matches_scipy_radau(which, amplitude, coulomb, bound):
     if amplitude < 1.0:
         commands = np.minimum(commands, 3.0)
     forces = (
-        np.zeros(n) if which == "nominal" else np.asarray(mismatch_load_force(np.arange(n) * 1e-3))
+        np.zeros(n) if which == "nominal" else np.asarray(LoadForce().force(np.arange(n) * 1e-3))
     )
     y0 = np.asarray(plant.equilibrium_state(0.0))
     scale = np.array([0.25, 0.3, 4e6, 4e6])

@@ -4,9 +4,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.linalg
 
 import jarc
-from jarc._lq import _lyapunov
 
 
 jax.config.update("jax_enable_x64", True)
@@ -37,7 +37,8 @@ def test_kept_robust_term_is_quadratic_form_plus_eps(model):
     g = jarc.ARCGains()
     q = jnp.diag(jnp.array([1.0, 1e6]))
     a, _ = jarc.error_system_matrix(g, model)
-    p = _lyapunov(a, q)
+    # A^T P + P A + Q = 0, solved by scipy (an independent reference)
+    p = scipy.linalg.solve_continuous_lyapunov(np.asarray(a).T, -np.asarray(q))
     e1, z2, vdot = jarc.lyapunov_rate_grid(g, model, n=11, robust_term="kept")
     ee, zz = jnp.meshgrid(e1, z2)
     quad = q[0, 0] * ee**2 + q[1, 1] * zz**2

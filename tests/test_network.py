@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import jarc._network as net
+import jarc as net
 
 
 def _run(network, send, key):

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import jarc
-from jarc._networked import NetworkedController, inter_event_times, network_summary
-from jarc._seed2 import LoadForce, Seed2Setup, initial_state, make_driver, make_reference
+from jarc import LoadForce, NetworkedController, inter_event_times, network_summary
+from jarc.seeds.seed2 import Seed2Setup, initial_state, make_driver, make_reference
 
 
 def _rollout(network, trigger="etarc", ack=False, horizon=0.4, key=0):

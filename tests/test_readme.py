@@ -39,8 +39,8 @@ def test_readme_batch_split_over_cpu_devices_runs():
         assert printed in code
         code = code.replace(printed, quick)
     code += (
-        "\nimport json\nfrom jarc._runtime import _usable_cores\n"
-        "print(json.dumps({'devices': len(jax.devices()), 'cores': _usable_cores(), "
+        "\nimport json\nfrom jarc import usable_cores\n"
+        "print(json.dumps({'devices': len(jax.devices()), 'cores': usable_cores(), "
         "'value': float(value), "
         "'grads': [float(x) for x in jax.tree_util.tree_leaves(grads)[1:]]}))\n"
     )

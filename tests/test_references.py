@@ -8,7 +8,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from jarc._references import SCurveReference, SineReference  # noqa: E402
+from jarc import SCurveReference, SineReference  # noqa: E402
 
 
 _derivatives = jax.jit(lambda ref, t: ref.derivatives(t))

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import jarc
-from jarc._cli import main
+from jarc.cli import main
 
 
 linux_only = pytest.mark.skipif(
@@ -45,7 +45,7 @@ def test_one_core_runs_on_one_core_and_computes_the_same_bits(tmp_path):
     # `jarc --cpu-cores 1 simulate quarter-car` first (it calls `jarc.use_cpu_cores(1)`), then
     # the rollout on the one-thread runtime that started with it
     child = (
-        "import json, os, sys\nfrom jarc._cli import main\n"
+        "import json, os, sys\nfrom jarc.cli import main\n"
         f"code = main(['--cpu-cores', '1', 'simulate', 'quarter-car', '--horizon', '0.05', "
         f"'--out', {str(tmp_path)!r}])\n"
         + _ROLLOUT
@@ -210,7 +210,7 @@ def test_batch_map_bad_members_are_a_clear_error(members, message):
     "size, available, used", [(256, 2, 2), (255, 2, 1), (6, 4, 3), (1, 2, 1), (7, 1, 1)]
 )
 def test_batch_map_splits_over_the_most_devices_that_divide_the_batch(size, available, used):
-    from jarc._batch import _devices_used
+    from jarc._engine.batch import _devices_used
 
     assert _devices_used(size, available) == used
 

@@ -6,27 +6,27 @@ import jax
 import numpy as np
 import pytest
 
-import jarc
+from jarc.seeds import seed1
 
 
 def test_sweep_rate_without_whole_samples_raises():
     with pytest.raises(ValueError, match="whole number of sample periods"):
-        jarc.sampling_study(jarc.Seed1Setup(), sample_rates=(400.0, 333.3), horizon=1.0)
+        seed1.sampling_study(seed1.Seed1Setup(), sample_rates=(400.0, 333.3), horizon=1.0)
 
 
 def test_sweep_rate_below_indicator_band_raises():
-    designs = jarc.candidate_designs(4, jax.random.key(0))
+    designs = seed1.candidate_designs(4, jax.random.key(0))
     with pytest.raises(ValueError, match="Nyquist"):
-        jarc.evaluate_designs(
-            "one_state", 250.0, designs, jarc.Seed1Setup(), horizon=1.0, settle=0.5,
+        seed1.evaluate_designs(
+            "one_state", 250.0, designs, seed1.Seed1Setup(), horizon=1.0, settle=0.5,
             key=jax.random.key(0),
         )  # fmt: skip
 
 
 def test_candidate_designs_include_paper_design_and_ranges():
-    d = jarc.candidate_designs(64, jax.random.key(3))
+    d = seed1.candidate_designs(64, jax.random.key(3))
     assert float(d["p1"][0]) == 140.0 and float(d["eps"][0]) == 15000.0
-    lo, hi = jarc._seed1.SEARCH_RANGES["p1"]
+    lo, hi = seed1.SEARCH_RANGES["p1"]
     assert np.all((np.asarray(d["p1"][1:]) >= lo) & (np.asarray(d["p1"][1:]) <= hi))
 
 
@@ -39,15 +39,15 @@ def _brute_force(std, ind, ok, limit):
 
 
 def test_select_best_matches_brute_force_on_a_simulated_batch():
-    designs = jarc.candidate_designs(8, jax.random.key(1))
-    std, ind, ok = jarc.evaluate_designs(
-        "one_state", 1000.0, designs, jarc.Seed1Setup(), horizon=0.3, settle=0.15,
+    designs = seed1.candidate_designs(8, jax.random.key(1))
+    std, ind, ok = seed1.evaluate_designs(
+        "one_state", 1000.0, designs, seed1.Seed1Setup(), horizon=0.3, settle=0.15,
         key=jax.random.key(2), chunk=4,
     )  # fmt: skip
     assert std.shape == ind.shape == ok.shape == (8,)
     for limit in (np.median(ind), np.max(ind) + 1.0, np.min(ind)):
-        assert jarc.select_best(std, ind, ok, limit) == _brute_force(std, ind, ok, limit)
-    assert jarc.select_best(std, ind, ok, np.min(ind)) == -1  # strict: nothing below the min
+        assert seed1.select_best(std, ind, ok, limit) == _brute_force(std, ind, ok, limit)
+    assert seed1.select_best(std, ind, ok, np.min(ind)) == -1  # strict: nothing below the min
 
 
 def test_select_best_synthetic():
@@ -56,14 +56,14 @@ def test_select_best_synthetic():
         std, ind = rng.uniform(10, 100, 64), rng.uniform(0, 5, 64)
         ok = rng.uniform(size=64) > 0.2
         std[rng.integers(64)] = np.nan
-        assert jarc.select_best(std, ind, ok, 2.5) == _brute_force(std, ind, ok, 2.5)
+        assert seed1.select_best(std, ind, ok, 2.5) == _brute_force(std, ind, ok, 2.5)
 
 
 def test_reproduce_quick_writes_report_and_claims(tmp_path):
-    payload = jarc.reproduce_seed1(tmp_path, quick=True, verbose=False)
+    payload = seed1.reproduce(tmp_path, quick=True, verbose=False)
     report = (tmp_path / "report.md").read_text()
     metrics = json.loads((tmp_path / "metrics.json").read_text())
-    keys = set(jarc._seed1_report.CLAIM_KEYS)
+    keys = set(seed1.CLAIM_KEYS)
     assert set(metrics["claims"]) == keys == set(payload["claims"])
     for claim in metrics["claims"].values():
         assert isinstance(claim["holds"], bool)

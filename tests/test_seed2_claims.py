@@ -12,7 +12,7 @@ import json
 
 import pytest
 
-from jarc._seed2_report import CLAIM_KEYS, reproduce_seed2
+from jarc.seeds.seed2 import CLAIM_KEYS, reproduce as reproduce_seed2
 
 
 # the module fixture is expensive: its tests share one worker under `-n 2`

@@ -1,0 +1,49 @@
+"""Control laws: the controller contract, LQ, filters, the quarter-car ARC family and its
+remedies, the cylinder ARC, the networked wrapper and the Lyapunov analysis."""
+
+from .base import AbstractController as AbstractController
+from .cylinder_arc import (
+    PAPER_GAMMA as PAPER_GAMMA,
+    TAMED_GAMMA as TAMED_GAMMA,
+    CylinderARC as CylinderARC,
+    CylinderARCGains as CylinderARCGains,
+    CylinderARCState as CylinderARCState,
+    alpha2 as alpha2,
+    alpha2_derivatives as alpha2_derivatives,
+    alpha2_parts as alpha2_parts,
+    epsilon_from_occupation as epsilon_from_occupation,
+    nussbaum as nussbaum,
+    project_rate as project_rate,
+    projected_update as projected_update,
+    resolve_valve_branch as resolve_valve_branch,
+)
+from .filters import (
+    DesiredForceFilter as DesiredForceFilter,
+    design_bandpass as design_bandpass,
+    rolling_std as rolling_std,
+    sos_filter as sos_filter,
+)
+from .lq import PAPER_LQ_GAIN as PAPER_LQ_GAIN, lqr_gain as lqr_gain
+from .lyapunov import (
+    error_system_matrix as error_system_matrix,
+    lyapunov_rate_grid as lyapunov_rate_grid,
+    plot_lyapunov_rate as plot_lyapunov_rate,
+)
+from .networked import NetworkedController as NetworkedController, NetworkedState as NetworkedState
+from .one_state import (
+    ARCGains as ARCGains,
+    ForceModel as ForceModel,
+    OneStateARC as OneStateARC,
+    one_state_arc_law as one_state_arc_law,
+    valve_current as valve_current,
+)
+from .remedies import (
+    EpsilonAdaptation as EpsilonAdaptation,
+    EpsilonAdaptationGains as EpsilonAdaptationGains,
+    ValveCancellation as ValveCancellation,
+)
+from .two_state import (
+    TwoStateARC as TwoStateARC,
+    TwoStateARCGains as TwoStateARCGains,
+    TwoStateModel as TwoStateModel,
+)

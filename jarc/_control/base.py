@@ -1,0 +1,42 @@
+"""The controller contract: structure in the module, tunable numbers in a separate gains pytree."""
+
+import abc
+
+import equinox as eqx
+
+from .._custom_types import Array, Key
+
+
+class AbstractController(eqx.Module):
+    """A discrete-time controller running at `1 / sample_period`.
+
+    The module holds structure and model knowledge; the numbers a user tunes live in a
+    separate gains pytree passed to every call (as optax separates params from transforms),
+    so `jax.grad` with respect to the gains is exactly what tuning differentiates.
+
+    - `init(gains, measurement, reference) -> state`
+    - `step(gains, state, measurement, reference, key) -> (command, state, signals)`
+    - `validate(gains)`: the trace-time checks of the gains and the controller's model
+
+    `command` is a 1-D array in the plant's command units (before the driver's saturation),
+    `signals` a dict of scalar diagnostics recorded every sample.
+    """
+
+    sample_period: eqx.AbstractVar[float]
+
+    @abc.abstractmethod
+    def default_gains(self):
+        """The gains pytree of the paper's design."""
+
+    @abc.abstractmethod
+    def init(self, gains, measurement: Array, reference):
+        """Controller state at the first sample."""
+
+    @abc.abstractmethod
+    def step(self, gains, state, measurement: Array, reference, key: Key):
+        """One sample: `(command, new_state, signals)`."""
+
+    @abc.abstractmethod
+    def validate(self, gains) -> None:
+        """Raise `ValueError` naming the field, value and unit of a non-physical gain or model
+        parameter. Skipped for traced leaves (`jarc.validate` calls it)."""

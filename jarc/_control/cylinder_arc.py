@@ -1,0 +1,737 @@
+"""Adaptive robust motion control of the single-rod cylinder, continuous and event-triggered.
+
+Chen et al., "Adaptive Robust Motion Control for Hydraulic Actuators With an Adjustable Event
+Trigger", IEEE TSMC 2025 (seed 2), Eqs. (9)-(25) and (33)-(37), with the typo fixes and the
+implementation choices of `seed2-model.md` section 2. SI units throughout.
+
+The pure functions (`alpha2`, `alpha2_derivatives`, `valve_gain_branches`, `nussbaum`,
+`epsilon_from_occupation`, `projected_update`, ...) are the math; `CylinderARC` arranges them
+into a sampled-data controller with explicit state (`init` / `step`).
+"""
+
+from typing import Literal
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._custom_types import Array, Key, Scalar, ScalarLike
+from .._engine.numerics import leaf, safe_sqrt
+from .._engine.validation import _concrete, check_in_range, check_nonnegative, check_positive
+from .._plants.cylinder import SingleRodCylinder, smooth_sign
+from .base import AbstractController
+
+
+NUM_PARAMETERS = 7
+
+#: $\Gamma$ as printed in the paper (Sec. IV-A), per entry of $\theta$.
+PAPER_GAMMA = (1e-11, 1e-2, 1e-2, 1e-8, 1e-7, 1e-3, 1e-3)
+#: The sheet's tamed $\Gamma$ (section 0.2): $\gamma_2 = \gamma_3 = 10^{-5}$, rest as printed.
+TAMED_GAMMA = (1e-11, 1e-5, 1e-5, 1e-8, 1e-7, 1e-3, 1e-3)
+#: $\theta_{\min}$, $\theta_{\max}$ and $\hat\theta(0)$ of the paper (Sec. IV-A), with
+#: $\theta = [1/M, B_f/M, A_f/M, \bar F/M, \beta_e, \beta_e\bar D_1, \beta_e\bar D_2]$
+#: in 1/kg, 1/s, m/s^2, m/s^2, Pa, Pa m^3/s, Pa m^3/s.
+PAPER_THETA_MIN = (0.01, 0.3, 0.1, -4.0, 7e8, -120.0, -120.0)
+PAPER_THETA_MAX = (0.02, 4.0, 2.0, 4.0, 2e9, 120.0, 120.0)
+PAPER_THETA_HAT0 = (0.0146, 0.72, 1.4, 0.0, 1e9, 0.0, 0.0)
+
+_THETA_UNIT_LIST = ("1/kg", "1/s", "m/s^2", "m/s^2", "Pa", "Pa m^3/s", "Pa m^3/s")
+_TRIGGERS = ("time", "c1", "c2", "etarc")
+_ROBUST = ("pragmatic", "full")
+
+
+def _as_float_array(value):
+    return jnp.asarray(value, dtype=float)
+
+
+class CylinderARCGains(eqx.Module):
+    """The tunable pytree of the cylinder ARC: every field is a JAX leaf.
+
+    Defaults are the paper's Experiment 2 values (Sec. IV-B): $k_1 = K_2 = K_3 = 60$ 1/s,
+    $w_2 = 10^8$, $w_3 = 1$, the printed $\\Gamma$, $\\theta_{\\min}$, $\\theta_{\\max}$,
+    $\\hat\\theta(0)$, $\\sigma = 0.02$, $m = 0.02$ V, $\\xi(0) = 1.86$.
+
+    **Fields:**
+
+    - `k1` (1/s): $z_2 = \\dot z_1 + k_1 z_1$, Eq. (11).
+    - `K2` (1/s): pragmatic $\\alpha_{2s} = -K_2 z_2/\\theta_{1\\min}$ (Sec. IV-A); in the full
+      robust form it is $k_2$ of Eq. (13).
+    - `K3` (1/s): pragmatic $\\alpha_{3s} = -K_3 z_3/(g\\theta_{5\\min})$; $k_3$ of Eq. (22)
+      in the full form.
+    - `w2` (N^2 s^2/m^2 relative to `w3`), `w3`: Lyapunov weights of Eqs. (19), (29).
+    - `Gamma` (7,): adaptation rates $\\gamma_i$ of Eq. (25), in units of $\\theta_i$ per s
+      per unit of $\\tau_i$.
+    - `theta_min`, `theta_max`, `theta_hat0` (7,): the bounds $\\Omega_\\theta$ and
+      $\\hat\\theta(0)$, units `[1/kg, 1/s, m/s^2, m/s^2, Pa, Pa m^3/s, Pa m^3/s]`.
+    - `sigma` (-), `m` (V): trigger design parameters of Eqs. (33)-(34).
+    - `xi0` (-): $\\xi(0)$ of the Nussbaum gain, Eq. (35).
+    - `static_epsilon` (-): $\\bar\\epsilon$ of the static-threshold baseline C2 (sheet 2.7 [A]).
+    - `eps1` (m^2/s^3), `eps2` (N^2/s), `delta1` (m/s^2), `delta2` (N/s), `young_d`,
+      `young_d1`: $\\varepsilon_1, \\varepsilon_2, \\delta_1, \\delta_2, d, d_1$ of the full
+      nonlinear robust terms, Eqs. (13), (17), (22), (27), (30); used only by
+      `robust="full"`. Their defaults are not tuned (the paper does not run that form).
+    """
+
+    k1: ScalarLike = leaf(60.0)
+    K2: ScalarLike = leaf(60.0)
+    K3: ScalarLike = leaf(60.0)
+    w2: ScalarLike = leaf(1e8)
+    w3: ScalarLike = leaf(1.0)
+    Gamma: Array = eqx.field(converter=_as_float_array, default=PAPER_GAMMA)
+    theta_min: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_MIN)
+    theta_max: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_MAX)
+    theta_hat0: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_HAT0)
+    sigma: ScalarLike = leaf(0.02)
+    m: ScalarLike = leaf(0.02)
+    xi0: ScalarLike = leaf(1.86)
+    static_epsilon: ScalarLike = leaf(0.5)
+    eps1: ScalarLike = leaf(1e-2)
+    eps2: ScalarLike = leaf(1e8)
+    delta1: ScalarLike = leaf(1.0)
+    delta2: ScalarLike = leaf(1e4)
+    young_d: ScalarLike = leaf(1.0)
+    young_d1: ScalarLike = leaf(0.6)
+
+    @classmethod
+    def exp1(cls, gamma: Literal["paper", "tamed"] = "paper", **overrides) -> "CylinderARCGains":
+        """Experiment 1 (Sec. IV-A): $k_1 = K_2 = K_3 = 50$, $\\sigma = 0$, $m = 0.02$ V
+        (the sheet's [A] values for C1, whose $\\sigma$ and $m$ the paper omits)."""
+        values = dict(k1=50.0, K2=50.0, K3=50.0, sigma=0.0, m=0.02, Gamma=_gamma(gamma))
+        values.update(overrides)
+        return cls(**values)
+
+    @classmethod
+    def exp2(cls, gamma: Literal["paper", "tamed"] = "paper", **overrides) -> "CylinderARCGains":
+        """Experiment 2 (Sec. IV-B): $k_1 = K_2 = K_3 = 60$, $\\sigma = m = 0.02$,
+        $\\xi(0) = 1.86$."""
+        values = dict(k1=60.0, K2=60.0, K3=60.0, sigma=0.02, m=0.02, xi0=1.86)
+        values["Gamma"] = _gamma(gamma)
+        values.update(overrides)
+        return cls(**values)
+
+    def validate(self) -> None:
+        """Raise `ValueError` (naming field, value and unit) for: a non-positive `k1`, `K2`,
+        `K3`, `w2`, `w3`, `m`, `eps1`, `eps2`; a negative `Gamma` entry, `delta1`,
+        `delta2`, `young_d`, `young_d1`; `theta_min > theta_max` in any entry;
+        `theta_hat0` outside the bounds; `theta_min[0]` or `theta_min[4]` not > 0 (they
+        divide, and $\\hat\\theta_1, \\hat\\theta_5$ must stay positive); `sigma` outside
+        [0, 1); `static_epsilon` outside [0.1, 1]; a wrong vector shape. Skipped for
+        traced leaves."""
+        name = "CylinderARCGains"
+        for field, unit in [
+            ("k1", "1/s"),
+            ("K2", "1/s"),
+            ("K3", "1/s"),
+            ("w2", ""),
+            ("w3", ""),
+            ("m", "V"),
+            ("eps1", "m^2/s^3"),
+            ("eps2", "N^2/s"),
+        ]:
+            check_positive(f"{name}.{field}", getattr(self, field), unit)
+        for field, unit in [
+            ("Gamma", "(per-entry units of theta/(s tau))"),
+            ("delta1", "m/s^2"),
+            ("delta2", "N/s"),
+            ("young_d", ""),
+            ("young_d1", ""),
+        ]:
+            check_nonnegative(f"{name}.{field}", getattr(self, field), unit)
+        for field in ("Gamma", "theta_min", "theta_max", "theta_hat0"):
+            shape = np.shape(getattr(self, field))
+            if shape != (NUM_PARAMETERS,):
+                raise ValueError(f"{name}.{field} must have shape (7,), got shape {shape}")
+        low, high, hat0 = (_concrete(v) for v in (self.theta_min, self.theta_max, self.theta_hat0))
+        if low is not None and high is not None:
+            bad = np.nonzero(low > high)[0]
+            if bad.size:
+                i = int(bad[0])
+                unit = _THETA_UNIT_LIST[i]
+                raise ValueError(
+                    f"{name}.theta_min must be <= theta_max entrywise; entry {i}: "
+                    f"theta_min[{i}] = {float(low[i])!r} {unit} > "
+                    f"theta_max[{i}] = {float(high[i])!r} {unit}"
+                )
+            if hat0 is not None:
+                bad = np.nonzero((hat0 < low) | (hat0 > high))[0]
+                if bad.size:
+                    i = int(bad[0])
+                    unit = _THETA_UNIT_LIST[i]
+                    raise ValueError(
+                        f"{name}.theta_hat0 must lie in [theta_min, theta_max]; entry {i}: "
+                        f"theta_hat0[{i}] = {float(hat0[i])!r} {unit} not in "
+                        f"[{float(low[i])!r}, {float(high[i])!r}] {unit}"
+                    )
+        if low is not None:
+            check_positive(f"{name}.theta_min[0]", low[0], "1/kg")
+            check_positive(f"{name}.theta_min[4]", low[4], "Pa")
+        sigma = _concrete(self.sigma)
+        if sigma is not None and not (0.0 <= float(sigma) < 1.0):
+            raise ValueError(
+                f"{name}.sigma must lie in [0, 1) (dimensionless), got {float(sigma)!r}"
+            )
+        check_in_range(f"{name}.static_epsilon", self.static_epsilon, 0.1, 1.0, "")
+
+
+def _gamma(which: str):
+    if which == "paper":
+        return PAPER_GAMMA
+    if which == "tamed":
+        return TAMED_GAMMA
+    raise ValueError(f"gamma must be 'paper' or 'tamed', got {which!r}")
+
+
+# --- Step 1: errors and alpha2 (Eqs. 11-17) -----------------------------------------------
+
+
+def tracking_errors(gains: CylinderARCGains, x1, x2, reference):
+    """Eq. (11) and the sheet's fix of "r̈" (section 2.1).
+
+    **Arguments:** `x1` position (m), `x2` velocity (m/s), `reference = (xd, xd1, xd2, ...)`.
+
+    **Returns:** `(z1, z2, xeq_dot, xeq_ddot)`: $z_1 = x_1 - x_d$ (m),
+    $z_2 = x_2 - \\dot x_{eq}$ (m/s) with $\\dot x_{eq} = \\dot x_d - k_1 z_1$, and
+    $\\ddot x_{eq} = \\ddot x_d - k_1(x_2 - \\dot x_d)$ (m/s^2).
+    """
+    xd, xd1, xd2 = reference[0], reference[1], reference[2]
+    z1 = x1 - xd
+    xeq_dot = xd1 - gains.k1 * z1
+    z2 = x2 - xeq_dot
+    xeq_ddot = xd2 - gains.k1 * (x2 - xd1)
+    return z1, z2, xeq_dot, xeq_ddot
+
+
+def regressor_phi2(alpha2a, x2, friction_shape):
+    """Eq. (15): $\\phi_2 = [\\alpha_{2a}, -x_2, -S(x_2), 1, 0, 0, 0]$."""
+    zero = jnp.zeros_like(alpha2a)
+    return jnp.stack([alpha2a, -x2, -friction_shape, jnp.ones_like(alpha2a), zero, zero, zero])
+
+
+def alpha2_parts(
+    gains: CylinderARCGains,
+    x1,
+    x2,
+    theta_hat,
+    reference,
+    *,
+    robust: str = "pragmatic",
+    friction_sharpness: ScalarLike = 1000.0,
+) -> tuple[Array, Array]:
+    """Eq. (13): the virtual load force $\\alpha_2 = \\alpha_{2a} + \\alpha_{2s}$, in N.
+
+    $\\alpha_{2a} = (\\hat\\theta_2x_2 + \\hat\\theta_3S(x_2) - \\hat\\theta_4 + \\ddot x_{eq})
+    /\\hat\\theta_1$.
+
+    - `robust="pragmatic"` (Sec. IV-A, the form the paper runs):
+      $\\alpha_{2s} = -K_2z_2/\\theta_{1\\min}$.
+    - `robust="full"`: $\\alpha_{2s} = -k_{2s}z_2/\\theta_{1\\min}
+      - h_1^2z_2/(4\\varepsilon_1\\theta_{1\\min})$ with
+      $k_{2s} = K_2 + d_1(w_3/w_2)\\|\\Gamma\\phi_2w_2\\|^2$ and
+      $h_1 = \\sum_i|\\phi_{2,i}|(\\theta_{\\max}-\\theta_{\\min})_i + \\delta_1$. Two choices:
+      the $1/\\theta_{1\\min}$ in the $h_1$ term, which Eq. (17) omits but condition (P1) of
+      (16) needs (as $\\theta_1 \\ll 1$); and $h_1$ as the entrywise bound, which (unlike
+      $|\\phi_2^T(\\theta_{\\max}-\\theta_{\\min})|$) bounds $|\\tilde\\theta^T\\phi_2|$.
+
+    `reference = (xd, xd1, xd2)` (m, m/s, m/s^2); extra entries are ignored.
+
+    **Returns:** `(alpha2a, alpha2s)` in N.
+    """
+    _, z2, _, xeq_ddot = tracking_errors(gains, x1, x2, reference)
+    shape = smooth_sign(x2, friction_sharpness)
+    th = theta_hat
+    alpha2a = (th[1] * x2 + th[2] * shape - th[3] + xeq_ddot) / th[0]
+    theta1_min = gains.theta_min[0]
+    if robust == "pragmatic":
+        alpha2s = -gains.K2 * z2 / theta1_min
+    elif robust == "full":
+        phi2 = regressor_phi2(alpha2a, x2, shape)
+        k2s = gains.K2 + gains.young_d1 * (gains.w3 / gains.w2) * jnp.sum(
+            (gains.Gamma * phi2 * gains.w2) ** 2
+        )
+        h1 = jnp.sum(jnp.abs(phi2) * (gains.theta_max - gains.theta_min)) + gains.delta1
+        alpha2s = -k2s * z2 / theta1_min - h1**2 * z2 / (4.0 * gains.eps1 * theta1_min)
+    else:
+        raise ValueError(f"robust must be one of {_ROBUST}, got {robust!r}")
+    return alpha2a, alpha2s
+
+
+def alpha2(gains, x1, x2, theta_hat, reference, *, robust="pragmatic", friction_sharpness=1000.0):
+    """Eq. (13): $\\alpha_2 = \\alpha_{2a} + \\alpha_{2s}$, N. See `alpha2_parts`."""
+    a, s = alpha2_parts(
+        gains, x1, x2, theta_hat, reference, robust=robust, friction_sharpness=friction_sharpness
+    )
+    return a + s
+
+
+def alpha2_derivatives(
+    gains: CylinderARCGains,
+    x1,
+    x2,
+    x3,
+    theta_hat,
+    reference,
+    *,
+    robust: str = "pragmatic",
+    friction_sharpness: ScalarLike = 1000.0,
+) -> dict[str, Array]:
+    """The partial derivatives of $\\alpha_2$ and the calculable part of its rate, Eq. (21),
+    by forward- and reverse-mode autodiff of `alpha2` (sheet section 2.3).
+
+    Time enters $\\alpha_2$ only through the reference, so $\\partial\\alpha_2/\\partial t$ is the
+    directional derivative along $(\\dot x_d, \\ddot x_d, x_d^{(3)})$, and
+    $\\dot\\alpha_{2c} = \\partial_{x_1}\\alpha_2\\,x_2
+    + \\partial_{x_2}\\alpha_2\\,\\hat{\\dot x}_2 + \\partial_t\\alpha_2$ is one `jax.jvp` with
+    $\\hat\\theta$ held constant, where $\\hat{\\dot x}_2 = \\hat\\theta_1x_3 - \\hat\\theta_2x_2
+    - \\hat\\theta_3S(x_2) + \\hat\\theta_4$ (the estimate, sheet typo fix).
+
+    **Arguments:** `x1` (m), `x2` (m/s), `x3` load force (N), `theta_hat` (7,),
+    `reference = (xd, xd1, xd2, xd3)`.
+
+    **Returns:** a dict with `alpha2` (N), `dalpha2_dx1` (N/m), `dalpha2_dx2` (N s/m),
+    `dalpha2_dt` (N/s), `dalpha2_dtheta` (7,), `x2hat_dot` (m/s^2), `alpha2c_dot` (N/s).
+    """
+    xd, xd1, xd2, xd3 = (_as_float_array(r) for r in reference[:4])
+    x1, x2, x3 = (_as_float_array(v) for v in (x1, x2, x3))
+    th = theta_hat
+    shape = smooth_sign(x2, friction_sharpness)
+    x2hat_dot = th[0] * x3 - th[1] * x2 - th[2] * shape + th[3]
+
+    def fn(a, b, ref):
+        return alpha2(gains, a, b, th, ref, robust=robust, friction_sharpness=friction_sharpness)
+
+    ref3 = (xd, xd1, xd2)
+    ref_rate = (xd1, xd2, xd3)
+    zero = jnp.zeros_like(x1)
+    value, alpha2c_dot = jax.jvp(fn, (x1, x2, ref3), (x2, x2hat_dot, ref_rate))
+    _, d_dt = jax.jvp(fn, (x1, x2, ref3), (zero, zero, ref_rate))
+    d_dx1, d_dx2 = jax.grad(fn, argnums=(0, 1))(x1, x2, ref3)
+    d_dtheta = jax.grad(
+        lambda t: alpha2(
+            gains, x1, x2, t, ref3, robust=robust, friction_sharpness=friction_sharpness
+        )
+    )(th)
+    return {
+        "alpha2": value,
+        "dalpha2_dx1": d_dx1,
+        "dalpha2_dx2": d_dx2,
+        "dalpha2_dt": d_dt,
+        "dalpha2_dtheta": d_dtheta,
+        "x2hat_dot": x2hat_dot,
+        "alpha2c_dot": alpha2c_dot,
+    }
+
+
+# --- Step 2: valve gain, alpha3, regressors (Eqs. 6, 20-27) -------------------------------
+
+
+def valve_gain_branches(model: SingleRodCylinder, x1, p1, p2, floor_fraction: ScalarLike = 1e-3):
+    """Eq. (6): $s_1 = A_1/V_1$, $s_2 = A_2/V_2$ (1/m) and both branches of
+    $g = s_1k_vk_{q1}g_1 + s_2k_vk_{q2}g_2$ (m^2/(s V)), for $u \\ge 0$ and $u < 0$.
+
+    The pressures are clipped to $[P_r, P_s]$ (gradient-safe roots). Each branch is
+    floored at `floor_fraction` times $(s_1k_vk_{q1} + s_2k_vk_{q2})\\sqrt{P_s-P_r}$ so that
+    $1/g$ stays finite when a chamber sits at a rail; there the command saturates anyway.
+
+    **Returns:** `(g_plus, g_minus, s1, s2)`.
+    """
+    ps, pr = model.supply_pressure, model.return_pressure
+    p1c = jnp.clip(p1, pr, ps)
+    p2c = jnp.clip(p2, pr, ps)
+    v1, v2 = model.chamber_volumes(x1)
+    s1 = model.piston_area / v1
+    s2 = model.annulus_area / v2
+    c1 = s1 * model.valve_flow_gain_1
+    c2 = s2 * model.valve_flow_gain_2
+    g_plus = c1 * safe_sqrt(ps - p1c) + c2 * safe_sqrt(p2c - pr)
+    g_minus = c1 * safe_sqrt(p1c - pr) + c2 * safe_sqrt(ps - p2c)
+    floor = floor_fraction * (c1 + c2) * safe_sqrt(ps - pr)
+    return jnp.maximum(g_plus, floor), jnp.maximum(g_minus, floor), s1, s2
+
+
+def resolve_valve_branch(bracket, offset, g_plus, g_minus):
+    """Resolve the sign of $g$, which depends on the sign of the command (sheet 2.4 [A]).
+
+    The command is $u(s) = $ `bracket` $/g_s$ $-$ `offset` for the branch $s = \\pm$. The
+    branch $s$ is consistent when $\\mathrm{sign}(u(s)) = s$ (with $u = 0$ counted as $+$,
+    as $s(0) = 1$ in Eq. (4)). If exactly one branch is consistent it is taken; if both or
+    neither are, the branch is the sign of `bracket`. With `offset = 0` this is exact:
+    $u = $ `bracket` $/g_{\\mathrm{sign(bracket)}}$ (Yao 2000 practice).
+
+    **Returns:** `(u, g)`: the command (V) and the branch's $g$ (m^2/(s V)).
+    """
+    u_plus = bracket / g_plus - offset
+    u_minus = bracket / g_minus - offset
+    plus_ok = u_plus >= 0
+    minus_ok = u_minus < 0
+    choose_plus = jnp.where(plus_ok != minus_ok, plus_ok, bracket >= 0)
+    return jnp.where(choose_plus, u_plus, u_minus), jnp.where(choose_plus, g_plus, g_minus)
+
+
+def nussbaum(xi):
+    """The Nussbaum-type gain of Eq. (34), $N(\\xi) = \\xi^2\\cos\\xi$
+    ($N(1.86) \\approx -0.986$)."""
+    return xi**2 * jnp.cos(xi)
+
+
+def epsilon_from_occupation(occupation):
+    """Eq. (37): $\\epsilon_j = p/100$ for $p \\in [10, 100]$, else 0.1; `occupation` is the
+    network bandwidth occupation $p$ in percent."""
+    p = jnp.asarray(occupation, dtype=float)
+    return jnp.where((p >= 10.0) & (p <= 100.0), p / 100.0, 0.1)
+
+
+def trigger_thresholds(epsilon, sigma, m):
+    """Eq. (37): $(\\sigma_j, m_j) = (\\epsilon_j\\sigma, \\epsilon_jm)$ (-, V)."""
+    return epsilon * sigma, epsilon * m
+
+
+def event_triggered(held_command, mu, sigma_j, m_j) -> Array:
+    """Eq. (33): whether $|u - \\mu| > \\sigma_j|u| + m_j$ for the held command $u$ (V)."""
+    return jnp.abs(held_command - mu) > sigma_j * jnp.abs(held_command) + m_j
+
+
+def project_rate(theta_hat, rate, theta_min, theta_max):
+    """The discontinuous projection of Eq. (9) (sheet-fixed cases): entry $i$ of `rate` is
+    zeroed where $\\hat\\theta_i \\ge \\theta_{i,\\max}$ and the rate is $> 0$, or
+    $\\hat\\theta_i \\le \\theta_{i,\\min}$ and the rate is $< 0$."""
+    blocked = ((theta_hat >= theta_max) & (rate > 0)) | ((theta_hat <= theta_min) & (rate < 0))
+    return jnp.where(blocked, 0.0, rate)
+
+
+def projected_update(theta_hat, rate, theta_min, theta_max, dt):
+    """Discrete Eq. (25): $\\hat\\theta \\leftarrow \\mathrm{clip}(\\hat\\theta +
+    T_s\\mathrm{Proj}(\\Gamma\\tau), \\theta_{\\min}, \\theta_{\\max})$, with
+    `rate` $=\\Gamma\\tau$."""
+    step = dt * project_rate(theta_hat, rate, theta_min, theta_max)
+    return jnp.clip(theta_hat + step, theta_min, theta_max)
+
+
+class CylinderARCState(eqx.Module):
+    """Explicit state of `CylinderARC`.
+
+    - `theta_hat` (7,): $\\hat\\theta$, units `[1/kg, 1/s, m/s^2, m/s^2, Pa, Pa m^3/s, Pa m^3/s]`.
+    - `xi`: the Nussbaum argument $\\xi$ of Eq. (35).
+    - `sent_command` (V): the last transmitted $\\mu(t_j)$ (the $u$ of the trigger (33)).
+    - `held_command` (V): the command the controller believes the actuator holds: the last
+      transmitted one, or, with an acknowledgement, the reported actuator command.
+    - `epsilon`: the latched $\\epsilon_j$ of Eq. (37).
+    - `num_transmissions`, `sample_index`, `last_transmit_index`: counters.
+    """
+
+    theta_hat: Array
+    xi: Scalar
+    sent_command: Scalar
+    held_command: Scalar
+    epsilon: Scalar
+    num_transmissions: Array  # int32 scalar
+    sample_index: Array  # int32 scalar
+    last_transmit_index: Array  # int32 scalar
+
+
+class CylinderARC(AbstractController):
+    """Sampled-data ARC motion controller of the single-rod cylinder, time- or
+    event-triggered (Chen et al. 2025, Eqs. (9)-(25), (33)-(37); sheet section 2).
+
+    At each sample $t_k = kT_s$ it computes $z_1, z_2$, $\\alpha_2$ (Eq. 13), $z_3 = x_3 -
+    \\alpha_2$, $\\dot\\alpha_{2c}$ (Eq. 21, by `jax.jvp`), $\\alpha_{3a}, \\alpha_{3s}$
+    (Eq. 22), then:
+
+    - `trigger="time"`: continuous ARC, $u = \\alpha_{3a} + \\alpha_{3s}$, sent every sample
+      (with the sign of $g$ resolved exactly, sheet 2.4).
+    - `trigger="etarc"`: $\\mu = -N(\\xi)\\alpha_{3a} + (1+\\sigma_j)\\alpha_{3s} -
+      \\mathrm{sign}(z_3)m_j$ (34), sent when (33) fires; $\\epsilon_j$ (37) is latched from
+      the occupation at each event.
+    - `trigger="c1"`: the same with $\\sigma = 0$ and $N \\equiv -1$ (Exp. 1, C1).
+    - `trigger="c2"`: as C1 with a static $\\epsilon \\equiv$ `gains.static_epsilon`
+      (sheet 2.7 [A]).
+
+    Then the adaptation (23)-(25) with the discrete projection and, for ET-ARC, $\\xi$ (35)
+    advance by one forward-Euler step of $T_s$. `adaptation=False` gives RC
+    ($\\hat\\theta \\equiv \\hat\\theta(0)$).
+
+    The first sample always transmits ($t_0 = 0$). The controller knows nothing of the
+    network: `step` returns `signals["transmit"]`; a network model decides whether the
+    packet reaches the valve, and the actuator holds the last delivered command (Eq. 36).
+    Pass `actuator_command` (an acknowledgement) to make the trigger compare against what
+    the actuator really holds. The bandwidth occupation $p$ (%) of Eq. (37) is the
+    `occupation` argument, or, when that is not given, an optional fifth entry of
+    `reference` (so a reference function can carry the occupation schedule through the
+    five-argument `step` call of the engine); otherwise 0 %.
+
+    **Fields:**
+
+    - `model`: the nominal `SingleRodCylinder` whose known parts (areas, volumes, valve
+      gains, $P_s$, $P_r$, friction shape) the controller uses; its mass, friction, bulk
+      modulus and leakage are *not* used (they are $\\theta$, adapted).
+    - `sample_period` (s, static): $T_s$, default 1 ms.
+    - `adaptation` (static): ARC (True) or RC (False).
+    - `trigger` (static): `"time"`, `"c1"`, `"c2"` or `"etarc"`.
+    - `robust` (static): `"pragmatic"` (the paper's experiments) or `"full"`.
+    """
+
+    model: SingleRodCylinder = eqx.field(default_factory=SingleRodCylinder)
+    sample_period: float = eqx.field(static=True, default=1e-3)
+    adaptation: bool = eqx.field(static=True, default=True)
+    trigger: str = eqx.field(static=True, default="time")
+    robust: str = eqx.field(static=True, default="pragmatic")
+
+    def __check_init__(self):
+        if self.trigger not in _TRIGGERS:
+            raise ValueError(
+                f"CylinderARC.trigger must be one of {_TRIGGERS}, got {self.trigger!r}"
+            )
+        if self.robust not in _ROBUST:
+            raise ValueError(f"CylinderARC.robust must be one of {_ROBUST}, got {self.robust!r}")
+        if not self.sample_period > 0:
+            raise ValueError(f"CylinderARC.sample_period must be > 0, got {self.sample_period!r} s")
+
+    def default_gains(self) -> CylinderARCGains:
+        """The paper's gains: Experiment 1 (`CylinderARCGains.exp1()`) for the C1/C2
+        triggers, Experiment 2 (`CylinderARCGains.exp2()`) otherwise; printed $\\Gamma$."""
+        if self.trigger in ("c1", "c2"):
+            return CylinderARCGains.exp1()
+        return CylinderARCGains.exp2()
+
+    def validate(self, gains: CylinderARCGains) -> None:
+        """Validate the gains (`CylinderARCGains.validate`), the nominal model, and for
+        `trigger="etarc"` that $0 < \\sigma < 1$ (Eq. 34). Concrete values only."""
+        gains.validate()
+        self.model.validate()
+        if self.trigger == "etarc":
+            sigma = _concrete(gains.sigma)
+            if sigma is not None and not (0.0 < float(sigma) < 1.0):
+                raise ValueError(
+                    f"CylinderARCGains.sigma must lie in (0, 1) (dimensionless) for "
+                    f"trigger='etarc', got {float(sigma)!r}"
+                )
+
+    def init(self, gains: CylinderARCGains, measurement, reference) -> CylinderARCState:
+        """The state before the first sample: $\\hat\\theta = \\hat\\theta(0)$,
+        $\\xi = \\xi(0)$, no command sent yet (0 V), $\\epsilon = 0.1$ (replaced at the first
+        event). `measurement` and `reference` are accepted for the common controller contract
+        and not used. Validates `gains` (concrete values only)."""
+        del measurement, reference
+        self.validate(gains)
+        zero = jnp.zeros(())
+        return CylinderARCState(
+            theta_hat=jnp.asarray(gains.theta_hat0, dtype=float),
+            xi=jnp.asarray(gains.xi0, dtype=float),
+            sent_command=zero,
+            held_command=zero,
+            epsilon=jnp.asarray(0.1),
+            num_transmissions=jnp.zeros((), dtype=jnp.int32),
+            sample_index=jnp.zeros((), dtype=jnp.int32),
+            last_transmit_index=jnp.zeros((), dtype=jnp.int32),
+        )
+
+    def step(
+        self,
+        gains: CylinderARCGains,
+        state: CylinderARCState,
+        measurement: Array,
+        reference,
+        key: Key | None = None,
+        occupation: ScalarLike | None = None,
+        actuator_command: ScalarLike | None = None,
+    ) -> tuple[Array, CylinderARCState, dict[str, Array]]:
+        """One controller sample.
+
+        **Arguments:**
+
+        - `gains`: `CylinderARCGains` (leaves: differentiable, vmappable).
+        - `state`: `CylinderARCState` from `init` or the previous step.
+        - `measurement`: `[x, v, P1, P2]` (m, m/s, Pa, Pa); extra entries are ignored.
+        - `reference`: `(xd, xd1, xd2, xd3)` at this sample (m, m/s, m/s^2, m/s^3),
+          optionally followed by the occupation $p$ (%).
+        - `key`: unused (the law is deterministic); kept for the controller contract.
+        - `occupation`: network bandwidth occupation $p$, percent, in [0, 100] (Eq. 37);
+          overrides a fifth `reference` entry; default 0 %.
+        - `actuator_command`: optional acknowledgement (V) of what the actuator holds.
+
+        **Returns:** `(command, new_state, signals)`. `command`, shape `(1,)` (V,
+        unsaturated; the plant clips it), is the last transmitted value, i.e. what the
+        actuator holds over an ideal network. `signals` are scalars; `signals["transmit"]`
+        (bool) says whether a packet is sent at this sample.
+        """
+        del key
+        if occupation is None:
+            occupation = reference[4] if len(reference) > 4 else 0.0
+        check_in_range("CylinderARC.step occupation", occupation, 0.0, 100.0, "%")
+        model = self.model
+        measurement = jnp.asarray(measurement, dtype=float)
+        x1, x2, p1, p2 = measurement[0], measurement[1], measurement[2], measurement[3]
+        x3 = model.piston_area * p1 - model.annulus_area * p2
+        reference = tuple(jnp.asarray(r, dtype=float) for r in reference[:4])
+        th = state.theta_hat
+        kw = dict(robust=self.robust, friction_sharpness=model.friction_sharpness)
+
+        z1, z2, _, _ = tracking_errors(gains, x1, x2, reference)
+        alpha2a, alpha2s = alpha2_parts(gains, x1, x2, th, reference, **kw)
+        derivs = alpha2_derivatives(gains, x1, x2, x3, th, reference, **kw)
+        alpha2_value = alpha2a + alpha2s
+        z3 = x3 - alpha2_value
+        dalpha2_dx2 = derivs["dalpha2_dx2"]
+
+        g_plus, g_minus, s1, s2 = valve_gain_branches(model, x1, p1, p2)
+        f = (s1 * model.piston_area + s2 * model.annulus_area) * x2
+        # Numerator of alpha3a (Eq. 22); g*alpha3a = numerator/theta5 whatever sign of g.
+        numerator = (
+            -s1 * th[5]
+            - s2 * th[6]
+            + derivs["alpha2c_dot"]
+            + th[4] * f
+            - (gains.w2 / gains.w3) * th[0] * z2
+        )
+        flow_demand = numerator / th[4]  # g * alpha3a, m^2/s
+        shape = smooth_sign(x2, model.friction_sharpness)
+        phi2 = regressor_phi2(alpha2a, x2, shape)
+        phi3 = jnp.stack(
+            [
+                (gains.w2 / gains.w3) * z2 - dalpha2_dx2 * x3,  # z2, not z3 (sheet fix)
+                dalpha2_dx2 * x2,
+                dalpha2_dx2 * shape,
+                -dalpha2_dx2,
+                flow_demand - f,
+                s1,
+                s2,
+            ]
+        )
+        theta5_min = gains.theta_min[4]
+        if self.robust == "pragmatic":
+            robust_gain = gains.K3
+        else:
+            k3s = (
+                gains.K3
+                + gains.young_d1 * jnp.sum((gains.Gamma * phi3 * gains.w3) ** 2)
+                + gains.young_d * jnp.sum(derivs["dalpha2_dtheta"] ** 2)
+            )
+            h2 = (
+                jnp.sum(jnp.abs(phi3) * (gains.theta_max - gains.theta_min))
+                + jnp.abs(dalpha2_dx2) * gains.delta1
+                + gains.delta2
+            )
+            robust_gain = k3s + h2**2 / (4.0 * gains.eps2)
+        robust_flow = -robust_gain * z3 / theta5_min  # g * alpha3s, m^2/s
+
+        first = state.num_transmissions == 0
+        reference_command = state.sent_command if actuator_command is None else actuator_command
+        reference_command = jnp.asarray(reference_command, dtype=float)
+        xi = state.xi
+        if self.trigger == "time":
+            command_now, g = resolve_valve_branch(flow_demand + robust_flow, 0.0, g_plus, g_minus)
+            transmit = jnp.ones((), dtype=bool)
+            epsilon = state.epsilon
+            mu = command_now
+            sigma_j = m_j = jnp.zeros(())
+            trigger_error = reference_command - mu
+            threshold = jnp.zeros(())
+            gain_n = -jnp.ones(())
+        else:
+            if self.trigger == "etarc":
+                gain_n = nussbaum(xi)
+                sigma = gains.sigma
+            else:
+                gain_n = -jnp.ones(())
+                sigma = 0.0
+            sign_z3 = jnp.sign(z3)
+
+            def law(eps):
+                sig_j, mj = trigger_thresholds(eps, sigma, gains.m)
+                bracket = -gain_n * flow_demand + (1.0 + sig_j) * robust_flow
+                mu_eps, g_eps = resolve_valve_branch(bracket, sign_z3 * mj, g_plus, g_minus)
+                return mu_eps, g_eps, sig_j, mj
+
+            if self.trigger == "c2":
+                latched = jnp.asarray(gains.static_epsilon, dtype=float)
+                fresh = latched
+            else:
+                latched = state.epsilon
+                fresh = epsilon_from_occupation(occupation)
+            mu_check, _, sig_check, m_check = law(latched)
+            trigger_error = reference_command - mu_check
+            threshold = sig_check * jnp.abs(reference_command) + m_check
+            transmit = event_triggered(reference_command, mu_check, sig_check, m_check) | first
+            epsilon = jnp.where(transmit, fresh, latched)
+            mu, g, sigma_j, m_j = law(epsilon)
+            command_now = mu
+        sent = jnp.where(transmit, command_now, state.sent_command)
+        if actuator_command is None:
+            held = jnp.where(transmit, command_now, state.held_command)
+        else:
+            held = jnp.where(transmit, command_now, reference_command)
+
+        # Adaptation (23)-(25) and the Nussbaum argument (35), every sample.
+        tau = gains.w2 * phi2 * z2 + gains.w3 * phi3 * z3
+        if self.adaptation:
+            theta_next = projected_update(
+                th, gains.Gamma * tau, gains.theta_min, gains.theta_max, self.sample_period
+            )
+        else:
+            theta_next = th
+        xi_dot = -flow_demand * z3
+        xi_next = xi + self.sample_period * xi_dot if self.trigger == "etarc" else xi
+
+        index = state.sample_index
+        new_state = CylinderARCState(
+            theta_hat=theta_next,
+            xi=xi_next,
+            sent_command=sent,
+            held_command=held,
+            epsilon=epsilon,
+            num_transmissions=state.num_transmissions + transmit.astype(jnp.int32),
+            sample_index=index + 1,
+            last_transmit_index=jnp.where(transmit, index, state.last_transmit_index),
+        )
+        signals = {
+            "z1": z1,
+            "z2": z2,
+            "z3": z3,
+            "load_force": x3,
+            "alpha2": alpha2_value,
+            "alpha2a": alpha2a,
+            "alpha2s": alpha2s,
+            "alpha2c_dot": derivs["alpha2c_dot"],
+            "dalpha2_dx2": dalpha2_dx2,
+            "alpha3a": flow_demand / g,
+            "alpha3s": robust_flow / g,
+            "g": g,
+            "mu": mu,
+            "command": sent,
+            "transmit": transmit,
+            "trigger_error": trigger_error,
+            "threshold": threshold,
+            "epsilon": epsilon,
+            "sigma_j": sigma_j,
+            "m_j": m_j,
+            "xi": xi,
+            "nussbaum": gain_n,
+            "xi_dot": xi_dot,
+            "occupation": jnp.asarray(occupation, dtype=float),
+            "time_since_transmit": (index - state.last_transmit_index) * self.sample_period,
+        }
+        for i in range(NUM_PARAMETERS):
+            signals[f"theta_hat_{i + 1}"] = th[i]
+        return jnp.reshape(sent, (1,)), new_state, signals
+
+
+__all__ = [
+    "CylinderARC",
+    "CylinderARCGains",
+    "CylinderARCState",
+    "PAPER_GAMMA",
+    "TAMED_GAMMA",
+    "alpha2",
+    "alpha2_derivatives",
+    "alpha2_parts",
+    "epsilon_from_occupation",
+    "event_triggered",
+    "nussbaum",
+    "project_rate",
+    "projected_update",
+    "regressor_phi2",
+    "resolve_valve_branch",
+    "tracking_errors",
+    "trigger_thresholds",
+    "valve_gain_branches",
+]

@@ -1,0 +1,250 @@
+"""Remedies that wrap an ARC controller: servo-valve cancellation (seed 1, Section 4.3) and
+epsilon adaptation driven by the online instability indicator (Section 4.4)."""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from .._custom_types import ScalarLike
+from .._engine.numerics import leaf, safe_sqrt
+from .._engine.validation import (
+    _concrete,
+    check_finite,
+    check_nonnegative,
+    check_positive,
+    check_tree_finite,
+)
+from .base import AbstractController
+from .filters import design_bandpass, sos_init, sos_step
+from .one_state import ForceModel, valve_current
+
+
+def _force_model(controller) -> ForceModel:
+    """The `jarc.ForceModel` of a one-state (`.model`) or two-state (`.model.force`) ARC."""
+    model = getattr(controller, "model", None)
+    if isinstance(model, ForceModel):
+        return model
+    if isinstance(getattr(model, "force", None), ForceModel):
+        return model.force
+    raise ValueError(
+        f"placement='flow' needs an inner ARC with a ForceModel (OneStateARC or TwoStateARC), "
+        f"got {type(controller).__name__}"
+    )
+
+
+class ValveCancellation(AbstractController):
+    """Servo-valve dynamics cancellation, Eq. (4.7) of seed 1:
+    $C(s) = (\\tau s + 1)/((\\tau/r)s + 1)$ with speed-up $r$ (the paper's 3), "at the output of
+    the one-state ARC controller", so the valve behaves as $K_{sv}/((\\tau/r)s + 1)$.
+
+    $C$ is discretised by Tustin at the controller rate (first-order section, zero initial
+    state: the loop starts at rest). `placement`:
+
+    - `"current"` (default, sheet section 6): filter the inner controller's current command
+      (after Eq. 3.9, before the driver's 30 mA saturation).
+    - `"flow"`: filter the inner ARC's flow command $u_d$ (signal `flow_command`) and redo
+      Eq. (3.9) from it with the measured force; the inner must be a one- or two-state ARC.
+
+    The high-frequency gain of $C$ is $r$, which amplifies noise and reaches the saturation
+    sooner. Gains are the inner controller's gains, unchanged; `time_constant` (s) and
+    `speedup` are leaves of the wrapper (so they are differentiable, but not part of the gains).
+    """
+
+    inner: AbstractController
+    time_constant: ScalarLike = leaf(0.0046)  # s
+    speedup: ScalarLike = leaf(3.0)
+    placement: str = eqx.field(static=True, default="current")
+
+    def __check_init__(self):
+        if self.placement not in ("current", "flow"):
+            raise ValueError(
+                f"ValveCancellation.placement must be 'current' or 'flow', got {self.placement!r}"
+            )
+        if self.placement == "flow":
+            _force_model(self.inner)
+
+    @property
+    def sample_period(self) -> float:
+        return self.inner.sample_period
+
+    def default_gains(self):
+        return self.inner.default_gains()
+
+    def coefficients(self):
+        """Tustin $(b_0, b_1, a_1)$ of $C(z) = (b_0 + b_1z^{-1})/(1 + a_1z^{-1})$."""
+        c = 2.0 / self.sample_period
+        tau, tau_fast = self.time_constant, self.time_constant / self.speedup
+        den = c * tau_fast + 1.0
+        return (c * tau + 1.0) / den, (1.0 - c * tau) / den, (1.0 - c * tau_fast) / den
+
+    def init(self, gains, measurement, reference):
+        return {
+            "inner": self.inner.init(gains, measurement, reference),
+            "cancellation": jnp.asarray(0.0 * measurement[0]),
+        }
+
+    def step(self, gains, state, measurement, reference, key):
+        command, inner_state, signals = self.inner.step(
+            gains, state["inner"], measurement, reference, key
+        )
+        b0, b1, a1 = self.coefficients()
+        x = command[0] if self.placement == "current" else signals["flow_command"]
+        y = b0 * x + state["cancellation"]  # transposed direct form II
+        new_filter = b1 * x - a1 * y
+        if self.placement == "current":
+            out = y[None]
+        else:
+            fm = _force_model(self.inner)
+            out = valve_current(
+                y, measurement[4], fm.servo_valve_gain, fm.supply_pressure, fm.piston_area
+            )[None]
+        signals = dict(signals, uncancelled_command=x, cancelled_command=y)
+        return out, {"inner": inner_state, "cancellation": new_filter}, signals
+
+    def validate(self, gains) -> None:
+        check_positive("ValveCancellation.time_constant", self.time_constant, "s")
+        check_positive("ValveCancellation.speedup", self.speedup, "(dimensionless)")
+        if hasattr(self.inner, "validate"):
+            self.inner.validate(gains)
+
+
+class EpsilonAdaptationGains(eqx.Module):
+    """Gains of the epsilon adaptation (seed 1, Section 4.4; law of sheet section 9):
+    `inner` (the wrapped controller's gains; its `eps11`/`eps12` are overwritten every sample),
+    `eta1`, `eta2` ((N^2/s)/(N^2 s): rates of increase / decrease), `force_offset` ($F_{offset}$,
+    N), `eps_min`, `eps_max` (clip, N^2/s), `eps0` (initial $\\varepsilon$, N^2/s). Defaults are
+    the paper's: 1000, 1000, 10 N, [15000, 100000], 15000."""
+
+    inner: eqx.Module
+    eta1: ScalarLike = leaf(1000.0)
+    eta2: ScalarLike = leaf(1000.0)
+    force_offset: ScalarLike = leaf(10.0)  # N
+    eps_min: ScalarLike = leaf(15000.0)  # N^2/s
+    eps_max: ScalarLike = leaf(100000.0)  # N^2/s
+    eps0: ScalarLike = leaf(15000.0)  # N^2/s
+
+    def validate(self) -> None:
+        check_tree_finite("EpsilonAdaptationGains", self)
+        check_nonnegative("EpsilonAdaptationGains.eta1", self.eta1, "1/s")
+        check_nonnegative("EpsilonAdaptationGains.eta2", self.eta2, "1/s")
+        check_nonnegative("EpsilonAdaptationGains.force_offset", self.force_offset, "N")
+        check_positive("EpsilonAdaptationGains.eps_min", self.eps_min, "N^2/s")
+        check_positive("EpsilonAdaptationGains.eps_max", self.eps_max, "N^2/s")
+        check_positive("EpsilonAdaptationGains.eps0", self.eps0, "N^2/s")
+        lo, hi, e0 = (_concrete(v) for v in (self.eps_min, self.eps_max, self.eps0))
+        if lo is None or hi is None or e0 is None:
+            return  # traced: no checks inside jit/vmap/grad
+        if np.any(lo > hi):
+            raise ValueError(
+                f"EpsilonAdaptationGains.eps_min must be <= eps_max, got eps_min={lo} N^2/s, "
+                f"eps_max={hi} N^2/s"
+            )
+        if np.any((e0 < lo) | (e0 > hi)):
+            raise ValueError(
+                f"EpsilonAdaptationGains.eps0 must lie in [eps_min, eps_max] = [{lo}, {hi}] "
+                f"N^2/s, got {e0} N^2/s"
+            )
+
+
+def _with_eps(inner_gains, eps):
+    """The inner gains with $\\varepsilon_{11} = \\varepsilon_{12} = \\varepsilon$."""
+    if hasattr(inner_gains, "eps11"):
+        where = lambda g: (g.eps11, g.eps12)  # noqa: E731
+    elif hasattr(getattr(inner_gains, "one_state", None), "eps11"):
+        where = lambda g: (g.one_state.eps11, g.one_state.eps12)  # noqa: E731
+    else:
+        raise ValueError(
+            "EpsilonAdaptation needs inner gains with eps11/eps12 (ARCGains) or "
+            f".one_state.eps11/eps12 (TwoStateARCGains), got {type(inner_gains).__name__}"
+        )
+    return eqx.tree_at(where, inner_gains, (eps, eps))
+
+
+class EpsilonAdaptation(AbstractController):
+    """Epsilon adaptation (seed 1, Section 4.4): raise $\\varepsilon$ when the online
+    instability indicator sees the onset of vibration, lower it slowly otherwise.
+
+    Every sample $k$ (sheet sections 7-9): run the inner controller with
+    $\\varepsilon_{11} = \\varepsilon_{12} = \\varepsilon_k$; band-pass its $e_1$ (Butterworth
+    `band`, `order` in scipy's convention, at the controller rate; `sos_step`); $Ind_k$ = the
+    population std of the last `window` band-passed samples (ring buffer; fewer while it fills,
+    as `jarc.instability_indicator`); $s_k = 2Ind_k - F_{offset}$,
+    $\\dot\\varepsilon = +\\eta_1s_k^2$ if $s_k > 0$ else $-\\eta_2s_k^2$,
+    $\\varepsilon_{k+1} = \\mathrm{clip}(\\varepsilon_k + T_s\\dot\\varepsilon,
+    \\varepsilon_{min}, \\varepsilon_{max})$.
+
+    The law itself was lost in the paper's text; this is the sheet's proposal (section 9, tag (c)).
+    Signals add `epsilon` ($\\varepsilon_k$ used at sample $k$) and `indicator` ($Ind_k$).
+    """
+
+    inner: AbstractController
+    window: int = eqx.field(static=True, default=20)
+    band: tuple[float, float] = eqx.field(static=True, default=(70.0, 150.0))
+    order: int = eqx.field(static=True, default=2)
+
+    def __check_init__(self):
+        if int(self.window) != self.window or self.window < 2:
+            raise ValueError(
+                f"EpsilonAdaptation.window must be an integer >= 2, got {self.window} samples"
+            )
+        self.bandpass_sos()  # raises ValueError naming band edges / order (Hz)
+
+    @property
+    def sample_period(self) -> float:
+        return self.inner.sample_period
+
+    def bandpass_sos(self) -> np.ndarray:
+        """The indicator's band-pass as second-order sections at the controller rate."""
+        low, high = self.band
+        return design_bandpass(float(low), float(high), 1.0 / self.sample_period, self.order)
+
+    def default_gains(self) -> EpsilonAdaptationGains:
+        return EpsilonAdaptationGains(inner=self.inner.default_gains())
+
+    def init(self, gains: EpsilonAdaptationGains, measurement, reference):
+        eps0 = jnp.asarray(gains.eps0, dtype=float)
+        zero = 0.0 * measurement[0]
+        return {
+            "inner": self.inner.init(_with_eps(gains.inner, eps0), measurement, reference),
+            "bandpass": sos_init(self.bandpass_sos()) + zero,
+            "ring": jnp.zeros(self.window) + zero,
+            "count": jnp.asarray(0),
+            "eps": eps0,
+        }
+
+    def step(self, gains: EpsilonAdaptationGains, state, measurement, reference, key):
+        eps = state["eps"]
+        inner_gains = _with_eps(gains.inner, eps)
+        command, inner_state, signals = self.inner.step(
+            inner_gains, state["inner"], measurement, reference, key
+        )
+        y, bandpass = sos_step(
+            jnp.asarray(self.bandpass_sos()), state["bandpass"], signals["force_error"]
+        )
+        count = state["count"]
+        ring = state["ring"].at[count % self.window].set(y)
+        filled = jnp.minimum(count + 1, self.window)
+        valid = jnp.arange(self.window) < filled
+        mean = jnp.sum(jnp.where(valid, ring, 0.0)) / filled
+        var = jnp.sum(jnp.where(valid, (ring - mean) ** 2, 0.0)) / filled
+        indicator = safe_sqrt(var)
+        s = 2.0 * indicator - gains.force_offset
+        rate = jnp.where(s > 0, gains.eta1, -gains.eta2) * s**2
+        eps_next = jnp.clip(eps + self.sample_period * rate, gains.eps_min, gains.eps_max)
+        new_state = {
+            "inner": inner_state,
+            "bandpass": bandpass,
+            "ring": ring,
+            # Bounded counter, same residue mod n: the ring order survives any horizon.
+            "count": jnp.where(count + 1 >= 2 * self.window, count + 1 - self.window, count + 1),
+            "eps": eps_next,
+        }
+        signals = dict(signals, epsilon=eps, indicator=indicator)
+        return command, new_state, signals
+
+    def validate(self, gains: EpsilonAdaptationGains) -> None:
+        gains.validate()
+        _with_eps(gains.inner, gains.eps0)
+        if hasattr(self.inner, "validate"):
+            self.inner.validate(gains.inner)
+        check_finite("EpsilonAdaptation.band", np.asarray(self.band, dtype=float), "Hz")

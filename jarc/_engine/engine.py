@@ -1,0 +1,354 @@
+"""The sampled-data engine: controller at f_s, zero-order hold, plant integrated between samples."""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.tree_util as jtu
+
+from .._control.base import AbstractController
+from .._custom_types import Array, Bool, Float, Key
+from .._plants.base import AbstractPlant
+from .._signals.base import AbstractExogenous, AbstractReference
+from .._signals.hardware import CurrentDriver, SensorChain
+from .adjoint import rk4_adjoint_integrate
+from .solver import FusedRK4, integrate_fixed
+from .validation import check_finite, num_samples
+
+
+class Rollout(eqx.Module):
+    """One closed-loop run, sampled at the controller instants $t_k = kT_s$.
+
+    `states[k]` is the plant state at $t_k$ (before the sample's command acts), `commands[k]`
+    the command held over $[t_k, t_{k+1})$ after the driver (saturation, DAC), and
+    `requested_commands[k]` the controller's output before it. `signals` holds the controller's
+    diagnostics (for the quarter-car ARC: `force_demand` $F_d$, `filtered_force_demand` $F_d'$,
+    `filtered_force_demand_rate` $\\dot F_d'$, `force_error` $e_1$ as the controller sees it,
+    ...) and `outputs` the plant's named outputs. `ok` is False when the run diverged: a state
+    left the plant's envelope or a value became non-finite. From the failing sample on, the
+    stored trajectory is frozen at the last good sample (so metrics and gradients of a failed
+    member stay finite) and `failure_time` says when; it is `inf` for a good run.
+    """
+
+    ts: Float[Array, " time"]
+    states: Float[Array, "time state"]
+    final_state: Float[Array, " state"]
+    measurements: Float[Array, "time channel"]
+    commands: Float[Array, "time command"]
+    requested_commands: Float[Array, "time command"]
+    exogenous: Float[Array, "time exo"]
+    signals: dict[str, Float[Array, " time"]]
+    outputs: dict[str, Float[Array, " time"]]
+    ok: Bool[Array, ""]
+    failure_time: Float[Array, ""]
+    sample_rate: float = eqx.field(static=True)
+    command_limit: Float[Array, ""] | float = float("inf")
+
+    # --- quarter-car conveniences --------------------------------------------------------------
+    @property
+    def force_demand(self):
+        """$F_d$, N."""
+        return self.signals["force_demand"]
+
+    @property
+    def filtered_force_demand(self):
+        """$F_d'$, N."""
+        return self.signals["filtered_force_demand"]
+
+    @property
+    def force_error(self):
+        """$e_1 = F_a - F_d'$ with the true actuator force, N."""
+        return self.states[..., 4] - self.signals["filtered_force_demand"]
+
+
+def _closed_loop_vector_field(plant: AbstractPlant, sensor: SensorChain, t, y, args):
+    """Plant plus sensor lags: `y = (plant state, lag state)`, `args = (held input, held noise
+    sample)`."""
+    u, noise = args
+    yp, z = y
+    dyp = plant.vector_field(t, yp, u)
+    if sensor.lag:
+        return dyp, sensor.lag_vector_field(yp, z, noise)
+    return dyp, z
+
+
+def _closed_loop_term(plant: AbstractPlant, sensor: SensorChain):
+    """`_closed_loop_vector_field` as one diffrax term."""
+    return diffrax.ODETerm(lambda t, y, args: _closed_loop_vector_field(plant, sensor, t, y, args))
+
+
+def _closed_loop_adjoint_parts(plant: AbstractPlant, sensor: SensorChain):
+    """`(params, vf, vf_vjp)` of plant plus sensor lags for `rk4_adjoint_integrate`: the array
+    leaves of `(plant, sensor)` as the traced parameters, the rest closed over."""
+    params, static = eqx.partition((plant, sensor), eqx.is_inexact_array)
+
+    def vf(params, t, y, args):
+        return _closed_loop_vector_field(*eqx.combine(params, static), t, y, args)
+
+    def vf_vjp(params, t, y, args, cotangent):
+        plant, sensor = eqx.combine(params, static)
+        u, noise = args
+        yp, z = y
+        g_plant, g_lag = cotangent
+        yp_bar, u_bar = plant.vector_field_vjp(t, yp, u, g_plant)
+        if not sensor.lag:
+            return (yp_bar, g_lag), (u_bar, jnp.zeros_like(noise))
+        # dz/dt = w (y[channels] + n - z): the channel columns of y get w g, z gets -w g.
+        wg = 2.0 * jnp.pi * sensor.lag_frequency * g_lag
+        columns = [yp_bar[i] for i in range(yp_bar.shape[0])]
+        for j, c in enumerate(sensor.channels):
+            columns[c] = columns[c] + wg[j]
+        return (jnp.stack(columns), -wg), (u_bar, wg)
+
+    return params, vf, vf_vjp
+
+
+def _tree_all_finite(tree) -> Array:
+    leaves = [jnp.all(jnp.isfinite(x)) for x in jtu.tree_leaves(tree)]
+    return jnp.all(jnp.stack(leaves)) if leaves else jnp.array(True)
+
+
+def simulate(
+    plant: AbstractPlant,
+    controller: AbstractController,
+    gains,
+    exogenous,
+    *,
+    horizon: float,
+    key: Key,
+    sensor: SensorChain | None = None,
+    driver: CurrentDriver | None = None,
+    reference=None,
+    y0: Float[Array, " state"] | None = None,
+    substeps: int = 10,
+    solver: diffrax.AbstractSolver | None = None,
+    method: str = "fixed",
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    checkpoint: bool | str | None = None,
+    adjoint: str = "auto",
+    unroll: int | bool = 1,
+    validate: bool = True,
+) -> Rollout:
+    """Run the sampled-data closed loop for `horizon` seconds.
+
+    Every controller sample $k$ (a `lax.scan` step): sample the sensors (lag state, noise from
+    `key`, quantisation) -> `controller.step` -> `driver` (saturation, DAC) -> hold the command
+    over $[t_k, t_k + T_s]$ -> integrate plant and sensor lags with `substeps` equal steps of
+    `solver` (default `jarc.FusedRK4`). The exogenous input (road) is evaluated at the interval
+    midpoint $t_k + T_s/2$ and held, which makes its integral second-order accurate while the
+    integrator never looks an input up by time.
+
+    **Arguments:**
+
+    - `plant`, `controller`, `gains`: the plant, the controller structure and its gains pytree.
+    - `exogenous`: a `jarc.AbstractExogenous` (a road, a load force): `inputs(t) -> (...,
+      n_exo)` fills the plant inputs after the commands.
+    - `horizon`: s; must be a whole number of sample periods.
+    - `key`: the only source of randomness (sensor noise and the controller's keys).
+    - `sensor`, `driver`: default `SensorChain.quarter_car()` and `CurrentDriver()`.
+    - `reference`: optional callable `reference(ts)` returning a pytree whose leaves have a leading
+      time axis; element $k$ is passed to the controller at sample $k$.
+    - `y0`: initial plant state (default `plant.equilibrium()`).
+    - `substeps`: integrator steps per sample (fixed path).
+    - `method`: `"fixed"` (fast path) or `"adaptive"`: a tight-tolerance `diffrax.Dopri8` solve
+      with a PID step-size controller on every sample interval (validation path; `rtol`, `atol`).
+    - `adjoint`: how reverse mode goes through the integration between samples. `"discrete"`:
+      the hand-written discrete adjoint of `FusedRK4` (`jarc.rk4_adjoint_integrate`: the same
+      gradient as autodiff to round-off, reverse mode only), calling the plant's
+      `vector_field_vjp` (written out for both jarc plants: gradient 1.5-1.7x faster than
+      `"autodiff"` at batch 256; for a plant without one, autodiff of its vector field at the
+      stage points: forward 13-15 % faster than `"autodiff"`, gradient 0.84-1.05x its time,
+      measured on the quarter car); `"autodiff"`: JAX autodiff through the stages (needed for
+      `jax.jvp`/`jax.jacfwd`); `"auto"` (default): `"discrete"` where the fixed path runs
+      `FusedRK4`, else `"autodiff"`.
+    - `checkpoint`: what the backward pass rematerialises (`jax.checkpoint`). `True`: each whole
+      sample, so only the per-sample carries are kept; `"controller"`: the sensor sampling,
+      controller step and driver only; `False`: nothing. Default (`None`): `True` with the
+      autodiff adjoint (whose residuals are O(samples x substeps x stages)), `"controller"`
+      with the discrete one (which keeps one state per sample itself). Measured in
+      `benchmarks/` with the discrete adjoint: as fast as `False` (which needs 3.5 GB of XLA
+      temp at batch 1024 x 3 s, against 2.1 GB) and faster than `True`.
+
+    Works under `jit`, `vmap` (over gains, plant parameters, roads, keys) and `grad`; under
+    `jvp` with `adjoint="autodiff"`.
+    Shapes (horizon, sample rate, substeps) and flags are static; all numbers are traced.
+
+    With `validate=True` everything is checked by `jarc.validate` (a `ValueError` naming the
+    field, the value and the unit) where the values are concrete; inside `jit` or `vmap` they
+    are tracers and the checks are skipped, so call `jarc.validate` on the concrete inputs
+    before jitting a batch (a bad member is then flagged by `ok`).
+
+    **Returns:** a `jarc.Rollout`.
+    """
+    sensor = SensorChain.quarter_car() if sensor is None else sensor
+    driver = CurrentDriver() if driver is None else driver
+    solver = FusedRK4() if solver is None else solver
+    sample_period = controller.sample_period
+    sample_rate = 1.0 / sample_period
+    n = num_samples(horizon, sample_rate)
+    if int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps must be an integer >= 1, got {substeps} substeps per sample")
+    if method not in ("fixed", "adaptive"):
+        raise ValueError(f"method must be 'fixed' or 'adaptive', got {method!r}")
+    if adjoint not in ("auto", "discrete", "autodiff"):
+        raise ValueError(f"adjoint must be 'auto', 'discrete' or 'autodiff', got {adjoint!r}")
+    rk4 = isinstance(solver, FusedRK4)
+    if adjoint == "discrete" and not (method == "fixed" and rk4):
+        raise ValueError(
+            "adjoint='discrete' is the adjoint of FusedRK4 on the fixed path; got "
+            f"method={method!r}, solver={type(solver).__name__}"
+        )
+    discrete = adjoint == "discrete" or (adjoint == "auto" and method == "fixed" and rk4)
+    if checkpoint is None:
+        checkpoint = "controller" if discrete else True
+    if checkpoint not in (True, False, "controller"):
+        raise ValueError(
+            f"checkpoint must be True, False, 'controller' or None, got {checkpoint!r}"
+        )
+    if validate:
+        _validate(plant, controller, gains, exogenous, sensor, driver, reference, y0)
+
+    ts = jnp.arange(n) * sample_period
+    exo_mid, exo_k = exogenous.inputs(ts + 0.5 * sample_period), exogenous.inputs(ts)
+    refs = reference(ts) if reference is not None else None
+
+    noise_key, control_key = jax.random.split(key)
+    n_ch = len(sensor.channels)
+    if sensor.noise:
+        noise = jax.random.normal(noise_key, (n, n_ch)) * sensor.noise_std
+    else:
+        noise = jnp.zeros((n, n_ch))
+    control_keys = jax.random.split(control_key, n)
+
+    y_plant0 = plant.equilibrium() if y0 is None else jnp.asarray(y0, dtype=float)
+    lag0 = y_plant0[jnp.array(sensor.channels)] if sensor.lag else jnp.zeros(0)
+    term = _closed_loop_term(plant, sensor)
+    dt = sample_period / substeps
+    if discrete:
+        adjoint_params, adjoint_vf, adjoint_vjp = _closed_loop_adjoint_parts(plant, sensor)
+
+    def measure(y, noise_k):
+        yp, z = y
+        return sensor.sample(yp, z, noise_k)
+
+    ref0 = jtu.tree_map(lambda r: r[0], refs) if refs is not None else None
+    ctrl0 = controller.init(gains, measure((y_plant0, lag0), noise[0]), ref0)
+
+    def integrate(y, t0, args):
+        if discrete:
+            return rk4_adjoint_integrate(
+                adjoint_vf, adjoint_vjp, dt, substeps, adjoint_params, t0, y, args
+            )
+        if method == "fixed":
+            return integrate_fixed(solver, term, t0, dt, y, args, substeps, unroll)
+        sol = diffrax.diffeqsolve(
+            term,
+            diffrax.Dopri8(),
+            t0,
+            t0 + sample_period,
+            dt0=dt,
+            y0=y,
+            args=args,
+            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+            saveat=diffrax.SaveAt(t1=True),
+            max_steps=4096,
+            throw=False,
+        )
+        return jtu.tree_map(lambda a: a[-1], sol.ys)
+
+    def control(y, ctrl, noise_k, ref_k, ctrl_key):
+        meas = measure(y, noise_k)
+        request, ctrl_new, signals = controller.step(gains, ctrl, meas, ref_k, ctrl_key)
+        return meas, request, ctrl_new, signals, driver(request)
+
+    # With the discrete adjoint the integration keeps O(state) residuals per sample itself, so
+    # only the controller's many small intermediates are rematerialised.
+    control_fn = jax.checkpoint(control) if checkpoint == "controller" else control
+
+    def one_sample(carry, inputs):
+        y, ctrl, alive, failure_time = carry
+        k, noise_k, exo_m, ctrl_key, ref_k = inputs
+        t0 = k * sample_period
+        meas, request, ctrl_new, signals, command = control_fn(y, ctrl, noise_k, ref_k, ctrl_key)
+        u = jnp.concatenate([command, exo_m])
+        y_new = integrate(y, t0, (u, noise_k))
+        good = (
+            alive
+            & plant.envelope_ok(y_new[0])
+            & _tree_all_finite((y_new, ctrl_new, signals, command))
+        )
+        # A failed member keeps its last good state, so every later sample (and the backward
+        # pass) runs on finite numbers: no NaN reaches the batch's other members.
+        y_next = jtu.tree_map(lambda a, b: jnp.where(good, a, b), y_new, y)
+        ctrl_next = jtu.tree_map(lambda a, b: jnp.where(good, a, b), ctrl_new, ctrl)
+        failure_time = jnp.where(alive & ~good, t0, failure_time)
+        outputs = plant.outputs(t0, y[0], u)
+        record = (y[0], meas, command, request, signals, outputs)
+        return (y_next, ctrl_next, good, failure_time), record
+
+    step_fn = jax.checkpoint(one_sample) if checkpoint is True else one_sample
+    carry0 = ((y_plant0, lag0), ctrl0, jnp.array(True), jnp.array(jnp.inf))
+    xs = (jnp.arange(n), noise, exo_mid, control_keys, refs)
+    (y_final, _, alive, failure_time), record = jax.lax.scan(step_fn, carry0, xs)
+    states, meas, commands, requests, signals, outputs = record
+    return Rollout(
+        ts=ts,
+        states=states,
+        final_state=y_final[0],
+        measurements=meas,
+        commands=commands,
+        requested_commands=requests,
+        exogenous=exo_k,
+        signals=signals,
+        outputs=outputs,
+        ok=alive,
+        failure_time=failure_time,
+        sample_rate=sample_rate,
+        command_limit=driver.limit if driver.saturate else float("inf"),
+    )
+
+
+def validate(
+    plant: AbstractPlant,
+    controller: AbstractController,
+    gains,
+    exogenous: AbstractExogenous | None = None,
+    *,
+    sensor: SensorChain | None = None,
+    driver: CurrentDriver | None = None,
+    reference=None,
+    y0=None,
+) -> None:
+    """The one entry point for the checks of a closed-loop run, on concrete values.
+
+    Raises `ValueError` naming the field, the value and the unit for a non-physical plant
+    parameter, sensor or driver setting, gain, exogenous-input or reference setting, or initial
+    state (`plant.check_state`); `TypeError` when `exogenous` is not a `jarc.AbstractExogenous`.
+    `jarc.simulate(validate=True)` calls it; inside `jit`/`vmap` the leaves are tracers and
+    every check is skipped, so call it once on the concrete inputs before jitting a batch (the
+    CLI and the seed studies do). `sensor`/`driver` default as in `simulate`; a `reference`
+    that is a `jarc.AbstractReference` is validated, a plain callable is not.
+    """
+    sensor = SensorChain.quarter_car() if sensor is None else sensor
+    driver = CurrentDriver() if driver is None else driver
+    _validate(plant, controller, gains, exogenous, sensor, driver, reference, y0)
+
+
+def _validate(plant, controller, gains, exogenous, sensor, driver, reference, y0) -> None:
+    plant.validate()
+    sensor.validate()
+    driver.validate()
+    controller.validate(gains)
+    if exogenous is not None:
+        if not isinstance(exogenous, AbstractExogenous):
+            raise TypeError(
+                "exogenous must be a jarc.AbstractExogenous (a road, a load force: "
+                f"inputs(t) and validate()), got {type(exogenous).__name__}"
+            )
+        exogenous.validate()
+    if isinstance(reference, AbstractReference):
+        reference.validate()
+    if y0 is not None:
+        check_finite("y0", y0, "(plant state units, see state_names)")
+        plant.check_state(y0)

@@ -1,0 +1,188 @@
+"""Bandwidth-limited networks between an event-triggered controller and its actuator (seed 2).
+
+The paper (Chen et al., seed 2) sends the control over an RS-422 bus shared with other nodes and
+says that under load packets "lose ... stochastically", and in Exp. 2 that "if the updating
+frequency exceeds a set value, the data sent is supposed to drop out". It gives no loss model;
+the models here are the sheet's proposals (`seed2-model.md` section 2.9), each a parameter set.
+
+Every network is an `eqx.Module` with explicit state: `init()` and
+`transmit(state, send, t, key) -> (delivered, state)`, evaluated once per controller sample.
+The own send rate $r(t)$ is the number of packets sent in the sliding window $(t - W_r, t]$,
+kept exactly in a ring buffer of `rate_window` samples.
+"""
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .._custom_types import ScalarLike
+from .._engine.numerics import leaf
+from .._engine.validation import check_in_range, check_positive
+
+
+class OccupationSchedule(eqx.Module):
+    """Background bandwidth occupation $p(t)$ in percent: `levels[i]` from `switch_times[i]` on.
+
+    Exp. 1 default: 20 % for $t < 15$ s (idle), 80 % after (congested) [sheet 2.9, assumption].
+    """
+
+    switch_times: tuple[float, ...] = eqx.field(static=True, default=(0.0, 15.0))
+    levels: tuple[float, ...] = eqx.field(static=True, default=(20.0, 80.0))
+
+    def __check_init__(self):
+        if len(self.switch_times) != len(self.levels) or not self.levels:
+            raise ValueError("OccupationSchedule needs one level per switch time")
+        for level in self.levels:
+            check_in_range("bandwidth occupation", level, 0.0, 100.0, "%")
+
+    def __call__(self, t):
+        """$p(t)$, %."""
+        level = jnp.asarray(self.levels[0], dtype=float)
+        for start, value in zip(self.switch_times[1:], self.levels[1:]):
+            level = jnp.where(t >= start, value, level)
+        return level
+
+
+class AbstractNetwork(eqx.Module):
+    """A channel from controller to actuator, evaluated once per controller sample."""
+
+    sample_period: eqx.AbstractVar[float]
+    rate_window: eqx.AbstractVar[float]
+
+    @property
+    def window_samples(self) -> int:
+        return max(1, int(round(self.rate_window / self.sample_period)))
+
+    def init(self):
+        """Ring buffer of the last `window_samples` send flags, its running sum, and counters."""
+        return {
+            "sent_ring": jnp.zeros(self.window_samples, dtype=bool),
+            "sent_in_window": jnp.array(0, dtype=int),
+            "index": jnp.array(0, dtype=int),
+        }
+
+    def _push(self, state, send):
+        i = state["index"]
+        old = state["sent_ring"][i]
+        ring = state["sent_ring"].at[i].set(send)
+        count = state["sent_in_window"] + send.astype(int) - old.astype(int)
+        return {
+            **state,
+            "sent_ring": ring,
+            "sent_in_window": count,
+            "index": (i + 1) % ring.shape[0],
+        }
+
+    def own_rate(self, state):
+        """$r(t)$: own packets per second over the sliding window (including this sample)."""
+        return state["sent_in_window"] / (self.window_samples * self.sample_period)
+
+    @abc.abstractmethod
+    def transmit(self, state, send, t, key):
+        """`(delivered, new_state)` for a packet sent (`send=True`) at time `t`."""
+
+    def occupation(self, t):
+        """Bandwidth occupation seen by the trigger, % (0 when the network reports none)."""
+        return jnp.zeros_like(jnp.asarray(t, dtype=float))
+
+
+class IdealNetwork(AbstractNetwork):
+    """Unlimited bandwidth: every packet sent arrives (Table I's "infinite bandwidth" rows)."""
+
+    sample_period: float = eqx.field(static=True, default=1e-3)
+    rate_window: float = eqx.field(static=True, default=1.0)
+    occupation_schedule: OccupationSchedule | None = None
+
+    def transmit(self, state, send, t, key):
+        del t, key
+        return send, self._push(state, send)
+
+    def occupation(self, t):
+        if self.occupation_schedule is None:
+            return super().occupation(t)
+        return self.occupation_schedule(t)
+
+
+class CongestionDropout(AbstractNetwork):
+    """Exp. 1: load-dependent loss. A packet is lost with probability
+    $q = \\mathrm{clip}((p/100 + r/R_{tot} - \\rho_{thr})/(1 - \\rho_{thr}), 0, 1)$ (sheet 2.9),
+    so idle (20 %) loses nothing below 1100 packets/s and congestion (80 %) loses
+    $0.2 + r/500$: a trigger that sends more loses more."""
+
+    sample_period: float = eqx.field(static=True, default=1e-3)
+    rate_window: float = eqx.field(static=True, default=1.0)
+    occupation_schedule: OccupationSchedule = OccupationSchedule()
+    channel_capacity: ScalarLike = leaf(2000.0)  # packets/s, R_tot
+    load_threshold: ScalarLike = leaf(0.75)  # rho_thr
+
+    def __check_init__(self):
+        check_positive("CongestionDropout.channel_capacity", self.channel_capacity, "packets/s")
+        check_in_range("CongestionDropout.load_threshold", self.load_threshold, 0.0, 0.999, "")
+
+    def loss_probability(self, state, t):
+        """$q(t)$ for the next packet, given the own rate in `state` and $p(t)$."""
+        load = self.occupation_schedule(t) / 100.0 + self.own_rate(state) / self.channel_capacity
+        return jnp.clip((load - self.load_threshold) / (1.0 - self.load_threshold), 0.0, 1.0)
+
+    def transmit(self, state, send, t, key):
+        state = self._push(state, send)
+        lost = jax.random.uniform(key) < self.loss_probability(state, t)
+        return send & ~lost, state
+
+    def occupation(self, t):
+        return self.occupation_schedule(t)
+
+
+class RateCap(AbstractNetwork):
+    """Exp. 2: the channel carries at most `max_rate` updates per second.
+
+    - `mode="stochastic"` (default, the paper's "lose ... stochastically"): a packet arrives with
+      probability $\\min(1, f_{cap}/r(t))$, $r$ the own rate over the last `rate_window` s;
+    - `mode="window"`: deterministic; a packet arrives only if fewer than
+      $f_{cap}W$ packets arrived in the last `cap_window` s ($W$ = 0.1 s: 25 packets at 250 Hz).
+
+    Default $f_{cap}$ = 250 Hz: between the ET-ARC trigger rate and the 1 kHz of the
+    time-triggered laws (sheet 2.9; the paper gives no number).
+    """
+
+    sample_period: float = eqx.field(static=True, default=1e-3)
+    rate_window: float = eqx.field(static=True, default=1.0)
+    max_rate: ScalarLike = leaf(250.0)  # updates/s
+    mode: str = eqx.field(static=True, default="stochastic")
+    cap_window: float = eqx.field(static=True, default=0.1)
+
+    def __check_init__(self):
+        check_positive("RateCap.max_rate", self.max_rate, "updates/s")
+        if self.mode not in ("stochastic", "window"):
+            raise ValueError(f"RateCap.mode must be 'stochastic' or 'window', got {self.mode!r}")
+
+    def init(self):
+        state = super().init()
+        n = max(1, int(round(self.cap_window / self.sample_period)))
+        state["delivered_ring"] = jnp.zeros(n, dtype=bool)
+        state["delivered_in_window"] = jnp.array(0, dtype=int)
+        state["delivered_index"] = jnp.array(0, dtype=int)
+        return state
+
+    def transmit(self, state, send, t, key):
+        del t
+        state = self._push(state, send)
+        if self.mode == "stochastic":
+            rate = jnp.maximum(self.own_rate(state), 1e-9)
+            delivered = send & (jax.random.uniform(key) < jnp.minimum(1.0, self.max_rate / rate))
+        else:
+            budget = self.max_rate * state["delivered_ring"].shape[0] * self.sample_period
+            delivered = send & (state["delivered_in_window"] < budget)
+        i = state["delivered_index"]
+        old = state["delivered_ring"][i]
+        state = {
+            **state,
+            "delivered_ring": state["delivered_ring"].at[i].set(delivered),
+            "delivered_in_window": state["delivered_in_window"]
+            + delivered.astype(int)
+            - old.astype(int),
+            "delivered_index": (i + 1) % state["delivered_ring"].shape[0],
+        }
+        return delivered, state

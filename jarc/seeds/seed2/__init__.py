@@ -1,0 +1,33 @@
+"""Seed 2 (Chen et al., IEEE TSMC 2025): Exp. 1 (C1 vs C2 over a congested network), Exp. 2
+(Table I: RC, ARC, ET-ARC with unlimited and rate-capped bandwidth), the Zeno check, the
+paper's claims as checks and the reproduction (`jarc reproduce seed2`); plus what a user needs
+to build the experiments (references, initial state, sensor, driver, substeps rule)."""
+
+from ._report import CLAIM_KEYS as CLAIM_KEYS, reproduce as reproduce
+from ._study import (
+    DECIDING_METRICS as DECIDING_METRICS,
+    PAPER_TABLE1 as PAPER_TABLE1,
+    UNLIMITED_RATE as UNLIMITED_RATE,
+    Seed2Setup as Seed2Setup,
+    better as better,
+    claim_etarc_below_cap as claim_etarc_below_cap,
+    claim_exp1_congested as claim_exp1_congested,
+    claim_exp1_idle as claim_exp1_idle,
+    claim_limited_arc_beats_rc as claim_limited_arc_beats_rc,
+    claim_limited_etarc_beats_arc as claim_limited_etarc_beats_arc,
+    claim_limited_order as claim_limited_order,
+    claim_no_zeno as claim_no_zeno,
+    claim_unlimited_arc_beats_rc as claim_unlimited_arc_beats_rc,
+    claim_unlimited_arc_best as claim_unlimited_arc_best,
+    exp1_batch as exp1_batch,
+    exp2_batch as exp2_batch,
+    initial_state as initial_state,
+    make_controller as make_controller,
+    make_driver as make_driver,
+    make_plant as make_plant,
+    make_reference as make_reference,
+    make_sensor as make_sensor,
+    member as member,
+    metrics_dict as metrics_dict,
+    substeps_for as substeps_for,
+)

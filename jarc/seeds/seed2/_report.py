@@ -1,0 +1,567 @@
+"""`jarc reproduce seed2`: run the seed 2 study, write figures, `report.md` and `metrics.json`."""
+
+import dataclasses
+import json
+import pathlib
+import time
+
+import jax
+import numpy as np
+
+from jarc import CylinderARCGains
+
+from .._report import format_value, jsonable, write_report
+from ._study import (
+    DECIDING_METRICS,
+    PAPER_TABLE1,
+    TABLE1_LABELS,
+    UNLIMITED_RATE,
+    Seed2Setup,
+    claim_etarc_below_cap,
+    claim_exp1_congested,
+    claim_exp1_idle,
+    claim_limited_order,
+    claim_no_zeno,
+    claim_unlimited_arc_beats_rc,
+    claim_unlimited_arc_best,
+    exp1_batch,
+    exp2_batch,
+    gains_for,
+    make_reference,
+    member,
+    metrics_dict,
+    theta_bound_fraction,
+)
+
+
+CLAIM_KEYS = (
+    "unlimited_arc_beats_rc",
+    "limited_etarc_beats_arc_and_rc_and_arc_beats_rc",
+    "unlimited_arc_best_overall",
+    "etarc_rate_below_cap",
+    "exp1_congested_c1_fewer_and_better",
+    "exp1_idle_c1_better",
+    "no_zeno",
+)
+
+#: Every sheet assumption the run depends on (shown in report.md).
+ASSUMPTIONS = (
+    ("units", "SI; theta bounds and Gamma as printed", "sheet 0.1 [F]"),
+    (
+        "valve gain kq kv",
+        "2.7e-8 m^3/(s V Pa^0.5) per edge, +-10 V hard saturation",
+        "sheet 0.3 [F]",
+    ),
+    (
+        "true plant mismatch",
+        "M 75 kg, Bf 150 N s/m, Af 60 N, beta_e 8e8 Pa, D1 = D2 = 3e-8 m^3/s "
+        "(+10 % ripple at 1 Hz)",
+        "sheet 1.2 [A]; ripple frequency [A] (code)",
+    ),
+    ("external load", "F(t) = -50 + 20 sin(2 pi 0.5 t) N, an exogenous input", "sheet 1.2 [A]"),
+    (
+        "controller model",
+        "nominal SingleRodCylinder (areas, volumes V01 4.14e-4, V02 2.91e-4 m^3, "
+        "valve gains, Ps 4 MPa, Pr 0)",
+        "sheet 1.2 [P]/[A]",
+    ),
+    (
+        "sampling",
+        "controller, trigger and network at 1 kHz; plant RK4 at 0.1 ms (10 substeps)",
+        "sheet 1.2 [A]",
+    ),
+    ("sensors", "ideal position, velocity, P1, P2 (noise option off)", "[A]"),
+    (
+        "initial state",
+        "at rest at xd(0) = -0.15 m, pressures balancing F(0) with equal valve drops",
+        "sheet 1.2 [A] (F(0) balance: ours)",
+    ),
+    ("robust terms", "pragmatic alpha2s = -K2 z2/theta1min, alpha3s = -K3 z3/(g theta5min)", "[P]"),
+    (
+        "references",
+        "7-segment S-curves over 0.30 m, Exp 1 0.15 m/s, 0.15 m/s^2, 1.5 m/s^3, half "
+        "period 5 s; Exp 2 0.25 m/s, 1 m/s^2, 10 m/s^3, half period 2.5 s",
+        "sheet 2.8 (v, a [P])",
+    ),
+    (
+        "Gamma",
+        "claims on the printed (paper) Gamma by default (Seed2Setup.gamma); the tamed Gamma "
+        "(gamma2 = gamma3 = 1e-5) reported beside",
+        "paper [P]; tamed: sheet 0.2 [A]",
+    ),
+    (
+        "Exp 1 network",
+        "CongestionDropout: p = 20 % idle (t < 15 s), 80 % congested; loss "
+        "q = clip((p/100 + r/2000 - 0.75)/0.25, 0, 1), r the own 1-s rate; no ACK",
+        "sheet 2.9 [A]",
+    ),
+    ("C1", "sigma = 0, N = -1, m = 0.02 V, eps_j = p/100", "[P] structure, m [A]"),
+    ("C2", "C1 with a static eps = 0.5 (threshold 0.01 V)", "sheet 2.7 [A]; ref [11] unavailable"),
+    (
+        "Exp 2 network",
+        "RateCap stochastic: delivered with prob. min(1, f_cap/r), f_cap = 250 Hz, "
+        "r the own 1-s rate; infinite bandwidth = RateCap(1e12)",
+        "sheet 2.9 [A]",
+    ),
+    (
+        "Exp 2 occupation",
+        "the ET-ARC trigger sees p = 80 % (eps_j = 0.8)",
+        "[A]: 'bulk of the bandwidth hogged', no number",
+    ),
+    ("ET-ARC", "sigma = 0.02, m = 0.02 V, xi(0) = 1.86, k1 = K2 = K3 = 60", "[P]"),
+    ("sign of g in mu", "branch chosen self-consistently (sheet 2.4)", "sheet 2.4 [A]"),
+    ("no ACK", "trigger compares with the last sent value", "sheet 2.6 [A]"),
+)
+
+
+def quick_setup() -> Seed2Setup:
+    """The `--quick` smoke run: 6 s horizons, congestion from 3 s, Zeno run over 1 s."""
+    return dataclasses.replace(Seed2Setup().shortened(6.0), zeno_horizon=1.0)
+
+
+def _other(gamma: str) -> str:
+    return "paper" if gamma == "tamed" else "tamed"
+
+
+# --- figures ---------------------------------------------------------------------------------
+
+
+def _save(fig, path):
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_tracking_errors(rollouts: dict, reference, title: str, switch_time=None):
+    """Figs. 4/6 style: $z_1(t)$ (mm) of each named rollout. **Returns:** `(fig, ax)`."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
+    first = next(iter(rollouts.values()))
+    t = np.asarray(first.ts)
+    axes[0].plot(t, 1e3 * np.asarray(reference(first.ts)[0]), "k", lw=1.0, label="x_d")
+    for name, r in rollouts.items():
+        z1 = 1e3 * (np.asarray(r.states[:, 0]) - np.asarray(reference(r.ts)[0]))
+        axes[1].plot(t, z1, lw=0.7, label=name)
+        axes[0].plot(t, 1e3 * np.asarray(r.states[:, 0]), lw=0.7, label=name)
+    axes[0].set_ylabel("position [mm]")
+    axes[1].set_ylabel("z1 [mm]")
+    axes[1].set_xlabel("time [s]")
+    axes[0].set_title(title)
+    for ax in axes:
+        if switch_time is not None:
+            ax.axvline(switch_time, color="grey", ls="--", lw=0.8)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    return fig, axes
+
+
+def plot_phase_metrics(c1_rows: dict, c2_rows: dict):
+    """Fig. 5 style: per-phase L1, sqrt(int z1^2), max and transmissions of C1 and C2."""
+    import matplotlib.pyplot as plt
+
+    keys = [("l1_mm_s", "||z1||_1 [mm s]"), ("l2_mm_s05", "sqrt(int z1^2) [mm s^0.5]"),
+            ("max_mm", "max|z1| [mm]"), ("transmissions", "transmissions"),
+            ("drops", "dropped packets")]  # fmt: skip
+    fig, axes = plt.subplots(1, len(keys), figsize=(15, 3.6), constrained_layout=True)
+    phases = list(c1_rows)
+    x = np.arange(len(phases))
+    for ax, (k, label) in zip(axes, keys):
+        ax.bar(x - 0.2, [c1_rows[p][k] for p in phases], 0.4, label="C1")
+        ax.bar(x + 0.2, [c2_rows[p][k] for p in phases], 0.4, label="C2")
+        ax.set_xticks(x, phases)
+        ax.set_title(label, fontsize=9)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].legend()
+    fig.suptitle("Fig. 5: Exp. 1 per-phase comparison (idle / congested)")
+    return fig, axes
+
+
+def plot_update_frequency(rollouts: dict, rate_cap: float, window: float = 1.0):
+    """Fig. 7 style: sliding 1-s transmission rate and delivery rate, with the cap."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(10, 4), constrained_layout=True)
+    for name, r in rollouts.items():
+        dt = 1.0 / r.sample_rate
+        n = max(1, int(round(window / dt)))
+        for sig, style in (("transmit", "-"), ("delivered", ":")):
+            flags = np.asarray(r.signals[sig], dtype=float)
+            rate = np.convolve(flags, np.ones(n), mode="full")[: flags.size] / window
+            ax.plot(np.asarray(r.ts), rate, style, lw=0.9, label=f"{name} {sig}")
+    ax.axhline(rate_cap, color="k", ls="--", lw=0.8, label=f"cap {rate_cap:g} Hz")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("packets/s (sliding 1 s)")
+    ax.set_title("Fig. 7: updating frequency in Exp. 2")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig, ax
+
+
+def plot_control_inputs(rollouts: dict):
+    """Fig. 8 style: the applied (held) valve command of each rollout, V."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(rollouts), 1, figsize=(10, 2.2 * len(rollouts)), sharex=True,
+                             constrained_layout=True, squeeze=False)  # fmt: skip
+    for ax, (name, r) in zip(axes[:, 0], rollouts.items()):
+        ax.plot(np.asarray(r.ts), np.asarray(r.commands[:, 0]), lw=0.6)
+        ax.set_ylabel(f"{name}\nu [V]")
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_title("Fig. 8: control inputs in Exp. 2 (actuator-held command)")
+    axes[-1, 0].set_xlabel("time [s]")
+    return fig, axes
+
+
+def plot_etarc_signals(r):
+    """Fig. 9 style: $\\xi$, $N(\\xi)$, $z_3$, trigger instants and inter-event times."""
+    import matplotlib.pyplot as plt
+
+    t = np.asarray(r.ts)
+    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True, constrained_layout=True)
+    axes[0].plot(t, np.asarray(r.signals["xi"]), lw=0.8)
+    axes[0].set_ylabel("xi")
+    axes[1].plot(t, np.asarray(r.signals["nussbaum"]), lw=0.8)
+    axes[1].set_ylabel("N(xi)")
+    axes[2].plot(t, np.asarray(r.signals["z3"]), lw=0.6)
+    axes[2].set_ylabel("z3 [N]")
+    tr = np.asarray(r.signals["transmit"], dtype=bool)
+    gaps = np.diff(t[tr])
+    axes[3].plot(t[tr][1:], 1e3 * gaps, ".", ms=2)
+    axes[3].set_ylabel("inter-event [ms]")
+    axes[3].set_xlabel("time [s] (dots: trigger instants)")
+    axes[0].set_title("Fig. 9: ET-ARC signals (Exp. 2, limited bandwidth)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    return fig, axes
+
+
+def plot_theta(rollouts: dict, gains: CylinderARCGains):
+    """Fig. 10 style: the seven $\\hat\\theta_i$ with their bounds."""
+    import matplotlib.pyplot as plt
+
+    units = ["1/kg", "1/s", "m/s^2", "m/s^2", "Pa", "Pa m^3/s", "Pa m^3/s"]
+    fig, axes = plt.subplots(4, 2, figsize=(11, 9), sharex=True, constrained_layout=True)
+    for i, ax in enumerate(axes.flat[:7]):
+        for name, r in rollouts.items():
+            ax.plot(np.asarray(r.ts), np.asarray(r.signals[f"theta_hat_{i + 1}"]), lw=0.8,
+                    label=name)  # fmt: skip
+        ax.axhline(float(gains.theta_min[i]), color="k", ls=":", lw=0.6)
+        ax.axhline(float(gains.theta_max[i]), color="k", ls=":", lw=0.6)
+        ax.set_ylabel(f"theta_{i + 1} [{units[i]}]", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=7)
+    axes.flat[7].axis("off")
+    fig.suptitle("Fig. 10: parameter estimates in Exp. 2 (dotted: bounds)")
+    return fig, axes
+
+
+def plot_inter_event_histogram(coarse, fine):
+    """Inter-event time histograms of ET-ARC at the 1 ms and the 0.1 ms check period."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4), constrained_layout=True)
+    for name, r in (("1 ms check", coarse), ("0.1 ms check", fine)):
+        t = np.asarray(r.ts)[np.asarray(r.signals["transmit"], dtype=bool)]
+        gaps = 1e3 * np.diff(t)
+        if gaps.size:
+            ax.hist(gaps, bins=np.logspace(-1.5, 2.5, 80), histtype="step", label=name)
+    ax.set_xscale("log")
+    ax.set_xlabel("inter-event time [ms]")
+    ax.set_ylabel("count")
+    ax.set_title("ET-ARC inter-event times (Theorem 1: Zeno-free)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return fig, ax
+
+
+# --- report ----------------------------------------------------------------------------------
+
+
+def _table_lines(table: dict, title: str):
+    lines = [
+        title, "",
+        "| case | jarc L1 (mm s) | paper L1 | jarc int z1^2 (mm^2 s) | jarc sqrt (mm s^0.5) | "
+        "paper 'L2' | jarc max (mm) | paper max | jarc sends/s | drop % | u RMS (V) | sat % |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]  # fmt: skip
+    for key, row in table.items():
+        p = PAPER_TABLE1[key]
+        lines.append(
+            f"| {TABLE1_LABELS[key]} | {row['l1_mm_s']:.4g} | {p['l1_mm_s']} | "
+            f"{row['l2sq_mm2_s']:.4g} | {row['l2_mm_s05']:.4g} | {p['l2_printed']} | "
+            f"{row['max_mm']:.4g} | {p['max_mm']} | {row['transmissions_per_s']:.1f} | "
+            f"{100 * row['drop_fraction']:.1f} | {row['u_rms_V']:.3g} | "
+            f"{100 * row['saturation_fraction']:.2f} |"
+        )
+    return lines + [""]
+
+
+def _write_report(out, setup, table, table_other, sensitivity, exp1, zeno, claims,
+                  claims_other, extras, timings, figures, quick):  # fmt: skip
+    g, o = setup.gamma, _other(setup.gamma)
+    lines = [
+        "# jarc reproduction of seed 2 (Chen et al., event-triggered ARC, IEEE TSMC 2025)",
+        "",
+        f"Mode: {'quick (smoke run, 6 s horizons)' if quick else 'full (30 s horizons)'}. "
+        "Definitions in `jarc/_seed2.py`. 'Better' = smaller on all three Table I metrics "
+        "(L1, int z1^2, max |z1|); the square root of int z1^2 orders runs identically. "
+        "The paper's 'L2' column is printed beside both readings (sheet 0.4: it is consistent "
+        "with int z1^2 only).",
+        "",
+        "## Claims",
+        "",
+        f"| claim | holds ({g} Gamma) | holds ({o} Gamma) | jarc measured ({g}) | paper |",
+        "|---|---|---|---|---|",
+    ]
+    for name, c in claims.items():
+        other = claims_other.get(name, {}).get("holds", "n/a")
+        lines.append(
+            f"| {name} | {c['holds']} | {other} | {format_value(c['measured'])} | {format_value(c['paper'])} |"
+        )
+    lines += [""]
+    lines += _table_lines(table, f"## Table I, {g} Gamma, f_cap = {setup.rate_cap:g} Hz")
+    lines += _table_lines(table_other, f"## Table I, {o} Gamma (same network draws)")
+    lines += [
+        "## f_cap sensitivity (limited-bandwidth rows)", "",
+        "| f_cap (Hz) | case | Gamma | L1 (mm s) | int z1^2 (mm^2 s) | max (mm) | sends/s | "
+        "drop % |", "|---|---|---|---|---|---|---|---|",
+    ]  # fmt: skip
+    for row in sensitivity:
+        lines.append(
+            f"| {row['rate_cap']:g} | {row['case']} | {row['gamma']} | {row['l1_mm_s']:.4g} | "
+            f"{row['l2sq_mm2_s']:.4g} | {row['max_mm']:.4g} | "
+            f"{row['transmissions_per_s']:.1f} | {100 * row['drop_fraction']:.1f} |"
+        )
+    lines += ["", "## Exp. 1 (C1 vs C2, CongestionDropout)", "",
+              "| gamma | controller | phase | L1 (mm s) | int z1^2 (mm^2 s) | max (mm) | "
+              "transmissions | drops | sends/s |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for gamma, rows in exp1.items():
+        for ctrl, phases in rows.items():
+            for phase, m in phases.items():
+                lines.append(
+                    f"| {gamma} | {ctrl} | {phase} | {m['l1_mm_s']:.4g} | {m['l2sq_mm2_s']:.4g} | "
+                    f"{m['max_mm']:.4g} | {m['transmissions']:.0f} | {m['drops']:.0f} | "
+                    f"{m['transmissions_per_s']:.1f} |"
+                )
+    lines += ["", "## Zeno statistics (ET-ARC, unlimited network)", "",
+              "| check period | horizon (s) | min inter-event (ms) | 1st pct (ms) | mean (ms) | "
+              "sends/s |", "|---|---|---|---|---|---|"]  # fmt: skip
+    for name, z in zeno.items():
+        lines.append(
+            f"| {name} | {z['duration_s']:.3g} | {1e3 * z['inter_event_min_s']:.4g} | "
+            f"{1e3 * z['inter_event_p1_s']:.4g} | {1e3 * z['inter_event_mean_s']:.4g} | "
+            f"{z['transmissions_per_s']:.1f} |"
+        )
+    lines += ["", "## Other observations", ""]
+    lines += [f"- {k}: {format_value(v)}" for k, v in extras.items()]
+    lines += ["", "## Assumptions this run depends on", "", "| item | value | source |",
+              "|---|---|---|"]  # fmt: skip
+    lines += [f"| {a} | {b} | {c} |" for a, b, c in ASSUMPTIONS]
+    write_report(out / "report.md", lines, timings, figures)
+
+
+# --- the study -------------------------------------------------------------------------------
+
+
+def reproduce(
+    out_dir, quick: bool = False, *, setup: Seed2Setup | None = None, verbose: bool = True
+) -> dict:
+    """Run the seed 2 study and write `out_dir/report.md`, `out_dir/metrics.json` and the
+    PNG figures (Figs. 4-10 styles and an inter-event histogram).
+
+    Parts (timed, printed): Exp. 2 (RC, ARC, ET-ARC, each one `vmap` over the rate caps
+    $\\{\\infty, f_{cap}, \\ldots\\}$ and both $\\Gamma$), Exp. 1 (C1, C2, `vmap` over both
+    $\\Gamma$), the 0.1 ms Zeno run, claims, figures and report. `quick=True` runs 6 s
+    horizons (`quick_setup`) without the f_cap sensitivity. **Returns:** the `metrics.json`
+    payload (`claims`, `table1`, ...).
+    """
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    setup = (quick_setup() if quick else Seed2Setup()) if setup is None else setup
+    timings, figures = {}, []
+    g, o = setup.gamma, _other(setup.gamma)
+    key = jax.random.key(setup.seeds[0])
+
+    def tick(name, start):
+        timings[name] = time.perf_counter() - start
+        if verbose:
+            print(f"[seed2] {name}: {timings[name]:.1f} s", flush=True)
+
+    ref2, ref1 = make_reference(2), make_reference(1)
+    caps = [UNLIMITED_RATE, setup.rate_cap]
+    if not quick:
+        caps += list(setup.rate_cap_sensitivity)
+    # --- Exp. 2 ---
+    exp2 = {}
+    for kind in ("rc", "arc", "etarc"):
+        start = time.perf_counter()
+        gammas = (g,) if kind == "rc" else (g, o)
+        batch = jax.block_until_ready(exp2_batch(kind, setup, caps, gammas, keys=[key]))
+        exp2[kind] = {(cap, gam): member(batch, i * len(gammas) + j)
+                      for i, cap in enumerate(caps) for j, gam in enumerate(gammas)}  # fmt: skip
+        tick(f"exp2 {kind} ({len(caps) * len(gammas)} rollouts, vmap)", start)
+
+    start = time.perf_counter()
+
+    def row(kind, cap, gam):
+        gam = g if kind == "rc" else gam
+        return metrics_dict(exp2[kind][(cap, gam)], ref2)
+
+    def table_for(gam):
+        return {
+            "inf_rc": row("rc", UNLIMITED_RATE, gam), "inf_arc": row("arc", UNLIMITED_RATE, gam),
+            "lim_rc": row("rc", setup.rate_cap, gam), "lim_arc": row("arc", setup.rate_cap, gam),
+            "lim_etarc": row("etarc", setup.rate_cap, gam),
+        }  # fmt: skip
+
+    table, table_other = table_for(g), table_for(o)
+    sensitivity = []
+    for cap in caps[1:]:
+        for kind in ("rc", "arc", "etarc"):
+            for gam in (g,) if kind == "rc" else (g, o):
+                sensitivity.append({"rate_cap": cap, "case": kind, "gamma": gam,
+                                    **row(kind, cap, gam)})  # fmt: skip
+    etarc_inf = row("etarc", UNLIMITED_RATE, g)
+    tick("exp2 metrics", start)
+
+    # --- Exp. 1 ---
+    exp1_rollouts, exp1 = {}, {g: {}, o: {}}
+    phases = {"idle": (0.0, setup.exp1_switch_time),
+              "congested": (setup.exp1_switch_time, setup.horizon)}  # fmt: skip
+    for kind in ("c1", "c2"):
+        start = time.perf_counter()
+        batch = jax.block_until_ready(exp1_batch(kind, setup, (g, o), keys=[key]))
+        for j, gam in enumerate((g, o)):
+            r = member(batch, j)
+            exp1_rollouts[(kind, gam)] = r
+            exp1[gam][kind] = {p: metrics_dict(r, ref1, *w) for p, w in phases.items()}
+            exp1[gam][kind]["whole"] = metrics_dict(r, ref1)
+        tick(f"exp1 {kind} (2 rollouts, vmap)", start)
+
+    # --- Zeno: ET-ARC with a 0.1 ms trigger check ---
+    start = time.perf_counter()
+    fine = member(jax.block_until_ready(exp2_batch(
+        "etarc", setup, [UNLIMITED_RATE], (g,), keys=[key], horizon=setup.zeno_horizon,
+        sample_period=setup.zeno_sample_period,
+    )), 0)  # fmt: skip
+    coarse = exp2["etarc"][(UNLIMITED_RATE, g)]
+    zeno_horizon = setup.zeno_horizon
+    zeno = {
+        f"{1e3 * setup.sample_period:g} ms": metrics_dict(coarse, ref2, 0.0, zeno_horizon),
+        f"{1e3 * setup.zeno_sample_period:g} ms": metrics_dict(fine, ref2),
+    }
+    tick(f"zeno run (ET-ARC, {1e3 * setup.zeno_sample_period:g} ms check, {zeno_horizon:g} s)",
+         start)  # fmt: skip
+
+    # --- claims ---
+    start = time.perf_counter()
+
+    def claims_for(tab, ex1):
+        return {
+            "unlimited_arc_beats_rc": claim_unlimited_arc_beats_rc(tab),
+            "limited_etarc_beats_arc_and_rc_and_arc_beats_rc": claim_limited_order(tab),
+            "unlimited_arc_best_overall": claim_unlimited_arc_best(tab),
+            "etarc_rate_below_cap": claim_etarc_below_cap(tab, setup.rate_cap),
+            "exp1_congested_c1_fewer_and_better": claim_exp1_congested(
+                ex1["c1"]["congested"], ex1["c2"]["congested"]),
+            "exp1_idle_c1_better": claim_exp1_idle(ex1["c1"]["idle"], ex1["c2"]["idle"]),
+        }  # fmt: skip
+
+    claims = claims_for(table, exp1[g])
+    zlist = list(zeno.values())
+    claims["no_zeno"] = claim_no_zeno(zlist[0], zlist[1], setup.sample_period,
+                                      setup.zeno_sample_period)  # fmt: skip
+    claims_other = claims_for(table_other, exp1[o])
+    gains2 = gains_for(2, g)
+    extras = {
+        f"theta_hat bound fraction, lim ARC ({g})": theta_bound_fraction(
+            exp2["arc"][(setup.rate_cap, g)], gains2),
+        f"theta_hat bound fraction, lim ARC ({o})": theta_bound_fraction(
+            exp2["arc"][(setup.rate_cap, o)], gains2),
+        f"theta_hat bound fraction, lim ET-ARC ({g})": theta_bound_fraction(
+            exp2["etarc"][(setup.rate_cap, g)], gains2),
+        "ET-ARC unlimited bandwidth (not in Table I)": {k: etarc_inf[k] for k in
+                                                        DECIDING_METRICS + ("transmissions_per_s",)},
+        "xi range lim ET-ARC": [float(np.min(np.asarray(
+            exp2["etarc"][(setup.rate_cap, g)].signals["xi"]))), float(np.max(np.asarray(
+                exp2["etarc"][(setup.rate_cap, g)].signals["xi"])))],
+        "all rollouts ok": all(bool(r.ok) for d in exp2.values() for r in d.values())
+        and all(bool(r.ok) for r in exp1_rollouts.values()) and bool(fine.ok),
+    }  # fmt: skip
+    tick("claims", start)
+
+    # --- figures ---
+    start = time.perf_counter()
+    c1, c2 = exp1_rollouts[("c1", g)], exp1_rollouts[("c2", g)]
+    fig, _ = plot_tracking_errors({"C1": c1, "C2": c2}, ref1,
+                                  f"Fig. 4: Exp. 1 tracking, {g} Gamma",
+                                  switch_time=setup.exp1_switch_time)  # fmt: skip
+    _save(fig, out / "fig04_exp1_tracking.png")
+    fig, _ = plot_phase_metrics(
+        {p: exp1[g]["c1"][p] for p in phases}, {p: exp1[g]["c2"][p] for p in phases}
+    )
+    _save(fig, out / "fig05_exp1_phases.png")
+    lim = {"RC": exp2["rc"][(setup.rate_cap, g)], "ARC": exp2["arc"][(setup.rate_cap, g)],
+           "ET-ARC": exp2["etarc"][(setup.rate_cap, g)]}  # fmt: skip
+    both = {
+        "inf RC": exp2["rc"][(UNLIMITED_RATE, g)],
+        "inf ARC": exp2["arc"][(UNLIMITED_RATE, g)],
+        **{f"lim {k}": v for k, v in lim.items()},
+    }
+    fig, _ = plot_tracking_errors(both, ref2, f"Fig. 6: Exp. 2 tracking errors, {g} Gamma")
+    _save(fig, out / "fig06_exp2_tracking.png")
+    fig, _ = plot_update_frequency(lim, setup.rate_cap)
+    _save(fig, out / "fig07_exp2_update_frequency.png")
+    fig, _ = plot_control_inputs(lim)
+    _save(fig, out / "fig08_exp2_control_inputs.png")
+    fig, _ = plot_etarc_signals(lim["ET-ARC"])
+    _save(fig, out / "fig09_etarc_signals.png")
+    fig, _ = plot_theta({"lim ARC": lim["ARC"], "lim ET-ARC": lim["ET-ARC"],
+                         "inf ARC": both["inf ARC"]}, gains2)  # fmt: skip
+    _save(fig, out / "fig10_theta_hat.png")
+    fig, _ = plot_inter_event_histogram(coarse, fine)
+    _save(fig, out / "inter_event_times.png")
+    figures += [
+        "fig04_exp1_tracking.png",
+        "fig05_exp1_phases.png",
+        "fig06_exp2_tracking.png",
+        "fig07_exp2_update_frequency.png",
+        "fig08_exp2_control_inputs.png",
+        "fig09_etarc_signals.png",
+        "fig10_theta_hat.png",
+        "inter_event_times.png",
+    ]
+    tick("figures", start)
+    timings["total"] = sum(timings.values())
+
+    payload = {
+        "mode": "quick" if quick else "full",
+        "setup": dataclasses.asdict(setup),
+        "claims": claims,
+        "claims_other_gamma": {"gamma": o, **claims_other},
+        "table1": {
+            "gamma": g,
+            "rate_cap_Hz": setup.rate_cap,
+            "rows": table,
+            "paper": PAPER_TABLE1,
+        },  # fmt: skip
+        "table1_other_gamma": {"gamma": o, "rows": table_other},
+        "rate_cap_sensitivity": sensitivity,
+        "exp1": exp1,
+        "zeno": zeno,
+        "extras": extras,
+        "timings_s": timings,
+    }
+    _write_report(out, setup, table, table_other, sensitivity, exp1, zeno, claims,
+                  claims_other, extras, timings, figures, quick)  # fmt: skip
+    (out / "metrics.json").write_text(json.dumps(jsonable(payload), indent=2))
+    if verbose:
+        for name, c in claims.items():
+            print(f"[seed2] claim {name}: holds={c['holds']}")
+        print(f"[seed2] wrote {out / 'report.md'} and {out / 'metrics.json'}")
+    return payload
+
+
+__all__ = ["CLAIM_KEYS", "quick_setup", "reproduce"]

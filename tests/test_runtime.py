@@ -206,13 +206,27 @@ def test_batch_map_bad_members_are_a_clear_error(members, message):
         jarc.batch_map(lambda s, m: m, None, members)
 
 
-@pytest.mark.parametrize(
-    "size, available, used", [(256, 2, 2), (255, 2, 1), (6, 4, 3), (1, 2, 1), (7, 1, 1)]
-)
-def test_batch_map_splits_over_the_most_devices_that_divide_the_batch(size, available, used):
-    from jarc._engine.batch import _devices_used
+_SPLIT = """
+import json
+import jax
+import jax.numpy as jnp
+import jarc
+jarc.use_cpu_devices(4)
+cases = [(256, 2), (255, 2), (6, 4), (1, 2), (7, 1), (8, 4), (9, 4)]
+used = []
+for size, available in cases:
+    out = jarc.batch_map(lambda s, m: m + s, 1.0, jnp.zeros(size), devices=jax.devices()[:available])
+    used.append(len(out.sharding.device_set))
+print(json.dumps(used))
+"""
 
-    assert _devices_used(size, available) == used
+
+def test_batch_map_splits_over_the_most_devices_that_divide_the_batch():
+    """The batch goes to the largest device count <= the devices given that divides it."""
+    out = subprocess.run(
+        [sys.executable, "-c", _SPLIT], capture_output=True, text=True, timeout=300, check=True
+    )
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == [2, 1, 3, 1, 1, 4, 3]
 
 
 @pytest.mark.parametrize("devices", [0, -1, 1.5, True, "2"])

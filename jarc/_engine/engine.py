@@ -216,7 +216,7 @@ def simulate(
     noise_key, control_key = jax.random.split(key)
     n_ch = len(sensor.channels)
     if sensor.noise:
-        noise = jax.random.normal(noise_key, (n, n_ch)) * sensor.noise_std
+        noise = jax.random.normal(noise_key, (n, n_ch)) * jnp.reshape(sensor.noise_std, (1, n_ch))
     else:
         noise = jnp.zeros((n, n_ch))
     control_keys = jax.random.split(control_key, n)

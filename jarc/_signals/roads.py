@@ -141,17 +141,23 @@ class ISO8608Road(AbstractRoad):
         return cls(amplitudes, n, phases, jnp.asarray(speed, dtype=float))
 
     def _arg(self, t):
+        """`(amplitudes, w, w t + phases)`, the wave arrays with `t`'s axes in front (explicit
+        ranks: no implicit rank promotion)."""
         t = jnp.asarray(t)
+        lead = (1,) * t.ndim
         w = 2 * jnp.pi * self.spatial_frequencies * self.speed
-        return w, w * t[..., None] + self.phases
+        w = jnp.reshape(w, lead + w.shape)
+        phases = jnp.reshape(self.phases, lead + self.phases.shape)
+        amplitudes = jnp.reshape(self.amplitudes, lead + self.amplitudes.shape)
+        return amplitudes, w, w * t[..., None] + phases
 
     def displacement(self, t):
-        _, arg = self._arg(t)
-        return jnp.sum(self.amplitudes * jnp.sin(arg), axis=-1)
+        amplitudes, _, arg = self._arg(t)
+        return jnp.sum(amplitudes * jnp.sin(arg), axis=-1)
 
     def velocity(self, t):
-        w, arg = self._arg(t)
-        return jnp.sum(self.amplitudes * w * jnp.cos(arg), axis=-1)
+        amplitudes, w, arg = self._arg(t)
+        return jnp.sum(amplitudes * w * jnp.cos(arg), axis=-1)
 
 
 class PiecewiseRoad(AbstractRoad):

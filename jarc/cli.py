@@ -1,14 +1,27 @@
 """`jarc` command line: thin wrappers that parse, call the library, print a table, write files.
 
 The application layer: it imports the seed studies (and later `tuning`) lazily, in the
-handlers that need them."""
+handlers that need them.
+
+Exit status: 0 done; 1 the simulated rollout diverged (`jarc simulate`: the figure and
+metrics.json are written, with `ok: false`, `failure_time_s` and null metrics); 2 bad input
+(a parameter, or an `--out` that cannot be written: checked before anything runs)."""
 
 import argparse
 import dataclasses
 import json
+import os
 import pathlib
 import sys
 import time
+
+
+EXIT_DIVERGED = 1
+EXIT_BAD_INPUT = 2
+
+
+class RolloutDiverged(Exception):
+    """The simulated closed loop diverged: its files are written, its metrics withheld."""
 
 
 def _enable_x64():
@@ -21,6 +34,28 @@ def _jsonable(x):
     from .seeds._report import jsonable
 
     return jsonable(x)
+
+
+def _writable_out(path: str) -> pathlib.Path:
+    """Create the `--out` directory and write (then remove) a probe file in it, so that an
+    unwritable place is a clear error before anything is simulated."""
+    out = pathlib.Path(path)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {path}: exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".jarc-write-probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise ValueError(f"--out {path}: cannot write there ({err.strerror or err})") from err
+    return out
+
+
+def _close(fig) -> None:
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
 
 
 def _print_table(rows: dict[str, float], title: str) -> None:
@@ -48,7 +83,13 @@ def _build_road(args):
 
 
 def simulate_quarter_car(args) -> dict:
-    """`jarc simulate quarter-car`: one rollout, metrics table, metrics.json, force_tracking.png."""
+    """`jarc simulate quarter-car`: one rollout, metrics table, metrics.json, force_tracking.png.
+
+    A diverged rollout (`ok` False) has no results: instead of the table it prints when it
+    failed, stores `ok: false`, `failure_time_s` and the metrics as null (`ok` and
+    `failure_time` excepted) in metrics.json, still draws the figure (the failure time marked)
+    and raises `RolloutDiverged` (exit status 1)."""
+    out = _writable_out(args.out)
     _enable_x64()
     import jax
 
@@ -71,9 +112,7 @@ def simulate_quarter_car(args) -> dict:
         saturate=not args.no_saturation, dac=not (args.no_saturation or args.no_dac)
     )
     # Inside `jax.jit` the leaves are tracers and `simulate` cannot check them: check here.
-    for component in (plant, sensor, driver, road):
-        component.validate()
-    controller.validate(gains)
+    jarc.validate(plant, controller, gains, road, sensor=sensor, driver=driver)
     run = jax.jit(
         lambda g, key: jarc.simulate(
             plant,
@@ -90,14 +129,20 @@ def simulate_quarter_car(args) -> dict:
     start = time.perf_counter()
     rollout = jax.block_until_ready(run(gains, jax.random.key(args.seed)))
     wall = time.perf_counter() - start
+    ok = bool(rollout.ok)
+    failure_time = None if ok else float(rollout.failure_time)
     metrics = {k: float(v) for k, v in jarc.quarter_car_metrics(rollout).items()}
-    _print_table(
-        metrics,
-        f"jarc simulate quarter-car ({args.road} road, f_s = {args.fs:g} Hz, {args.horizon:g} s)",
+    title = (
+        f"jarc simulate quarter-car ({args.road} road, f_s = {args.fs:g} Hz, {args.horizon:g} s)"
     )
+    if ok:
+        _print_table(metrics, title)
+    else:
+        # the trajectory is frozen from the failing sample on: its statistics are not results
+        metrics = {k: v if k in ("ok", "failure_time") else None for k, v in metrics.items()}
+        print(title)
+        print(f"the rollout diverged at t = {failure_time:g} s (failure_time): no metrics")
     print(f"(compile + run {wall:.2f} s)")
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     payload = {
         "scenario": {
             "plant": "QuarterCar (seed 1 Table 1)",
@@ -112,17 +157,31 @@ def simulate_quarter_car(args) -> dict:
             "substeps": args.substeps,
             "seed": args.seed,
         },
+        "ok": ok,
+        "failure_time_s": failure_time,
         "metrics": _jsonable(metrics),
     }
+    if not ok:
+        payload["note"] = "the rollout diverged at failure_time_s: its metrics are null"
     (out / "metrics.json").write_text(json.dumps(payload, indent=2))
-    fig, _ = jarc.plot_force_tracking(rollout, title="LQ + one-state ARC force tracking")
+    title = "LQ + one-state ARC force tracking"
+    if not ok:
+        title += f" (diverged at t = {failure_time:g} s)"
+    fig, _ = jarc.plot_force_tracking(rollout, title=title)
     fig.savefig(out / "force_tracking.png", dpi=120)
+    _close(fig)
     print(f"wrote {out / 'metrics.json'} and {out / 'force_tracking.png'}")
+    if not ok:
+        raise RolloutDiverged(
+            f"the rollout diverged at t = {failure_time:g} s; "
+            f"{out / 'metrics.json'} has ok: false and null metrics"
+        )
     return payload
 
 
 def reproduce_seed1(args) -> dict:
     """`jarc reproduce seed1`: the whole seed 1 study (figures, report.md, metrics.json)."""
+    _writable_out(args.out)
     _enable_x64()
 
     from .seeds import seed1
@@ -133,6 +192,7 @@ def reproduce_seed1(args) -> dict:
 def reproduce_seed2(args) -> dict:
     """`jarc reproduce seed2`: Exp. 1, Exp. 2 (Table I), Zeno run (figures, report.md,
     metrics.json)."""
+    _writable_out(args.out)
     _enable_x64()
 
     from .seeds import seed2
@@ -141,7 +201,12 @@ def reproduce_seed2(args) -> dict:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="jarc", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="jarc",
+        description=__doc__.split("\n\n")[0],
+        epilog="exit status: 0 done; 1 the simulated rollout diverged (files written, metrics "
+        "null); 2 bad input, an unwritable --out included (checked before anything runs)",
+    )
     parser.add_argument(
         "--cpu-cores",
         type=int,
@@ -208,7 +273,10 @@ def main(argv=None) -> int:
         args.func(args)
     except ValueError as err:
         print(f"jarc: error: {err}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
+    except RolloutDiverged as err:
+        print(f"jarc: error: {err}", file=sys.stderr)
+        return EXIT_DIVERGED
     return 0
 
 

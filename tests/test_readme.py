@@ -51,3 +51,49 @@ def test_readme_batch_split_over_cpu_devices_runs():
     assert res["devices"] == res["cores"]
     assert math.isfinite(res["value"]) and res["value"] > 0
     assert len(res["grads"]) == 7 and all(math.isfinite(g) for g in res["grads"])
+
+
+def _listed_names(section: str) -> set[str]:
+    text = README.read_text()
+    body = text.split(f"## {section}\n", 1)[1].split("\n## ", 1)[0]
+    return set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)`", body))
+
+
+def test_readme_lists_exactly_the_public_api():
+    import jarc
+
+    listed = _listed_names("The public API") - {"jarc", "__all__"}
+    assert listed == set(jarc.__all__), (
+        f"missing from the README: {sorted(set(jarc.__all__) - listed)}; "
+        f"not in jarc.__all__: {sorted(listed - set(jarc.__all__))}"
+    )
+
+
+def test_nothing_outside_the_package_imports_a_private_module():
+    root = README.parent
+    # a private module of jarc or of one of its packages (dunder names such as __all__ are fine)
+    pattern = re.compile(r"\bjarc(?:\.[A-Za-z]\w*)*\._(?!_)")
+    offenders = [
+        f"{path.relative_to(root)}:{i}"
+        for folder in ("tests", "benchmarks", "examples")
+        for path in sorted((root / folder).glob("*.py"))
+        for i, line in enumerate(path.read_text().splitlines(), 1)
+        if pattern.search(line)
+    ]
+    assert not offenders, offenders
+
+
+def test_import_jarc_is_the_core_only():
+    code = (
+        "import sys, json; import jarc; "
+        "print(json.dumps({'mpl': 'matplotlib' in sys.modules, "
+        "'seeds': 'jarc.seeds' in sys.modules, 'tuning': 'tuning' in sys.modules}))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    )
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == {
+        "mpl": False,
+        "seeds": False,
+        "tuning": False,
+    }

@@ -49,6 +49,18 @@ def test_defaults(plant):
     assert ctrl.model.rel_acceleration_bound == pytest.approx(414 * 0.1 * np.pi / 40)
 
 
+def test_state_is_an_explicit_module(plant):
+    ctrl = jarc.TwoStateARC.from_plant(plant)
+    g = ctrl.default_gains()
+    y = jnp.array([0.0, 0.0, 0.0, 0.0, 10.0])
+    state = ctrl.init(g, y, None)
+    _, new_state, _ = ctrl.step(g, state, y, None, jax.random.key(0))
+    assert type(state) is type(new_state) is jarc.TwoStateARCState
+    assert float(state.spool) == 0.0 and state.filter.shape == (2,)
+    # the estimate follows the commanded current through the ZOH of Eq. (4.2)
+    assert float(new_state.spool) != 0.0
+
+
 def test_alpha1_partials_match_finite_differences(plant):
     ctrl = jarc.TwoStateARC.from_plant(plant)
     g = ctrl.default_gains()

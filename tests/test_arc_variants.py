@@ -30,6 +30,24 @@ def one(plant):
     return jarc.OneStateARC.from_plant(plant)
 
 
+def test_states_are_explicit_modules(one):
+    y = jnp.array([0.0, 0.0, 0.0, 0.0, 10.0])
+    key = jax.random.key(0)
+    for ctrl, state_type in [
+        (one, jarc.OneStateARCState),
+        (jarc.ValveCancellation(one), jarc.ValveCancellationState),
+        (jarc.EpsilonAdaptation(one), jarc.EpsilonAdaptationState),
+    ]:
+        g = ctrl.default_gains()
+        state = ctrl.init(g, y, None)
+        _, new_state, _ = ctrl.step(g, state, y, None, key)
+        for s in (state, new_state):
+            assert type(s) is state_type
+            if state_type is not jarc.OneStateARCState:
+                assert type(s.inner) is jarc.OneStateARCState
+        assert jax.tree_util.tree_structure(new_state) == jax.tree_util.tree_structure(state)
+
+
 def test_tustin_coefficients_match_continuous_filter(one):
     c = jarc.ValveCancellation(one)
     b0, b1, a1 = (float(v) for v in c.coefficients())
@@ -126,6 +144,16 @@ def test_bad_input_raises(one):
         ctrl.validate(g)
     with pytest.raises(ValueError, match="time_constant"):
         jarc.ValveCancellation(one, time_constant=-1.0).validate(one.default_gains())
+    with pytest.raises(ValueError, match="OneStateARC or TwoStateARC.*EpsilonAdaptation"):
+        jarc.ValveCancellation(jarc.EpsilonAdaptation(one), placement="flow")
+
+
+def test_adaptation_needs_inner_gains_with_eps(one):
+    nested = jarc.EpsilonAdaptation(jarc.EpsilonAdaptation(one))
+    g = nested.default_gains()
+    for call in (lambda: nested.validate(g), lambda: nested.init(g, jnp.zeros(5), None)):
+        with pytest.raises(TypeError, match="eps11/eps12.*got EpsilonAdaptationGains"):
+            call()
 
 
 @pytest.mark.parametrize("wrapper", ["cancellation", "adaptation"])
@@ -143,6 +171,12 @@ def test_grad_finite_and_no_retrace(plant, one, wrapper):
     grads = jax.grad(loss)(g)
     for leaf in jax.tree_util.tree_leaves(grads):
         assert np.all(np.isfinite(np.asarray(leaf)))
+    if wrapper == "cancellation":
+        assert float(grads.eps11) != 0.0
+    else:
+        # the adaptation drives the inner eps11/eps12: eps is tuned through eps0, eta1, ...
+        assert float(grads.inner.eps11) == 0.0 and float(grads.inner.eps12) == 0.0
+        assert float(grads.eps0) != 0.0 and float(grads.inner.p1) != 0.0
     p1 = (lambda x: x.p1) if wrapper == "cancellation" else (lambda x: x.inner.p1)
     # a strongly typed float64 like the converted defaults (a weak-typed jnp.array(150.0)
     # would be a different leaf type, hence a new trace)

@@ -34,16 +34,20 @@ from .one_state import (
     ARCGains as ARCGains,
     ForceModel as ForceModel,
     OneStateARC as OneStateARC,
+    OneStateARCState as OneStateARCState,
     one_state_arc_law as one_state_arc_law,
     valve_current as valve_current,
 )
 from .remedies import (
     EpsilonAdaptation as EpsilonAdaptation,
     EpsilonAdaptationGains as EpsilonAdaptationGains,
+    EpsilonAdaptationState as EpsilonAdaptationState,
     ValveCancellation as ValveCancellation,
+    ValveCancellationState as ValveCancellationState,
 )
 from .two_state import (
     TwoStateARC as TwoStateARC,
     TwoStateARCGains as TwoStateARCGains,
+    TwoStateARCState as TwoStateARCState,
     TwoStateModel as TwoStateModel,
 )

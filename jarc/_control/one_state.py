@@ -3,7 +3,7 @@
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._custom_types import Array, Float, ScalarLike
+from .._custom_types import Array, Float, Scalar, ScalarLike
 from .._engine.numerics import leaf, safe_sqrt
 from .._engine.validation import check_finite, check_nonnegative, check_positive, check_tree_finite
 from .._plants.quarter_car import QuarterCar
@@ -161,13 +161,29 @@ def project_theta1(model: ForceModel, theta1_hat, rate, sample_period):
     return jnp.clip(theta1_hat + sample_period * rate, model.theta1_min, model.theta1_max)
 
 
+class OneStateARCState(eqx.Module):
+    """Explicit state of `OneStateARC`.
+
+    - `filter` (2,): the desired-force filter's state $[F_d', \\dot F_d']$ (N, N/s) at this
+      sample (`jarc.DesiredForceFilter`).
+    - `filter_matrices`: that filter's ZOH matrices $(A_d, B_d)$, shapes (2, 2) and (2, 1),
+      computed once in `init` from the gains' corner (Hz) and damping.
+    - `theta1_hat` (N/m^5): $\\hat\\theta_1$ used at this sample (Eq. 3.5).
+    """
+
+    filter: Float[Array, " 2"]
+    filter_matrices: tuple[Float[Array, "2 2"], Float[Array, "2 1"]]
+    theta1_hat: Scalar
+
+
 class OneStateARC(AbstractController):
     """LQ outer loop + one-state ARC force tracking (seed 1, Section 3.1).
 
     Per sample, in the sheet's order (section 7): measured $X$ and $F_a$ -> $F_d = -KX$ ->
     $F_d'$, $\\dot F_d'$ from the filter state -> $u_d$ (Eqs. 3.3-3.6) -> $i_{sv}$ (Eq. 3.9) ->
     filter and $\\hat\\theta_1$ updates. The driver (`jarc.CurrentDriver`) then saturates at
-    30 mA. Measurement: `[x_w - x_r, dx_w/dt, x_c - x_w, dx_c/dt, F_a]`.
+    30 mA. Measurement: `[x_w - x_r, dx_w/dt, x_c - x_w, dx_c/dt, F_a]`; state:
+    `jarc.OneStateARCState`.
 
     Build with `OneStateARC.from_plant(plant, sample_rate=2000.0)`.
     """
@@ -187,30 +203,30 @@ class OneStateARC(AbstractController):
     def default_gains(self) -> ARCGains:
         return ARCGains(theta1_hat0=self.model.theta1_initial)
 
-    def init(self, gains: ARCGains, measurement, reference):
+    def init(self, gains: ARCGains, measurement, reference) -> OneStateARCState:
         del reference
         fd = lq_force_demand(gains.lq_gain, measurement[:4])
-        return {
-            "filter": jnp.stack([fd, 0.0 * fd]),
-            "filter_matrices": self.force_filter.matrices(
+        return OneStateARCState(
+            filter=jnp.stack([fd, 0.0 * fd]),
+            filter_matrices=self.force_filter.matrices(
                 gains.filter_frequency, gains.filter_damping
             ),
-            "theta1_hat": jnp.asarray(gains.theta1_hat0, dtype=float),
-        }
+            theta1_hat=jnp.asarray(gains.theta1_hat0, dtype=float),
+        )
 
-    def step(self, gains: ARCGains, state, measurement, reference, key):
+    def step(self, gains: ARCGains, state: OneStateARCState, measurement, reference, key):
         del reference, key
         x, force = measurement[:4], measurement[4]
         rel_velocity = x[3] - x[1]
         fd = lq_force_demand(gains.lq_gain, x)
         filt = self.force_filter
         fd_f, fd_rate, _ = filt.outputs(
-            state["filter"], fd, gains.filter_frequency, gains.filter_damping
+            state.filter, fd, gains.filter_frequency, gains.filter_damping
         )
         u_d, phi1, e1, robust_gain = one_state_arc_law(
             self.model,
             gains,
-            state["theta1_hat"],
+            state.theta1_hat,
             force,
             rel_velocity,
             fd_f,
@@ -225,16 +241,16 @@ class OneStateARC(AbstractController):
             self.model.supply_pressure,
             self.model.piston_area,
         )
-        new_state = {
-            "filter": filt.advance(state["filter_matrices"], state["filter"], fd),
-            "filter_matrices": state["filter_matrices"],
-            "theta1_hat": project_theta1(
+        new_state = OneStateARCState(
+            filter=filt.advance(state.filter_matrices, state.filter, fd),
+            filter_matrices=state.filter_matrices,
+            theta1_hat=project_theta1(
                 self.model,
-                state["theta1_hat"],
+                state.theta1_hat,
                 gains.adaptation_rate * phi1 * e1,
                 self.sample_period,
             ),
-        }
+        )
         signals = {
             "force_demand": fd,
             "filtered_force_demand": fd_f,
@@ -242,7 +258,7 @@ class OneStateARC(AbstractController):
             "force_error": e1,
             "flow_command": u_d,
             "robust_gain": robust_gain,
-            "theta1_hat": state["theta1_hat"],
+            "theta1_hat": state.theta1_hat,
         }
         return current[None], new_state, signals
 

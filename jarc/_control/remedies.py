@@ -5,7 +5,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .._custom_types import ScalarLike
+from .._custom_types import Array, Float, Int, Scalar, ScalarLike
 from .._engine.numerics import leaf, safe_sqrt
 from .._engine.validation import (
     _concrete,
@@ -16,20 +16,33 @@ from .._engine.validation import (
 )
 from .base import AbstractController
 from .filters import design_bandpass, sos_init, sos_step
-from .one_state import ForceModel, valve_current
+from .one_state import ARCGains, ForceModel, OneStateARC, valve_current
+from .two_state import TwoStateARC, TwoStateARCGains
 
 
-def _force_model(controller) -> ForceModel:
+def _force_model(controller: AbstractController) -> ForceModel:
     """The `jarc.ForceModel` of a one-state (`.model`) or two-state (`.model.force`) ARC."""
-    model = getattr(controller, "model", None)
-    if isinstance(model, ForceModel):
-        return model
-    if isinstance(getattr(model, "force", None), ForceModel):
-        return model.force
+    if isinstance(controller, OneStateARC):
+        return controller.model
+    if isinstance(controller, TwoStateARC):
+        return controller.model.force
     raise ValueError(
         f"placement='flow' needs an inner ARC with a ForceModel (OneStateARC or TwoStateARC), "
         f"got {type(controller).__name__}"
     )
+
+
+class ValveCancellationState(eqx.Module):
+    """Explicit state of `ValveCancellation`.
+
+    - `inner`: the wrapped controller's state (e.g. `jarc.OneStateARCState`).
+    - `cancellation`: the state of the Tustin section of $C(z)$ (transposed direct form II),
+      in the units of the filtered command: A (`placement="current"`) or N^0.5
+      (`placement="flow"`); 0 at the first sample (the loop starts at rest).
+    """
+
+    inner: eqx.Module
+    cancellation: Scalar
 
 
 class ValveCancellation(AbstractController):
@@ -77,19 +90,19 @@ class ValveCancellation(AbstractController):
         den = c * tau_fast + 1.0
         return (c * tau + 1.0) / den, (1.0 - c * tau) / den, (1.0 - c * tau_fast) / den
 
-    def init(self, gains, measurement, reference):
-        return {
-            "inner": self.inner.init(gains, measurement, reference),
-            "cancellation": jnp.asarray(0.0 * measurement[0]),
-        }
+    def init(self, gains, measurement, reference) -> ValveCancellationState:
+        return ValveCancellationState(
+            inner=self.inner.init(gains, measurement, reference),
+            cancellation=jnp.asarray(0.0 * measurement[0]),
+        )
 
-    def step(self, gains, state, measurement, reference, key):
+    def step(self, gains, state: ValveCancellationState, measurement, reference, key):
         command, inner_state, signals = self.inner.step(
-            gains, state["inner"], measurement, reference, key
+            gains, state.inner, measurement, reference, key
         )
         b0, b1, a1 = self.coefficients()
         x = command[0] if self.placement == "current" else signals["flow_command"]
-        y = b0 * x + state["cancellation"]  # transposed direct form II
+        y = b0 * x + state.cancellation  # transposed direct form II
         new_filter = b1 * x - a1 * y
         if self.placement == "current":
             out = y[None]
@@ -99,21 +112,30 @@ class ValveCancellation(AbstractController):
                 y, measurement[4], fm.servo_valve_gain, fm.supply_pressure, fm.piston_area
             )[None]
         signals = dict(signals, uncancelled_command=x, cancelled_command=y)
-        return out, {"inner": inner_state, "cancellation": new_filter}, signals
+        new_state = ValveCancellationState(inner=inner_state, cancellation=new_filter)
+        return out, new_state, signals
 
     def validate(self, gains) -> None:
         check_positive("ValveCancellation.time_constant", self.time_constant, "s")
         check_positive("ValveCancellation.speedup", self.speedup, "(dimensionless)")
-        if hasattr(self.inner, "validate"):
-            self.inner.validate(gains)
+        self.inner.validate(gains)
 
 
 class EpsilonAdaptationGains(eqx.Module):
-    """Gains of the epsilon adaptation (seed 1, Section 4.4; law of sheet section 9):
-    `inner` (the wrapped controller's gains; its `eps11`/`eps12` are overwritten every sample),
-    `eta1`, `eta2` ((N^2/s)/(N^2 s): rates of increase / decrease), `force_offset` ($F_{offset}$,
-    N), `eps_min`, `eps_max` (clip, N^2/s), `eps0` (initial $\\varepsilon$, N^2/s). Defaults are
-    the paper's: 1000, 1000, 10 N, [15000, 100000], 15000."""
+    """Gains of the epsilon adaptation (seed 1, Section 4.4; law of sheet section 9).
+
+    - `inner`: the wrapped controller's gains, `jarc.ARCGains` or `jarc.TwoStateARCGains`. The
+      adaptation drives their $\\varepsilon_{11}$, $\\varepsilon_{12}$ (`eps11`, `eps12`, or
+      `one_state.eps11`, `one_state.eps12`): both are replaced by $\\varepsilon_k$ every sample,
+      so those two leaves have no effect and get a zero gradient. Every other inner leaf is used.
+    - `eta1`, `eta2` ((N^2/s)/(N^2 s)): rates of increase / decrease.
+    - `force_offset` (N): $F_{offset}$.
+    - `eps_min`, `eps_max` (N^2/s): the clip of $\\varepsilon$.
+    - `eps0` (N^2/s): the initial $\\varepsilon$.
+
+    Defaults are the paper's: 1000, 1000, 10 N, [15000, 100000], 15000. The adaptation's own
+    tunables are these six; $\\varepsilon$ is tuned through them, not through the inner gains.
+    """
 
     inner: eqx.Module
     eta1: ScalarLike = leaf(1000.0)
@@ -146,18 +168,41 @@ class EpsilonAdaptationGains(eqx.Module):
             )
 
 
+def _driven_eps(inner_gains):
+    """The two leaves `EpsilonAdaptation` drives in the inner gains, by their type."""
+    if isinstance(inner_gains, ARCGains):
+        return lambda g: (g.eps11, g.eps12)
+    if isinstance(inner_gains, TwoStateARCGains):
+        return lambda g: (g.one_state.eps11, g.one_state.eps12)
+    raise TypeError(
+        "EpsilonAdaptation drives eps11/eps12 of the inner gains, so they must be ARCGains "
+        f"(OneStateARC) or TwoStateARCGains (TwoStateARC), got {type(inner_gains).__name__}"
+    )
+
+
 def _with_eps(inner_gains, eps):
-    """The inner gains with $\\varepsilon_{11} = \\varepsilon_{12} = \\varepsilon$."""
-    if hasattr(inner_gains, "eps11"):
-        where = lambda g: (g.eps11, g.eps12)  # noqa: E731
-    elif hasattr(getattr(inner_gains, "one_state", None), "eps11"):
-        where = lambda g: (g.one_state.eps11, g.one_state.eps12)  # noqa: E731
-    else:
-        raise ValueError(
-            "EpsilonAdaptation needs inner gains with eps11/eps12 (ARCGains) or "
-            f".one_state.eps11/eps12 (TwoStateARCGains), got {type(inner_gains).__name__}"
-        )
-    return eqx.tree_at(where, inner_gains, (eps, eps))
+    """The inner gains with $\\varepsilon_{11} = \\varepsilon_{12} = \\varepsilon$ (N^2/s)."""
+    return eqx.tree_at(_driven_eps(inner_gains), inner_gains, (eps, eps))
+
+
+class EpsilonAdaptationState(eqx.Module):
+    """Explicit state of `EpsilonAdaptation`.
+
+    - `inner`: the wrapped controller's state (`jarc.OneStateARCState` or
+      `jarc.TwoStateARCState`).
+    - `bandpass` (sections, 2): the indicator band-pass's state (transposed direct form II, N).
+    - `ring` (window,): the last `window` band-passed $e_1$ samples, N (a ring buffer).
+    - `count`: samples seen, kept below `2 * window` with the same residue mod `window` (the
+      ring's write position is `count % window`, the number of filled slots
+      `min(count, window)`).
+    - `eps` (N^2/s): $\\varepsilon_k$, used by the inner controller at this sample.
+    """
+
+    inner: eqx.Module
+    bandpass: Float[Array, "sections 2"]
+    ring: Float[Array, " window"]
+    count: Int[Array, ""]
+    eps: Scalar
 
 
 class EpsilonAdaptation(AbstractController):
@@ -174,7 +219,13 @@ class EpsilonAdaptation(AbstractController):
     \\varepsilon_{min}, \\varepsilon_{max})$.
 
     The law itself was lost in the paper's text; this is the sheet's proposal (section 9, tag (c)).
-    Signals add `epsilon` ($\\varepsilon_k$ used at sample $k$) and `indicator` ($Ind_k$).
+    Signals add `epsilon` ($\\varepsilon_k$ used at sample $k$) and `indicator` ($Ind_k$);
+    state: `jarc.EpsilonAdaptationState`.
+
+    `inner` must be a `jarc.OneStateARC` or `jarc.TwoStateARC` (or a wrapper of one, such as
+    `jarc.ValveCancellation`, whose gains are theirs): the adaptation writes $\\varepsilon_k$
+    into the inner gains' `eps11` and `eps12` (see `jarc.EpsilonAdaptationGains`); inner gains
+    of another type raise `TypeError` at the first `init`, `step` or `validate`.
     """
 
     inner: AbstractController
@@ -201,28 +252,35 @@ class EpsilonAdaptation(AbstractController):
     def default_gains(self) -> EpsilonAdaptationGains:
         return EpsilonAdaptationGains(inner=self.inner.default_gains())
 
-    def init(self, gains: EpsilonAdaptationGains, measurement, reference):
+    def init(self, gains: EpsilonAdaptationGains, measurement, reference) -> EpsilonAdaptationState:
         eps0 = jnp.asarray(gains.eps0, dtype=float)
         zero = 0.0 * measurement[0]
-        return {
-            "inner": self.inner.init(_with_eps(gains.inner, eps0), measurement, reference),
-            "bandpass": sos_init(self.bandpass_sos()) + zero,
-            "ring": jnp.zeros(self.window) + zero,
-            "count": jnp.asarray(0),
-            "eps": eps0,
-        }
+        return EpsilonAdaptationState(
+            inner=self.inner.init(_with_eps(gains.inner, eps0), measurement, reference),
+            bandpass=sos_init(self.bandpass_sos()) + zero,
+            ring=jnp.zeros(self.window) + zero,
+            count=jnp.asarray(0),
+            eps=eps0,
+        )
 
-    def step(self, gains: EpsilonAdaptationGains, state, measurement, reference, key):
-        eps = state["eps"]
+    def step(
+        self,
+        gains: EpsilonAdaptationGains,
+        state: EpsilonAdaptationState,
+        measurement,
+        reference,
+        key,
+    ):
+        eps = state.eps
         inner_gains = _with_eps(gains.inner, eps)
         command, inner_state, signals = self.inner.step(
-            inner_gains, state["inner"], measurement, reference, key
+            inner_gains, state.inner, measurement, reference, key
         )
         y, bandpass = sos_step(
-            jnp.asarray(self.bandpass_sos()), state["bandpass"], signals["force_error"]
+            jnp.asarray(self.bandpass_sos()), state.bandpass, signals["force_error"]
         )
-        count = state["count"]
-        ring = state["ring"].at[count % self.window].set(y)
+        count = state.count
+        ring = state.ring.at[count % self.window].set(y)
         filled = jnp.minimum(count + 1, self.window)
         valid = jnp.arange(self.window) < filled
         mean = jnp.sum(jnp.where(valid, ring, 0.0)) / filled
@@ -231,20 +289,19 @@ class EpsilonAdaptation(AbstractController):
         s = 2.0 * indicator - gains.force_offset
         rate = jnp.where(s > 0, gains.eta1, -gains.eta2) * s**2
         eps_next = jnp.clip(eps + self.sample_period * rate, gains.eps_min, gains.eps_max)
-        new_state = {
-            "inner": inner_state,
-            "bandpass": bandpass,
-            "ring": ring,
+        new_state = EpsilonAdaptationState(
+            inner=inner_state,
+            bandpass=bandpass,
+            ring=ring,
             # Bounded counter, same residue mod n: the ring order survives any horizon.
-            "count": jnp.where(count + 1 >= 2 * self.window, count + 1 - self.window, count + 1),
-            "eps": eps_next,
-        }
+            count=jnp.where(count + 1 >= 2 * self.window, count + 1 - self.window, count + 1),
+            eps=eps_next,
+        )
         signals = dict(signals, epsilon=eps, indicator=indicator)
         return command, new_state, signals
 
     def validate(self, gains: EpsilonAdaptationGains) -> None:
         gains.validate()
-        _with_eps(gains.inner, gains.eps0)
-        if hasattr(self.inner, "validate"):
-            self.inner.validate(gains.inner)
+        _driven_eps(gains.inner)  # TypeError naming the type of unsupported inner gains
+        self.inner.validate(gains.inner)
         check_finite("EpsilonAdaptation.band", np.asarray(self.band, dtype=float), "Hz")

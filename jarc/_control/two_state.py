@@ -4,7 +4,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._custom_types import ScalarLike
+from .._custom_types import Array, Float, Scalar, ScalarLike
 from .._engine.numerics import leaf, safe_sqrt
 from .._engine.validation import check_nonnegative, check_positive, check_tree_finite
 from .._plants.quarter_car import QuarterCar
@@ -104,6 +104,24 @@ def _pressure_root(model: ForceModel, spool, force):
     return safe_sqrt(jnp.maximum(drop, 0.01 * model.supply_pressure))
 
 
+class TwoStateARCState(eqx.Module):
+    """Explicit state of `TwoStateARC`.
+
+    - `filter` (2,): the desired-force filter's state $[F_d', \\dot F_d']$ (N, N/s) at this
+      sample (`jarc.DesiredForceFilter`).
+    - `filter_matrices`: that filter's ZOH matrices $(A_d, B_d)$, shapes (2, 2) and (2, 1),
+      computed once in `init` from the one-state gains' corner (Hz) and damping.
+    - `theta1_hat` (N/m^5): $\\hat\\theta_1$ used at this sample (Eq. 3.5).
+    - `spool` (m): the controller's estimate $\\hat x_{sp}$ of the servo-valve spool position
+      of Eq. (4.2); 0 at the first sample (valve at rest).
+    """
+
+    filter: Float[Array, " 2"]
+    filter_matrices: tuple[Float[Array, "2 2"], Float[Array, "2 1"]]
+    theta1_hat: Scalar
+    spool: Scalar
+
+
 class TwoStateARC(AbstractController):
     """LQ outer loop + two-state ARC (seed 1, Section 4.2), designed by backstepping through
     the servo valve $\\tau\\dot x_{sp} = -x_{sp} + K_{sv}i_{sv}$ (Eq. 4.2). The paper omits the
@@ -126,8 +144,8 @@ class TwoStateARC(AbstractController):
       commanded current clipped at `model.current_limit`; $u = \\hat x_{sp}g(F_a,\\hat x_{sp})$.
     - Output: $i_{sv}$ from $w$ by Eq. (3.9) (`jarc.valve_current`); the driver saturates it.
 
-    Measurement: `[x_w - x_r, dx_w/dt, x_c - x_w, dx_c/dt, F_a]`. Build with
-    `TwoStateARC.from_plant(plant, sample_rate=2000.0)`.
+    Measurement: `[x_w - x_r, dx_w/dt, x_c - x_w, dx_c/dt, F_a]`; state:
+    `jarc.TwoStateARCState`. Build with `TwoStateARC.from_plant(plant, sample_rate=2000.0)`.
     """
 
     model: TwoStateModel
@@ -149,17 +167,17 @@ class TwoStateARC(AbstractController):
             valve_time_constant=self.model.servo_valve_time_constant,
         )
 
-    def init(self, gains: TwoStateARCGains, measurement, reference):
+    def init(self, gains: TwoStateARCGains, measurement, reference) -> TwoStateARCState:
         del reference
         fd = lq_force_demand(gains.one_state.lq_gain, measurement[:4])
-        return {
-            "filter": jnp.stack([fd, 0.0 * fd]),
-            "filter_matrices": self.force_filter.matrices(
+        return TwoStateARCState(
+            filter=jnp.stack([fd, 0.0 * fd]),
+            filter_matrices=self.force_filter.matrices(
                 gains.one_state.filter_frequency, gains.one_state.filter_damping
             ),
-            "theta1_hat": jnp.asarray(gains.one_state.theta1_hat0, dtype=float),
-            "spool": 0.0 * fd,
-        }
+            theta1_hat=jnp.asarray(gains.one_state.theta1_hat0, dtype=float),
+            spool=0.0 * fd,
+        )
 
     def virtual_control(self, gains: TwoStateARCGains, force, rel_velocity, fd, fd_rate, theta1):
         """$\\alpha_1$ (N^0.5): the one-state law as a function of its five signals."""
@@ -168,19 +186,19 @@ class TwoStateARC(AbstractController):
             self.model.force, g1, theta1, force, rel_velocity, fd, fd_rate, g1.eps11, g1.eps12
         )[0]
 
-    def step(self, gains: TwoStateARCGains, state, measurement, reference, key):
+    def step(self, gains: TwoStateARCGains, state: TwoStateARCState, measurement, reference, key):
         del reference, key
         fm, g1 = self.model.force, gains.one_state
         tau = gains.valve_time_constant
         x, force = measurement[:4], measurement[4]
         rel_velocity = x[3] - x[1]
-        theta1 = state["theta1_hat"]
-        spool = state["spool"]
+        theta1 = state.theta1_hat
+        spool = state.spool
 
         fd = lq_force_demand(g1.lq_gain, x)
         filt = self.force_filter
         fd_f, fd_rate, fd_acc = filt.outputs(
-            state["filter"], fd, g1.filter_frequency, g1.filter_damping
+            state.filter, fd, g1.filter_frequency, g1.filter_damping
         )
         u_1s, phi1, e1, robust_gain = one_state_arc_law(
             fm, g1, theta1, force, rel_velocity, fd_f, fd_rate, g1.eps11, g1.eps12
@@ -228,12 +246,12 @@ class TwoStateARC(AbstractController):
         applied = jnp.clip(current, -self.model.current_limit, self.model.current_limit)
         decay = jnp.exp(-self.sample_period / tau)
         spool_next = decay * spool + (1.0 - decay) * fm.servo_valve_gain * applied
-        new_state = {
-            "filter": filt.advance(state["filter_matrices"], state["filter"], fd),
-            "filter_matrices": state["filter_matrices"],
-            "theta1_hat": theta1_next,
-            "spool": spool_next,
-        }
+        new_state = TwoStateARCState(
+            filter=filt.advance(state.filter_matrices, state.filter, fd),
+            filter_matrices=state.filter_matrices,
+            theta1_hat=theta1_next,
+            spool=spool_next,
+        )
         signals = {
             "force_demand": fd,
             "filtered_force_demand": fd_f,

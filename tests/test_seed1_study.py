@@ -23,6 +23,39 @@ def test_sweep_rate_below_indicator_band_raises():
         )  # fmt: skip
 
 
+def test_with_design_names_each_controllers_fields():
+    setup = seed1.Seed1Setup()
+    gains = {
+        k: seed1.make_controller(k, setup, 2000.0).default_gains() for k in seed1.CONTROLLER_KINDS
+    }
+    one = seed1.with_design(gains["one_state"], p1=100.0, eps=2e4, filter_frequency=20.0)
+    assert (float(one.p1), float(one.eps11), float(one.eps12)) == (100.0, 2e4, 2e4)
+    assert float(one.filter_frequency) == 20.0
+    two = seed1.with_design(gains["two_state"], p1=100.0, eps=2e4, p2=300.0, delta=2e6)
+    assert (float(two.one_state.p1), float(two.one_state.eps11)) == (100.0, 2e4)
+    assert (float(two.p2), float(two.delta)) == (300.0, 2e6)
+    canc = seed1.with_design(gains["cancellation"], eps=2e4)
+    assert float(canc.eps12) == 2e4
+    # the adaptation drives the inner eps11/eps12: eps sets its initial value eps0
+    ada = seed1.with_design(gains["epsilon_adaptation"], p1=100.0, eps=2e4)
+    assert (float(ada.eps0), float(ada.inner.p1)) == (2e4, 100.0)
+    assert float(ada.inner.eps11) == float(gains["epsilon_adaptation"].inner.eps11)
+    with pytest.raises(ValueError, match="two-state ARC.*ARCGains"):
+        seed1.with_design(gains["one_state"], p2=300.0)
+    with pytest.raises(TypeError, match="got QuarterCar"):
+        seed1.with_design(seed1.make_plant(setup), p1=100.0)
+
+
+def test_evaluate_designs_validates_every_candidate():
+    designs = seed1.candidate_designs(4, jax.random.key(0))
+    designs = dict(designs, p1=designs["p1"].at[2].set(-1.0))
+    with pytest.raises(ValueError, match="ARCGains.p1 must be > 0"):
+        seed1.evaluate_designs(
+            "one_state", 1000.0, designs, seed1.Seed1Setup(), horizon=0.3, settle=0.15,
+            key=jax.random.key(0),
+        )  # fmt: skip
+
+
 def test_candidate_designs_include_paper_design_and_ranges():
     d = seed1.candidate_designs(64, jax.random.key(3))
     assert float(d["p1"][0]) == 140.0 and float(d["eps"][0]) == 15000.0

@@ -11,7 +11,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jarc import ARCGains, SineRoad, force_error_std, instability_indicator, simulate
+from jarc import (
+    ARCGains,
+    SineRoad,
+    batch_map,
+    force_error_std,
+    instability_indicator,
+    masked_mean,
+    plot_force_tracking,
+    plot_lyapunov_rate,
+    simulate,
+)
 
 from .._report import format_value, jsonable, write_report
 from ._study import (
@@ -62,9 +72,10 @@ def quick_setup() -> Seed1Setup:
 
 
 def calibration_table(setup: Seed1Setup, key, horizon: float = 1.0, settle: float = 0.5):
-    """One batched (`vmap`) run of the one-state ARC at `setup.sample_rate` over the calibration
-    knobs (road amplitude, eps, k1/k3 mismatch, noise, F_d' corner, valve time constant); each
-    row changes one knob from `setup`. **Returns:** list of dicts (knob, value, metrics)."""
+    """One batched (`jarc.batch_map`) run of the one-state ARC at `setup.sample_rate` over the
+    calibration knobs (road amplitude, eps, k1/k3 mismatch, noise, F_d' corner, valve time
+    constant), common random numbers from `key`; each row changes one knob from `setup`.
+    **Returns:** list of dicts (knob, value, metrics)."""
     rows = []
 
     def add(knob, value, **changes):
@@ -88,7 +99,7 @@ def calibration_table(setup: Seed1Setup, key, horizon: float = 1.0, settle: floa
     sensor0 = make_sensor(dataclasses.replace(setup, noise_scale=1.0))
     substeps = max(1, math.ceil((1.0 / rate) / setup.substep - 1e-9))
 
-    def one(p):
+    def one(key, p):
         plant = eqx.tree_at(
             lambda q: (q.servo_valve_time_constant, q.bulk_modulus),
             make_plant(setup),
@@ -122,14 +133,14 @@ def calibration_table(setup: Seed1Setup, key, horizon: float = 1.0, settle: floa
         after = r.ts >= settle
         return {
             "std_N": force_error_std(r, horizon - settle),
-            "indicator_mean_N": jnp.sum(jnp.where(after, ind, 0.0)) / jnp.sum(after),
+            "indicator_mean_N": masked_mean(ind, after),
             "indicator_max_N": jnp.max(jnp.where(after, ind, 0.0)),
             "max_current_mA": 1e3 * jnp.max(jnp.abs(r.commands)),
             "force_demand_max_N": jnp.max(jnp.abs(r.signals["force_demand"])),
             "ok": r.ok,
         }
 
-    out = jax.jit(jax.vmap(one))(batch)
+    out = jax.jit(lambda batch: batch_map(one, key, batch))(batch)
     table = []
     for i, (knob, value, _) in enumerate(rows):
         table.append(
@@ -176,15 +187,11 @@ def _save(fig, path):
 def _plot_lyapunov(out: pathlib.Path):
     import matplotlib.pyplot as plt
 
-    import jarc
-
-    if not hasattr(jarc, "plot_lyapunov_rate"):
-        return None
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.5), constrained_layout=True)
-    jarc.plot_lyapunov_rate(ARCGains(), ax=axes[0], title="Fig. 4: eps = 15000")
+    plot_lyapunov_rate(ARCGains(), ax=axes[0], title="Fig. 4: eps = 15000")
     close = {"e1_range": (-40.0, 40.0), "z2_range": (-0.02, 0.02)}
-    jarc.plot_lyapunov_rate(ARCGains(), ax=axes[1], title="Fig. 5: 10 N (eps = 15000)", **close)
-    jarc.plot_lyapunov_rate(
+    plot_lyapunov_rate(ARCGains(), ax=axes[1], title="Fig. 5: 10 N (eps = 15000)", **close)
+    plot_lyapunov_rate(
         ARCGains(eps11=60000.0, eps12=60000.0), ax=axes[2], title="Fig. 6: 20 N (eps = 60000)",
         **close,
     )  # fmt: skip
@@ -215,9 +222,7 @@ def plot_sampling_study(study: SamplingStudy):
 
     fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
     for kind in study.kinds:
-        if study.best_std.get(kind):
-            n = len(study.best_std[kind])
-            ax.plot(study.sample_rates[:n], study.best_std[kind], "o-", label=kind)
+        ax.plot(study.sample_rates, study.best_std[kind], "o-", label=kind)
     ax.set_xscale("log")
     ax.set_xlabel("sampling frequency [Hz]")
     ax.set_ylabel("best force-error std [N]")
@@ -238,7 +243,7 @@ def _write_report(out, setup, metrics, claims, calibration, study, timings, figu
         "",
         f"Mode: {'quick (smoke run, shortened horizons)' if quick else 'full'}. "
         "Numbers are jarc's; the paper's are beside them. Claim definitions are in "
-        "`jarc/_seed1.py` (each `claim_*` docstring).",
+        "`jarc/seeds/seed1/_study.py` (each `claim_*` docstring).",
         "",
         "## Claims",
         "",
@@ -271,11 +276,7 @@ def _write_report(out, setup, metrics, claims, calibration, study, timings, figu
         "|---|---|---|",
     ]
     for kind in study.kinds:
-        err = study.errors.get(kind, "")
-        lines.append(
-            f"| {kind} | {format_value(study.best_std.get(kind, []))} {err} | "
-            f"{study.feasible.get(kind, [])} |"
-        )
+        lines.append(f"| {kind} | {format_value(study.best_std[kind])} | {study.feasible[kind]} |")
     lines += [
         "",
         "## Calibration",
@@ -312,8 +313,6 @@ def reproduce(
     Parts (timed, printed): calibration batch, scenarios (Figs. 7-15), Lyapunov (Figs. 4-6),
     sampling study (Fig. 16), report. **Returns:** the `metrics.json` payload.
     """
-    from jarc import plot_force_tracking
-
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     setup = (quick_setup() if quick else Seed1Setup()) if setup is None else setup
@@ -332,18 +331,14 @@ def reproduce(
     tick("calibration", start)
 
     start = time.perf_counter()
-    metrics, rollouts, errors = {}, {}, {}
+    metrics, rollouts = {}, {}
     for name, scenario in scenarios(setup).items():
-        try:
-            rollouts[name] = run_scenario(scenario, setup, key)
-        except NotImplementedError as err:
-            errors[name] = str(err)
-            continue
+        rollouts[name] = run_scenario(scenario, setup, key)
         metrics[name] = scenario_metrics(rollouts[name], setup)
     tick("scenarios (Figs. 7-15)", start)
 
     start = time.perf_counter()
-    figures += [f for f in [_plot_lyapunov(out)] if f]
+    figures.append(_plot_lyapunov(out))
     tick("lyapunov (Figs. 4-6)", start)
 
     start = time.perf_counter()
@@ -373,9 +368,8 @@ def reproduce(
         fig, _ = plot_force_tracking(rollout, title=titles.get(name, name))
         _save(fig, out / f"{name}.png")
         figures.append(f"{name}.png")
-    if "fig12" in rollouts:
-        _plot_adaptation(rollouts["fig12"], out)
-        figures.append("fig13_14_indicator_epsilon.png")
+    _plot_adaptation(rollouts["fig12"], out)
+    figures.append("fig13_14_indicator_epsilon.png")
     fig, _ = plot_sampling_study(study)
     _save(fig, out / "fig16_sampling.png")
     figures.append("fig16_sampling.png")
@@ -387,7 +381,6 @@ def reproduce(
         "setup": dataclasses.asdict(setup),
         "claims": claims,
         "figures": metrics,
-        "scenario_errors": errors,
         "sampling_study": {
             "sample_rates_Hz": list(study.sample_rates),
             "num_candidates": study.num_candidates,
@@ -395,7 +388,6 @@ def reproduce(
             "best_std_N": study.best_std,
             "best_design": study.best_design,
             "feasible": study.feasible,
-            "errors": study.errors,
             "seconds": study.seconds,
         },
         "calibration": calibration,

@@ -4,7 +4,8 @@ paper's qualitative claims as measurable checks (Chantranuwathana & Peng; sheet 
 Everything a figure needs is a function of a `Seed1Setup` (the calibration: road amplitudes,
 controller model mismatch, noise, filter corner, valve time constant, horizons) and a `key`.
 `Seed1Setup()` holds the documented defaults; `Seed1Setup.paper_literal()` the printed values.
-Each claim function returns `{"holds": bool, "measured": {...}, "paper": {...}}`.
+Each claim function returns `{"holds": bool, "measured": {...}, "paper": {...}}`; it raises
+(it does not return `holds=False`) when a run it needs cannot be made.
 """
 
 import dataclasses
@@ -18,18 +19,29 @@ import numpy as np
 import scipy.signal
 
 from jarc import (
+    ARCGains,
+    EpsilonAdaptation,
+    EpsilonAdaptationGains,
     OneStateARC,
     PiecewiseRoad,
     QuarterCar,
     Rollout,
     SensorChain,
     SineRoad,
+    TwoStateARC,
+    TwoStateARCGains,
+    ValveCancellation,
+    batch_map,
     check_positive,
     force_error_std,
     instability_indicator,
+    masked_mean,
+    masked_rms,
+    masked_std,
     num_samples,
     simulate,
     sos_filter,
+    validate,
 )
 
 
@@ -129,14 +141,6 @@ def make_sensor(setup: Seed1Setup) -> SensorChain:
     return eqx.tree_at(lambda s: s.noise_std, sensor, sensor.noise_std * setup.noise_scale)
 
 
-def _public(name: str):
-    import jarc  # the package namespace: the other controllers are exported there
-
-    if not hasattr(jarc, name):
-        raise NotImplementedError(f"jarc.{name} is not available in this build")
-    return getattr(jarc, name)
-
-
 def _one_state(setup: Seed1Setup, plant: QuarterCar, sample_rate: float) -> OneStateARC:
     return OneStateARC.from_plant(
         plant, sample_rate=sample_rate, k1_factor=setup.k1_factor, k3_factor=setup.k3_factor
@@ -145,56 +149,64 @@ def _one_state(setup: Seed1Setup, plant: QuarterCar, sample_rate: float) -> OneS
 
 def make_controller(kind: str, setup: Seed1Setup, sample_rate: float, plant=None):
     """The controller `kind` (one of `CONTROLLER_KINDS`) at `sample_rate` Hz, with the setup's
-    model mismatch. Raises `NotImplementedError` when the class is not in this build."""
+    model mismatch."""
     plant = make_plant(setup) if plant is None else plant
     if kind == "one_state":
         return _one_state(setup, plant, sample_rate)
     if kind == "two_state":
-        cls = _public("TwoStateARC")
-        try:
-            return cls.from_plant(
-                plant,
-                sample_rate=sample_rate,
-                k1_factor=setup.k1_factor,
-                k3_factor=setup.k3_factor,
-            )
-        except TypeError:
-            return cls.from_plant(plant, sample_rate=sample_rate)
+        return TwoStateARC.from_plant(
+            plant, sample_rate=sample_rate, k1_factor=setup.k1_factor, k3_factor=setup.k3_factor
+        )
     if kind == "cancellation":
-        return _public("ValveCancellation")(
+        return ValveCancellation(
             _one_state(setup, plant, sample_rate),
             time_constant=setup.cancellation_time_constant,
             speedup=setup.cancellation_speedup,
         )
     if kind == "epsilon_adaptation":
-        return _public("EpsilonAdaptation")(_one_state(setup, plant, sample_rate))
+        return EpsilonAdaptation(_one_state(setup, plant, sample_rate))
     raise ValueError(f"controller kind must be one of {CONTROLLER_KINDS}, got {kind!r}")
 
 
-def _arc_getter(gains):
-    """Path to the `ARCGains` inside a gains pytree (one-state, two-state or eps-adaptation)."""
-    if hasattr(gains, "one_state"):
+def _arc_path(gains):
+    """Path to the `ARCGains` inside the gains of a study controller: the gains themselves
+    (one-state ARC, cancellation), `.one_state` (two-state ARC), or that of `.inner` (eps
+    adaptation)."""
+    if isinstance(gains, ARCGains):
+        return lambda g: g
+    if isinstance(gains, TwoStateARCGains):
         return lambda g: g.one_state
-    if hasattr(gains, "inner"):
-        return lambda g: g.inner
-    return lambda g: g
+    if isinstance(gains, EpsilonAdaptationGains):
+        inner = _arc_path(gains.inner)
+        return lambda g: inner(g.inner)
+    raise TypeError(
+        f"expected ARCGains, TwoStateARCGains or EpsilonAdaptationGains, got {type(gains).__name__}"
+    )
 
 
 def with_design(gains, *, p1=None, eps=None, p2=None, delta=None, filter_frequency=None):
-    """`gains` with the ARC's $p_1$, $\\varepsilon_{11} = \\varepsilon_{12}$ (and, for the
-    two-state ARC, $p_2$, $\\delta$) replaced; `None` keeps a value. Traceable (vmap over it)."""
-    arc = _arc_getter(gains)
+    """`gains` with the ARC's $p_1$ (1/s), $\\varepsilon_{11} = \\varepsilon_{12}$ (N^2/s; for the
+    eps adaptation, which drives those two, its initial $\\varepsilon_0$ instead), $F_d'$ corner
+    (Hz) and, for the two-state ARC (`TwoStateARCGains`), $p_2$ (1/s), $\\delta$ (N) replaced;
+    `None` keeps a value. Traceable (vmap over it). Raises `ValueError` for `p2`/`delta` on
+    other gains."""
+    arc = _arc_path(gains)
     if p1 is not None:
         gains = eqx.tree_at(lambda g: arc(g).p1, gains, p1)
-    if eps is not None:
+    if eps is not None and isinstance(gains, EpsilonAdaptationGains):
+        gains = eqx.tree_at(lambda g: g.eps0, gains, eps)
+    elif eps is not None:
         gains = eqx.tree_at(lambda g: (arc(g).eps11, arc(g).eps12), gains, (eps, eps))
-        if hasattr(gains, "eps0"):
-            gains = eqx.tree_at(lambda g: g.eps0, gains, eps)
     if filter_frequency is not None:
         gains = eqx.tree_at(lambda g: arc(g).filter_frequency, gains, filter_frequency)
-    if p2 is not None and hasattr(gains, "p2"):
+    if (p2 is not None or delta is not None) and not isinstance(gains, TwoStateARCGains):
+        raise ValueError(
+            f"p2 and delta are gains of the two-state ARC (TwoStateARCGains), got "
+            f"{type(gains).__name__}"
+        )
+    if p2 is not None:
         gains = eqx.tree_at(lambda g: g.p2, gains, p2)
-    if delta is not None and hasattr(gains, "delta"):
+    if delta is not None:
         gains = eqx.tree_at(lambda g: g.delta, gains, delta)
     return gains
 
@@ -264,6 +276,8 @@ def run_scenario(scenario: Seed1Scenario, setup: Seed1Setup, key) -> Rollout:
     )
     sensor = make_sensor(setup)
     substeps = substeps_for(scenario.sample_rate, setup)
+    num_samples(scenario.horizon, scenario.sample_rate)
+    validate(plant, controller, gains, scenario.road, sensor=sensor)
 
     @jax.jit
     def run(gains, road, key):
@@ -279,7 +293,6 @@ def run_scenario(scenario: Seed1Scenario, setup: Seed1Setup, key) -> Rollout:
             validate=False,
         )
 
-    num_samples(scenario.horizon, scenario.sample_rate)
     return jax.block_until_ready(run(gains, scenario.road, key))
 
 
@@ -288,10 +301,6 @@ def run_scenario(scenario: Seed1Scenario, setup: Seed1Setup, key) -> Rollout:
 
 def _after(rollout: Rollout, t0: float):
     return rollout.ts >= t0 - 0.5 / rollout.sample_rate
-
-
-def _masked_rms(x, mask):
-    return jnp.sqrt(jnp.sum(jnp.where(mask, x**2, 0.0)) / jnp.maximum(jnp.sum(mask), 1))
 
 
 def high_frequency_content(
@@ -314,7 +323,7 @@ def high_frequency_content(
             raise ValueError(f"band must satisfy 0 < lo < hi < {nyquist} Hz, got {band} Hz")
         sos = scipy.signal.butter(2, [lo, hi], "bandpass", fs=rollout.sample_rate, output="sos")
     filtered = sos_filter(jnp.asarray(sos), rollout.states[:, 4])
-    return _masked_rms(filtered, _after(rollout, settle))
+    return masked_rms(filtered, _after(rollout, settle))
 
 
 def instability_onset(rollout: Rollout, *, threshold: float = 20.0, settle: float = 0.1):
@@ -374,10 +383,6 @@ def _claim(holds, measured, paper):
     return {"holds": bool(holds), "measured": measured, "paper": paper}
 
 
-def _unavailable(err, paper):
-    return _claim(False, {"error": str(err)}, paper)
-
-
 def _get(metrics, name, setup, key):
     if name not in metrics:
         metrics[name] = scenario_metrics(run_scenario(scenarios(setup)[name], setup, key), setup)
@@ -389,10 +394,7 @@ def claim_two_state_smoother(setup=Seed1Setup(), key=None, metrics=None):
     one-state ARC's (RMS of $F_a$ above `setup.high_frequency_cutoff` Hz)."""
     paper = {"statement": "two-state ARC has a smoother force signal, less high frequency"}
     key, metrics = _defaults(key, metrics)
-    try:
-        one, two = (_get(metrics, n, setup, key) for n in ("fig7", "fig8"))
-    except NotImplementedError as err:
-        return _unavailable(err, paper)
+    one, two = (_get(metrics, n, setup, key) for n in ("fig7", "fig8"))
     measured = {
         "hf_rms_one_state_N": one["high_frequency_rms"],
         "hf_rms_two_state_N": two["high_frequency_rms"],
@@ -413,10 +415,7 @@ def claim_cancellation_smoother(setup=Seed1Setup(), key=None, metrics=None, redu
         "greatly_means_ratio_below": reduction,
     }
     key, metrics = _defaults(key, metrics)
-    try:
-        one, canc = (_get(metrics, n, setup, key) for n in ("fig7", "fig9"))
-    except NotImplementedError as err:
-        return _unavailable(err, paper)
+    one, canc = (_get(metrics, n, setup, key) for n in ("fig7", "fig9"))
     ratio = canc["high_frequency_rms"] / max(one["high_frequency_rms"], 1e-12)
     measured = {
         "hf_rms_one_state_N": one["high_frequency_rms"],
@@ -434,11 +433,8 @@ def claim_large_input_instability(setup=Seed1Setup(), key=None, metrics=None, wi
     time inside `window` s (paper: about 0.25 s) while the cancellation design never does."""
     paper = {"onset_one_state_s": 0.25, "cancellation": "stable"}
     key, metrics = _defaults(key, metrics)
-    try:
-        one = _get(metrics, "fig10_no_cancellation", setup, key)
-        canc = _get(metrics, "fig10", setup, key)
-    except NotImplementedError as err:
-        return _unavailable(err, paper)
+    one = _get(metrics, "fig10_no_cancellation", setup, key)
+    canc = _get(metrics, "fig10", setup, key)
     onset = one["instability_onset"]
     measured = {
         "onset_one_state_s": onset,
@@ -460,12 +456,9 @@ def claim_epsilon_adaptation(setup=Seed1Setup(), key=None, metrics=None):
     (toward 15000), and the final-window force-error std beats constant eps = 60000."""
     paper = {"std_final_adaptive_N": 26.2, "std_final_constant_60000_N": 35.7, "eps_rise_s": 0.25}
     key, metrics = _defaults(key, metrics)
-    try:
-        ada = _get(metrics, "fig12", setup, key)
-        fixed = _get(metrics, "fig15", setup, key)
-        none = _get(metrics, "fig12_no_adaptation", setup, key)
-    except NotImplementedError as err:
-        return _unavailable(err, paper)
+    ada = _get(metrics, "fig12", setup, key)
+    fixed = _get(metrics, "fig15", setup, key)
+    none = _get(metrics, "fig12_no_adaptation", setup, key)
     eps0, peak, last = ada["epsilon_initial"], ada["epsilon_max"], ada["epsilon_final"]
     rise = ada["epsilon_rise_time"]
     reference_onset = (
@@ -545,8 +538,9 @@ def evaluate_designs(
     indicator_statistic: str = "mean",
     indicator_measured: bool = True,
 ):
-    """Simulate every design with `jax.vmap` (in chunks of `chunk` if given) at `sample_rate` on
-    the base road; common random numbers (one `key` for all).
+    """Simulate every design with `jarc.batch_map` (in chunks of `chunk` if given) at
+    `sample_rate` on the base road; common random numbers (one `key` for all). Every design is
+    checked by `jarc.validate` first (a `ValueError` names a non-physical one).
 
     **Returns:** numpy arrays `(std, indicator, ok)`: the force-error std (N) after `settle`, the
     `indicator_statistic` ("mean" or "max") over $t \\ge$ `settle` of Ind (from the measured
@@ -573,8 +567,12 @@ def evaluate_designs(
     sensor = make_sensor(setup)
     road = SineRoad(amplitude=setup.road_amplitude, frequency=setup.road_frequency)
     substeps = substeps_for(sample_rate, setup)
+    names = ["p1", "eps"] + (["p2", "delta"] if kind == "two_state" else [])
+    designs = {n: jnp.asarray(designs[n]) for n in names}
+    # every candidate at once: the checks see the concrete batch before it is traced
+    validate(plant, controller, with_design(base, **designs), road, sensor=sensor)
 
-    def one(design):
+    def one(base, design):
         gains = with_design(base, **design)
         r = simulate(
             plant,
@@ -588,21 +586,16 @@ def evaluate_designs(
             validate=False,
         )
         mask = _after(r, settle)
-        e = r.force_error
-        mean = jnp.sum(jnp.where(mask, e, 0.0)) / jnp.sum(mask)
-        std = jnp.sqrt(jnp.sum(jnp.where(mask, (e - mean) ** 2, 0.0)) / jnp.sum(mask))
         ind = instability_indicator(r, measured=indicator_measured)
         if indicator_statistic == "max":
             stat = jnp.max(jnp.where(mask, ind, 0.0))
         else:
-            stat = jnp.sum(jnp.where(mask, ind, 0.0)) / jnp.sum(mask)
-        return std, stat, r.ok
+            stat = masked_mean(ind, mask)
+        return masked_std(r.force_error, mask), stat, r.ok
 
-    names = ["p1", "eps"] + (["p2", "delta"] if kind == "two_state" else [])
-    designs = {n: jnp.asarray(designs[n]) for n in names}
     n = designs["p1"].shape[0]
     chunk = n if chunk is None else int(chunk)
-    batched = jax.jit(jax.vmap(one))
+    batched = jax.jit(lambda part: batch_map(one, base, part))
     parts = [batched({k: v[i : i + chunk] for k, v in designs.items()}) for i in range(0, n, chunk)]
     return tuple(np.concatenate([np.asarray(p[j]) for p in parts]) for j in range(3))
 
@@ -611,8 +604,8 @@ def evaluate_designs(
 class SamplingStudy:
     """Fig. 16 result. `best_std[kind][i]` is the best force-error std (N) at
     `sample_rates[i]` (NaN: no feasible design), `best_design[kind][i]` its gains (dict),
-    `feasible[kind][i]` the number of feasible candidates; `errors[kind]` why a kind was
-    skipped."""
+    `feasible[kind][i]` the number of feasible candidates, `seconds[kind]` the wall time (s)
+    of its sweep."""
 
     sample_rates: tuple
     kinds: tuple
@@ -623,7 +616,6 @@ class SamplingStudy:
     best_std: dict
     best_design: dict
     feasible: dict
-    errors: dict
     seconds: dict
 
 
@@ -643,33 +635,29 @@ def sampling_study(
     """Fig. 16: for each sample rate and controller, the best of `num_candidates` designs
     (`candidate_designs`, the same draw for every rate) by force-error std after `settle`,
     subject to Ind (`indicator_statistic` over $t \\ge$ `settle`, see `evaluate_designs`) <
-    `indicator_limit` N and no divergence. Raises `ValueError` before any simulation if a rate does not give a whole
-    number of samples over `horizon`."""
+    `indicator_limit` N and no divergence. Raises `ValueError` before any simulation if a rate
+    does not give a whole number of samples over `horizon`."""
     for fs in sample_rates:
         num_samples(horizon, fs)
     key = jax.random.key(0) if key is None else key
     design_key, sim_key = jax.random.split(key)
     designs = candidate_designs(num_candidates, design_key)
-    best_std, best_design, feasible, errors, seconds = {}, {}, {}, {}, {}
+    best_std, best_design, feasible, seconds = {}, {}, {}, {}
     for kind in kinds:
         best_std[kind], best_design[kind], feasible[kind] = [], [], []
         start = time.perf_counter()
         for fs in sample_rates:
-            try:
-                std, ind, ok = evaluate_designs(
-                    kind,
-                    fs,
-                    designs,
-                    setup,
-                    horizon=horizon,
-                    settle=settle,
-                    key=sim_key,
-                    chunk=chunk,
-                    indicator_statistic=indicator_statistic,
-                )
-            except NotImplementedError as err:
-                errors[kind] = str(err)
-                break
+            std, ind, ok = evaluate_designs(
+                kind,
+                fs,
+                designs,
+                setup,
+                horizon=horizon,
+                settle=settle,
+                key=sim_key,
+                chunk=chunk,
+                indicator_statistic=indicator_statistic,
+            )
             i = select_best(std, ind, ok, indicator_limit)
             feas = ok.astype(bool) & (ind < indicator_limit)
             feasible[kind].append(int(feas.sum()))
@@ -688,7 +676,6 @@ def sampling_study(
         best_std,
         best_design,
         feasible,
-        errors,
         seconds,
     )
 
@@ -704,12 +691,15 @@ def required_sample_rate(sample_rates, best_std, target: float) -> float:
 def claim_sampling_order(study: SamplingStudy):
     """Fig. 16: for accuracy targets every controller reaches somewhere in the sweep (1, 1.1 and
     1.25 times the worst controller's best std), the required rate orders cancellation <=
-    two-state <= one-state, with cancellation strictly below one-state for at least one."""
+    two-state <= one-state, with cancellation strictly below one-state for at least one.
+    Raises `ValueError` if the study did not evaluate all three."""
     paper = {"order_lowest_to_highest_rate": ["cancellation", "two_state", "one_state"]}
     kinds = ("cancellation", "two_state", "one_state")
-    missing = [k for k in kinds if k in study.errors or k not in study.best_std]
+    missing = [k for k in kinds if k not in study.best_std]
     if missing:
-        return _claim(False, {"error": f"not evaluated: {missing}", **study.errors}, paper)
+        raise ValueError(
+            f"claim_sampling_order needs a study of {list(kinds)}, got kinds={list(study.kinds)}"
+        )
     curves = {k: study.best_std[k] for k in kinds}
     bests = [min((s for s in c if math.isfinite(s)), default=math.inf) for c in curves.values()]
     measured = {

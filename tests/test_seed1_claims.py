@@ -1,8 +1,10 @@
 """Seed 1's qualitative claims (Figs. 7-16) as tests on shortened scenarios.
 
 Each test asserts the paper's claim. Where it does not hold under jarc's documented defaults
-(`seed1.Seed1Setup`), the test is `xfail(strict=True)` with the measured numbers as the reason, so
-it documents the discrepancy and flags any change in behaviour.
+(`seed1.Seed1Setup`), the test is `xfail(strict=True, raises=AssertionError)` with the measured
+numbers as the reason, so it documents the discrepancy and flags any change in behaviour: a claim
+that starts to hold fails the test (strict), and so does any other exception (a missing controller
+or scenario raises, it is not an expected failure).
 """
 
 import dataclasses
@@ -23,6 +25,7 @@ def metrics():
 
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="measured: F_a RMS above 30 Hz 6.35 N (two-state) vs 3.89 N (one-state); the "
     "two-state ARC tracks far better (std 60 vs 257 N) but its command saturates 30 mA",
 )
@@ -39,6 +42,7 @@ def test_cancellation_improves_tracking(metrics):
 
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="measured: cancellation cuts the F_a RMS above 30 Hz only to 0.83x (3.21 vs 3.89 N), "
     "not 'greatly' (< 0.5x)",
 )
@@ -49,6 +53,7 @@ def test_cancellation_reduces_high_frequency(metrics):
 
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="measured (0.03 m road, 2 kHz): one-state Ind max 19.2 N over 0.75 s (onset 0.79 s "
     "in the 1.5 s run), while cancellation vibrates from the start (Ind max 69.8 N, onset 0.1 s)",
 )
@@ -71,9 +76,12 @@ def test_epsilon_adaptation():
 
 @pytest.mark.slow
 @pytest.mark.xfail(
-    strict=False,  # not yet run at this reduced size; the full study gives the numbers below
-    reason="full study (8 rates x 64 designs): one-state needs the highest rate (4000 Hz for "
-    "48 N) but two-state beats cancellation (1120 vs 1600 Hz for 48-60 N)",
+    strict=True,
+    raises=AssertionError,
+    reason="measured (3 rates x 16 designs, 0.5 s): best std at 400/1000/2000 Hz one-state "
+    "-/79.5/52.9 N, two-state 715.7/-/33.4 N, cancellation -/121.8/34.0 N (- no feasible "
+    "design); all three need 2000 Hz for 52.9-66.2 N, so cancellation is never strictly below "
+    "one-state",
 )
 def test_sampling_frequency_order():
     study = seed1.sampling_study(

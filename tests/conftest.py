@@ -1,11 +1,13 @@
-"""Test configuration: float64 everywhere (validation runs), headless matplotlib, the longest
-checks first."""
+"""Test configuration: float64 everywhere (validation runs), strict rank promotion (an implicit
+broadcast between arrays of different rank is an error, as in diffrax's tests), headless
+matplotlib, the longest checks first."""
 
 import jax
 import matplotlib
 
 
 jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_numpy_rank_promotion", "raise")
 matplotlib.use("Agg")
 
 

@@ -10,13 +10,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import max_relative_error
 
 import jarc
-
-
-def _max_rel(a, b):
-    a, b = np.asarray(a), np.asarray(b)
-    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
 
 
 def test_quarter_car_vjp_matches_autodiff():
@@ -40,7 +36,7 @@ def test_quarter_car_vjp_matches_autodiff():
         v = rng.normal(size=6)
         hand, auto = hand_vjp(y, u, v), auto_vjp(y, u, v)
         for h, a in zip(hand, auto):
-            worst[kind] = max(worst[kind], _max_rel(h, a))
+            worst[kind] = max(worst[kind], max_relative_error(h, a))
     print(f"\nQuarterCar.vector_field_vjp vs autodiff, worst relative: {worst}")
     assert jarc.QuarterCar.has_hand_written_vjp()
     assert max(worst.values()) <= 1e-13
@@ -77,6 +73,9 @@ class _Duffing(jarc.AbstractPlant):
 
     def envelope_ok(self, y):
         return jnp.all(jnp.isfinite(y))
+
+    def check_state(self, y):
+        pass  # any finite state
 
     def validate(self):
         pass
@@ -115,10 +114,10 @@ def test_rk4_adjoint_equals_autodiff_of_the_same_scheme(substeps):
     vr, gr = jax.jit(jax.value_and_grad(autodiff_cost, argnums=(0, 1, 2)))(*args)
     np.testing.assert_allclose(float(va), float(vr), rtol=1e-15)
     errors = {
-        "stiffness": _max_rel(ga[0].stiffness, gr[0].stiffness),
-        "cubic": _max_rel(ga[0].cubic, gr[0].cubic),
-        "y0": _max_rel(ga[1], gr[1]),
-        "u": _max_rel(ga[2], gr[2]),
+        "stiffness": max_relative_error(ga[0].stiffness, gr[0].stiffness),
+        "cubic": max_relative_error(ga[0].cubic, gr[0].cubic),
+        "y0": max_relative_error(ga[1], gr[1]),
+        "u": max_relative_error(ga[2], gr[2]),
     }
     print(f"\nsubsteps {substeps}: adjoint vs autodiff relative errors {errors}")
     assert max(errors.values()) <= 1e-13
@@ -250,7 +249,7 @@ def test_simulate_discrete_adjoint_equals_autodiff():
     for (path, d), a in zip(flat_d, flat_a):
         if np.any(np.asarray(a) != 0):
             nonzero += 1
-            err = _max_rel(d, a)
+            err = max_relative_error(d, a)
             assert err <= 1e-11, (jax.tree_util.keystr(path), err)
             worst = max(worst, err)
         else:
@@ -310,13 +309,13 @@ def test_plant_without_hand_written_vjp_takes_the_discrete_adjoint():
     auto = jax.jit(jax.grad(lambda g: cost(g, "auto")))(gains)
     reference = jax.jit(jax.grad(lambda g: cost(g, "autodiff")))(gains)
     leaves = zip(jax.tree_util.tree_leaves(auto), jax.tree_util.tree_leaves(reference))
-    worst = max(_max_rel(a, b) for a, b in leaves if np.any(np.asarray(b) != 0))
+    worst = max(max_relative_error(a, b) for a, b in leaves if np.any(np.asarray(b) != 0))
     print(
         f"\nplant without a written VJP, default vs autodiff gradient: worst relative {worst:.1e}"
     )
     assert worst <= 1e-11
     # under vmap over initial states (the batch-last rule with the autodiff VJP)
-    y0s = plant.equilibrium() + jnp.array([[0.0] * 6, [1e-3, 0.0, 2e-3, 0.0, 50.0, 0.0]])
+    y0s = plant.equilibrium()[None, :] + jnp.array([[0.0] * 6, [1e-3, 0.0, 2e-3, 0.0, 50.0, 0.0]])
 
     def cost_y0(y0, adjoint):
         r = jarc.simulate(plant, ctrl, gains, jarc.SineRoad(), horizon=0.02, key=KEY,
@@ -326,7 +325,7 @@ def test_plant_without_hand_written_vjp_takes_the_discrete_adjoint():
     batched = jax.jit(jax.vmap(jax.grad(lambda y: cost_y0(y, "auto"))))(y0s)
     single = jax.jit(jax.grad(lambda y: cost_y0(y, "autodiff")))
     for y0, got in zip(y0s, batched):
-        assert _max_rel(got, single(y0)) <= 1e-11
+        assert max_relative_error(got, single(y0)) <= 1e-11
 
 
 def test_discrete_path_forward_equals_autodiff_path():
@@ -376,7 +375,7 @@ def test_cylinder_vjp_matches_autodiff(valve_lag):
                 y[4] = 0.0
         t, v = rng.uniform(0.0, 5.0), rng.normal(size=plant.num_states)
         for h, a in zip(hand(t, y, u, v), auto(t, y, u, v)):
-            worst = max(worst, _max_rel(h, a))
+            worst = max(worst, max_relative_error(h, a))
     print(f"\nSingleRodCylinder(valve_lag={valve_lag}) VJP vs autodiff, worst relative {worst:.1e}")
     assert worst <= 1e-13
 
@@ -414,7 +413,7 @@ def test_cylinder_rollout_discrete_adjoint_equals_autodiff():
 
     discrete, autodiff = grad("discrete"), grad("autodiff")
     pairs = list(zip(jax.tree_util.tree_leaves(discrete), jax.tree_util.tree_leaves(autodiff)))
-    worst = max(_max_rel(d, a) for d, a in pairs if np.any(np.asarray(a) != 0))
+    worst = max(max_relative_error(d, a) for d, a in pairs if np.any(np.asarray(a) != 0))
     print(f"\ncylinder rollout gradient, discrete vs autodiff: worst relative {worst:.1e}")
     assert worst <= 1e-10
     assert float(discrete[1].bulk_modulus) != 0.0

@@ -5,11 +5,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import high_frequency_force
 
 import jarc
 
+
 # the module fixture is expensive: its tests share one worker under `-n 2`
-from jarc.seeds import seed1  # noqa: E402
 
 
 pytestmark = pytest.mark.xdist_group("arc_two_state")
@@ -18,11 +19,6 @@ pytestmark = pytest.mark.xdist_group("arc_two_state")
 jax.config.update("jax_enable_x64", True)
 
 HORIZON = 0.5
-
-
-def _hf_force(rollout, settle=0.1):
-    """RMS of the true actuator force in the 70-150 Hz band (N), after `settle` s."""
-    return float(seed1.high_frequency_content(rollout, band=(70.0, 150.0), settle=settle))
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +112,7 @@ def test_closed_loop_stable_and_tracks(rollouts):
 )
 def test_two_state_less_high_frequency_force(rollouts):
     r1, r2 = rollouts
-    hf1, hf2 = _hf_force(r1), _hf_force(r2)
+    hf1, hf2 = high_frequency_force(r1), high_frequency_force(r2)
     print(f"70-150 Hz force rms: one-state {hf1:.3f} N, two-state {hf2:.3f} N")
     assert hf2 < hf1
 

@@ -5,19 +5,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import high_frequency_force
 
 import jarc
-from jarc.seeds import seed1
 
 
 jax.config.update("jax_enable_x64", True)
 
 HORIZON = 0.5
-
-
-def _hf_force(rollout, settle=0.1):
-    """RMS of the true actuator force in the 70-150 Hz band (N), after `settle` s."""
-    return float(seed1.high_frequency_content(rollout, band=(70.0, 150.0), settle=settle))
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +56,7 @@ def test_cancellation_reduces_high_frequency_content(plant, one):
     c = jarc.ValveCancellation(one)
     rc = jarc.simulate(plant, c, c.default_gains(), jarc.SineRoad(), horizon=HORIZON, key=key)
     assert bool(rc.ok)
-    hf1, hfc = _hf_force(r1), _hf_force(rc)
+    hf1, hfc = high_frequency_force(r1), high_frequency_force(rc)
     print(f"70-150 Hz force rms: one-state {hf1:.3f} N, with cancellation {hfc:.3f} N")
     assert hfc < hf1
 

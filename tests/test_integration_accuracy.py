@@ -52,6 +52,9 @@ class ReplayController(jarc.AbstractController):
     def step(self, gains, state, measurement, reference, key):
         return reference, state, {}
 
+    def validate(self, gains):
+        pass  # no gains
+
 
 def _relative(a, b, scale):
     return np.max(np.abs(np.asarray(a) - np.asarray(b)), axis=0) / scale

@@ -100,6 +100,7 @@ from ._signals import (
     SineReference as SineReference,
     SineRoad as SineRoad,
 )
+from ._signals.network import NetworkState as NetworkState, WindowCount as WindowCount
 from ._version import __version__ as __version__
 
 
@@ -124,6 +125,7 @@ __all__ = [
     "ISO8608_CLASSES",
     "IdealNetwork",
     "LoadForce",
+    "NetworkState",
     "NetworkedController",
     "NetworkedState",
     "OccupationSchedule",
@@ -144,6 +146,7 @@ __all__ = [
     "TwoStateARCGains",
     "TwoStateModel",
     "ValveCancellation",
+    "WindowCount",
     "alpha2",
     "alpha2_derivatives",
     "alpha2_parts",

@@ -1,3 +1,4 @@
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -64,6 +65,24 @@ def test_congestion_dropout_matches_the_sheet_formula():
     assert idle.all()
     expected_loss = 0.2 + 100.0 / 500.0
     assert abs((1 - congested.mean()) - expected_loss) < 0.05
+
+
+def test_network_state_is_a_module_with_exact_windows():
+    """`init()` gives a `NetworkState` (an `eqx.Module`); the send window holds
+    `rate_window / sample_period` flags; only `RateCap` keeps a delivery window."""
+    for network in (net.IdealNetwork(), net.CongestionDropout(), net.RateCap()):
+        state = network.init()
+        assert isinstance(state, net.NetworkState) and isinstance(state, eqx.Module)
+        assert state.sent.ring.shape == (1000,) and int(state.sent.count) == 0
+    assert net.IdealNetwork().init().delivered is None
+    assert net.RateCap(cap_window=0.1).init().delivered.ring.shape == (100,)
+    # a 3-sample window: the count is the number of True flags among the last three pushes
+    window = net.WindowCount.empty(3)
+    counts = []
+    for flag in (True, True, False, True, False, False, True):
+        window = window.push(jnp.asarray(flag))
+        counts.append(int(window.count))
+    assert counts == [1, 2, 2, 2, 1, 1, 1]
 
 
 def test_same_key_same_bits_and_bad_input():

@@ -12,7 +12,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._custom_types import Array, Key, Scalar
-from .._signals.network import AbstractNetwork, IdealNetwork, OccupationSchedule
+from .._signals.network import AbstractNetwork, IdealNetwork, NetworkState, OccupationSchedule
 from .base import AbstractController
 from .cylinder_arc import CylinderARC, CylinderARCGains, CylinderARCState
 
@@ -21,13 +21,13 @@ class NetworkedState(eqx.Module):
     """Explicit state of `NetworkedController`.
 
     - `inner`: the `CylinderARCState` of the wrapped controller.
-    - `network`: the network's state dict (`network.init()`).
+    - `network`: the network's `NetworkState` (`network.init()`).
     - `actuator_command` (V): what the valve holds, the last delivered $\\mu(t_j)$ (Eq. 36);
       0 V before the first delivery.
     """
 
     inner: CylinderARCState
-    network: dict
+    network: NetworkState
     actuator_command: Scalar
 
 

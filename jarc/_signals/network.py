@@ -5,10 +5,10 @@ says that under load packets "lose ... stochastically", and in Exp. 2 that "if t
 frequency exceeds a set value, the data sent is supposed to drop out". It gives no loss model;
 the models here are the sheet's proposals (`seed2-model.md` section 2.9), each a parameter set.
 
-Every network is an `eqx.Module` with explicit state: `init()` and
+Every network is an `eqx.Module` with explicit state (a `NetworkState`): `init()` and
 `transmit(state, send, t, key) -> (delivered, state)`, evaluated once per controller sample.
 The own send rate $r(t)$ is the number of packets sent in the sliding window $(t - W_r, t]$,
-kept exactly in a ring buffer of `rate_window` samples.
+kept exactly in a ring buffer of `rate_window` samples (a `WindowCount`).
 """
 
 import abc
@@ -17,7 +17,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._custom_types import ScalarLike
+from .._custom_types import Array, Bool, Int, ScalarLike
 from .._engine.numerics import leaf
 from .._engine.validation import check_in_range, check_positive
 
@@ -45,6 +45,49 @@ class OccupationSchedule(eqx.Module):
         return level
 
 
+class WindowCount(eqx.Module):
+    """How many of the last `ring.shape[0]` samples carried a packet, kept exactly.
+
+    - `ring` (bool, one entry per sample of the window): the flags, oldest overwritten first.
+    - `count`: the number of True entries of `ring`.
+    - `index`: where the next flag is written.
+    """
+
+    ring: Bool[Array, " window"]
+    count: Int[Array, ""]
+    index: Int[Array, ""]
+
+    @classmethod
+    def empty(cls, samples: int) -> "WindowCount":
+        """A window of `samples` samples with no packet in it."""
+        return cls(
+            ring=jnp.zeros(samples, dtype=bool),
+            count=jnp.array(0, dtype=int),
+            index=jnp.array(0, dtype=int),
+        )
+
+    def push(self, flag) -> "WindowCount":
+        """The window one sample later, with `flag` (bool) as the newest sample."""
+        old = self.ring[self.index]
+        return WindowCount(
+            ring=self.ring.at[self.index].set(flag),
+            count=self.count + flag.astype(int) - old.astype(int),
+            index=(self.index + 1) % self.ring.shape[0],
+        )
+
+
+class NetworkState(eqx.Module):
+    """Explicit state of an `AbstractNetwork`.
+
+    - `sent`: the own packets sent over the last `rate_window` s (the rate $r(t)$).
+    - `delivered`: the packets delivered over the last `cap_window` s (`RateCap`'s window
+      mode); `None` for the networks that do not count them.
+    """
+
+    sent: WindowCount
+    delivered: WindowCount | None = None
+
+
 class AbstractNetwork(eqx.Module):
     """A channel from controller to actuator, evaluated once per controller sample."""
 
@@ -55,29 +98,16 @@ class AbstractNetwork(eqx.Module):
     def window_samples(self) -> int:
         return max(1, int(round(self.rate_window / self.sample_period)))
 
-    def init(self):
-        """Ring buffer of the last `window_samples` send flags, its running sum, and counters."""
-        return {
-            "sent_ring": jnp.zeros(self.window_samples, dtype=bool),
-            "sent_in_window": jnp.array(0, dtype=int),
-            "index": jnp.array(0, dtype=int),
-        }
+    def init(self) -> NetworkState:
+        """No packet sent yet: an empty window of the last `window_samples` send flags."""
+        return NetworkState(sent=WindowCount.empty(self.window_samples))
 
-    def _push(self, state, send):
-        i = state["index"]
-        old = state["sent_ring"][i]
-        ring = state["sent_ring"].at[i].set(send)
-        count = state["sent_in_window"] + send.astype(int) - old.astype(int)
-        return {
-            **state,
-            "sent_ring": ring,
-            "sent_in_window": count,
-            "index": (i + 1) % ring.shape[0],
-        }
+    def _push(self, state: NetworkState, send) -> NetworkState:
+        return NetworkState(sent=state.sent.push(send), delivered=state.delivered)
 
-    def own_rate(self, state):
+    def own_rate(self, state: NetworkState):
         """$r(t)$: own packets per second over the sliding window (including this sample)."""
-        return state["sent_in_window"] / (self.window_samples * self.sample_period)
+        return state.sent.count / (self.window_samples * self.sample_period)
 
     @abc.abstractmethod
     def transmit(self, state, send, t, key):
@@ -158,13 +188,10 @@ class RateCap(AbstractNetwork):
         if self.mode not in ("stochastic", "window"):
             raise ValueError(f"RateCap.mode must be 'stochastic' or 'window', got {self.mode!r}")
 
-    def init(self):
-        state = super().init()
+    def init(self) -> NetworkState:
+        """The send window and an empty window of the last `cap_window` s of deliveries."""
         n = max(1, int(round(self.cap_window / self.sample_period)))
-        state["delivered_ring"] = jnp.zeros(n, dtype=bool)
-        state["delivered_in_window"] = jnp.array(0, dtype=int)
-        state["delivered_index"] = jnp.array(0, dtype=int)
-        return state
+        return NetworkState(sent=super().init().sent, delivered=WindowCount.empty(n))
 
     def transmit(self, state, send, t, key):
         del t
@@ -173,16 +200,6 @@ class RateCap(AbstractNetwork):
             rate = jnp.maximum(self.own_rate(state), 1e-9)
             delivered = send & (jax.random.uniform(key) < jnp.minimum(1.0, self.max_rate / rate))
         else:
-            budget = self.max_rate * state["delivered_ring"].shape[0] * self.sample_period
-            delivered = send & (state["delivered_in_window"] < budget)
-        i = state["delivered_index"]
-        old = state["delivered_ring"][i]
-        state = {
-            **state,
-            "delivered_ring": state["delivered_ring"].at[i].set(delivered),
-            "delivered_in_window": state["delivered_in_window"]
-            + delivered.astype(int)
-            - old.astype(int),
-            "delivered_index": (i + 1) % state["delivered_ring"].shape[0],
-        }
-        return delivered, state
+            budget = self.max_rate * state.delivered.ring.shape[0] * self.sample_period
+            delivered = send & (state.delivered.count < budget)
+        return delivered, NetworkState(sent=state.sent, delivered=state.delivered.push(delivered))

@@ -12,22 +12,26 @@ import pytest  # noqa: E402
 
 from jarc import (  # noqa: E402
     TAMED_GAMMA,
+    AbsoluteThresholdTrigger,
+    AdjustableTrigger,
     CylinderARC,
     CylinderARCGains,
     SCurveReference,
+    SigmoidRelaxation,
     SingleRodCylinder,
+    TimeTrigger,
+    TriggerState,
+    ValveDemand,
     alpha2,
     alpha2_derivatives,
     alpha2_parts,
     epsilon_from_occupation,
+    event_triggered,
     nussbaum,
     project_rate,
     projected_update,
     resolve_valve_branch,
     smooth_sign,
-)
-from jarc._control.cylinder_arc import (  # noqa: E402
-    event_triggered,
     trigger_thresholds,
     valve_gain_branches,
 )
@@ -180,6 +184,266 @@ def test_valve_branch_resolution():
     assert float(gp) > 0 and np.isfinite(1 / float(gp))
 
 
+# --- the trigger family (Eqs. 33-37), against hand-made numbers and a NumPy re-derivation ----
+
+
+def _demand(adaptive_flow, robust_flow, z3, g_plus=2e-4, g_minus=2e-4):
+    return ValveDemand(*(jnp.asarray(v, dtype=float) for v in (adaptive_flow, robust_flow, z3,
+                                                              g_plus, g_minus)))  # fmt: skip
+
+
+def _state(sent, epsilon, xi=1.86, count=3):
+    return TriggerState(
+        sent_command=jnp.asarray(sent), held_command=jnp.asarray(sent),
+        epsilon=jnp.asarray(epsilon), xi=jnp.asarray(xi),
+        num_transmissions=jnp.asarray(count, dtype=jnp.int32),
+    )  # fmt: skip
+
+
+def test_nussbaum_value_at_the_papers_xi0():
+    # Eq. (34): N(1.86) = 1.86^2 cos(1.86) = -3.4596 sin(1.86 - pi/2) = -3.4596 * 0.28519
+    assert float(nussbaum(1.86)) == pytest.approx(-0.98664, abs=5e-5)  # the sheet's ~ -0.986
+    assert float(nussbaum(0.0)) == 0.0
+    assert float(nussbaum(math.pi)) == pytest.approx(-(math.pi**2))
+
+
+@pytest.mark.parametrize("target_mu, fires", [(1.015, False), (1.025, True)])
+def test_adjustable_trigger_eq33_on_hand_made_numbers(target_mu, fires):
+    """u = 1 V held, eps_j = 0.5 latched: sigma_j = m_j = 0.01, threshold 0.02 V. Fa is chosen
+    so that mu(eps = 0.5) = target_mu; an event re-latches eps = 0.2 (p = 20 %)."""
+    n_xi = 1.86**2 * math.cos(1.86)
+    g, z3 = 2e-4, 100.0
+    fa = (target_mu + 0.01) * g / -n_xi  # -N Fa / g - sign(z3) m_j = target_mu
+    decision, new = AdjustableTrigger().decide(
+        GAINS, _state(1.0, 0.5), _demand(fa, 0.0, z3), 20.0, 1e-3
+    )
+    assert float(decision.threshold) == pytest.approx(0.01 * 1.0 + 0.01, rel=1e-12)
+    assert float(decision.trigger_error) == pytest.approx(1.0 - target_mu, rel=1e-9)
+    assert bool(decision.transmit) is fires
+    assert float(decision.transmit_weight) == (1.0 if fires else 0.0)
+    assert float(decision.nussbaum_gain) == pytest.approx(n_xi, rel=1e-12)
+    assert float(new.xi) == pytest.approx(1.86 - 1e-3 * fa * z3, rel=1e-12)  # Eq. (35)
+    assert int(new.num_transmissions) == 3 + fires
+    if fires:  # eps_j = 0.2: sigma_j = m_j = 0.004, mu = -N Fa/g - 0.004
+        assert float(new.epsilon) == pytest.approx(0.2)
+        assert float(decision.m_j) == pytest.approx(0.004)
+        assert float(decision.sigma_j) == pytest.approx(0.004)
+        assert float(new.sent_command) == pytest.approx(target_mu + 0.01 - 0.004, rel=1e-12)
+    else:
+        assert float(new.epsilon) == 0.5 and float(new.sent_command) == 1.0
+        assert float(decision.mu) == pytest.approx(target_mu, rel=1e-12)
+
+
+def test_absolute_threshold_triggers_c1_c2():
+    """C1/C2: sigma = 0 and N = -1, mu = (Fa + Fr)/g - sign(z3) m_j, event |u - mu| > m_j."""
+    g = 2e-4
+    fa, fr, z3 = 1.0 * g, 0.2 * g, -30.0  # mu = 1.2 + m_j (z3 < 0)
+    # C1, latched eps = 0.5 (m_j = 0.01 V): u = 1.205 is within 0.01 V of mu = 1.21
+    decision, new = AbsoluteThresholdTrigger.c1().decide(
+        GAINS, _state(1.205, 0.5), _demand(fa, fr, z3), 80.0, 1e-3
+    )
+    assert not bool(decision.transmit)
+    assert float(decision.mu) == pytest.approx(1.21, rel=1e-12)
+    assert float(decision.threshold) == pytest.approx(0.01)  # sigma = 0: no |u| part
+    assert float(decision.nussbaum_gain) == -1.0 and float(new.xi) == 1.86
+    # u = 1.195: |e| = 0.015 > 0.01, fires and latches eps = 0.8 from p = 80 %
+    decision, new = AbsoluteThresholdTrigger.c1().decide(
+        GAINS, _state(1.195, 0.5), _demand(fa, fr, z3), 80.0, 1e-3
+    )
+    assert bool(decision.transmit) and float(new.epsilon) == pytest.approx(0.8)
+    assert float(new.sent_command) == pytest.approx(1.2 + 0.8 * 0.02, rel=1e-12)
+    # C2: static eps = gains.static_epsilon whatever the occupation, from the first sample on
+    gains = eqx.tree_at(lambda x: x.static_epsilon, GAINS, 0.4)
+    c2 = AbsoluteThresholdTrigger.c2()
+    state = c2.init(gains)
+    for p in (0.0, 20.0, 95.0):
+        decision, state = c2.decide(gains, state, _demand(fa, fr, z3), p, 1e-3)
+        assert float(state.epsilon) == pytest.approx(0.4)
+        assert float(decision.m_j) == pytest.approx(0.4 * 0.02)
+
+
+def test_first_sample_always_transmits():
+    """t_0 = 0 is an event even when mu equals the (zero) held command; later it is not."""
+    rest = _demand(0.0, 0.0, 0.0)  # mu = 0 V exactly
+    for trigger in (TimeTrigger(), AbsoluteThresholdTrigger.c1(), AbsoluteThresholdTrigger.c2(),
+                    AdjustableTrigger()):  # fmt: skip
+        state = trigger.init(GAINS)
+        assert int(state.num_transmissions) == 0 and float(state.sent_command) == 0.0
+        decision, state = trigger.decide(GAINS, state, rest, 50.0, 1e-3)
+        assert bool(decision.transmit) and float(decision.trigger_error) == 0.0
+        decision, state = trigger.decide(GAINS, state, rest, 50.0, 1e-3)
+        assert bool(decision.transmit) is isinstance(trigger, TimeTrigger)
+
+
+def test_time_trigger_is_the_continuous_law():
+    """u = (Fa + Fr)/g_sign: the branch of g follows the sign of the demand (sheet 2.4)."""
+    gp, gm = 2.4e-4, 1.6e-4
+    for fa, fr in [(3e-4, -1e-4), (-3e-4, 1e-4)]:
+        d = fa + fr
+        decision, new = TimeTrigger().decide(
+            GAINS, _state(0.3, 0.1), _demand(fa, fr, 10.0, gp, gm), 0.0, 1e-3
+        )
+        expected = d / (gp if d >= 0 else gm)
+        assert bool(decision.transmit) and float(new.sent_command) == pytest.approx(expected)
+        assert float(decision.valve_gain) == (gp if d >= 0 else gm)
+        assert float(new.xi) == 1.86 and float(new.epsilon) == 0.1
+
+
+N_SYNTHETIC = 600
+
+
+def _synthetic_demands():
+    """A smooth demand of a few volts, with z3 changing sign, p = 20 % then 80 %."""
+    t = np.arange(N_SYNTHETIC) * 1e-3
+    g_plus = 2.2e-4 + 0.2e-4 * np.sin(2 * np.pi * 1.3 * t)
+    g_minus = 1.9e-4 + 0.2e-4 * np.cos(2 * np.pi * 0.7 * t)
+    fa = 4e-4 * np.sin(2 * np.pi * 3.0 * t) + 1e-4
+    fr = 3e-5 * np.cos(2 * np.pi * 7.0 * t)
+    z3 = 80.0 * np.sin(2 * np.pi * 5.0 * t + 0.3)
+    occupation = np.where(t < 0.3, 20.0, 80.0)
+    return (fa, fr, z3, g_plus, g_minus), occupation
+
+
+def _numpy_adjustable(sigma, m, xi0, demands, occupation, dt=1e-3):
+    """Eqs. (33)-(37) and sheet 2.4 written out in plain Python floats."""
+    sent, eps, xi, events = 0.0, 0.1, xi0, 0
+    flags, sents = [], []
+    columns = [np.asarray(v).tolist() for v in demands]
+    for (fa, fr, z3, gp, gm), p in zip(zip(*columns), np.asarray(occupation).tolist()):
+        n_xi = xi**2 * math.cos(xi)
+        sign = (z3 > 0) - (z3 < 0)
+
+        def law(e):
+            bracket = -n_xi * fa + (1 + e * sigma) * fr
+            up, um = bracket / gp - sign * e * m, bracket / gm - sign * e * m
+            plus = (up >= 0) if (up >= 0) != (um < 0) else bracket >= 0
+            return up if plus else um
+
+        mu = law(eps)
+        fire = abs(sent - mu) > eps * sigma * abs(sent) + eps * m or events == 0
+        if fire:
+            eps = p / 100 if 10 <= p <= 100 else 0.1
+            sent, events = law(eps), events + 1
+        xi += dt * (-fa * z3)
+        flags.append(fire)
+        sents.append(sent)
+    return np.array(flags), np.array(sents)
+
+
+def _run_trigger(trigger, gains, demands, occupation, dt=1e-3):
+    demand = ValveDemand(*(jnp.asarray(v) for v in demands))
+
+    def body(state, x):
+        decision, state = trigger.decide(gains, state, x[0], x[1], dt)
+        return state, (decision, state.sent_command)
+
+    _, (decisions, sent) = jax.lax.scan(
+        body, trigger.init(gains), (demand, jnp.asarray(occupation))
+    )
+    return decisions, sent
+
+
+def test_adjustable_trigger_matches_a_numpy_rederivation():
+    demands, occupation = _synthetic_demands()
+    flags, sents = _numpy_adjustable(0.02, 0.02, 1.86, demands, occupation)
+    decisions, sent = _run_trigger(AdjustableTrigger(), GAINS, demands, occupation)
+    assert 30 < flags.sum() < N_SYNTHETIC - 30  # the trigger is doing something
+    np.testing.assert_array_equal(np.asarray(decisions.transmit), flags)
+    np.testing.assert_allclose(np.asarray(sent), sents, rtol=1e-12, atol=1e-15)
+
+
+def test_relaxed_decision_off_is_the_hard_decision():
+    demands, occupation = _synthetic_demands()
+    flags, sents = _numpy_adjustable(0.02, 0.02, 1.86, demands, occupation)
+    assert AdjustableTrigger().relaxation is None
+    assert AbsoluteThresholdTrigger.c1().relaxation is None
+    hard, hard_sent = _run_trigger(AdjustableTrigger(), GAINS, demands, occupation)
+    np.testing.assert_array_equal(np.asarray(hard.transmit_weight), flags.astype(float))
+    # straight-through: the forward pass is exactly the hard one
+    st = AdjustableTrigger(relaxation=SigmoidRelaxation(5e-3, straight_through=True))
+    st_dec, st_sent = _run_trigger(st, GAINS, demands, occupation)
+    np.testing.assert_array_equal(np.asarray(st_dec.transmit), np.asarray(hard.transmit))
+    np.testing.assert_array_equal(np.asarray(st_dec.transmit_weight), flags.astype(float))
+    np.testing.assert_array_equal(np.asarray(st_sent), np.asarray(hard_sent))
+    # soft: weights strictly inside (0, 1) after t_0, their sum near the hard count
+    soft = AdjustableTrigger(relaxation=SigmoidRelaxation(5e-3))
+    soft_dec, _ = _run_trigger(soft, GAINS, demands, occupation)
+    w = np.asarray(soft_dec.transmit_weight)
+    assert w[0] == 1.0 and np.all((w[1:] > 0) & (w[1:] < 1))
+    assert abs(w.sum() - flags.sum()) < 0.5 * flags.sum()
+
+
+@pytest.mark.parametrize("straight_through", [False, True])
+def test_relaxed_count_has_a_gradient_in_sigma_and_m(straight_through):
+    demands, _ = _synthetic_demands()
+    occupation = np.full(N_SYNTHETIC, 80.0)
+    trigger = AdjustableTrigger(relaxation=SigmoidRelaxation(5e-3, straight_through))
+
+    def count(sigma, m):
+        gains = eqx.tree_at(lambda g: (g.sigma, g.m), GAINS, (sigma, m))
+        return _run_trigger(trigger, gains, demands, occupation)[0].transmit_weight.sum()
+
+    grads = jax.jit(jax.grad(count, argnums=(0, 1)))(0.02, 0.02)
+    for g in grads:
+        assert np.isfinite(float(g)) and float(g) < 0.0  # larger thresholds, fewer events
+    hard = eqx.tree_at(lambda c: c.relaxation, trigger, None)
+    hard_grads = jax.grad(
+        lambda s, m: _run_trigger(hard, eqx.tree_at(lambda g: (g.sigma, g.m), GAINS, (s, m)),
+                                  demands, occupation)[0].transmit_weight.sum(),
+        argnums=(0, 1),
+    )(0.02, 0.02)  # fmt: skip
+    assert all(float(g) == 0.0 for g in hard_grads)  # what the relaxation is for
+    if not straight_through:  # the soft count is smooth here: central differences agree
+        f = jax.jit(count)
+        for i, h in enumerate((1e-6, 1e-6)):
+            args_p, args_m = [0.02, 0.02], [0.02, 0.02]
+            args_p[i] += h
+            args_m[i] -= h
+            fd = (float(f(*args_p)) - float(f(*args_m))) / (2 * h)
+            assert float(grads[i]) == pytest.approx(fd, rel=1e-3)
+
+
+def test_relaxation_swaps_into_a_built_controller():
+    """A tuner sets the relaxation with `eqx.tree_at` on a built controller: the closed loop's
+    soft transmission count then has a nonzero gradient with respect to sigma and m."""
+    plant, ref = SingleRodCylinder(), SCurveReference.exp2()
+    base = CylinderARC(trigger=AdjustableTrigger())
+    ctrl = eqx.tree_at(lambda c: c.trigger.relaxation, base, SigmoidRelaxation(5e-3),
+                       is_leaf=lambda x: x is None)  # fmt: skip
+    y0 = plant.equilibrium_state(ref(0.0)[0])
+
+    def count(sigma, m):
+        gains = eqx.tree_at(lambda g: (g.sigma, g.m), GAINS, (sigma, m))
+        _, out = _closed_loop_weights(plant, ctrl, gains, ref, y0, 60)
+        return out.sum()
+
+    grads = jax.jit(jax.grad(count, argnums=(0, 1)))(0.02, 0.02)
+    assert all(np.isfinite(float(g)) and float(g) != 0.0 for g in grads)
+
+
+def _closed_loop_weights(plant, ctrl, gains, ref, y0, n, substeps=2):
+    """`n` samples of `ctrl` on `plant` (Euler-free RK4 substeps); returns the transmit weights."""
+    ts = ctrl.sample_period
+    h = ts / substeps
+    state0 = ctrl.init(gains, y0[:4], ref(0.0))
+
+    def sample(carry, k):
+        y, state = carry
+        t = k * ts
+        command, state, sig = ctrl.step(gains, state, y[:4], ref(t), None, occupation=80.0)
+        inp = jnp.concatenate([command, jnp.zeros(1)])
+        for i in range(substeps):
+            f = lambda yy: plant.vector_field(t + i * h, yy, inp)
+            k1 = f(y)
+            k2 = f(y + h / 2 * k1)
+            k3 = f(y + h / 2 * k2)
+            k4 = f(y + h * k3)
+            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return (y, state), sig["transmit_weight"]
+
+    return jax.lax.scan(sample, (y0, state0), jnp.arange(n))
+
+
 def _measure(plant, y):
     return y[:4]
 
@@ -191,7 +455,8 @@ def test_step_time_trigger_and_signals():
     y = plant.equilibrium_state(-0.15)
     state = ctrl.init(GAINS, y, ref(0.0))
     u, state2, sig = ctrl.step(GAINS, state, y, ref(0.0), None)
-    assert bool(sig["transmit"]) and int(state2.num_transmissions) == 1
+    assert bool(sig["transmit"]) and int(state2.trigger.num_transmissions) == 1
+    assert float(sig["transmit_weight"]) == 1.0
     assert float(sig["z3"]) == pytest.approx(0.0, abs=1e-6)  # sheet: z3(0) = 0 at rest
     # the jerk is already on at t = 0 (xd3 = 10 m/s^3): a small feed-forward through
     # d(alpha2)/dt; with a reference at rest the command is zero
@@ -208,9 +473,16 @@ def test_step_time_trigger_and_signals():
     np.testing.assert_array_equal(s_rc.theta_hat, state2.theta_hat)
 
 
-@pytest.mark.parametrize("trigger", ["c1", "c2", "etarc"])
+EVENT_TRIGGERS = {
+    "c1": AbsoluteThresholdTrigger.c1(),
+    "c2": AbsoluteThresholdTrigger.c2(),
+    "etarc": AdjustableTrigger(),
+}
+
+
+@pytest.mark.parametrize("trigger", sorted(EVENT_TRIGGERS))
 def test_event_triggers(trigger):
-    ctrl = CylinderARC(trigger=trigger)
+    ctrl = CylinderARC(trigger=EVENT_TRIGGERS[trigger])
     plant = SingleRodCylinder()
     y = plant.equilibrium_state(0.0)
     ref = (0.0, 0.0, 0.0, 0.0)
@@ -218,25 +490,25 @@ def test_event_triggers(trigger):
     _, state, sig = ctrl.step(GAINS, state, y, ref, None, occupation=80.0)
     assert bool(sig["transmit"])  # t0 = 0 is always an event
     eps = {"c1": 0.8, "c2": 0.5, "etarc": 0.8}[trigger]
-    assert float(state.epsilon) == pytest.approx(eps)
+    assert float(state.trigger.epsilon) == pytest.approx(eps)
     assert float(sig["m_j"]) == pytest.approx(eps * 0.02)
     assert float(sig["sigma_j"]) == pytest.approx(eps * 0.02 if trigger == "etarc" else 0.0)
     # at rest on the reference: z3 = 0, mu ~ 0, nothing to send
     _, state, sig = ctrl.step(GAINS, state, y, ref, None, occupation=20.0)
     assert not bool(sig["transmit"])
-    assert float(state.epsilon) == pytest.approx(eps)  # latched until the next event
+    assert float(state.trigger.epsilon) == pytest.approx(eps)  # latched until the next event
     # a position error: mu moves beyond the threshold, an event fires, epsilon re-latched
     y_off = y.at[0].set(-1e-3)
     _, state, sig = ctrl.step(GAINS, state, y_off, ref, None, occupation=20.0)
-    assert bool(sig["transmit"]) and int(state.num_transmissions) == 2
-    assert float(state.epsilon) == pytest.approx(0.5 if trigger == "c2" else 0.2)
+    assert bool(sig["transmit"]) and int(state.trigger.num_transmissions) == 2
+    assert float(state.trigger.epsilon) == pytest.approx(0.5 if trigger == "c2" else 0.2)
     assert float(sig["command"]) == pytest.approx(float(sig["mu"]))
     assert abs(float(sig["trigger_error"])) > float(sig["threshold"])
     nuss = float(sig["nussbaum"])
     assert nuss == pytest.approx(float(nussbaum(1.86)) if trigger == "etarc" else -1.0, rel=1e-3)
-    # the occupation can ride as a fifth reference entry (engine's 5-argument call)
-    _, s5, sig5 = ctrl.step(GAINS, state, y_off, (*ref, 90.0), None)
-    assert float(sig5["occupation"]) == 90.0
+    # the occupation is its own input, no longer a fifth reference entry
+    with pytest.raises(ValueError, match="occupation"):
+        ctrl.step(GAINS, state, y_off, (*ref, 90.0), None)
     # an acknowledgement replaces the controller's own record in the trigger
     _, state_ack, sig_ack = ctrl.step(
         GAINS, state, y_off, ref, None, occupation=20.0, actuator_command=0.0
@@ -247,7 +519,7 @@ def test_event_triggers(trigger):
 
 
 def test_bad_inputs():
-    ctrl = CylinderARC(trigger="etarc")
+    ctrl = CylinderARC(trigger=AdjustableTrigger())
     y = SingleRodCylinder().equilibrium_state(0.0)
     ref = (0.0, 0.0, 0.0, 0.0)
     bad_min = GAINS.theta_min.at[2].set(3.0)
@@ -260,7 +532,9 @@ def test_bad_inputs():
     for sigma in (0.0, 1.0, -0.1):
         with pytest.raises(ValueError, match="sigma must lie in"):
             ctrl.init(CylinderARCGains.exp2(sigma=sigma), y, ref)
-    CylinderARC(trigger="c1").init(CylinderARCGains.exp1(), y, ref)  # sigma = 0 fine for C1
+    # sigma = 0 is fine for C1 and C2
+    CylinderARC(trigger=AbsoluteThresholdTrigger.c1()).init(CylinderARCGains.exp1(), y, ref)
+    CylinderARC(trigger=AbsoluteThresholdTrigger.c2()).init(CylinderARCGains.exp1(), y, ref)
     with pytest.raises(ValueError, match=r"m must be > 0, got 0.0 V"):
         ctrl.init(CylinderARCGains.exp2(m=0.0), y, ref)
     bad_gamma = GAINS.Gamma.at[1].set(-1e-3)
@@ -272,19 +546,26 @@ def test_bad_inputs():
     for p in (-1.0, 150.0):
         with pytest.raises(ValueError, match=r"occupation must lie in \[0.0, 100.0\] %"):
             ctrl.step(GAINS, state, y, ref, None, occupation=p)
-    with pytest.raises(ValueError, match="trigger must be one of"):
-        CylinderARC(trigger="sometimes")
+    with pytest.raises(TypeError, match="trigger must be a jarc.AbstractTrigger"):
+        CylinderARC(trigger="etarc")
     with pytest.raises(ValueError, match="gamma must be"):
         CylinderARCGains.exp2(gamma="wild")
     np.testing.assert_array_equal(CylinderARCGains.exp2("tamed").Gamma, TAMED_GAMMA)
-    assert float(CylinderARC(trigger="c1").default_gains().k1) == 50.0
+    # Exp. 1 gains for C1/C2, Exp. 2 otherwise
+    for trigger, k1 in [
+        (AbsoluteThresholdTrigger.c1(), 50.0),
+        (AbsoluteThresholdTrigger.c2(), 50.0),
+        (AdjustableTrigger(), 60.0),
+        (TimeTrigger(), 60.0),
+    ]:
+        assert float(CylinderARC(trigger=trigger).default_gains().k1) == k1
     assert float(CylinderARC().default_gains().k1) == 60.0
-    with pytest.raises(ValueError, match="occupation must lie in"):
-        ctrl.step(GAINS, state, y, (*ref, 101.0), None)
+    with pytest.raises(ValueError, match="SigmoidRelaxation.temperature must be > 0"):
+        SigmoidRelaxation(temperature=0.0)
 
 
 def test_no_retrace_and_vmap_over_gains():
-    ctrl = CylinderARC(trigger="etarc")
+    ctrl = CylinderARC(trigger=AdjustableTrigger())
     y = SingleRodCylinder().equilibrium_state(0.0).at[0].set(1e-3)
     ref = (0.0, 0.0, 0.0, 0.0)
     state = ctrl.init(GAINS, y, ref)
@@ -346,7 +627,7 @@ def closed_loop(plant, ctrl, gains, ref, horizon, substeps=10):
         # ET-ARC (paper Gamma) 0.049 mm with 1464 of 2000 samples sent.
         ("RC", CylinderARC(adaptation=False), CylinderARCGains.exp2(), 0.1),
         ("ARC", CylinderARC(), CylinderARCGains.exp2(), 0.1),
-        ("ET-ARC", CylinderARC(trigger="etarc"), CylinderARCGains.exp2(), 0.2),
+        ("ET-ARC", CylinderARC(trigger=AdjustableTrigger()), CylinderARCGains.exp2(), 0.2),
     ],
 )
 def test_closed_loop_smoke_exp2(label, ctrl, gains, bound_mm):

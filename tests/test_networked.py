@@ -11,7 +11,8 @@ from jarc import LoadForce, NetworkedController, inter_event_times, network_summ
 from jarc.seeds.seed2 import Seed2Setup, initial_state, make_driver, make_reference
 
 
-def _rollout(network, trigger="etarc", ack=False, horizon=0.4, key=0):
+def _rollout(network, trigger=None, ack=False, horizon=0.4, key=0):
+    trigger = jarc.AdjustableTrigger() if trigger is None else trigger
     plant = jarc.SingleRodCylinder.true_plant()
     ref, load = make_reference(2), LoadForce()
     ctrl = NetworkedController(jarc.CylinderARC(trigger=trigger), network, ack=ack)
@@ -25,7 +26,7 @@ def _rollout(network, trigger="etarc", ack=False, horizon=0.4, key=0):
 @pytest.fixture(scope="module")
 def lossy():
     # 100 Hz cap: a time-triggered law (1 kHz) loses ~90 % of its packets.
-    return _rollout(jarc.RateCap(max_rate=100.0, rate_window=0.1), trigger="time")
+    return _rollout(jarc.RateCap(max_rate=100.0, rate_window=0.1), trigger=jarc.TimeTrigger())
 
 
 def test_held_value_is_the_last_delivered(lossy):
@@ -54,7 +55,7 @@ def test_drops_are_counted(lossy):
 
 
 def test_ack_changes_the_trigger_reference():
-    inner = jarc.CylinderARC(trigger="c1")
+    inner = jarc.CylinderARC(trigger=jarc.AbsoluteThresholdTrigger.c1())
     gains = jarc.CylinderARCGains.exp1("tamed")
     plant = jarc.SingleRodCylinder()
     y = plant.equilibrium_state(-0.15)
@@ -65,7 +66,8 @@ def test_ack_changes_the_trigger_reference():
         state = ctrl.init(gains, y, ref)
         # controller believes it sent 1 V, the actuator holds -1 V (a dropped packet)
         state = eqx.tree_at(
-            lambda s: (s.inner.sent_command, s.inner.num_transmissions, s.actuator_command),
+            lambda s: (s.inner.trigger.sent_command, s.inner.trigger.num_transmissions,
+                       s.actuator_command),
             state, (jnp.asarray(1.0), jnp.asarray(3, dtype=jnp.int32), jnp.asarray(-1.0)),
         )  # fmt: skip
         _, _, sig = ctrl.step(gains, state, y, ref, jax.random.key(0))
@@ -73,6 +75,25 @@ def test_ack_changes_the_trigger_reference():
     mu = float(outs[False]["mu"])
     assert float(outs[False]["trigger_error"]) == pytest.approx(1.0 - mu)
     assert float(outs[True]["trigger_error"]) == pytest.approx(-1.0 - mu)
+
+
+def test_the_network_occupation_reaches_the_trigger():
+    """The trigger's epsilon_j (Eq. 37) follows the occupation the network reports, latched at
+    the events: 20 % before 0.1 s, 80 % after; the network state is a `NetworkState`."""
+    schedule = jarc.OccupationSchedule((0.0, 0.1), (20.0, 80.0))
+    r = _rollout(jarc.IdealNetwork(occupation_schedule=schedule), horizon=0.2)
+    occupation = np.asarray(r.signals["occupation"])
+    epsilon = np.asarray(r.signals["epsilon"])
+    transmit = np.asarray(r.signals["transmit"], dtype=bool)
+    t = np.asarray(r.ts)
+    np.testing.assert_array_equal(occupation, np.where(t >= 0.1 - 1e-12, 80.0, 20.0))
+    switch = np.nonzero(transmit & (t >= 0.1 - 1e-12))[0][0]  # first event at 80 %
+    np.testing.assert_allclose(epsilon[:switch], 0.2)
+    np.testing.assert_allclose(epsilon[switch:], 0.8)
+    ctrl = NetworkedController(jarc.CylinderARC(trigger=jarc.AdjustableTrigger()))
+    state = ctrl.init(jarc.CylinderARCGains.exp2(), None, None)
+    assert isinstance(state.network, jarc.NetworkState)
+    assert isinstance(state.inner.trigger, jarc.TriggerState)
 
 
 def test_inter_event_statistics_match_numpy():
@@ -122,7 +143,7 @@ def test_bad_input_names_field_value_and_unit():
     _raises(bad_bounds.validate, "theta_min", "5.0", "1/s")
     bad_hat = eqx.tree_at(lambda x: x.theta_hat0, g, g.theta_hat0.at[4].set(3e9))
     _raises(bad_hat.validate, "theta_hat0", "3000000000", "Pa")
-    et = jarc.CylinderARC(trigger="etarc")
+    et = jarc.CylinderARC(trigger=jarc.AdjustableTrigger())
     for sigma in (0.0, 1.0, 1.5):
         _raises(lambda: et.validate(eqx.tree_at(lambda x: x.sigma, g, sigma)), "sigma",
                 repr(sigma), "dimensionless")  # fmt: skip

@@ -1,5 +1,6 @@
 """Control laws: the controller contract, LQ, filters, the quarter-car ARC family and its
-remedies, the cylinder ARC, the networked wrapper and the Lyapunov analysis."""
+remedies, the cylinder ARC and its event triggers, the networked wrapper and the Lyapunov
+analysis."""
 
 from .base import AbstractController as AbstractController
 from .cylinder_arc import (
@@ -11,11 +12,9 @@ from .cylinder_arc import (
     alpha2 as alpha2,
     alpha2_derivatives as alpha2_derivatives,
     alpha2_parts as alpha2_parts,
-    epsilon_from_occupation as epsilon_from_occupation,
-    nussbaum as nussbaum,
     project_rate as project_rate,
     projected_update as projected_update,
-    resolve_valve_branch as resolve_valve_branch,
+    valve_gain_branches as valve_gain_branches,
 )
 from .filters import (
     DesiredForceFilter as DesiredForceFilter,
@@ -41,6 +40,21 @@ from .remedies import (
     EpsilonAdaptation as EpsilonAdaptation,
     EpsilonAdaptationGains as EpsilonAdaptationGains,
     ValveCancellation as ValveCancellation,
+)
+from .triggers import (
+    AbsoluteThresholdTrigger as AbsoluteThresholdTrigger,
+    AbstractTrigger as AbstractTrigger,
+    AdjustableTrigger as AdjustableTrigger,
+    SigmoidRelaxation as SigmoidRelaxation,
+    TimeTrigger as TimeTrigger,
+    TriggerDecision as TriggerDecision,
+    TriggerState as TriggerState,
+    ValveDemand as ValveDemand,
+    epsilon_from_occupation as epsilon_from_occupation,
+    event_triggered as event_triggered,
+    nussbaum as nussbaum,
+    resolve_valve_branch as resolve_valve_branch,
+    trigger_thresholds as trigger_thresholds,
 )
 from .two_state import (
     TwoStateARC as TwoStateARC,

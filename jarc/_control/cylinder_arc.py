@@ -4,9 +4,10 @@ Chen et al., "Adaptive Robust Motion Control for Hydraulic Actuators With an Adj
 Trigger", IEEE TSMC 2025 (seed 2), Eqs. (9)-(25) and (33)-(37), with the typo fixes and the
 implementation choices of `seed2-model.md` section 2. SI units throughout.
 
-The pure functions (`alpha2`, `alpha2_derivatives`, `valve_gain_branches`, `nussbaum`,
-`epsilon_from_occupation`, `projected_update`, ...) are the math; `CylinderARC` arranges them
-into a sampled-data controller with explicit state (`init` / `step`).
+The pure functions (`alpha2`, `alpha2_derivatives`, `valve_gain_branches`, `projected_update`,
+...) are the math; `CylinderARC` arranges them into a sampled-data controller with explicit
+state (`init` / `step`), composed with a trigger of `triggers.py` (Eqs. 33-37) that decides
+which command is sent and when.
 """
 
 from typing import Literal
@@ -21,6 +22,13 @@ from .._engine.numerics import leaf, safe_sqrt
 from .._engine.validation import _concrete, check_in_range, check_nonnegative, check_positive
 from .._plants.cylinder import SingleRodCylinder, smooth_sign
 from .base import AbstractController
+from .triggers import (
+    AbsoluteThresholdTrigger,
+    AbstractTrigger,
+    TimeTrigger,
+    TriggerState,
+    ValveDemand,
+)
 
 
 NUM_PARAMETERS = 7
@@ -37,7 +45,6 @@ PAPER_THETA_MAX = (0.02, 4.0, 2.0, 4.0, 2e9, 120.0, 120.0)
 PAPER_THETA_HAT0 = (0.0146, 0.72, 1.4, 0.0, 1e9, 0.0, 0.0)
 
 _THETA_UNIT_LIST = ("1/kg", "1/s", "m/s^2", "m/s^2", "Pa", "Pa m^3/s", "Pa m^3/s")
-_TRIGGERS = ("time", "c1", "c2", "etarc")
 _ROBUST = ("pragmatic", "full")
 
 
@@ -349,48 +356,6 @@ def valve_gain_branches(model: SingleRodCylinder, x1, p1, p2, floor_fraction: Sc
     return jnp.maximum(g_plus, floor), jnp.maximum(g_minus, floor), s1, s2
 
 
-def resolve_valve_branch(bracket, offset, g_plus, g_minus):
-    """Resolve the sign of $g$, which depends on the sign of the command (sheet 2.4 [A]).
-
-    The command is $u(s) = $ `bracket` $/g_s$ $-$ `offset` for the branch $s = \\pm$. The
-    branch $s$ is consistent when $\\mathrm{sign}(u(s)) = s$ (with $u = 0$ counted as $+$,
-    as $s(0) = 1$ in Eq. (4)). If exactly one branch is consistent it is taken; if both or
-    neither are, the branch is the sign of `bracket`. With `offset = 0` this is exact:
-    $u = $ `bracket` $/g_{\\mathrm{sign(bracket)}}$ (Yao 2000 practice).
-
-    **Returns:** `(u, g)`: the command (V) and the branch's $g$ (m^2/(s V)).
-    """
-    u_plus = bracket / g_plus - offset
-    u_minus = bracket / g_minus - offset
-    plus_ok = u_plus >= 0
-    minus_ok = u_minus < 0
-    choose_plus = jnp.where(plus_ok != minus_ok, plus_ok, bracket >= 0)
-    return jnp.where(choose_plus, u_plus, u_minus), jnp.where(choose_plus, g_plus, g_minus)
-
-
-def nussbaum(xi):
-    """The Nussbaum-type gain of Eq. (34), $N(\\xi) = \\xi^2\\cos\\xi$
-    ($N(1.86) \\approx -0.986$)."""
-    return xi**2 * jnp.cos(xi)
-
-
-def epsilon_from_occupation(occupation):
-    """Eq. (37): $\\epsilon_j = p/100$ for $p \\in [10, 100]$, else 0.1; `occupation` is the
-    network bandwidth occupation $p$ in percent."""
-    p = jnp.asarray(occupation, dtype=float)
-    return jnp.where((p >= 10.0) & (p <= 100.0), p / 100.0, 0.1)
-
-
-def trigger_thresholds(epsilon, sigma, m):
-    """Eq. (37): $(\\sigma_j, m_j) = (\\epsilon_j\\sigma, \\epsilon_jm)$ (-, V)."""
-    return epsilon * sigma, epsilon * m
-
-
-def event_triggered(held_command, mu, sigma_j, m_j) -> Array:
-    """Eq. (33): whether $|u - \\mu| > \\sigma_j|u| + m_j$ for the held command $u$ (V)."""
-    return jnp.abs(held_command - mu) > sigma_j * jnp.abs(held_command) + m_j
-
-
 def project_rate(theta_hat, rate, theta_min, theta_max):
     """The discontinuous projection of Eq. (9) (sheet-fixed cases): entry $i$ of `rate` is
     zeroed where $\\hat\\theta_i \\ge \\theta_{i,\\max}$ and the rate is $> 0$, or
@@ -411,53 +376,53 @@ class CylinderARCState(eqx.Module):
     """Explicit state of `CylinderARC`.
 
     - `theta_hat` (7,): $\\hat\\theta$, units `[1/kg, 1/s, m/s^2, m/s^2, Pa, Pa m^3/s, Pa m^3/s]`.
-    - `xi`: the Nussbaum argument $\\xi$ of Eq. (35).
-    - `sent_command` (V): the last transmitted $\\mu(t_j)$ (the $u$ of the trigger (33)).
-    - `held_command` (V): the command the controller believes the actuator holds: the last
-      transmitted one, or, with an acknowledgement, the reported actuator command.
-    - `epsilon`: the latched $\\epsilon_j$ of Eq. (37).
-    - `num_transmissions`, `sample_index`, `last_transmit_index`: counters.
+    - `trigger`: the trigger's `TriggerState` (last sent and held commands, the latched
+      $\\epsilon_j$, the Nussbaum argument $\\xi$, the transmission count).
+    - `sample_index`, `last_transmit_index`: counters (int32 scalars).
     """
 
     theta_hat: Array
-    xi: Scalar
-    sent_command: Scalar
-    held_command: Scalar
-    epsilon: Scalar
-    num_transmissions: Array  # int32 scalar
+    trigger: TriggerState
     sample_index: Array  # int32 scalar
     last_transmit_index: Array  # int32 scalar
+
+
+class _ARCTerms(eqx.Module):
+    """The ARC quantities of one sample (Eqs. 11-27), before the trigger and the adaptation."""
+
+    z1: Scalar
+    z2: Scalar
+    load_force: Scalar  # x3, N
+    alpha2a: Scalar
+    alpha2s: Scalar
+    derivatives: dict
+    phi2: Array
+    phi3: Array
+    demand: ValveDemand
 
 
 class CylinderARC(AbstractController):
     """Sampled-data ARC motion controller of the single-rod cylinder, time- or
     event-triggered (Chen et al. 2025, Eqs. (9)-(25), (33)-(37); sheet section 2).
 
-    At each sample $t_k = kT_s$ it computes $z_1, z_2$, $\\alpha_2$ (Eq. 13), $z_3 = x_3 -
-    \\alpha_2$, $\\dot\\alpha_{2c}$ (Eq. 21, by `jax.jvp`), $\\alpha_{3a}, \\alpha_{3s}$
-    (Eq. 22), then:
+    At each sample $t_k = kT_s$:
 
-    - `trigger="time"`: continuous ARC, $u = \\alpha_{3a} + \\alpha_{3s}$, sent every sample
-      (with the sign of $g$ resolved exactly, sheet 2.4).
-    - `trigger="etarc"`: $\\mu = -N(\\xi)\\alpha_{3a} + (1+\\sigma_j)\\alpha_{3s} -
-      \\mathrm{sign}(z_3)m_j$ (34), sent when (33) fires; $\\epsilon_j$ (37) is latched from
-      the occupation at each event.
-    - `trigger="c1"`: the same with $\\sigma = 0$ and $N \\equiv -1$ (Exp. 1, C1).
-    - `trigger="c2"`: as C1 with a static $\\epsilon \\equiv$ `gains.static_epsilon`
-      (sheet 2.7 [A]).
-
-    Then the adaptation (23)-(25) with the discrete projection and, for ET-ARC, $\\xi$ (35)
-    advance by one forward-Euler step of $T_s$. `adaptation=False` gives RC
-    ($\\hat\\theta \\equiv \\hat\\theta(0)$).
+    1. the ARC terms (`_arc_terms`): $z_1, z_2$, $\\alpha_2$ (Eq. 13), $z_3 = x_3 - \\alpha_2$,
+       $\\dot\\alpha_{2c}$ (Eq. 21, by `jax.jvp`), $g\\alpha_{3a}$, $g\\alpha_{3s}$ (Eq. 22) and
+       the regressors $\\phi_2, \\phi_3$;
+    2. the trigger (`trigger.decide`): the command law and whether to send it, with the
+       bandwidth occupation $p$ (%, Eq. 37) as its own input. `TimeTrigger()` (default) is
+       the continuous ARC, `AbsoluteThresholdTrigger.c1()` / `.c2()` Exp. 1's C1 / C2,
+       `AdjustableTrigger()` ET-ARC;
+    3. the adaptation (`_adapt`): Eqs. (23)-(25), one forward-Euler step of $T_s$ with the
+       discrete projection, every sample. `adaptation=False` gives RC
+       ($\\hat\\theta \\equiv \\hat\\theta(0)$).
 
     The first sample always transmits ($t_0 = 0$). The controller knows nothing of the
     network: `step` returns `signals["transmit"]`; a network model decides whether the
     packet reaches the valve, and the actuator holds the last delivered command (Eq. 36).
     Pass `actuator_command` (an acknowledgement) to make the trigger compare against what
-    the actuator really holds. The bandwidth occupation $p$ (%) of Eq. (37) is the
-    `occupation` argument, or, when that is not given, an optional fifth entry of
-    `reference` (so a reference function can carry the occupation schedule through the
-    five-argument `step` call of the engine); otherwise 0 %.
+    the actuator really holds.
 
     **Fields:**
 
@@ -466,20 +431,22 @@ class CylinderARC(AbstractController):
       modulus and leakage are *not* used (they are $\\theta$, adapted).
     - `sample_period` (s, static): $T_s$, default 1 ms.
     - `adaptation` (static): ARC (True) or RC (False).
-    - `trigger` (static): `"time"`, `"c1"`, `"c2"` or `"etarc"`.
+    - `trigger`: an `AbstractTrigger`, default `TimeTrigger()`.
     - `robust` (static): `"pragmatic"` (the paper's experiments) or `"full"`.
     """
 
     model: SingleRodCylinder = eqx.field(default_factory=SingleRodCylinder)
     sample_period: float = eqx.field(static=True, default=1e-3)
     adaptation: bool = eqx.field(static=True, default=True)
-    trigger: str = eqx.field(static=True, default="time")
+    trigger: AbstractTrigger = TimeTrigger()
     robust: str = eqx.field(static=True, default="pragmatic")
 
     def __check_init__(self):
-        if self.trigger not in _TRIGGERS:
-            raise ValueError(
-                f"CylinderARC.trigger must be one of {_TRIGGERS}, got {self.trigger!r}"
+        if not isinstance(self.trigger, AbstractTrigger):
+            raise TypeError(
+                "CylinderARC.trigger must be a jarc.AbstractTrigger (TimeTrigger(), "
+                "AbsoluteThresholdTrigger.c1(), AbsoluteThresholdTrigger.c2() or "
+                f"AdjustableTrigger()), got {self.trigger!r}"
             )
         if self.robust not in _ROBUST:
             raise ValueError(f"CylinderARC.robust must be one of {_ROBUST}, got {self.robust!r}")
@@ -488,89 +455,49 @@ class CylinderARC(AbstractController):
 
     def default_gains(self) -> CylinderARCGains:
         """The paper's gains: Experiment 1 (`CylinderARCGains.exp1()`) for the C1/C2
-        triggers, Experiment 2 (`CylinderARCGains.exp2()`) otherwise; printed $\\Gamma$."""
-        if self.trigger in ("c1", "c2"):
+        triggers (`AbsoluteThresholdTrigger`), Experiment 2 (`CylinderARCGains.exp2()`)
+        otherwise; printed $\\Gamma$."""
+        if isinstance(self.trigger, AbsoluteThresholdTrigger):
             return CylinderARCGains.exp1()
         return CylinderARCGains.exp2()
 
     def validate(self, gains: CylinderARCGains) -> None:
-        """Validate the gains (`CylinderARCGains.validate`), the nominal model, and for
-        `trigger="etarc"` that $0 < \\sigma < 1$ (Eq. 34). Concrete values only."""
+        """Validate the gains (`CylinderARCGains.validate`), the nominal model, and the
+        trigger's needs (`AdjustableTrigger`: $0 < \\sigma < 1$, Eq. 34). Concrete values
+        only."""
         gains.validate()
         self.model.validate()
-        if self.trigger == "etarc":
-            sigma = _concrete(gains.sigma)
-            if sigma is not None and not (0.0 < float(sigma) < 1.0):
-                raise ValueError(
-                    f"CylinderARCGains.sigma must lie in (0, 1) (dimensionless) for "
-                    f"trigger='etarc', got {float(sigma)!r}"
-                )
+        self.trigger.validate(gains)
 
     def init(self, gains: CylinderARCGains, measurement, reference) -> CylinderARCState:
-        """The state before the first sample: $\\hat\\theta = \\hat\\theta(0)$,
-        $\\xi = \\xi(0)$, no command sent yet (0 V), $\\epsilon = 0.1$ (replaced at the first
-        event). `measurement` and `reference` are accepted for the common controller contract
-        and not used. Validates `gains` (concrete values only)."""
+        """The state before the first sample: $\\hat\\theta = \\hat\\theta(0)$ and the
+        trigger's initial state (`trigger.init`: no command sent yet, $\\xi = \\xi(0)$).
+        `measurement` and `reference` are accepted for the common controller contract and not
+        used. Validates `gains` (concrete values only)."""
         del measurement, reference
         self.validate(gains)
-        zero = jnp.zeros(())
         return CylinderARCState(
             theta_hat=jnp.asarray(gains.theta_hat0, dtype=float),
-            xi=jnp.asarray(gains.xi0, dtype=float),
-            sent_command=zero,
-            held_command=zero,
-            epsilon=jnp.asarray(0.1),
-            num_transmissions=jnp.zeros((), dtype=jnp.int32),
+            trigger=self.trigger.init(gains),
             sample_index=jnp.zeros((), dtype=jnp.int32),
             last_transmit_index=jnp.zeros((), dtype=jnp.int32),
         )
 
-    def step(
-        self,
-        gains: CylinderARCGains,
-        state: CylinderARCState,
-        measurement: Array,
-        reference,
-        key: Key | None = None,
-        occupation: ScalarLike | None = None,
-        actuator_command: ScalarLike | None = None,
-    ) -> tuple[Array, CylinderARCState, dict[str, Array]]:
-        """One controller sample.
-
-        **Arguments:**
-
-        - `gains`: `CylinderARCGains` (leaves: differentiable, vmappable).
-        - `state`: `CylinderARCState` from `init` or the previous step.
-        - `measurement`: `[x, v, P1, P2]` (m, m/s, Pa, Pa); extra entries are ignored.
-        - `reference`: `(xd, xd1, xd2, xd3)` at this sample (m, m/s, m/s^2, m/s^3),
-          optionally followed by the occupation $p$ (%).
-        - `key`: unused (the law is deterministic); kept for the controller contract.
-        - `occupation`: network bandwidth occupation $p$, percent, in [0, 100] (Eq. 37);
-          overrides a fifth `reference` entry; default 0 %.
-        - `actuator_command`: optional acknowledgement (V) of what the actuator holds.
-
-        **Returns:** `(command, new_state, signals)`. `command`, shape `(1,)` (V,
-        unsaturated; the plant clips it), is the last transmitted value, i.e. what the
-        actuator holds over an ideal network. `signals` are scalars; `signals["transmit"]`
-        (bool) says whether a packet is sent at this sample.
-        """
-        del key
-        if occupation is None:
-            occupation = reference[4] if len(reference) > 4 else 0.0
-        check_in_range("CylinderARC.step occupation", occupation, 0.0, 100.0, "%")
+    def _arc_terms(self, gains: CylinderARCGains, theta_hat, measurement, reference) -> _ARCTerms:
+        """Eqs. (11)-(27) at one sample: tracking errors, $\\alpha_2$ and its derivatives,
+        $z_3$, the valve demand ($g\\alpha_{3a}$, $g\\alpha_{3s}$ and both branches of $g$)
+        and the regressors $\\phi_2$, $\\phi_3$. `measurement = [x, v, P1, P2]`,
+        `reference = (xd, xd1, xd2, xd3)`."""
         model = self.model
-        measurement = jnp.asarray(measurement, dtype=float)
         x1, x2, p1, p2 = measurement[0], measurement[1], measurement[2], measurement[3]
         x3 = model.piston_area * p1 - model.annulus_area * p2
-        reference = tuple(jnp.asarray(r, dtype=float) for r in reference[:4])
-        th = state.theta_hat
+        th = theta_hat
         kw = dict(robust=self.robust, friction_sharpness=model.friction_sharpness)
 
         z1, z2, _, _ = tracking_errors(gains, x1, x2, reference)
         alpha2a, alpha2s = alpha2_parts(gains, x1, x2, th, reference, **kw)
         derivs = alpha2_derivatives(gains, x1, x2, x3, th, reference, **kw)
-        alpha2_value = alpha2a + alpha2s
-        z3 = x3 - alpha2_value
+        z3 = x3 - (alpha2a + alpha2s)
         dalpha2_dx2 = derivs["dalpha2_dx2"]
 
         g_plus, g_minus, s1, s2 = valve_gain_branches(model, x1, p1, p2)
@@ -583,7 +510,7 @@ class CylinderARC(AbstractController):
             + th[4] * f
             - (gains.w2 / gains.w3) * th[0] * z2
         )
-        flow_demand = numerator / th[4]  # g * alpha3a, m^2/s
+        adaptive_flow = numerator / th[4]  # g * alpha3a, m^2/s
         shape = smooth_sign(x2, model.friction_sharpness)
         phi2 = regressor_phi2(alpha2a, x2, shape)
         phi3 = jnp.stack(
@@ -592,127 +519,145 @@ class CylinderARC(AbstractController):
                 dalpha2_dx2 * x2,
                 dalpha2_dx2 * shape,
                 -dalpha2_dx2,
-                flow_demand - f,
+                adaptive_flow - f,
                 s1,
                 s2,
             ]
         )
-        theta5_min = gains.theta_min[4]
+        robust_flow = -self._robust_gain(gains, phi3, derivs) * z3 / gains.theta_min[4]
+        demand = ValveDemand(
+            adaptive_flow=adaptive_flow,
+            robust_flow=robust_flow,  # g * alpha3s, m^2/s
+            z3=z3,
+            g_plus=g_plus,
+            g_minus=g_minus,
+        )
+        return _ARCTerms(
+            z1=z1, z2=z2, load_force=x3, alpha2a=alpha2a, alpha2s=alpha2s,
+            derivatives=derivs, phi2=phi2, phi3=phi3, demand=demand,
+        )  # fmt: skip
+
+    def _robust_gain(self, gains: CylinderARCGains, phi3, derivs):
+        """The gain of $\\alpha_{3s} = -k z_3/(g\\theta_{5\\min})$: $K_3$ (pragmatic, Sec. IV-A)
+        or $k_{3s} + h_2^2/(4\\varepsilon_2)$ (full, Eqs. 22, 27, 30), 1/s."""
         if self.robust == "pragmatic":
-            robust_gain = gains.K3
-        else:
-            k3s = (
-                gains.K3
-                + gains.young_d1 * jnp.sum((gains.Gamma * phi3 * gains.w3) ** 2)
-                + gains.young_d * jnp.sum(derivs["dalpha2_dtheta"] ** 2)
+            return gains.K3
+        dalpha2_dx2 = derivs["dalpha2_dx2"]
+        k3s = (
+            gains.K3
+            + gains.young_d1 * jnp.sum((gains.Gamma * phi3 * gains.w3) ** 2)
+            + gains.young_d * jnp.sum(derivs["dalpha2_dtheta"] ** 2)
+        )
+        h2 = (
+            jnp.sum(jnp.abs(phi3) * (gains.theta_max - gains.theta_min))
+            + jnp.abs(dalpha2_dx2) * gains.delta1
+            + gains.delta2
+        )
+        return k3s + h2**2 / (4.0 * gains.eps2)
+
+    def _adapt(self, gains: CylinderARCGains, theta_hat, terms: _ARCTerms) -> Array:
+        """Eqs. (23)-(25): $\\tau = w_2\\phi_2z_2 + w_3\\phi_3z_3$ and one projected Euler step
+        $\\hat\\theta \\leftarrow \\mathrm{clip}(\\hat\\theta + T_s\\mathrm{Proj}(\\Gamma\\tau))$;
+        $\\hat\\theta$ unchanged for RC (`adaptation=False`)."""
+        if not self.adaptation:
+            return theta_hat
+        tau = gains.w2 * terms.phi2 * terms.z2 + gains.w3 * terms.phi3 * terms.demand.z3
+        return projected_update(
+            theta_hat, gains.Gamma * tau, gains.theta_min, gains.theta_max, self.sample_period
+        )
+
+    def step(
+        self,
+        gains: CylinderARCGains,
+        state: CylinderARCState,
+        measurement: Array,
+        reference,
+        key: Key | None = None,
+        occupation: ScalarLike = 0.0,
+        actuator_command: ScalarLike | None = None,
+    ) -> tuple[Array, CylinderARCState, dict[str, Array]]:
+        """One controller sample.
+
+        **Arguments:**
+
+        - `gains`: `CylinderARCGains` (leaves: differentiable, vmappable).
+        - `state`: `CylinderARCState` from `init` or the previous step.
+        - `measurement`: `[x, v, P1, P2]` (m, m/s, Pa, Pa); extra entries are ignored.
+        - `reference`: `(xd, xd1, xd2, xd3)` at this sample (m, m/s, m/s^2, m/s^3).
+        - `key`: unused (the law is deterministic); kept for the controller contract.
+        - `occupation`: network bandwidth occupation $p$, percent, in [0, 100] (Eq. 37);
+          default 0 %.
+        - `actuator_command`: optional acknowledgement (V) of what the actuator holds.
+
+        **Returns:** `(command, new_state, signals)`. `command`, shape `(1,)` (V,
+        unsaturated; the plant clips it), is the last transmitted value, i.e. what the
+        actuator holds over an ideal network. `signals` are scalars; `signals["transmit"]`
+        (bool) says whether a packet is sent at this sample, `signals["transmit_weight"]` is
+        its relaxed weight (the flag as a float unless the trigger has a `relaxation`).
+        """
+        del key
+        check_in_range("CylinderARC.step occupation", occupation, 0.0, 100.0, "%")
+        if len(reference) != 4:
+            raise ValueError(
+                "CylinderARC.step: reference must be (xd, xd1, xd2, xd3) (m, m/s, m/s^2, "
+                f"m/s^3), got {len(reference)} entries; the bandwidth occupation is the "
+                "`occupation` argument"
             )
-            h2 = (
-                jnp.sum(jnp.abs(phi3) * (gains.theta_max - gains.theta_min))
-                + jnp.abs(dalpha2_dx2) * gains.delta1
-                + gains.delta2
-            )
-            robust_gain = k3s + h2**2 / (4.0 * gains.eps2)
-        robust_flow = -robust_gain * z3 / theta5_min  # g * alpha3s, m^2/s
-
-        first = state.num_transmissions == 0
-        reference_command = state.sent_command if actuator_command is None else actuator_command
-        reference_command = jnp.asarray(reference_command, dtype=float)
-        xi = state.xi
-        if self.trigger == "time":
-            command_now, g = resolve_valve_branch(flow_demand + robust_flow, 0.0, g_plus, g_minus)
-            transmit = jnp.ones((), dtype=bool)
-            epsilon = state.epsilon
-            mu = command_now
-            sigma_j = m_j = jnp.zeros(())
-            trigger_error = reference_command - mu
-            threshold = jnp.zeros(())
-            gain_n = -jnp.ones(())
-        else:
-            if self.trigger == "etarc":
-                gain_n = nussbaum(xi)
-                sigma = gains.sigma
-            else:
-                gain_n = -jnp.ones(())
-                sigma = 0.0
-            sign_z3 = jnp.sign(z3)
-
-            def law(eps):
-                sig_j, mj = trigger_thresholds(eps, sigma, gains.m)
-                bracket = -gain_n * flow_demand + (1.0 + sig_j) * robust_flow
-                mu_eps, g_eps = resolve_valve_branch(bracket, sign_z3 * mj, g_plus, g_minus)
-                return mu_eps, g_eps, sig_j, mj
-
-            if self.trigger == "c2":
-                latched = jnp.asarray(gains.static_epsilon, dtype=float)
-                fresh = latched
-            else:
-                latched = state.epsilon
-                fresh = epsilon_from_occupation(occupation)
-            mu_check, _, sig_check, m_check = law(latched)
-            trigger_error = reference_command - mu_check
-            threshold = sig_check * jnp.abs(reference_command) + m_check
-            transmit = event_triggered(reference_command, mu_check, sig_check, m_check) | first
-            epsilon = jnp.where(transmit, fresh, latched)
-            mu, g, sigma_j, m_j = law(epsilon)
-            command_now = mu
-        sent = jnp.where(transmit, command_now, state.sent_command)
-        if actuator_command is None:
-            held = jnp.where(transmit, command_now, state.held_command)
-        else:
-            held = jnp.where(transmit, command_now, reference_command)
-
-        # Adaptation (23)-(25) and the Nussbaum argument (35), every sample.
-        tau = gains.w2 * phi2 * z2 + gains.w3 * phi3 * z3
-        if self.adaptation:
-            theta_next = projected_update(
-                th, gains.Gamma * tau, gains.theta_min, gains.theta_max, self.sample_period
-            )
-        else:
-            theta_next = th
-        xi_dot = -flow_demand * z3
-        xi_next = xi + self.sample_period * xi_dot if self.trigger == "etarc" else xi
-
+        measurement = jnp.asarray(measurement, dtype=float)
+        reference = tuple(jnp.asarray(r, dtype=float) for r in reference)
+        th = state.theta_hat
+        terms = self._arc_terms(gains, th, measurement, reference)
+        decision, trigger_state = self.trigger.decide(
+            gains, state.trigger, terms.demand, occupation, self.sample_period,
+            acknowledged=actuator_command,
+        )  # fmt: skip
+        transmit = decision.transmit
         index = state.sample_index
         new_state = CylinderARCState(
-            theta_hat=theta_next,
-            xi=xi_next,
-            sent_command=sent,
-            held_command=held,
-            epsilon=epsilon,
-            num_transmissions=state.num_transmissions + transmit.astype(jnp.int32),
+            theta_hat=self._adapt(gains, th, terms),
+            trigger=trigger_state,
             sample_index=index + 1,
             last_transmit_index=jnp.where(transmit, index, state.last_transmit_index),
         )
+        sent = trigger_state.sent_command
+        signals = self._signals(terms, decision, state, sent, occupation)
+        return jnp.reshape(sent, (1,)), new_state, signals
+
+    def _signals(self, terms, decision, state, sent, occupation) -> dict[str, Array]:
+        g = decision.valve_gain
+        demand = terms.demand
         signals = {
-            "z1": z1,
-            "z2": z2,
-            "z3": z3,
-            "load_force": x3,
-            "alpha2": alpha2_value,
-            "alpha2a": alpha2a,
-            "alpha2s": alpha2s,
-            "alpha2c_dot": derivs["alpha2c_dot"],
-            "dalpha2_dx2": dalpha2_dx2,
-            "alpha3a": flow_demand / g,
-            "alpha3s": robust_flow / g,
+            "z1": terms.z1,
+            "z2": terms.z2,
+            "z3": demand.z3,
+            "load_force": terms.load_force,
+            "alpha2": terms.alpha2a + terms.alpha2s,
+            "alpha2a": terms.alpha2a,
+            "alpha2s": terms.alpha2s,
+            "alpha2c_dot": terms.derivatives["alpha2c_dot"],
+            "dalpha2_dx2": terms.derivatives["dalpha2_dx2"],
+            "alpha3a": demand.adaptive_flow / g,
+            "alpha3s": demand.robust_flow / g,
             "g": g,
-            "mu": mu,
+            "mu": decision.mu,
             "command": sent,
-            "transmit": transmit,
-            "trigger_error": trigger_error,
-            "threshold": threshold,
-            "epsilon": epsilon,
-            "sigma_j": sigma_j,
-            "m_j": m_j,
-            "xi": xi,
-            "nussbaum": gain_n,
-            "xi_dot": xi_dot,
+            "transmit": decision.transmit,
+            "transmit_weight": decision.transmit_weight,
+            "trigger_error": decision.trigger_error,
+            "threshold": decision.threshold,
+            "epsilon": decision.epsilon,
+            "sigma_j": decision.sigma_j,
+            "m_j": decision.m_j,
+            "xi": state.trigger.xi,
+            "nussbaum": decision.nussbaum_gain,
+            "xi_dot": demand.nussbaum_rate,
             "occupation": jnp.asarray(occupation, dtype=float),
-            "time_since_transmit": (index - state.last_transmit_index) * self.sample_period,
+            "time_since_transmit": (state.sample_index - state.last_transmit_index)
+            * self.sample_period,
         }
         for i in range(NUM_PARAMETERS):
-            signals[f"theta_hat_{i + 1}"] = th[i]
-        return jnp.reshape(sent, (1,)), new_state, signals
+            signals[f"theta_hat_{i + 1}"] = state.theta_hat[i]
+        return signals
 
 
 __all__ = [
@@ -724,14 +669,9 @@ __all__ = [
     "alpha2",
     "alpha2_derivatives",
     "alpha2_parts",
-    "epsilon_from_occupation",
-    "event_triggered",
-    "nussbaum",
     "project_rate",
     "projected_update",
     "regressor_phi2",
-    "resolve_valve_branch",
     "tracking_errors",
-    "trigger_thresholds",
     "valve_gain_branches",
 ]

@@ -1,8 +1,8 @@
 """A cylinder ARC controller whose command reaches the valve over a network (seed 2).
 
 Chen et al. 2025, Eq. (36): the actuator applies $\\mu(t_j)$ of the last *delivered* packet and
-holds it until the next one arrives. `NetworkedController` wraps a `CylinderARC` (which decides
-*when* to send, Eq. (33)) and an `AbstractNetwork` (which decides *whether* a sent packet
+holds it until the next one arrives. `NetworkedController` wraps a `CylinderARC` (whose trigger
+decides *when* to send, Eq. (33)) and an `AbstractNetwork` (which decides *whether* a sent packet
 arrives, sheet section 2.9) into one `AbstractController`, so the engine runs the whole
 controller-network-actuator chain inside its `lax.scan`. `network_summary` turns the recorded
 flags into per-rollout counts and inter-event statistics (Theorem 1: no Zeno behaviour).
@@ -32,7 +32,8 @@ class NetworkedState(eqx.Module):
 
 
 class NetworkedController(AbstractController):
-    """`inner` (a `CylinderARC`) sending its command through `network` to a holding actuator.
+    """`inner` (a `CylinderARC`, whose `trigger` decides when to send) sending its command
+    through `network` to a holding actuator.
 
     Every controller sample $t_k$:
 
@@ -55,7 +56,8 @@ class NetworkedController(AbstractController):
 
     **Fields:**
 
-    - `inner`: the `CylinderARC`.
+    - `inner`: the `CylinderARC`; its `trigger` (a `jarc.AbstractTrigger`) is the event
+      trigger of the chain.
     - `network`: an `AbstractNetwork` with the same `sample_period`.
     - `occupation_schedule`: optional `OccupationSchedule` overriding `network.occupation`
       (e.g. a congested background for Exp. 2 under a `RateCap`, which reports none).
@@ -130,7 +132,7 @@ class NetworkedController(AbstractController):
         )
         send = signals["transmit"]
         delivered, network_state = self.network.transmit(state.network, send, t, key)
-        held = jnp.where(delivered, inner_state.sent_command, state.actuator_command)
+        held = jnp.where(delivered, inner_state.trigger.sent_command, state.actuator_command)
         signals = {
             **signals,
             "delivered": delivered,

@@ -21,6 +21,8 @@ import numpy as np
 from jarc import (
     PAPER_GAMMA,
     TAMED_GAMMA,
+    AbsoluteThresholdTrigger,
+    AdjustableTrigger,
     CongestionDropout,
     CurrentDriver,
     CylinderARC,
@@ -33,6 +35,7 @@ from jarc import (
     SCurveReference,
     SensorChain,
     SingleRodCylinder,
+    TimeTrigger,
     check_in_range,
     check_nonnegative,
     check_positive,
@@ -186,13 +189,26 @@ def gamma_vector(gamma: str):
     return jnp.asarray(PAPER_GAMMA if gamma == "paper" else TAMED_GAMMA)
 
 
+# The trigger of each controller kind: RC and ARC send every sample (Yao 2000), C1 and C2 are
+# Exp. 1's comparison triggers, ET-ARC the paper's adjustable trigger (Eqs. 33-37).
+_TRIGGERS = {
+    "rc": TimeTrigger(),
+    "arc": TimeTrigger(),
+    "c1": AbsoluteThresholdTrigger.c1(),
+    "c2": AbsoluteThresholdTrigger.c2(),
+    "etarc": AdjustableTrigger(),
+}
+
+
 def make_controller(kind: str, setup: Seed2Setup, network, *, sample_period=None,
                     occupation=None) -> NetworkedController:  # fmt: skip
     """`kind` in `"rc"`, `"arc"` (time-triggered, Yao 2000), `"etarc"`, `"c1"`, `"c2"`,
     wrapped with `network` (whose `sample_period` must match)."""
+    if kind not in _TRIGGERS:
+        raise ValueError(f"kind must be one of {tuple(_TRIGGERS)}, got {kind!r}")
     sample_period = setup.sample_period if sample_period is None else sample_period
-    trigger = {"rc": "time", "arc": "time", "etarc": "etarc", "c1": "c1", "c2": "c2"}[kind]
-    inner = CylinderARC(sample_period=sample_period, adaptation=(kind != "rc"), trigger=trigger)
+    inner = CylinderARC(sample_period=sample_period, adaptation=(kind != "rc"),
+                        trigger=_TRIGGERS[kind])  # fmt: skip
     schedule = None if occupation is None else OccupationSchedule((0.0,), (float(occupation),))
     return NetworkedController(inner, network, occupation_schedule=schedule, ack=setup.ack)
 

@@ -11,6 +11,7 @@ runs identically) and $\\max|z_1|$: A is better than B when it is smaller on all
 """
 
 import dataclasses
+import functools
 import math
 
 import equinox as eqx
@@ -36,11 +37,13 @@ from jarc import (
     SensorChain,
     SingleRodCylinder,
     TimeTrigger,
+    batch_map,
     check_in_range,
     check_nonnegative,
     check_positive,
     cylinder_metrics,
     simulate,
+    validate,
 )
 
 
@@ -213,6 +216,13 @@ def make_controller(kind: str, setup: Seed2Setup, network, *, sample_period=None
     return NetworkedController(inner, network, occupation_schedule=schedule, ack=setup.ack)
 
 
+def _validate(plant, controller, gains, load, reference, setup, y0):
+    """`jarc.validate` on the concrete inputs, once, before the batch is traced (inside it the
+    leaves are tracers and `simulate` skips the checks)."""
+    validate(plant, controller, gains, load, sensor=make_sensor(setup), driver=make_driver(),
+             reference=reference, y0=y0)  # fmt: skip
+
+
 def _simulate(plant, controller, gains, load, reference, setup, key, horizon, substeps, y0):
     return simulate(
         plant, controller, gains, load, horizon=horizon, key=key, sensor=make_sensor(setup),
@@ -220,21 +230,12 @@ def _simulate(plant, controller, gains, load, reference, setup, key, horizon, su
     )  # fmt: skip
 
 
-def _check(controller, gains, plant, reference, load, y0):
-    """The trace-time checks `simulate(validate=True)` would run, once, before batching."""
-    plant.validate()
-    controller.validate(gains)
-    reference.validate()
-    load.validate()
-    plant.check_state(y0)
-
-
 def exp2_batch(kind: str, setup: Seed2Setup, rate_caps, gammas=("tamed",), keys=None,
                horizon=None, sample_period=None, occupation=None) -> Rollout:  # fmt: skip
     """Exp. 2 rollouts of controller `kind` under `RateCap(max_rate)` for every combination
     of `rate_caps` (updates/s; `UNLIMITED_RATE` for the infinite-bandwidth rows), `gammas`
-    and `keys`, one `jax.vmap` over the flattened grid (shape `(len(rate_caps) * len(gammas)
-    * len(keys),)`, rate caps slowest). **Returns:** a batched `Rollout`."""
+    and `keys`, one `jarc.batch_map` over the flattened grid (shape `(len(rate_caps) *
+    len(gammas) * len(keys),)`, rate caps slowest). **Returns:** a batched `Rollout`."""
     horizon = setup.horizon if horizon is None else horizon
     sample_period = setup.sample_period if sample_period is None else sample_period
     keys = [jax.random.key(s) for s in setup.seeds[:1]] if keys is None else keys
@@ -246,19 +247,22 @@ def exp2_batch(kind: str, setup: Seed2Setup, rate_caps, gammas=("tamed",), keys=
                                  occupation=occupation if kind == "etarc" else None)  # fmt: skip
     gains0 = gains_for(2, setup.gamma)
     y0 = initial_state(plant, reference, load)
-    _check(controller, gains0, plant, reference, load, y0)
+    _validate(plant, controller, gains0, load, reference, setup, y0)
     substeps = substeps_for(sample_period, setup.plant_step)
     grid = [(r, g, k) for r in rate_caps for g in gammas for k in keys]
     caps = jnp.asarray([float(r) for r, _, _ in grid])
     gam = jnp.stack([gamma_vector(g) for _, g, _ in grid])
     ks = jnp.stack([k for _, _, k in grid])
 
-    def one(cap, gamma, key):
+    def one(shared_gains, member):
+        cap, gamma, key = member
         ctrl = eqx.tree_at(lambda c: c.network.max_rate, controller, cap)
-        gains = eqx.tree_at(lambda g: g.Gamma, gains0, gamma)
+        gains = eqx.tree_at(lambda g: g.Gamma, shared_gains, gamma)
         return _simulate(plant, ctrl, gains, load, reference, setup, key, horizon, substeps, y0)
 
-    return jax.jit(jax.vmap(one))(caps, gam, ks)
+    # The shared gains are compile-time constants (closed over, not jit arguments): as jit
+    # arguments XLA folds fewer constants and the rollouts move by ~1e-12 relative.
+    return jax.jit(functools.partial(batch_map, one, gains0))((caps, gam, ks))
 
 
 def exp1_batch(kind: str, setup: Seed2Setup, gammas=("tamed",), keys=None,
@@ -275,18 +279,19 @@ def exp1_batch(kind: str, setup: Seed2Setup, gammas=("tamed",), keys=None,
     gains0 = gains_for(1, setup.gamma)
     gains0 = eqx.tree_at(lambda g: g.static_epsilon, gains0, setup.static_epsilon)
     y0 = initial_state(plant, reference, load)
-    _check(controller, gains0, plant, reference, load, y0)
+    _validate(plant, controller, gains0, load, reference, setup, y0)
     substeps = substeps_for(setup.sample_period, setup.plant_step)
     grid = [(g, k) for g in gammas for k in keys]
     gam = jnp.stack([gamma_vector(g) for g, _ in grid])
     ks = jnp.stack([k for _, k in grid])
 
-    def one(gamma, key):
-        gains = eqx.tree_at(lambda g: g.Gamma, gains0, gamma)
+    def one(shared_gains, member):
+        gamma, key = member
+        gains = eqx.tree_at(lambda g: g.Gamma, shared_gains, gamma)
         return _simulate(plant, controller, gains, load, reference, setup, key, horizon,
                          substeps, y0)  # fmt: skip
 
-    return jax.jit(jax.vmap(one))(gam, ks)
+    return jax.jit(functools.partial(batch_map, one, gains0))((gam, ks))
 
 
 def member(rollout: Rollout, i: int) -> Rollout:

@@ -87,6 +87,16 @@ from ._metrics import (
     quarter_car_metrics as quarter_car_metrics,
     rms as rms,
 )
+from ._montecarlo import (
+    cvar as cvar,
+    parameter_importance as parameter_importance,
+    plot_ecdf as plot_ecdf,
+    plot_failure_map as plot_failure_map,
+    plot_metric_vs_parameters as plot_metric_vs_parameters,
+    summarize as summarize,
+    wilson_interval as wilson_interval,
+    worst_members as worst_members,
+)
 from ._plants import (
     AbstractPlant as AbstractPlant,
     QuarterCar as QuarterCar,
@@ -183,6 +193,7 @@ __all__ = [
     "check_nonnegative",
     "check_positive",
     "current_saturation_fraction",
+    "cvar",
     "cylinder_metrics",
     "design_bandpass",
     "epsilon_from_occupation",
@@ -201,8 +212,12 @@ __all__ = [
     "num_samples",
     "nussbaum",
     "one_state_arc_law",
+    "parameter_importance",
+    "plot_ecdf",
+    "plot_failure_map",
     "plot_force_tracking",
     "plot_lyapunov_rate",
+    "plot_metric_vs_parameters",
     "project_rate",
     "projected_update",
     "quarter_car_metrics",
@@ -214,6 +229,7 @@ __all__ = [
     "smooth_sign",
     "smooth_sign_derivative",
     "sos_filter",
+    "summarize",
     "trigger_thresholds",
     "usable_cores",
     "use_cpu_cores",
@@ -221,4 +237,6 @@ __all__ = [
     "validate",
     "valve_current",
     "valve_gain_branches",
+    "wilson_interval",
+    "worst_members",
 ]

@@ -117,6 +117,7 @@ from ._signals import (
     IdealNetwork as IdealNetwork,
     ISO8608Road as ISO8608Road,
     LoadForce as LoadForce,
+    NetworkState as NetworkState,
     OccupationSchedule as OccupationSchedule,
     PiecewiseRoad as PiecewiseRoad,
     RateCap as RateCap,
@@ -124,8 +125,8 @@ from ._signals import (
     SensorChain as SensorChain,
     SineReference as SineReference,
     SineRoad as SineRoad,
+    WindowCount as WindowCount,
 )
-from ._signals.network import NetworkState as NetworkState, WindowCount as WindowCount
 from ._version import __version__ as __version__
 
 

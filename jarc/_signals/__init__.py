@@ -7,8 +7,10 @@ from .network import (
     AbstractNetwork as AbstractNetwork,
     CongestionDropout as CongestionDropout,
     IdealNetwork as IdealNetwork,
+    NetworkState as NetworkState,
     OccupationSchedule as OccupationSchedule,
     RateCap as RateCap,
+    WindowCount as WindowCount,
 )
 from .references import SCurveReference as SCurveReference, SineReference as SineReference
 from .roads import (

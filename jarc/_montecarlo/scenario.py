@@ -1,0 +1,170 @@
+"""A closed-loop run without its gains: what a Monte Carlo perturbs and a tuner evaluates."""
+
+from collections.abc import Callable
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from .._control.base import AbstractController
+from .._custom_types import Array, Key
+from .._engine.engine import Rollout, simulate, validate
+from .._engine.validation import check_positive, num_samples
+from .._metrics import cylinder_metrics, masked_mean, quarter_car_metrics
+from .._plants.base import AbstractPlant
+from .._plants.cylinder import SingleRodCylinder
+from .._plants.quarter_car import QuarterCar
+from .._signals.base import AbstractExogenous
+from .._signals.hardware import CurrentDriver, SensorChain
+
+
+#: The quarter car's Monte Carlo metrics (`quarter_car_scenario_metrics`), larger is worse.
+QUARTER_CAR_METRICS = (
+    "force_error_std",
+    "indicator_mean",
+    "indicator_max",
+    "body_acceleration_rms",
+    "suspension_travel_max",
+    "tyre_load_rms",
+    "current_saturation_fraction",
+)
+#: The cylinder's Monte Carlo metrics (`cylinder_scenario_metrics`), larger is worse.
+CYLINDER_METRICS = ("l1_mm_s", "l2sq_mm2_s", "max_mm", "transmissions_per_s", "drop_fraction")
+
+
+def quarter_car_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict[str, Array]:
+    """The quarter car's robustness metrics (all larger-is-worse):
+
+    - `force_error_std` (N): std of $F_a - F_d'$ over the run;
+    - `indicator_mean`, `indicator_max` (N): time-mean and max of the instability indicator
+      Ind(t) after `scenario.settle` s (the seed-1 study's constraint is the mean < 2.5 N: the
+      max is noise-dominated at about 2.5 N on a quiet run);
+    - `body_acceleration_rms` (m/s^2), `suspension_travel_max` (m), `tyre_load_rms` (N,
+      dynamic), `current_saturation_fraction` (-).
+    """
+    from .._metrics import instability_indicator
+
+    base = quarter_car_metrics(rollout)
+    settled = rollout.ts >= scenario.settle - 0.5 / rollout.sample_rate
+    ind = instability_indicator(rollout)
+    return {
+        "force_error_std": base["force_error_std"],
+        "indicator_mean": masked_mean(ind, settled),
+        "indicator_max": jnp.max(jnp.where(settled, ind, 0.0)),
+        "body_acceleration_rms": base["body_acceleration_rms"],
+        "suspension_travel_max": base["suspension_travel_max"],
+        "tyre_load_rms": base["tyre_load_rms"],
+        "current_saturation_fraction": base["current_saturation_fraction"],
+    }
+
+
+def cylinder_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict[str, Array]:
+    """The cylinder's robustness metrics over the whole run (`jarc.cylinder_metrics`):
+    `l1_mm_s` ($\\int|z_1|dt$), `l2sq_mm2_s` ($\\int z_1^2dt$), `max_mm` ($\\max|z_1|$),
+    `transmissions_per_s` and `drop_fraction` (of the sent packets)."""
+    full = cylinder_metrics(rollout, scenario.reference)
+    return {name: full[name] for name in CYLINDER_METRICS}
+
+
+def _default_metrics(plant) -> Callable:
+    if isinstance(plant, QuarterCar):
+        return quarter_car_scenario_metrics
+    if isinstance(plant, SingleRodCylinder):
+        return cylinder_scenario_metrics
+    raise ValueError(
+        f"Scenario.metrics: no default metrics for a {type(plant).__name__}; pass "
+        "metrics=fn(scenario, rollout) -> dict of scalars"
+    )
+
+
+class Scenario(eqx.Module):
+    """Everything of a closed-loop run except the gains: plant, controller, sensor, driver,
+    exogenous input, reference, initial state, horizon and substeps.
+
+    `scenario.rollout(gains, key)` is `jarc.simulate` with these pieces; `scenario.evaluate(gains,
+    key)` adds its metrics. The numeric fields of every piece are leaves, so
+    `jarc.Uncertainty.apply` can replace them with traced draws inside a `jax.vmap` (one
+    compiled program for a whole Monte Carlo batch).
+
+    **Fields:**
+
+    - `plant`: the *true* plant (what a Monte Carlo perturbs).
+    - `controller`: the controller with its *nominal* model.
+    - `exogenous`: road or load force (`jarc.AbstractExogenous`).
+    - `horizon` (s, static): a whole number of controller samples.
+    - `sensor`, `driver`: default `SensorChain.quarter_car()` and `CurrentDriver()`.
+    - `reference`: optional reference (the cylinder's S-curve).
+    - `y0`: initial plant state (default `plant.equilibrium()`).
+    - `substeps` (static): RK4 steps per sample.
+    - `settle` (s, static): metrics that need a settled run start here.
+    - `metrics` (static): `fn(scenario, rollout) -> dict` of larger-is-worse scalars; default
+      by plant: `quarter_car_scenario_metrics` or `cylinder_scenario_metrics`.
+    - `controller_for` (static): optional `fn(plant) -> controller` that builds the controller
+      from a plant's model (`jarc.Uncertainty(perturb_model=True)` uses it).
+    - `name` (static): a label for reports.
+    """
+
+    plant: AbstractPlant
+    controller: AbstractController
+    exogenous: AbstractExogenous
+    horizon: float = eqx.field(static=True)
+    sensor: SensorChain = eqx.field(default_factory=SensorChain.quarter_car)
+    driver: CurrentDriver = eqx.field(default_factory=CurrentDriver)
+    reference: object = None
+    y0: Array | None = None
+    substeps: int = eqx.field(static=True, default=10)
+    settle: float = eqx.field(static=True, default=0.5)
+    metrics: Callable | None = eqx.field(static=True, default=None)
+    controller_for: Callable | None = eqx.field(static=True, default=None)
+    name: str = eqx.field(static=True, default="scenario")
+
+    def __check_init__(self):
+        check_positive("Scenario.horizon", self.horizon, "s")
+        num_samples(self.horizon, 1.0 / self.controller.sample_period)
+        if int(self.substeps) != self.substeps or self.substeps < 1:
+            raise ValueError(
+                f"Scenario.substeps must be an integer >= 1, got {self.substeps} substeps"
+            )
+
+    @property
+    def metric_fn(self) -> Callable:
+        """The metric function in use (`metrics`, or the plant's default)."""
+        return _default_metrics(self.plant) if self.metrics is None else self.metrics
+
+    def validate(self, gains) -> None:
+        """`jarc.validate` on every piece and the gains (concrete values only)."""
+        validate(
+            self.plant,
+            self.controller,
+            gains,
+            self.exogenous,
+            sensor=self.sensor,
+            driver=self.driver,
+            reference=self.reference,
+            y0=self.y0,
+        )
+
+    def rollout(self, gains, key: Key) -> Rollout:
+        """`jarc.simulate` of this scenario with `gains` and `key` (no checks: call `validate`
+        once on concrete values first; inside `jit`/`vmap` they would be skipped anyway)."""
+        return simulate(
+            self.plant,
+            self.controller,
+            gains,
+            self.exogenous,
+            horizon=self.horizon,
+            key=key,
+            sensor=self.sensor,
+            driver=self.driver,
+            reference=self.reference,
+            y0=self.y0,
+            substeps=self.substeps,
+            validate=False,
+        )
+
+    def evaluate(self, gains, key: Key) -> dict[str, Array]:
+        """The metrics of one rollout plus `ok` and `failure_time` (s, inf when ok)."""
+        r = self.rollout(gains, key)
+        out = dict(self.metric_fn(self, r))
+        out["ok"] = r.ok
+        out["failure_time"] = r.failure_time
+        return out

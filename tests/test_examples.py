@@ -39,11 +39,17 @@ def _check_tune_p1_eps(out: str) -> None:
     assert losses[-1] < losses[0], out
 
 
+def _check_montecarlo_ecdf(out: str) -> None:
+    assert re.search(r"failures \d+/64: .*95% interval \[", out), out
+    assert re.search(rf"force_error_std cvar90: {NUMBER} N", out), out
+
+
 # what each example must print; an example without an entry must exit 0 and print something
 CHECKS = {
     "differentiable_plant.py": _check_differentiable_plant,
     "what_if_batch.py": _check_what_if_batch,
     "tune_p1_eps.py": _check_tune_p1_eps,
+    "montecarlo_ecdf.py": _check_montecarlo_ecdf,
 }
 SCRIPTS = sorted(p.name for p in EXAMPLES.glob("*.py"))
 

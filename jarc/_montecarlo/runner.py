@@ -130,6 +130,22 @@ def _compare_spec(old: dict, new: dict, where) -> None:
         )
 
 
+def montecarlo_member(scenario: Scenario, uncertainty: Uncertainty, key):
+    """The Monte Carlo's member function `fn(gains, i) -> (draw, values)`: member `i` of `key`
+    (an integer index, traceable), its draw, its perturbed scenario and its rollout's metrics
+    with `ok` and `failure_time` (`Scenario.evaluate`). `jax.vmap` or `jarc.batch_map` it over
+    member indices; `jarc.montecarlo` does, in fixed-width blocks."""
+    key = _as_key(key)
+
+    def member(gains, i):
+        member_key = jax.random.fold_in(key, i)
+        draw = uncertainty.draw(member_key, scenario)
+        s = uncertainty.apply(scenario, draw, member_key)
+        return draw, s.evaluate(gains, jax.random.fold_in(member_key, ROLLOUT_STREAM))
+
+    return member
+
+
 def montecarlo(
     scenario: Scenario,
     uncertainty: Uncertainty,
@@ -154,7 +170,7 @@ def montecarlo(
     writes) is padded at the end of the run; padded members are computed and dropped.
 
     With `out`, each finished chunk is written atomically to `out/chunks/`, with
-    `out/spec.json`; `resume=True` skips the chunks already there (a file cut short by a kill is
+    `out/spec.json`, and the merged members to `out/samples.npz` at the end; `resume=True` skips the chunks already there (a file cut short by a kill is
     recomputed) and fails, naming what differs, if `out` holds another specification.
 
     Under `jax.distributed.initialize` (one process per host), process $p$ of $P$ takes the
@@ -205,13 +221,7 @@ def montecarlo(
         if process == 0:
             _atomic_write_text(spec_path, json.dumps(spec, indent=2))
 
-    def member(gains, i):
-        member_key = jax.random.fold_in(key, i)
-        draw = uncertainty.draw(member_key, scenario)
-        s = uncertainty.apply(scenario, draw, member_key)
-        values = s.evaluate(gains, jax.random.fold_in(member_key, ROLLOUT_STREAM))
-        return draw, values
-
+    member = montecarlo_member(scenario, uncertainty, key)
     run_block = jax.jit(lambda g, idx: batch_map(member, g, idx, devices=devices))
 
     num_chunks = math.ceil(n / chunk)
@@ -241,12 +251,15 @@ def montecarlo(
                     if arrays is None:
                         raise RuntimeError(f"chunk {c} is missing after every process finished")
                     results[c] = arrays
-    merged = (
-        {k: np.concatenate([results[c][k] for c in sorted(results)]) for k in results[mine[0]]}
-        if results
-        else {}
-    )
-    return _result(merged, spec, time.perf_counter() - start, len(devices), processes)
+    if not results:
+        raise RuntimeError(f"process {process} of {processes} had no chunk: use fewer processes")
+    keys = results[min(results)]
+    merged = {k: np.concatenate([results[c][k] for c in sorted(results)]) for k in keys}
+    order = scenario.metric_order
+    result = _result(merged, spec, time.perf_counter() - start, len(devices), processes, order)
+    if out_dir is not None and process == 0:
+        _atomic_savez(out_dir / "samples.npz", result.samples())
+    return result
 
 
 def _run_chunk(run_block, gains, index: np.ndarray, width: int, n: int) -> dict:
@@ -264,7 +277,7 @@ def _run_chunk(run_block, gains, index: np.ndarray, width: int, n: int) -> dict:
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
-def _result(arrays: dict, spec: dict, seconds: float, devices: int, processes: int):
+def _result(arrays: dict, spec: dict, seconds: float, devices: int, processes: int, order=None):
     ok = arrays["value/ok"].astype(bool)
     failure_time = arrays["value/failure_time"].astype(float)
     draws = {k[5:]: v for k, v in arrays.items() if k.startswith("draw/")}
@@ -273,9 +286,12 @@ def _result(arrays: dict, spec: dict, seconds: float, devices: int, processes: i
         for k, v in arrays.items()
         if k.startswith("value/") and k not in ("value/ok", "value/failure_time")
     }
+    if order is not None:
+        metrics = {name: metrics[name] for name in order}
     summary = summarize(metrics, ok)
     summary["worst"] = {
-        name: worst_members(values, ok, draws, k=5) for name, values in metrics.items()
+        name: worst_members(values, ok, draws, k=5, failure_time=failure_time)
+        for name, values in metrics.items()
     }
     return MonteCarloResult(
         index=arrays["index"],

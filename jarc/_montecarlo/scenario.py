@@ -100,6 +100,9 @@ class Scenario(eqx.Module):
       by plant: `quarter_car_scenario_metrics` or `cylinder_scenario_metrics`.
     - `controller_for` (static): optional `fn(plant) -> controller` that builds the controller
       from a plant's model (`jarc.Uncertainty(perturb_model=True)` uses it).
+    - `initial_state` (static): optional `fn(scenario) -> y0` used instead of `y0`, so a
+      perturbed plant or load starts from its own equilibrium (the cylinder's pressures balance
+      the load at $t = 0$).
     - `name` (static): a label for reports.
     """
 
@@ -115,6 +118,7 @@ class Scenario(eqx.Module):
     settle: float = eqx.field(static=True, default=0.5)
     metrics: Callable | None = eqx.field(static=True, default=None)
     controller_for: Callable | None = eqx.field(static=True, default=None)
+    initial_state: Callable | None = eqx.field(static=True, default=None)
     name: str = eqx.field(static=True, default="scenario")
 
     def __check_init__(self):
@@ -130,6 +134,22 @@ class Scenario(eqx.Module):
         """The metric function in use (`metrics`, or the plant's default)."""
         return _default_metrics(self.plant) if self.metrics is None else self.metrics
 
+    @property
+    def metric_order(self) -> tuple[str, ...] | None:
+        """The metric names in report order for the default metrics (None for a custom `metrics`
+        function: its names are then reported sorted)."""
+        fn = self.metric_fn
+        if fn is quarter_car_scenario_metrics:
+            return QUARTER_CAR_METRICS
+        if fn is cylinder_scenario_metrics:
+            return CYLINDER_METRICS
+        return None
+
+    def initial_y0(self):
+        """The initial plant state: `initial_state(self)` when given, else `y0` (None: the
+        plant's `equilibrium()`)."""
+        return self.y0 if self.initial_state is None else self.initial_state(self)
+
     def validate(self, gains) -> None:
         """`jarc.validate` on every piece and the gains (concrete values only)."""
         validate(
@@ -140,7 +160,7 @@ class Scenario(eqx.Module):
             sensor=self.sensor,
             driver=self.driver,
             reference=self.reference,
-            y0=self.y0,
+            y0=self.initial_y0(),
         )
 
     def rollout(self, gains, key: Key) -> Rollout:
@@ -156,7 +176,7 @@ class Scenario(eqx.Module):
             sensor=self.sensor,
             driver=self.driver,
             reference=self.reference,
-            y0=self.y0,
+            y0=self.initial_y0(),
             substeps=self.substeps,
             validate=False,
         )

@@ -1,6 +1,7 @@
 """Named distributions over the fields of a `jarc.Scenario`: what a Monte Carlo draws per member."""
 
 import abc
+import dataclasses
 import hashlib
 import json
 import math
@@ -479,8 +480,9 @@ def _field_names(scenario, name: str):
             obj = obj[int(step[1:-1])] if step.startswith("[") else getattr(obj, step)
         except (AttributeError, IndexError, TypeError):
             break
-    fields = getattr(type(obj), "__dataclass_fields__", {})
-    return sorted(f for f in fields if not f.startswith("_"))
+    if not dataclasses.is_dataclass(obj):
+        return []
+    return sorted(f.name for f in dataclasses.fields(obj) if not f.name.startswith("_"))
 
 
 def _check_value(scenario, name: str, value: float) -> None:

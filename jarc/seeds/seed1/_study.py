@@ -25,16 +25,21 @@ from jarc import (
     OneStateARC,
     PiecewiseRoad,
     QuarterCar,
+    RelativeUniform,
     Rollout,
+    Scenario,
     SensorChain,
     SineRoad,
     TwoStateARC,
     TwoStateARCGains,
+    Uncertainty,
+    Uniform,
     ValveCancellation,
     batch_map,
     check_positive,
     force_error_std,
     instability_indicator,
+    iso8608_class_mix,
     masked_mean,
     masked_rms,
     masked_std,
@@ -268,30 +273,21 @@ def scenarios(setup: Seed1Setup = Seed1Setup()) -> dict[str, Seed1Scenario]:
 
 
 def run_scenario(scenario: Seed1Scenario, setup: Seed1Setup, key) -> Rollout:
-    """Simulate one scenario (jit-compiled once per call)."""
-    plant = make_plant(setup)
-    controller = make_controller(scenario.kind, setup, scenario.sample_rate, plant)
-    gains = with_design(
-        controller.default_gains(), eps=scenario.eps, filter_frequency=setup.filter_frequency
-    )
-    sensor = make_sensor(setup)
-    substeps = substeps_for(scenario.sample_rate, setup)
+    """Simulate one figure's run through its `jarc.Scenario` (`make_scenario`), jit-compiled
+    once per call, with the figure's constant $\varepsilon$."""
     num_samples(scenario.horizon, scenario.sample_rate)
-    validate(plant, controller, gains, scenario.road, sensor=sensor)
+    base, _ = make_scenario(
+        scenario.kind, setup, horizon=scenario.horizon, sample_rate=scenario.sample_rate,
+        road=scenario.road,
+    )  # fmt: skip
+    gains = with_design(
+        base.controller.default_gains(), eps=scenario.eps, filter_frequency=setup.filter_frequency
+    )
+    base.validate(gains)
 
     @jax.jit
     def run(gains, road, key):
-        return simulate(
-            plant,
-            controller,
-            gains,
-            road,
-            horizon=scenario.horizon,
-            key=key,
-            sensor=sensor,
-            substeps=substeps,
-            validate=False,
-        )
+        return eqx.tree_at(lambda s: s.exogenous, base, road).rollout(gains, key)
 
     return jax.block_until_ready(run(gains, scenario.road, key))
 
@@ -719,3 +715,96 @@ def claim_sampling_order(study: SamplingStudy):
         strict |= req["cancellation"] < req["one_state"]
     measured["required_rates"] = rows
     return _claim(ordered and strict, measured, paper)
+
+
+# --- Monte Carlo scenarios and the default uncertainty ----------------------------------------
+
+#: The Monte Carlo names of the study's controllers (`jarc montecarlo quarter-car --controller`).
+MONTECARLO_CONTROLLERS = {
+    "one-state": "one_state",
+    "two-state": "two_state",
+    "cancellation": "cancellation",
+    "eps-adaptive": "epsilon_adaptation",
+}
+
+
+def make_scenario(
+    kind: str = "one_state",
+    setup: Seed1Setup = Seed1Setup(),
+    *,
+    horizon: float = 3.0,
+    sample_rate: float | None = None,
+    road=None,
+) -> tuple[Scenario, object]:
+    """A `jarc.Scenario` of the study's quarter car with controller `kind` (a
+    `CONTROLLER_KINDS` name or a `MONTECARLO_CONTROLLERS` key), and the controller's design
+    gains: the setup's plant, sensor, mismatched controller model and $F_d'$ corner, the base sine
+    road (or `road`), `horizon` s at `sample_rate` Hz (default `setup.sample_rate`, or
+    `setup.adaptation_sample_rate` for the eps adaptation, as in Figs. 12-15).
+
+    **Returns:** `(scenario, gains)`.
+    """
+    kind = MONTECARLO_CONTROLLERS.get(kind, kind)
+    if kind not in CONTROLLER_KINDS:
+        raise ValueError(
+            f"controller must be one of {sorted(MONTECARLO_CONTROLLERS)} (or {CONTROLLER_KINDS}), "
+            f"got {kind!r}"
+        )
+    if sample_rate is None:
+        sample_rate = (
+            setup.adaptation_sample_rate if kind == "epsilon_adaptation" else setup.sample_rate
+        )
+    plant = make_plant(setup)
+    controller = make_controller(kind, setup, sample_rate, plant)
+    gains = with_design(
+        controller.default_gains(), eps=setup.eps_design, filter_frequency=setup.filter_frequency
+    )
+    road = (
+        SineRoad(amplitude=setup.road_amplitude, frequency=setup.road_frequency)
+        if road is None
+        else road
+    )
+    scenario = Scenario(
+        plant=plant,
+        controller=controller,
+        exogenous=road,
+        horizon=horizon,
+        sensor=make_sensor(setup),
+        substeps=substeps_for(sample_rate, setup),
+        settle=setup.settle,
+        controller_for=lambda p: make_controller(kind, setup, sample_rate, p),
+        name=f"seed1 {kind}",
+    )
+    return scenario, gains
+
+
+def default_uncertainty() -> Uncertainty:
+    """The quarter car's default robustness set (the paper gives none; each spread is ours):
+
+    - `plant.sprung_mass` +-20 %: one occupant to a loaded car on a 243 kg corner;
+    - `plant.unsprung_mass` +-10 %, `plant.suspension_stiffness` +-10 %,
+      `plant.suspension_damping` +-20 %: part tolerances and wear;
+    - `plant.tyre_stiffness` +-15 %: inflation pressure;
+    - `plant.bulk_modulus` +-30 %: entrained air, the least known hydraulic number;
+    - `plant.servo_valve_time_constant` +-20 %: the lag that destabilises the one-state ARC;
+    - `road.roughness`: ISO 8608 classes A, B, C (motorway to an average minor road), equally
+      likely; `road.speed` uniform 10-30 m/s (36-108 km/h): a random road per member;
+    - `sensor.noise_scale` uniform 0.5-2 times the sheet's noise.
+
+    The controller keeps its nominal model (the uncertainty perturbs the true plant only).
+    """
+    return Uncertainty(
+        {
+            "plant.sprung_mass": RelativeUniform(0.2),
+            "plant.unsprung_mass": RelativeUniform(0.1),
+            "plant.suspension_stiffness": RelativeUniform(0.1),
+            "plant.suspension_damping": RelativeUniform(0.2),
+            "plant.tyre_stiffness": RelativeUniform(0.15),
+            "plant.bulk_modulus": RelativeUniform(0.3),
+            "plant.servo_valve_time_constant": RelativeUniform(0.2),
+            "road.roughness": iso8608_class_mix(("A", "B", "C")),
+            "road.speed": Uniform(10.0, 30.0),
+            "sensor.noise_scale": Uniform(0.5, 2.0),
+        },
+        label="seed1 default",
+    )

@@ -6,6 +6,7 @@ to build the experiments (references, initial state, sensor, driver, substeps ru
 from ._report import CLAIM_KEYS as CLAIM_KEYS, reproduce as reproduce
 from ._study import (
     DECIDING_METRICS as DECIDING_METRICS,
+    MONTECARLO_CONTROLLERS as MONTECARLO_CONTROLLERS,
     PAPER_TABLE1 as PAPER_TABLE1,
     UNLIMITED_RATE as UNLIMITED_RATE,
     Seed2Setup as Seed2Setup,
@@ -19,15 +20,19 @@ from ._study import (
     claim_no_zeno as claim_no_zeno,
     claim_unlimited_arc_beats_rc as claim_unlimited_arc_beats_rc,
     claim_unlimited_arc_best as claim_unlimited_arc_best,
+    default_uncertainty as default_uncertainty,
     exp1_batch as exp1_batch,
     exp2_batch as exp2_batch,
     initial_state as initial_state,
     make_controller as make_controller,
     make_driver as make_driver,
+    make_network as make_network,
     make_plant as make_plant,
     make_reference as make_reference,
+    make_scenario as make_scenario,
     make_sensor as make_sensor,
     member as member,
     metrics_dict as metrics_dict,
+    out_of_bounds_uncertainty as out_of_bounds_uncertainty,
     substeps_for as substeps_for,
 )

@@ -33,10 +33,13 @@ from jarc import (
     OccupationSchedule,
     RateCap,
     Rollout,
+    Scenario,
     SCurveReference,
     SensorChain,
     SingleRodCylinder,
     TimeTrigger,
+    Uncertainty,
+    Uniform,
     batch_map,
     check_in_range,
     check_nonnegative,
@@ -475,3 +478,129 @@ __all__ = [
     "member",
     "metrics_dict",
 ]
+
+
+# --- Monte Carlo scenarios and the default uncertainty ----------------------------------------
+
+#: The Monte Carlo names of the controllers (`jarc montecarlo cylinder --controller`).
+MONTECARLO_CONTROLLERS = ("rc", "arc", "etarc", "c1", "c2")
+
+
+def make_network(spec: str, sample_period: float):
+    """A network from its command-line name: `"ideal"`, `"ratecap:R"` (a `RateCap` at R
+    updates/s, stochastic drops) or `"congestion"` (`CongestionDropout` with the Exp. 1
+    idle/congested schedule of `Seed2Setup`)."""
+    from jarc import IdealNetwork
+
+    if spec == "ideal":
+        return IdealNetwork(sample_period=sample_period)
+    if spec.startswith("ratecap:"):
+        rate = float(spec.split(":", 1)[1])
+        check_positive("network rate cap", rate, "updates/s")
+        return RateCap(sample_period=sample_period, max_rate=rate)
+    if spec == "congestion":
+        setup = Seed2Setup()
+        schedule = OccupationSchedule((0.0, float(setup.exp1_switch_time)),
+                                      tuple(float(v) for v in setup.exp1_levels))  # fmt: skip
+        return CongestionDropout(sample_period=sample_period, occupation_schedule=schedule)
+    raise ValueError(f"network must be 'ideal', 'ratecap:RATE' or 'congestion', got {spec!r}")
+
+
+def _equilibrium_start(scenario):
+    """At rest at $x_d(0)$ with the pressures balancing the load at $t = 0$ (sheet 1.2), for the
+    scenario's own (perhaps perturbed) plant and load."""
+    return scenario.plant.equilibrium_state(
+        scenario.reference(0.0)[0], scenario.exogenous.inputs(0.0)[0]
+    )
+
+
+def make_scenario(
+    kind: str = "etarc",
+    setup: Seed2Setup = Seed2Setup(),
+    *,
+    network: str = "ideal",
+    experiment: int = 2,
+    horizon: float | None = None,
+    gamma: str | None = None,
+):
+    """A `jarc.Scenario` of the seed-2 cylinder with controller `kind` (rc, arc, etarc, c1,
+    c2) over `network` (see `make_network`), the experiment's S-curve and load force, the sheet's
+    true plant, ideal sensors, +-10 V saturation, starting at rest with the pressures balancing
+    the load (per member); `horizon` s (default `setup.horizon`, 30 s). The ET-ARC trigger sees
+    `setup.exp2_occupation` % (Eq. 37) unless the network reports its own. `gamma`: "paper" or
+    "tamed" $\\Gamma$ (default `setup.gamma`).
+
+    **Returns:** `(scenario, gains)` with the paper's gains of the experiment.
+    """
+    if kind not in MONTECARLO_CONTROLLERS:
+        raise ValueError(f"controller must be one of {MONTECARLO_CONTROLLERS}, got {kind!r}")
+    horizon = setup.horizon if horizon is None else horizon
+    net = make_network(network, setup.sample_period)
+    occupation = setup.exp2_occupation if (kind == "etarc" and network == "ideal") else None
+    controller = make_controller(kind, setup, net, occupation=occupation)
+    gains = gains_for(experiment, setup.gamma if gamma is None else gamma)
+    if kind == "c2":
+        gains = eqx.tree_at(lambda g: g.static_epsilon, gains, setup.static_epsilon)
+    scenario = Scenario(
+        plant=make_plant(setup),
+        controller=controller,
+        exogenous=LoadForce(),
+        horizon=horizon,
+        sensor=make_sensor(setup),
+        driver=make_driver(),
+        reference=make_reference(experiment),
+        substeps=substeps_for(setup.sample_period, setup.plant_step),
+        settle=0.0,
+        initial_state=_equilibrium_start,
+        name=f"seed2 {kind} {network}",
+    )
+    return scenario, gains
+
+
+def default_uncertainty() -> Uncertainty:
+    """The cylinder's default robustness set: the true parameters drawn *inside* the ARC's known
+    bounds $\\Omega_\\theta$ of Sec. IV-A (so the adaptation's premise holds), and the load:
+
+    - `plant.mass` 60-90 kg ($\\theta_1 = 1/M \\in [0.011, 0.017]$, bounds [0.01, 0.02]);
+    - `plant.viscous_friction_coefficient` 50-200 N s/m ($B_f/M \\in [0.56, 3.3]$, bounds
+      [0.3, 4]); `plant.coulomb_friction_coefficient` 30-100 N ($A_f/M \\in [0.33, 1.7]$,
+      bounds [0.1, 2]);
+    - `plant.bulk_modulus` 7.5e8-1.5e9 Pa (bounds [7e8, 2e9]);
+    - `plant.leakage_flow_1`, `plant.leakage_flow_2` 0-6e-8 m^3/s ($\\beta_eD \\le 90$, bounds
+      +-120 Pa m^3/s);
+    - `exogenous.mean` -150 to 50 N and `exogenous.amplitude` 0-40 N: the load force
+      ($\\bar F/M$ stays inside +-4 m/s^2).
+
+    `out_of_bounds_uncertainty()` is the labelled set that leaves the bounds.
+    """
+    return Uncertainty(
+        {
+            "plant.mass": Uniform(60.0, 90.0),
+            "plant.viscous_friction_coefficient": Uniform(50.0, 200.0),
+            "plant.coulomb_friction_coefficient": Uniform(30.0, 100.0),
+            "plant.bulk_modulus": Uniform(7.5e8, 1.5e9),
+            "plant.leakage_flow_1": Uniform(0.0, 6e-8),
+            "plant.leakage_flow_2": Uniform(0.0, 6e-8),
+            "exogenous.mean": Uniform(-150.0, 50.0),
+            "exogenous.amplitude": Uniform(0.0, 40.0),
+        },
+        label="seed2 default (inside the ARC bounds)",
+    )
+
+
+def out_of_bounds_uncertainty() -> Uncertainty:
+    """A labelled set whose true parameters leave the ARC's bounds: mass 40-130 kg (1/M down to
+    0.0077 < 0.01), bulk modulus 5e8-2.5e9 Pa, leakage up to 1e-7 m^3/s; load as the default."""
+    return Uncertainty(
+        {
+            "plant.mass": Uniform(40.0, 130.0),
+            "plant.viscous_friction_coefficient": Uniform(50.0, 300.0),
+            "plant.coulomb_friction_coefficient": Uniform(30.0, 150.0),
+            "plant.bulk_modulus": Uniform(5e8, 2.5e9),
+            "plant.leakage_flow_1": Uniform(0.0, 1e-7),
+            "plant.leakage_flow_2": Uniform(0.0, 1e-7),
+            "exogenous.mean": Uniform(-150.0, 50.0),
+            "exogenous.amplitude": Uniform(0.0, 40.0),
+        },
+        label="seed2 out of the ARC bounds",
+    )

@@ -125,7 +125,9 @@ from ._signals import (
     SensorChain as SensorChain,
     SineReference as SineReference,
     SineRoad as SineRoad,
+    TabulatedRoad as TabulatedRoad,
     WindowCount as WindowCount,
+    iso8608_road as iso8608_road,
 )
 from ._version import __version__ as __version__
 
@@ -174,6 +176,7 @@ __all__ = [
     "SineRoad",
     "SingleRodCylinder",
     "TAMED_GAMMA",
+    "TabulatedRoad",
     "TimeTrigger",
     "TriggerDecision",
     "TriggerState",
@@ -204,6 +207,7 @@ __all__ = [
     "instability_indicator",
     "integrate_fixed",
     "inter_event_times",
+    "iso8608_road",
     "lqr_gain",
     "lyapunov_rate_grid",
     "masked_mean",

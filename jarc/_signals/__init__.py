@@ -20,4 +20,6 @@ from .roads import (
     ISO8608Road as ISO8608Road,
     PiecewiseRoad as PiecewiseRoad,
     SineRoad as SineRoad,
+    TabulatedRoad as TabulatedRoad,
+    iso8608_road as iso8608_road,
 )

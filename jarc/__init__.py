@@ -142,7 +142,9 @@ from ._signals import (
     SensorChain as SensorChain,
     SineReference as SineReference,
     SineRoad as SineRoad,
+    TabulatedRoad as TabulatedRoad,
     WindowCount as WindowCount,
+    iso8608_road as iso8608_road,
 )
 from ._version import __version__ as __version__
 
@@ -201,6 +203,7 @@ __all__ = [
     "SineRoad",
     "SingleRodCylinder",
     "TAMED_GAMMA",
+    "TabulatedRoad",
     "TimeTrigger",
     "TriggerDecision",
     "TriggerState",
@@ -235,6 +238,7 @@ __all__ = [
     "integrate_fixed",
     "inter_event_times",
     "iso8608_class_mix",
+    "iso8608_road",
     "lqr_gain",
     "lyapunov_rate_grid",
     "masked_mean",

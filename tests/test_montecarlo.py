@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -61,7 +62,7 @@ def test_draws_follow_the_member_keys(quarter_car):
     draw = {k: v[0] for k, v in direct.items()}
     member = uncertainty.apply(scenario, draw, jax.random.key(0))
     assert float(member.plant.sprung_mass) == pytest.approx(float(mass[0]))
-    assert member.controller is scenario.controller
+    assert eqx.tree_equal(member.controller, scenario.controller)
 
 
 def test_perturbed_members_differ_and_the_nominal_set_repeats_the_nominal(quarter_car):
@@ -212,6 +213,7 @@ def test_cylinder_members_start_from_their_own_equilibrium():
 
 _DEVICES = """
 import json, sys
+import equinox as eqx
 import jax
 import jarc
 jarc.use_cpu_devices(int(sys.argv[1]))
@@ -242,6 +244,7 @@ def test_the_same_members_on_one_and_two_devices():
 
 _KILLED = """
 import sys
+import equinox as eqx
 import jax
 jax.config.update("jax_enable_x64", True)
 import jarc
@@ -375,6 +378,8 @@ def test_perturb_model_rebuilds_the_controller_from_the_drawn_plant(quarter_car)
     # the model's theta1 bound, 0.9 beta / V (seed 1), follows the drawn bulk modulus
     assert float(rebuilt.theta1_min) == pytest.approx(nominal * 5.5e7 / 4.4e7, rel=1e-12)
     assert both.to_json()["perturb_model"] is True
-    bare = jarc.Scenario(scenario.plant, scenario.controller, scenario.exogenous, horizon=0.1)
+    bare = jarc.Scenario(
+        scenario.plant, scenario.controller, scenario.exogenous, horizon=0.1, settle=0.05
+    )
     with pytest.raises(ValueError, match="perturb_model needs Scenario.controller_for"):
         both.validate(bare)

@@ -124,6 +124,10 @@ class Scenario(eqx.Module):
     def __check_init__(self):
         check_positive("Scenario.horizon", self.horizon, "s")
         num_samples(self.horizon, 1.0 / self.controller.sample_period)
+        if not 0.0 <= self.settle < self.horizon:
+            raise ValueError(
+                f"Scenario.settle must lie in [0, horizon = {self.horizon}) s, got {self.settle} s"
+            )
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ValueError(
                 f"Scenario.substeps must be an integer >= 1, got {self.substeps} substeps"

@@ -740,7 +740,8 @@ def make_scenario(
     `CONTROLLER_KINDS` name or a `MONTECARLO_CONTROLLERS` key), and the controller's design
     gains: the setup's plant, sensor, mismatched controller model and $F_d'$ corner, the base sine
     road (or `road`), `horizon` s at `sample_rate` Hz (default `setup.sample_rate`, or
-    `setup.adaptation_sample_rate` for the eps adaptation, as in Figs. 12-15).
+    `setup.adaptation_sample_rate` for the eps adaptation, as in Figs. 12-15). Settled metrics
+    start at `setup.settle` (0.5 s), or at half the horizon when that is shorter.
 
     **Returns:** `(scenario, gains)`.
     """
@@ -771,7 +772,7 @@ def make_scenario(
         horizon=horizon,
         sensor=make_sensor(setup),
         substeps=substeps_for(sample_rate, setup),
-        settle=setup.settle,
+        settle=min(setup.settle, 0.5 * horizon),
         controller_for=lambda p: make_controller(kind, setup, sample_rate, p),
         name=f"seed1 {kind}",
     )

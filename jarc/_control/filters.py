@@ -122,7 +122,10 @@ def rolling_std(x: Float[Array, " time"], window: int) -> Float[Array, " time"]:
     n = x.shape[0]
     idx = jnp.arange(n)[:, None] - jnp.arange(window)[None, :]
     valid = idx >= 0
-    vals = jnp.where(valid, x[jnp.clip(idx, 0)], 0.0)
+    # column j is x delayed by j samples (zeros before the start): static slices, not a gather
+    # of x[idx] (a gather under vmap cost as much as the quarter car's rollout itself)
+    shifted = [x] + [jnp.concatenate([jnp.zeros(j, x.dtype), x[: n - j]]) for j in range(1, window)]
+    vals = jnp.where(valid, jnp.stack(shifted, axis=1), 0.0)
     count = jnp.sum(valid, axis=1)
     mean = jnp.sum(vals, axis=1) / count
     dev = jnp.where(valid, vals - mean[:, None], 0.0)

@@ -9,7 +9,14 @@ from .._control.base import AbstractController
 from .._custom_types import Array, Key
 from .._engine.engine import Rollout, simulate, validate
 from .._engine.validation import check_positive, num_samples
-from .._metrics import cylinder_metrics, masked_mean, quarter_car_metrics
+from .._metrics import (
+    current_saturation_fraction,
+    cylinder_metrics,
+    force_error_std,
+    instability_indicator,
+    masked_mean,
+    rms,
+)
 from .._plants.base import AbstractPlant
 from .._plants.cylinder import SingleRodCylinder
 from .._plants.quarter_car import QuarterCar
@@ -41,19 +48,17 @@ def quarter_car_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict
     - `body_acceleration_rms` (m/s^2), `suspension_travel_max` (m), `tyre_load_rms` (N,
       dynamic), `current_saturation_fraction` (-).
     """
-    from .._metrics import instability_indicator
-
-    base = quarter_car_metrics(rollout)
+    ind = instability_indicator(rollout)  # computed once for both statistics
     settled = rollout.ts >= scenario.settle - 0.5 / rollout.sample_rate
-    ind = instability_indicator(rollout)
+    out = rollout.outputs
     return {
-        "force_error_std": base["force_error_std"],
+        "force_error_std": force_error_std(rollout),
         "indicator_mean": masked_mean(ind, settled),
         "indicator_max": jnp.max(jnp.where(settled, ind, 0.0)),
-        "body_acceleration_rms": base["body_acceleration_rms"],
-        "suspension_travel_max": base["suspension_travel_max"],
-        "tyre_load_rms": base["tyre_load_rms"],
-        "current_saturation_fraction": base["current_saturation_fraction"],
+        "body_acceleration_rms": rms(out["body_acceleration"], rollout),
+        "suspension_travel_max": jnp.max(jnp.abs(out["suspension_deflection"])),
+        "tyre_load_rms": rms(out["tyre_load"], rollout),
+        "current_saturation_fraction": current_saturation_fraction(rollout),
     }
 
 

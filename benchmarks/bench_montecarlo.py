@@ -67,7 +67,7 @@ print(json.dumps({"wall": wall, "rss_mb": rss, "value": value, "failures": failu
 
 
 def _run(**args):
-    defaults = dict(devices=None, horizon=3.0, roads=True, chunk=1024, block=32, mode="montecarlo")
+    defaults = dict(devices=None, horizon=3.0, roads=True, chunk=1024, block=128, mode="montecarlo")
     args = {**defaults, **args}
     out = subprocess.run(
         [sys.executable, "-c", CHILD, json.dumps(args)],
@@ -84,7 +84,7 @@ def _run_processes(n, horizon, processes=2):
     procs = []
     start = time.perf_counter()
     for p in range(processes):
-        args = dict(devices=1, horizon=horizon, roads=True, chunk=256, block=32, n=n,
+        args = dict(devices=1, horizon=horizon, roads=True, chunk=256, block=128, n=n,
                     mode="montecarlo", coordinator=f"127.0.0.1:{port}", processes=processes,
                     process=p, out=out)  # fmt: skip
         procs.append(subprocess.Popen([sys.executable, "-c", CHILD, json.dumps(args)],

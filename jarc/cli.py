@@ -426,7 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
         m = mc_sub.add_parser(system, help=f"{text}: robustness over the default uncertainty")
         m.add_argument("--n", type=int, default=None, help=f"members (default {d['n']})")
         m.add_argument("--chunk", type=int, default=256, help="members per chunk file (>= 2)")
-        m.add_argument("--block", type=int, default=32, help="members per device per call")
+        m.add_argument("--block", type=int, default=128, help="members per device per call")
         m.add_argument("--controller", default=None,
                        help=f"comma-separated controllers (default {d['controller']})")  # fmt: skip
         m.add_argument("--horizon", type=float, default=None, help=f"s (default {d['horizon']:g})")

@@ -21,12 +21,13 @@ from .statistics import summarize, worst_members
 from .uncertainty import ROLLOUT_STREAM, Uncertainty
 
 
-#: Members per device in one compiled call. Every member is always computed in a vmap of this
+#: Members per device in one compiled call (128: 10,000 quarter-car members x 3 s took 40 s
+#: on 2 cores against 47 s at 32, compile included). Every member is always computed in a vmap of this
 #: width per device, whatever the chunk size, the member count or the number of devices: a
 #: member's metrics are then bit-identical across all of them (measured: the same member's
 #: force-error std inside vmaps of 2 and 4 members differs by 3e-14, since XLA vectorises the
 #: time reductions differently per width; a fixed width removes that).
-DEFAULT_BLOCK = 32
+DEFAULT_BLOCK = 128
 
 
 @dataclasses.dataclass

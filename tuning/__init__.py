@@ -1,0 +1,55 @@
+"""Robust gradient tuning of jarc's controller gains.
+
+Built on jarc's public API only (jarc never imports this package): a `GainSpace` says which
+gains move within which physical bounds, an `Objective` scores a batch of Monte Carlo members
+(metric terms, a risk over the batch, constraint penalties, a fixed price for a failure),
+`loss_and_grad` gives its pathwise gradient through the rollouts' discrete adjoint and
+`check_gradient` compares it with finite differences, `tune` runs the optax loop with a
+validation set, and `save_gains` / `load_gains` keep the result on disk.
+"""
+
+from ._estimators import (
+    check_gradient as check_gradient,
+    loss_and_grad as loss_and_grad,
+    make_loss as make_loss,
+)
+from ._gains import (
+    GAIN_UNITS as GAIN_UNITS,
+    GainSpace as GainSpace,
+    get_gain as get_gain,
+    set_gain as set_gain,
+    unit_of as unit_of,
+)
+from ._io import load_gains as load_gains, save_gains as save_gains
+from ._loop import TuneResult as TuneResult, default_optimizer as default_optimizer, tune as tune
+from ._objective import (
+    DEFAULT_CONSTRAINTS as DEFAULT_CONSTRAINTS,
+    Constraint as Constraint,
+    Objective as Objective,
+    cvar as cvar,
+    parse_risk as parse_risk,
+    risk_statistic as risk_statistic,
+)
+
+
+__all__ = [
+    "DEFAULT_CONSTRAINTS",
+    "GAIN_UNITS",
+    "Constraint",
+    "GainSpace",
+    "Objective",
+    "TuneResult",
+    "check_gradient",
+    "cvar",
+    "default_optimizer",
+    "get_gain",
+    "load_gains",
+    "loss_and_grad",
+    "make_loss",
+    "parse_risk",
+    "risk_statistic",
+    "save_gains",
+    "set_gain",
+    "tune",
+    "unit_of",
+]

@@ -1,0 +1,185 @@
+"""The tuning loop: optax steps on the pathwise gradient, validation, early stopping."""
+
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from ._estimators import _member_indices, make_loss
+
+
+@dataclasses.dataclass(frozen=True)
+class TuneResult:
+    """What `tune` found.
+
+    **Fields:**
+
+    - `gains`: the best gains by validation loss (the base gains when no step beat them).
+    - `z`: their tuning vector (NumPy, shape `(space.size,)`).
+    - `best_step`: the step after which `gains` was reached (0: the start).
+    - `best_val_loss`, `start_val_loss`: validation losses of `gains` and of the start.
+    - `history`: one dict per step: `step` (1, 2, ...), `loss` (training loss before the
+        step's update), `grad_norm` (of the raw gradient), `val_loss` (after the update; None
+        for a skipped step), `skipped` (the loss or the gradient was not finite).
+    - `skipped`: the number of skipped steps.
+    - `stopped`: why the loop ended (`"steps"` or `"patience"`).
+    - `traces`: how many times the training step was traced (1 when nothing recompiled).
+    - `wall_time`: seconds, compilation included.
+    """
+
+    gains: object
+    z: np.ndarray
+    best_step: int
+    best_val_loss: float
+    start_val_loss: float
+    history: list
+    skipped: int
+    stopped: str
+    traces: int
+    wall_time: float
+
+
+def default_optimizer(steps: int, learning_rate: float = 0.05) -> optax.GradientTransformation:
+    """Adam on a cosine-decayed rate (from `learning_rate` to 10 % of it over `steps`) after
+    clipping the gradient's global norm to 1: with $z$ in log coordinates a step changes a gain
+    by at most ~`learning_rate` relative (5 % by default), whatever the loss's scale."""
+    schedule = optax.cosine_decay_schedule(learning_rate, decay_steps=max(steps, 1), alpha=0.1)
+    return optax.chain(optax.clip_by_global_norm(1.0), optax.adam(schedule))
+
+
+def tune(
+    space,
+    objective,
+    scenario,
+    uncertainty,
+    base_gains,
+    *,
+    steps: int = 50,
+    members: int = 8,
+    validation_members: int = 16,
+    key=0,
+    optimizer: optax.GradientTransformation | None = None,
+    learning_rate: float = 0.05,
+    patience: int = 10,
+    max_skipped: int = 5,
+) -> TuneResult:
+    """Tune the gains of `space` for `objective` over `uncertainty` by gradient descent.
+
+    Step $t$ (1, 2, ...) draws its training members from `fold_in(train_key, t)`: members 0
+    .. `members` - 1 of that key (common random numbers within a step, fresh members every
+    step). Its pathwise gradient (`loss_and_grad`) goes through `optimizer`, and the new point
+    is projected onto the space's box. After every step the loss of a fixed validation set
+    (`validation_members` members of its own key) decides the best point; `patience` steps
+    without a better validation loss end the loop. A step whose loss or gradient is not finite
+    is skipped (the point and the optimiser state stay) and counted; `max_skipped` in a row
+    raise. The step and the validation loss are each compiled once.
+
+    **Arguments:**
+
+    - `space`, `objective`, `scenario`, `uncertainty`, `base_gains`: as `loss_and_grad`; the
+        start is `base_gains` (the paper's gains).
+    - `steps`: the most optimiser steps (>= 1).
+    - `members`, `validation_members`: batch sizes (>= 1; a CVaR risk needs a tail of at least
+        one member in both).
+    - `key`: a PRNG key or an integer seed; split into the training and validation keys.
+    - `optimizer`: an `optax.GradientTransformation` on $z$; default `default_optimizer(steps,
+        learning_rate)`.
+    - `patience`: steps without a better validation loss before stopping (>= 1).
+    - `max_skipped`: non-finite steps in a row before raising (>= 1).
+
+    **Returns:** a `TuneResult`.
+
+    **Raises:** `ValueError` for bad arguments (and those of `GainSpace` and `Objective`);
+    `RuntimeError` after `max_skipped` non-finite steps in a row.
+    """
+    start_time = time.perf_counter()
+    for name, value in (
+        ("steps", steps),
+        ("members", members),
+        ("validation_members", validation_members),
+        ("patience", patience),
+        ("max_skipped", max_skipped),
+    ):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    key = jax.random.key(key) if isinstance(key, int) else key
+    train_key, validation_key = jax.random.split(key)
+    loss = make_loss(space, objective, scenario, uncertainty, base_gains)
+    optimizer = default_optimizer(steps, learning_rate) if optimizer is None else optimizer
+    train_members = _member_indices(members)
+    validation_indices = _member_indices(validation_members)
+    traces = [0]
+
+    @jax.jit
+    def train_step(z, opt_state, step):
+        traces[0] += 1  # Python side effect: runs once per trace, never per call
+        # the step number is data, so every step's key is computed in the one compiled step
+        step_key = jax.random.fold_in(train_key, step)
+        value, grad = jax.value_and_grad(lambda z: loss(z, step_key, train_members)[0])(z)
+        finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(grad))
+        safe_grad = jnp.where(finite, grad, 0.0)
+        updates, new_state = optimizer.update(safe_grad, opt_state, z)
+        new_z = space.project(optax.apply_updates(z, updates))
+        keep = lambda new, old: jnp.where(finite, new, old)
+        new_z = keep(new_z, z)
+        new_state = jax.tree_util.tree_map(keep, new_state, opt_state)
+        return new_z, new_state, value, jnp.linalg.norm(grad), finite
+
+    @jax.jit
+    def validation_loss(z):
+        return loss(z, validation_key, validation_indices)[0]
+
+    z = space.to_vector(base_gains)
+    opt_state = optimizer.init(z)
+    start_val = float(validation_loss(z))
+    best_z, best_val, best_step = z, start_val, 0
+    history, skipped, in_a_row, since_best, stopped = [], 0, 0, 0, "steps"
+    for step in range(1, steps + 1):
+        z, opt_state, value, grad_norm, finite = train_step(
+            z, opt_state, jnp.asarray(step, dtype=jnp.int32)
+        )
+        finite = bool(finite)
+        record = {
+            "step": step,
+            "loss": float(value),
+            "grad_norm": float(grad_norm),
+            "val_loss": None,
+            "skipped": not finite,
+        }
+        history.append(record)
+        if not finite:
+            skipped += 1
+            in_a_row += 1
+            if in_a_row >= max_skipped:
+                raise RuntimeError(
+                    f"{in_a_row} tuning steps in a row (steps {step - in_a_row + 1}-{step}) had a "
+                    f"non-finite loss or gradient (last loss {float(value)}, gradient norm "
+                    f"{float(grad_norm)}); narrow the GainSpace bounds, lower the learning rate, "
+                    "or check the scenario with jarc.montecarlo at the current gains"
+                )
+            continue
+        in_a_row = 0
+        val = float(validation_loss(z))
+        record["val_loss"] = val
+        if val < best_val:
+            best_z, best_val, best_step, since_best = z, val, step, 0
+        else:
+            since_best += 1
+            if since_best >= patience:
+                stopped = "patience"
+                break
+    return TuneResult(
+        gains=space.from_vector(best_z, base_gains),
+        z=np.asarray(best_z),
+        best_step=best_step,
+        best_val_loss=best_val,
+        start_val_loss=start_val,
+        history=history,
+        skipped=skipped,
+        stopped=stopped,
+        traces=traces[0],
+        wall_time=time.perf_counter() - start_time,
+    )

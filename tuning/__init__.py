@@ -8,6 +8,12 @@ gains move within which physical bounds, an `Objective` scores a batch of Monte 
 validation set, and `save_gains` / `load_gains` keep the result on disk.
 """
 
+from ._baselines import (
+    SearchResult as SearchResult,
+    cma_search as cma_search,
+    grid_search as grid_search,
+    random_search as random_search,
+)
 from ._estimators import (
     check_gradient as check_gradient,
     loss_and_grad as loss_and_grad,
@@ -38,15 +44,19 @@ __all__ = [
     "Constraint",
     "GainSpace",
     "Objective",
+    "SearchResult",
     "TuneResult",
     "check_gradient",
+    "cma_search",
     "cvar",
     "default_optimizer",
     "get_gain",
+    "grid_search",
     "load_gains",
     "loss_and_grad",
     "make_loss",
     "parse_risk",
+    "random_search",
     "risk_statistic",
     "save_gains",
     "set_gain",

@@ -36,6 +36,12 @@ from ._objective import (
     parse_risk as parse_risk,
     risk_statistic as risk_statistic,
 )
+from ._smoothing import (
+    check_estimators as check_estimators,
+    choose as choose,
+    hybrid as hybrid,
+    smoothed_loss_and_grad as smoothed_loss_and_grad,
+)
 
 
 __all__ = [
@@ -46,12 +52,15 @@ __all__ = [
     "Objective",
     "SearchResult",
     "TuneResult",
+    "check_estimators",
     "check_gradient",
+    "choose",
     "cma_search",
     "cvar",
     "default_optimizer",
     "get_gain",
     "grid_search",
+    "hybrid",
     "load_gains",
     "loss_and_grad",
     "make_loss",
@@ -60,6 +69,7 @@ __all__ = [
     "risk_statistic",
     "save_gains",
     "set_gain",
+    "smoothed_loss_and_grad",
     "tune",
     "unit_of",
 ]

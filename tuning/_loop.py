@@ -1,13 +1,16 @@
 """The tuning loop: optax steps on the pathwise gradient, validation, early stopping."""
 
 import dataclasses
+import pathlib
 import time
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 
+from ._checkpoint import clear_checkpoints, load_checkpoint, problem_fingerprint, save_checkpoint
 from ._estimators import _member_indices, make_loss
 
 
@@ -26,8 +29,10 @@ class TuneResult:
         for a skipped step), `skipped` (the loss or the gradient was not finite).
     - `skipped`: the number of skipped steps.
     - `stopped`: why the loop ended (`"steps"` or `"patience"`).
-    - `traces`: how many times the training step was traced (1 when nothing recompiled).
-    - `wall_time`: seconds, compilation included.
+    - `traces`: how many times the training step was traced in this call (1 when nothing
+        recompiled).
+    - `wall_time`: seconds of this call, compilation included.
+    - `resumed_from`: the checkpoint step this call resumed from (None: it started afresh).
     """
 
     gains: object
@@ -40,6 +45,7 @@ class TuneResult:
     stopped: str
     traces: int
     wall_time: float
+    resumed_from: int | None = None
 
 
 def default_optimizer(steps: int, learning_rate: float = 0.05) -> optax.GradientTransformation:
@@ -65,6 +71,10 @@ def tune(
     learning_rate: float = 0.05,
     patience: int = 10,
     max_skipped: int = 5,
+    checkpoint_dir=None,
+    checkpoint_every: int = 5,
+    resume: bool = False,
+    callback: Callable[[dict], None] | None = None,
 ) -> TuneResult:
     """Tune the gains of `space` for `objective` over `uncertainty` by gradient descent.
 
@@ -89,10 +99,21 @@ def tune(
         learning_rate)`.
     - `patience`: steps without a better validation loss before stopping (>= 1).
     - `max_skipped`: non-finite steps in a row before raising (>= 1).
+    - `checkpoint_dir`: a directory for checkpoints of the loop state (the point, the optimiser
+        state, the best point and its validation loss, the counters, the history), written
+        atomically every `checkpoint_every` steps, at the end and on `KeyboardInterrupt`; the
+        last two are kept. None: no checkpoints.
+    - `resume`: continue from the newest sound checkpoint in `checkpoint_dir` (a corrupt one
+        is skipped with a warning and the one before it used; none: start afresh). The resumed
+        run takes the same steps with the same keys, so it ends with bit-identical results to
+        an uninterrupted one. Without `resume` the directory's checkpoints are replaced.
+    - `callback`: called with each step's history record after the step (e.g. progress).
 
     **Returns:** a `TuneResult`.
 
-    **Raises:** `ValueError` for bad arguments (and those of `GainSpace` and `Objective`);
+    **Raises:** `ValueError` for bad arguments (and those of `GainSpace` and `Objective`), and
+    on `resume` for a checkpoint of a different problem (the message names what differs:
+    space, objective, scenario, uncertainty, key, steps, members, optimiser);
     `RuntimeError` after `max_skipped` non-finite steps in a row.
     """
     start_time = time.perf_counter()
@@ -102,10 +123,19 @@ def tune(
         ("validation_members", validation_members),
         ("patience", patience),
         ("max_skipped", max_skipped),
+        ("checkpoint_every", checkpoint_every),
     ):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    if resume and checkpoint_dir is None:
+        raise ValueError("resume=True needs a checkpoint_dir to resume from")
     key = jax.random.key(key) if isinstance(key, int) else key
+    fingerprint = problem_fingerprint(
+        space, objective, scenario, uncertainty, base_gains, key=key, steps=steps,
+        members=members, validation_members=validation_members,
+        optimizer=f"default(learning_rate={learning_rate!r})" if optimizer is None else "custom",
+        patience=patience, max_skipped=max_skipped,
+    )  # fmt: skip
     train_key, validation_key = jax.random.split(key)
     loss = make_loss(space, objective, scenario, uncertainty, base_gains)
     optimizer = default_optimizer(steps, learning_rate) if optimizer is None else optimizer
@@ -134,52 +164,106 @@ def tune(
 
     z = space.to_vector(base_gains)
     opt_state = optimizer.init(z)
-    start_val = float(validation_loss(z))
-    best_z, best_val, best_step = z, start_val, 0
-    history, skipped, in_a_row, since_best, stopped = [], 0, 0, 0, "steps"
-    for step in range(1, steps + 1):
-        z, opt_state, value, grad_norm, finite = train_step(
-            z, opt_state, jnp.asarray(step, dtype=jnp.int32)
-        )
-        finite = bool(finite)
-        record = {
-            "step": step,
-            "loss": float(value),
-            "grad_norm": float(grad_norm),
-            "val_loss": None,
-            "skipped": not finite,
+    # the loop state: arrays (to the checkpoint's payload) and JSON values (to its manifest)
+    arrays = {"z": z, "opt_state": opt_state, "best_z": z}
+    loop = None
+    resumed_from = None
+    directory = None if checkpoint_dir is None else pathlib.Path(checkpoint_dir)
+    if directory is not None and resume:
+        found = load_checkpoint(directory, arrays, fingerprint)
+        if found is not None:
+            resumed_from, arrays, loop = found
+    elif directory is not None:
+        clear_checkpoints(directory)
+    if loop is None:
+        loop = {
+            "step": 0,
+            "start_val": float(validation_loss(z)),
+            "best_val": None,
+            "best_step": 0,
+            "history": [],
+            "skipped": 0,
+            "in_a_row": 0,
+            "since_best": 0,
+            "stopped": None,
         }
-        history.append(record)
-        if not finite:
-            skipped += 1
-            in_a_row += 1
-            if in_a_row >= max_skipped:
-                raise RuntimeError(
-                    f"{in_a_row} tuning steps in a row (steps {step - in_a_row + 1}-{step}) had a "
-                    f"non-finite loss or gradient (last loss {float(value)}, gradient norm "
-                    f"{float(grad_norm)}); narrow the GainSpace bounds, lower the learning rate, "
-                    "or check the scenario with jarc.montecarlo at the current gains"
-                )
-            continue
-        in_a_row = 0
-        val = float(validation_loss(z))
-        record["val_loss"] = val
-        if val < best_val:
-            best_z, best_val, best_step, since_best = z, val, step, 0
-        else:
-            since_best += 1
-            if since_best >= patience:
-                stopped = "patience"
-                break
+        loop["best_val"] = loop["start_val"]
+
+    def checkpoint():
+        if directory is not None:
+            save_checkpoint(directory, loop["step"], arrays, loop, fingerprint)
+
+    saved_at = resumed_from
+    try:
+        while loop["stopped"] is None and loop["step"] < steps:
+            arrays, loop = _one_step(
+                arrays, loop, train_step, validation_loss, patience, max_skipped
+            )
+            if callback is not None:
+                callback(loop["history"][-1])
+            if loop["step"] % checkpoint_every == 0:
+                checkpoint()
+                saved_at = loop["step"]
+    except KeyboardInterrupt:
+        if saved_at != loop["step"]:
+            checkpoint()
+        raise
+    if loop["stopped"] is None:
+        loop = {**loop, "stopped": "steps"}
+    if saved_at != loop["step"]:
+        checkpoint()
+    best_z = arrays["best_z"]
     return TuneResult(
         gains=space.from_vector(best_z, base_gains),
         z=np.asarray(best_z),
-        best_step=best_step,
-        best_val_loss=best_val,
-        start_val_loss=start_val,
-        history=history,
-        skipped=skipped,
-        stopped=stopped,
+        best_step=loop["best_step"],
+        best_val_loss=loop["best_val"],
+        start_val_loss=loop["start_val"],
+        history=[dict(r) for r in loop["history"]],
+        skipped=loop["skipped"],
+        stopped=loop["stopped"],
         traces=traces[0],
         wall_time=time.perf_counter() - start_time,
+        resumed_from=resumed_from,
     )
+
+
+def _one_step(arrays, loop, train_step, validation_loss, patience, max_skipped):
+    """Step `loop["step"] + 1` of `tune`: the new `(arrays, loop)`, built aside and returned
+    whole, so an interrupt mid-step leaves the previous state intact (and checkpointable)."""
+    step = loop["step"] + 1
+    z, opt_state, value, grad_norm, finite = train_step(
+        arrays["z"], arrays["opt_state"], jnp.asarray(step, dtype=jnp.int32)
+    )
+    finite = bool(finite)
+    record = {
+        "step": step,
+        "loss": float(value),
+        "grad_norm": float(grad_norm),
+        "val_loss": None,
+        "skipped": not finite,
+    }
+    loop = {**loop, "step": step, "history": loop["history"] + [record]}
+    if not finite:
+        in_a_row = loop["in_a_row"] + 1
+        if in_a_row >= max_skipped:
+            raise RuntimeError(
+                f"{in_a_row} tuning steps in a row (steps {step - in_a_row + 1}-{step}) had a "
+                f"non-finite loss or gradient (last loss {float(value)}, gradient norm "
+                f"{float(grad_norm)}); narrow the GainSpace bounds, lower the learning rate, "
+                "or check the scenario with jarc.montecarlo at the current gains"
+            )
+        # the point and the optimiser state stay (train_step kept them)
+        return arrays, {**loop, "skipped": loop["skipped"] + 1, "in_a_row": in_a_row}
+    val = float(validation_loss(z))
+    record["val_loss"] = val
+    arrays = {**arrays, "z": z, "opt_state": opt_state}
+    loop = {**loop, "in_a_row": 0}
+    if val < loop["best_val"]:
+        arrays = {**arrays, "best_z": z}
+        return arrays, {**loop, "best_val": val, "best_step": step, "since_best": 0}
+    since_best = loop["since_best"] + 1
+    loop = {**loop, "since_best": since_best}
+    if since_best >= patience:
+        loop["stopped"] = "patience"
+    return arrays, loop

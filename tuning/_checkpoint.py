@@ -1,0 +1,228 @@
+"""Checkpoints of the tuning loop: the loop state on disk, written atomically, checked on load.
+
+A checkpoint of step $t$ is two files in the checkpoint directory: `step-<t>.eqx`, the state's
+array leaves (`eqx.tree_serialise_leaves`), and `step-<t>.json`, its manifest: the format, the
+step, the sha256 of the `.eqx` payload, the problem's fingerprint and the loop's history. Each
+is written to a temporary file, fsynced and moved into place with `os.replace`, the manifest
+last, so a checkpoint without its manifest was never finished. The last two are kept: a
+checkpoint cut short or corrupted (unreadable manifest, payload hash mismatch, wrong leaves)
+is never loaded, and the one before it is used instead, with a warning."""
+
+import hashlib
+import io
+import json
+import os
+import pathlib
+import re
+import warnings
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+FORMAT = "jarc-tuning-checkpoint/1"
+KEEP = 2
+_MANIFEST = re.compile(r"^step-(\d+)\.json$")
+
+
+def tree_fingerprint(tree) -> str:
+    """A short hash of a pytree's structure (function addresses removed, so equal trees built in
+    different processes agree) and of its leaves' dtypes, shapes and bytes."""
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    digest = hashlib.sha256(re.sub(r" at 0x[0-9a-f]+", "", str(treedef)).encode())
+    for leaf in leaves:
+        if isinstance(leaf, jax.Array) and jnp.issubdtype(leaf.dtype, jax.dtypes.prng_key):
+            leaf = jax.random.key_data(leaf)
+        array = np.asarray(leaf)
+        digest.update(f"{array.dtype}{array.shape}".encode() + array.tobytes())
+    return digest.hexdigest()[:16]
+
+
+def problem_fingerprint(
+    space,
+    objective,
+    scenario,
+    uncertainty,
+    base_gains,
+    *,
+    key,
+    steps: int,
+    members: int,
+    validation_members: int,
+    optimizer: str,
+    patience: int,
+    max_skipped: int,
+) -> dict:
+    """What a checkpoint must agree with to be resumed, as a flat dict of JSON values: the
+    space (names, bounds, coordinates), the objective (its terms, risk, constraints and failure
+    penalty), the scenario and base gains (`tree_fingerprint`), the uncertainty
+    (`jarc.Uncertainty.fingerprint`), the key's data, the loop's sizes and the optimiser."""
+    constraints = [[c.metric, c.limit, c.risk, c.weight] for c in objective.constraints]
+    return {
+        "space.names": list(space.names),
+        "space.lows": list(space.lows),
+        "space.highs": list(space.highs),
+        "space.log": list(space.log),
+        "objective.terms": [list(t) for t in objective.terms],
+        "objective.risk": objective.risk,
+        "objective.constraints": constraints,
+        "objective.failure_penalty": objective.failure_penalty,
+        "scenario": tree_fingerprint(scenario),
+        "base_gains": tree_fingerprint(base_gains),
+        "uncertainty": uncertainty.fingerprint(),
+        "key": np.asarray(jax.random.key_data(key)).tolist(),
+        "steps": steps,
+        "members": members,
+        "validation_members": validation_members,
+        "optimizer": optimizer,
+        "patience": patience,
+        "max_skipped": max_skipped,
+    }
+
+
+def _json_sha256(value) -> str:
+    return hashlib.sha256(json.dumps(value, sort_keys=True).encode()).hexdigest()
+
+
+def _write_atomically(path: pathlib.Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _fsync_directory(directory: pathlib.Path) -> None:
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:  # not every platform opens directories
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _steps_on_disk(directory: pathlib.Path) -> list[int]:
+    """The steps with a manifest in `directory`, newest first."""
+    if not directory.is_dir():
+        return []
+    found = (_MANIFEST.match(p.name) for p in directory.iterdir())
+    return sorted((int(m.group(1)) for m in found if m), reverse=True)
+
+
+def _paths(directory: pathlib.Path, step: int) -> tuple[pathlib.Path, pathlib.Path]:
+    return directory / f"step-{step:06d}.eqx", directory / f"step-{step:06d}.json"
+
+
+def save_checkpoint(directory, step: int, arrays, loop: dict, fingerprint: dict) -> pathlib.Path:
+    """Write the checkpoint of step `step` to `directory` atomically, then remove all but the
+    last `KEEP` checkpoints there. `arrays` (a pytree of arrays: the point, the optimiser state)
+    goes to the payload; `loop` (JSON values: counters, losses, the history; Python floats
+    round-trip exactly through JSON) to the manifest.
+
+    **Returns:** the manifest's path.
+    """
+    directory = pathlib.Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
+    eqx.tree_serialise_leaves(buffer, arrays)
+    payload = buffer.getvalue()
+    payload_path, manifest_path = _paths(directory, step)
+    manifest = {
+        "format": FORMAT,
+        "step": step,
+        "payload": payload_path.name,
+        "payload_sha256": hashlib.sha256(payload).hexdigest(),
+        "fingerprint": fingerprint,
+        "loop": loop,
+        "loop_sha256": _json_sha256(loop),
+    }
+    _write_atomically(payload_path, payload)
+    _write_atomically(manifest_path, json.dumps(manifest, indent=1).encode())
+    _fsync_directory(directory)
+    for old in _steps_on_disk(directory)[KEEP:]:
+        for path in reversed(_paths(directory, old)):  # the manifest first: never half a pair
+            path.unlink(missing_ok=True)
+    return manifest_path
+
+
+def clear_checkpoints(directory) -> None:
+    """Remove every checkpoint in `directory` (a fresh run's start)."""
+    directory = pathlib.Path(directory)
+    for step in _steps_on_disk(directory):
+        for path in reversed(_paths(directory, step)):
+            path.unlink(missing_ok=True)
+
+
+def _differences(saved: dict, current: dict) -> list[str]:
+    names = sorted(set(saved) | set(current))
+    return [
+        f"{name} ({saved.get(name, '<absent>')!r} in the checkpoint, "
+        f"{current.get(name, '<absent>')!r} now)"
+        for name in names
+        if saved.get(name) != current.get(name)
+    ]
+
+
+def load_checkpoint(directory, like, fingerprint: dict):
+    """The newest sound checkpoint in `directory`: `(step, arrays, loop)`, `arrays` shaped
+    like `like` and `loop` as saved; None when there is none (or none is sound).
+
+    A checkpoint whose manifest cannot be read, whose payload is missing, cut short or fails
+    its sha256, or whose leaves do not fit `like` is skipped with a `UserWarning` and the one
+    before it is tried.
+
+    **Raises:** `ValueError` naming the differing entries when a sound checkpoint is of another
+    problem (`fingerprint` differs).
+    """
+    directory = pathlib.Path(directory)
+    for step in _steps_on_disk(directory):
+        payload_path, manifest_path = _paths(directory, step)
+        try:
+            manifest = json.loads(manifest_path.read_text())
+            if manifest.get("format") != FORMAT or manifest.get("step") != step:
+                raise ValueError(f"not a {FORMAT} manifest of step {step}")
+            payload = payload_path.read_bytes()
+            digest = hashlib.sha256(payload).hexdigest()
+            if digest != manifest["payload_sha256"]:
+                raise ValueError(
+                    f"{payload_path.name} has sha256 {digest[:12]}..., the manifest says "
+                    f"{manifest['payload_sha256'][:12]}... (cut short or corrupted)"
+                )
+            saved_fingerprint, loop = manifest["fingerprint"], manifest["loop"]
+            if not isinstance(saved_fingerprint, dict) or not isinstance(loop, dict):
+                raise ValueError("the manifest's fingerprint or loop is not an object")
+            if _json_sha256(loop) != manifest["loop_sha256"]:
+                raise ValueError("the manifest's loop state fails its sha256 (corrupted)")
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
+            warnings.warn(
+                f"tuning checkpoint {manifest_path} is unreadable or corrupt ({err}); "
+                "falling back to the previous checkpoint",
+                stacklevel=3,
+            )
+            continue
+        differences = _differences(saved_fingerprint, fingerprint)
+        if differences:
+            raise ValueError(
+                f"{directory} holds a checkpoint of a different tuning problem: "
+                + "; ".join(differences)
+                + ". Resume with the same arguments, use another checkpoint_dir, or start "
+                "afresh with resume=False"
+            )
+        try:
+            arrays = eqx.tree_deserialise_leaves(io.BytesIO(payload), like)
+        except Exception as err:  # noqa: BLE001 - any failure to decode means "not loadable"
+            warnings.warn(
+                f"tuning checkpoint {payload_path} does not decode ({type(err).__name__}: "
+                f"{err}); falling back to the previous checkpoint",
+                stacklevel=3,
+            )
+            continue
+        return step, arrays, loop
+    return None

@@ -2,17 +2,25 @@
 checkpoint falls back to the previous one, another problem is refused) and `jarc tune
 quarter-car` (a tiny run's files, and bad input before any work)."""
 
+import json
+import os
+import pathlib
+import re
+import subprocess
+import sys
 import warnings
 
 import numpy as np
 import pytest
 
 import tuning
+from jarc.cli import main
 from jarc.seeds import seed1
 
 
 HORIZON = 0.25  # s
 STEPS = 4
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -109,3 +117,74 @@ def test_resuming_a_different_problem_is_refused(problem, tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the same problem resumes without a warning
         assert _tune(problem, steps=1, checkpoint_dir=tmp_path, resume=True).resumed_from == 1
+
+
+# -- jarc tune quarter-car ---------------------------------------------------------------
+
+TINY = ["--steps", "2", "--members", "2", "--validation-members", "2", "--heldout", "4",
+        "--horizon", "0.2", "--heldout-horizon", "0.2"]  # fmt: skip
+
+
+def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
+    out = tmp_path / "tune"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    command = [sys.executable, "-m", "jarc.cli", "tune", "quarter-car", *TINY, "--out", str(out)]
+    done = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True)
+    print(done.stdout, done.stderr)
+    assert done.returncode == 0, done.stderr
+    assert re.search(r"force_error_std mean \(N\) +[\d.]+ +[\d.]+", done.stdout)
+    for name in ("gains.json", "history.jsonl", "summary.json", "samples.npz"):
+        assert (out / name).is_file(), name
+    for name in ("loss.png", "heldout_ecdf.png"):
+        assert (out / name).stat().st_size > 10_000, name
+    assert sorted(p.name for p in (out / "checkpoints").glob("*.json")) == ["step-000002.json"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["baseline"]) == set(summary["tuned"])
+    for key in ("force_error_std_mean", "force_error_std_cvar90", "failure_fraction",
+                "constraint_satisfaction", "rollouts", "seconds"):  # fmt: skip
+        assert key in summary["tuned"], key
+    assert summary["baseline"]["gains"] == {"p1": 140.0, "eps11": 15000.0, "eps12": 15000.0}
+    assert summary["baseline"]["rollouts"] == 4  # the held-out members alone
+    assert summary["tuned"]["rollouts"] == 4 + 2 * 2 + 3 * 2  # + 2 steps, 3 validations
+    assert summary["tuning"]["steps_taken"] == 2
+    history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in history] == [1, 2]
+    samples = np.load(out / "samples.npz")
+    assert samples["baseline/metric/force_error_std"].shape == (4,)
+    assert samples["tuned/metric/force_error_std"].shape == (4,)
+    # the same held-out members: the same draws for both
+    np.testing.assert_array_equal(samples["baseline/draw/plant.sprung_mass"],
+                                  samples["tuned/draw/plant.sprung_mass"])  # fmt: skip
+    _, paper = seed1.make_scenario("one_state", horizon=0.2)
+    space = tuning.GainSpace.default_one_state()
+    loaded = tuning.load_gains(out / "gains.json", like=paper)
+    for name in space.names:
+        assert float(tuning.get_gain(loaded, name)) == summary["tuned"]["gains"][name]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--gains", "p1,p9"], r"--gains: unknown gain\(s\) \['p9'\]; choose from p1, eps11"),
+        (["--controller", "two-state"], r"two-state: not yet supported for tuning"),
+        (["--controller", "pid"], r"unknown 'pid'; choose one-state"),
+        (["--steps", "0"], r"--steps must be an integer >= 1, got 0"),
+        (["--members", "-1"], r"--members must be an integer >= 1, got -1"),
+        (["--validation-members", "0"], r"--validation-members must be an integer >= 1"),
+        (["--heldout", "0"], r"--heldout must be an integer >= 1"),
+        (["--learning-rate", "0"], r"--learning-rate must be finite and > 0, got 0.0"),
+        (["--learning-rate", "nan"], r"--learning-rate must be finite and > 0, got nan"),
+        (["--horizon", "-1"], r"--horizon must be finite and > 0, got -1.0 s"),
+        (["--risk", "cvar:1.5"], r"--risk: .*alpha must be in \(0, 1\)"),
+        (["--risk", "cvar:0"], r"--risk: .*alpha must be in \(0, 1\)"),
+        (["--risk", "worst"], r"--risk: risk must be 'mean'"),
+        (["--risk", "cvar:0.9"], r"CVaR tail .* --members 2 holds less than one member"),
+    ],
+)
+def test_jarc_tune_bad_input_is_exit_2_before_any_work(tmp_path, capsys, args, message):
+    out = tmp_path / "tune"
+    code = main(["tune", "quarter-car", *TINY, "--out", str(out), *args])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("jarc: error: ") and re.search(message, err), err
+    assert sorted(out.iterdir()) == []  # nothing ran: no checkpoint, no file

@@ -97,3 +97,21 @@ def test_import_jarc_is_the_core_only():
         "seeds": False,
         "tuning": False,
     }
+
+
+def test_readme_montecarlo_example_runs(tmp_path):
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+    (code,) = [b for b in blocks if "jarc.montecarlo(" in b]
+    for printed, quick in (
+        ("horizon=3.0", "horizon=0.2"),
+        ("n=1000", "n=4, block=2"),
+        ('out="out/mc"', f"out={str(tmp_path)!r}"),
+    ):
+        assert printed in code
+        code = code.replace(printed, quick)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True
+    )
+    fraction, cvar = out.stdout.split()
+    assert float(fraction) == 0.0 and cvar == "None"  # 4 members: too few for a CVaR(0.9) tail
+    assert (tmp_path / "samples.npz").exists()

@@ -43,7 +43,7 @@ def _check_count(name: str, value, minimum: int, what: str) -> None:
 
 
 def _check_inside(space, z, name: str) -> np.ndarray:
-    lower, upper = space._lower_upper()
+    lower, upper = space.coordinate_bounds()
     z = np.asarray(z, dtype=float)
     if z.shape != (space.size,):
         raise ValueError(f"{name} must have shape ({space.size},) (one per gain), got {z.shape}")
@@ -115,7 +115,7 @@ def random_search(val_loss, space, *, candidates: int, key, z0=None, members: in
     _check_count("candidates", candidates, 1, "evaluations of val_loss")
     _check_count("members", members, 1, "rollouts per evaluation")
     key = jax.random.key(key) if isinstance(key, int) else key
-    lower, upper = space._lower_upper()
+    lower, upper = space.coordinate_bounds()
     drawn = candidates if z0 is None else candidates - 1
     unit = np.asarray(jax.random.uniform(key, (drawn, space.size)), dtype=float)
     points = lower[None, :] + unit * (upper - lower)[None, :]
@@ -160,7 +160,7 @@ def cma_search(
     if not (isinstance(sigma0, (int, float)) and math.isfinite(sigma0) and sigma0 > 0):
         raise ValueError(f"sigma0 must be > 0 (step size in units of z), got {sigma0!r}")
     z0 = _check_inside(space, z0, "z0")
-    lower, upper = space._lower_upper()
+    lower, upper = space.coordinate_bounds()
     options = {
         "bounds": [lower.tolist(), upper.tolist()],
         "seed": seed,
@@ -205,7 +205,7 @@ def grid_search(val_loss, space, *, points_per_axis: int, members: int = 1):
         )
     _check_count("points_per_axis", points_per_axis, 2, "grid values per gain")
     _check_count("members", members, 1, "rollouts per evaluation")
-    lower, upper = space._lower_upper()
+    lower, upper = space.coordinate_bounds()
     axes = [np.linspace(lo, hi, points_per_axis) for lo, hi in zip(lower, upper)]
     counter = _Counter(val_loss)
     for a in axes[0]:

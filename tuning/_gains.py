@@ -194,7 +194,9 @@ class GainSpace(eqx.Module):
         """The number of tuned gains (the length of $z$)."""
         return len(self.names)
 
-    def _lower_upper(self):
+    def coordinate_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The box `(lower, upper)` in the tuner's coordinates (the log of the bounds for log
+        coordinates)."""
         lower = np.array([math.log(v) if g else v for v, g in zip(self.lows, self.log)])
         upper = np.array([math.log(v) if g else v for v, g in zip(self.highs, self.log)])
         return lower, upper
@@ -239,5 +241,5 @@ class GainSpace(eqx.Module):
 
     def project(self, z):
         """$z$ clipped to the bounds' box in the space's coordinates; traceable."""
-        lower, upper = self._lower_upper()
+        lower, upper = self.coordinate_bounds()
         return jnp.clip(z, jnp.asarray(lower, dtype=z.dtype), jnp.asarray(upper, dtype=z.dtype))

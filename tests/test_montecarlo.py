@@ -2,6 +2,7 @@
 the same whatever the chunk, n or device count, resumable chunk files, a diverging member
 counted as a failure, bad input named."""
 
+import dataclasses
 import json
 import os
 import signal
@@ -383,3 +384,21 @@ def test_perturb_model_rebuilds_the_controller_from_the_drawn_plant(quarter_car)
     )
     with pytest.raises(ValueError, match="perturb_model needs Scenario.controller_for"):
         both.validate(bare)
+
+
+def test_a_second_run_with_other_gains_reuses_the_compiled_program(quarter_car):
+    scenario, gains, uncertainty = quarter_car
+    traces = []
+
+    def counted(s, rollout):  # traced once per compilation of the member function
+        traces.append(1)
+        return {"force_error_std": jarc.force_error_std(rollout)}
+
+    counting = dataclasses.replace(scenario, metrics=counted)
+    first = jarc.montecarlo(counting, uncertainty, gains, n=4, key=11, block=2, progress=False)
+    other = eqx.tree_at(lambda g: g.p1, gains, 2.0 * gains.p1)
+    second = jarc.montecarlo(counting, uncertainty, other, n=6, key=11, block=2, progress=False)
+    assert len(traces) == 1
+    assert not np.array_equal(
+        first.metrics["force_error_std"], second.metrics["force_error_std"][:4]
+    )

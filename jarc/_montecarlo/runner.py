@@ -1,5 +1,6 @@
 """Chunked, resumable, multi-device and multi-process Monte Carlo evaluation of a scenario."""
 
+import collections
 import dataclasses
 import hashlib
 import json
@@ -63,10 +64,13 @@ class MonteCarloResult:
         return out
 
 
-def _fingerprint_tree(tree) -> str:
-    """A hash of a pytree's structure (function addresses removed) and leaf bytes."""
+def _fingerprint_tree(tree, *, in_process: bool = False) -> str:
+    """A hash of a pytree's structure and leaf bytes. Function addresses are removed, so the
+    hash is the same in every process; with `in_process=True` they are kept, so two different
+    functions of the same name never share a hash (the compiled-program cache)."""
     leaves, treedef = jtu.tree_flatten(tree)
-    h = hashlib.sha256(re.sub(r" at 0x[0-9a-f]+", "", str(treedef)).encode())
+    structure = str(treedef) if in_process else re.sub(r" at 0x[0-9a-f]+", "", str(treedef))
+    h = hashlib.sha256(structure.encode())
     for leaf in leaves:
         if isinstance(leaf, jax.Array) and jnp.issubdtype(leaf.dtype, jax.dtypes.prng_key):
             leaf = jax.random.key_data(leaf)
@@ -222,8 +226,7 @@ def montecarlo(
         if process == 0:
             _atomic_write_text(spec_path, json.dumps(spec, indent=2))
 
-    member = montecarlo_member(scenario, uncertainty, key)
-    run_block = jax.jit(lambda g, idx: batch_map(member, g, idx, devices=devices))
+    run_block = _block_function(scenario, uncertainty, key, devices)
 
     num_chunks = math.ceil(n / chunk)
     mine = [c for c in range(num_chunks) if c % processes == process]
@@ -261,6 +264,29 @@ def montecarlo(
     if out_dir is not None and process == 0:
         _atomic_savez(out_dir / "samples.npz", result.samples())
     return result
+
+
+#: Compiled block functions of recent runs, by specification: a second run of the same scenario,
+#: uncertainty and key (other gains, n or chunk: the gains are a traced argument) reuses the
+#: compiled program instead of compiling again (about 4.6 s for the quarter car at 3 s).
+_BLOCKS: "collections.OrderedDict" = collections.OrderedDict()
+_MAX_BLOCKS = 8
+
+
+def _block_function(scenario, uncertainty, key, devices):
+    cache_key = (
+        _fingerprint_tree(scenario, in_process=True),
+        uncertainty.fingerprint(),
+        _fingerprint_tree(key),
+        tuple(d.id for d in devices),
+    )
+    if cache_key not in _BLOCKS:
+        member = montecarlo_member(scenario, uncertainty, key)
+        _BLOCKS[cache_key] = jax.jit(lambda g, idx: batch_map(member, g, idx, devices=devices))
+        while len(_BLOCKS) > _MAX_BLOCKS:
+            _BLOCKS.popitem(last=False)
+    _BLOCKS.move_to_end(cache_key)
+    return _BLOCKS[cache_key]
 
 
 def _run_chunk(run_block, gains, index: np.ndarray, width: int, n: int) -> dict:

@@ -6,6 +6,7 @@ gains move within which physical bounds, an `Objective` scores a batch of Monte 
 `loss_and_grad` gives its pathwise gradient through the rollouts' discrete adjoint and
 `check_gradient` compares it with finite differences, `tune` runs the optax loop with a
 validation set, and `save_gains` / `load_gains` keep the result on disk.
+`quarter_car_objective` / `quarter_car_space` are seed 1's problem as `jarc tune` runs it.
 """
 
 from ._baselines import (
@@ -29,12 +30,21 @@ from ._gains import (
 from ._io import load_gains as load_gains, save_gains as save_gains
 from ._loop import TuneResult as TuneResult, default_optimizer as default_optimizer, tune as tune
 from ._objective import (
+    CERTIFICATION_STREAM as CERTIFICATION_STREAM,
     DEFAULT_CONSTRAINTS as DEFAULT_CONSTRAINTS,
+    Certification as Certification,
     Constraint as Constraint,
     Objective as Objective,
     cvar as cvar,
     parse_risk as parse_risk,
     risk_statistic as risk_statistic,
+)
+from ._problems import (
+    INDICATOR_LIMIT as INDICATOR_LIMIT,
+    SATURATION_LIMIT as SATURATION_LIMIT,
+    quarter_car_objective as quarter_car_objective,
+    quarter_car_space as quarter_car_space,
+    quarter_car_test_uncertainty as quarter_car_test_uncertainty,
 )
 from ._smoothing import (
     check_estimators as check_estimators,
@@ -45,7 +55,11 @@ from ._smoothing import (
 
 
 __all__ = [
+    "CERTIFICATION_STREAM",
     "DEFAULT_CONSTRAINTS",
+    "INDICATOR_LIMIT",
+    "SATURATION_LIMIT",
+    "Certification",
     "GAIN_UNITS",
     "Constraint",
     "GainSpace",
@@ -65,6 +79,9 @@ __all__ = [
     "loss_and_grad",
     "make_loss",
     "parse_risk",
+    "quarter_car_objective",
+    "quarter_car_space",
+    "quarter_car_test_uncertainty",
     "random_search",
     "risk_statistic",
     "save_gains",

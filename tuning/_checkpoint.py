@@ -56,10 +56,18 @@ def problem_fingerprint(
     max_skipped: int,
 ) -> dict:
     """What a checkpoint must agree with to be resumed, as a flat dict of JSON values: the
-    space (names, bounds, coordinates), the objective (its terms, risk, constraints and failure
-    penalty), the scenario and base gains (`tree_fingerprint`), the uncertainty
-    (`jarc.Uncertainty.fingerprint`), the key's data, the loop's sizes and the optimiser."""
+    space (names, bounds, coordinates), the objective (its terms, risk, constraints, failure
+    penalty and its certification's test), the scenario and base gains (`tree_fingerprint`),
+    the uncertainty (`jarc.Uncertainty.fingerprint`), the key's data, the loop's sizes and the
+    optimiser."""
     constraints = [[c.metric, c.limit, c.risk, c.weight] for c in objective.constraints]
+    test = objective.certification
+    certification = None if test is None else {
+        "scenario": tree_fingerprint(test.scenario),
+        "uncertainty": test.uncertainty.fingerprint(),
+        "members": test.members,
+        "constraints": [[c.metric, c.limit, c.risk, c.weight] for c in test.constraints],
+    }  # fmt: skip
     return {
         "space.names": list(space.names),
         "space.lows": list(space.lows),
@@ -69,6 +77,7 @@ def problem_fingerprint(
         "objective.risk": objective.risk,
         "objective.constraints": constraints,
         "objective.failure_penalty": objective.failure_penalty,
+        "objective.certification": certification,
         "scenario": tree_fingerprint(scenario),
         "base_gains": tree_fingerprint(base_gains),
         "uncertainty": uncertainty.fingerprint(),

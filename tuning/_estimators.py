@@ -29,6 +29,8 @@ def make_loss(space, objective, scenario, uncertainty, base_gains):
     `jarc.batch_map`), scored by `objective`. Member $i$ of `key` is the same member whatever
     the batch (its draw, road and sensor noise come from `fold_in(key, i)`): the same key and
     indices give common random numbers between evaluations. Traceable in `z` and `key`.
+    With a certification (`Objective.certification`) its members run too, from their own
+    stream of `key`, and `values["certification"]` holds their values.
 
     Checks the space against `base_gains` and the objective against the space first.
     """
@@ -39,7 +41,10 @@ def make_loss(space, objective, scenario, uncertainty, base_gains):
         gains = space.from_vector(z, base_gains)
         member = jarc.montecarlo_member(scenario, uncertainty, key)
         _, values = jarc.batch_map(member, gains, members)
-        return objective(values), values
+        if objective.certification is None:
+            return objective(values), values
+        certified = objective.certification.values(gains, key)
+        return objective(values, certified), {**values, "certification": certified}
 
     return loss
 

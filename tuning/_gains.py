@@ -98,7 +98,7 @@ class GainSpace(eqx.Module):
 
     The tuning vector $z$ has one entry per name, in the order given: $z_j = \\log g_j$ for a
     gain in log coordinates (the default wherever the bounds are positive, so a step is a
-    relative change and p1 = 20 and 600 1/s are equally far from 140), else $z_j = g_j$. The
+    relative change: p1 = 70 and 280 1/s are equally far from 140), else $z_j = g_j$. The
     start is the base (paper) gains' value; `project` clips $z$ to the box of the bounds in the
     same coordinates.
 
@@ -172,13 +172,17 @@ class GainSpace(eqx.Module):
     def default_one_state(cls) -> "GainSpace":
         """The one-state ARC's robust-control gains of seed 1, in log coordinates:
 
-        - `p1` in [20, 600] 1/s: the pole of the force-error dynamics $\\dot z = -p_1 z + ...$
+        - `p1` in [20, 2000] 1/s: the pole of the force-error dynamics $\\dot z = -p_1 z + ...$
           (Eq. (3.7) of the sheet). Below 20 1/s (a 50 ms time constant) the force loop is
           slower than the body mode's ~1.2 Hz and the LQ outer loop's demand is not tracked at
-          all; above 600 1/s it approaches the servo-valve bandwidth ($1/\\tau_{sv}$ ~ 300-600
-          1/s for the sheet's 1.7-3 ms valve) and the 2 kHz sampling ($p_1 T_s$ = 0.3), where
-          the valve lag the paper warns of destabilises the loop. The paper's 140 1/s sits
-          well inside.
+          all; 2000 1/s is $p_1 T_s = 1$ at 2 kHz, the dead-beat limit of the sampled error
+          dynamics, beyond which the sampled law overshoots itself. What limits p1 inside
+          the box is the valve lag, and the constraints say where: measured on the default
+          uncertainty (32 members, 1 s), p1 = 800 1/s with eps = 1e6 passes the paper's
+          indicator test on the sine road (mean 2.29 N) and p1 = 1000 fails it (2.86 N); at
+          1500 1/s every design tried is unstable (sine-road indicator 89-650 N). (An earlier
+          bound of 600 1/s, the valve's $1/\\tau_{sv}$, was where a random search's best p1
+          sat: the bound, not the physics, chose it.) The paper's 140 1/s sits well inside.
         - `eps11`, `eps12` in [1e3, 1e6] N^2/s: the robust term's $\\varepsilon$ of Eq. (3.8)
           (its gain is $h^2/(4\\varepsilon)$). Below 1e3 the robust gain is 15x the paper's
           15000 and chatters against the valve lag; above 1e6 (66x the paper's) the robust
@@ -187,7 +191,7 @@ class GainSpace(eqx.Module):
         The LQ gain is left out on purpose: with force tracking as the loss, shrinking $K$
         shrinks the demanded force and the "best" gains are no suspension at all.
         """
-        return cls.from_bounds({"p1": (20.0, 600.0), "eps11": (1e3, 1e6), "eps12": (1e3, 1e6)})
+        return cls.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6), "eps12": (1e3, 1e6)})
 
     @property
     def size(self) -> int:

@@ -18,7 +18,7 @@ def save_gains(path, gains, space, paper_gains) -> pathlib.Path:
 
     ```json
     {"format": "jarc-tuned-gains/1", "gains": {"p1": {"value": 162.3, "paper": 140.0,
-     "unit": "1/s", "low": 20.0, "high": 600.0, "log": true}, ...}}
+     "unit": "1/s", "low": 20.0, "high": 2000.0, "log": true}, ...}}
     ```
 
     **Arguments:** `path` (the file), `gains` (the tuned gains pytree), `space` (the

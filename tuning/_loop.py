@@ -162,8 +162,12 @@ def tune(
     def validation_loss(z):
         return loss(z, validation_key, validation_indices)[0]
 
-    z = space.to_vector(base_gains)
-    opt_state = optimizer.init(z)
+    # The loop's arrays live on the host between steps (they are a few numbers): every call of
+    # the compiled step then sees the same kind of input, whereas the step's own outputs carry
+    # the device layout of its batch split (over several CPU devices a different sharding than
+    # a fresh array's, which would compile the step a second time).
+    z = np.asarray(space.to_vector(base_gains))
+    opt_state = jax.device_get(optimizer.init(z))
     # the loop state: arrays (to the checkpoint's payload) and JSON values (to its manifest)
     arrays = {"z": z, "opt_state": opt_state, "best_z": z}
     loop = None
@@ -173,6 +177,7 @@ def tune(
         found = load_checkpoint(directory, arrays, fingerprint)
         if found is not None:
             resumed_from, arrays, loop = found
+            arrays = jax.device_get(arrays)
     elif directory is not None:
         clear_checkpoints(directory)
     if loop is None:
@@ -232,8 +237,8 @@ def _one_step(arrays, loop, train_step, validation_loss, patience, max_skipped):
     """Step `loop["step"] + 1` of `tune`: the new `(arrays, loop)`, built aside and returned
     whole, so an interrupt mid-step leaves the previous state intact (and checkpointable)."""
     step = loop["step"] + 1
-    z, opt_state, value, grad_norm, finite = train_step(
-        arrays["z"], arrays["opt_state"], jnp.asarray(step, dtype=jnp.int32)
+    z, opt_state, value, grad_norm, finite = jax.device_get(
+        train_step(arrays["z"], arrays["opt_state"], np.int32(step))
     )
     finite = bool(finite)
     record = {

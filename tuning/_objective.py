@@ -2,10 +2,13 @@
 the batch, constraint penalties and a fixed price for a failed member."""
 
 import math
+import zlib
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+
+import jarc
 
 
 # A tail (1 - alpha) n within this of a whole number counts as whole, as in `jarc.cvar`
@@ -137,13 +140,60 @@ class Constraint(eqx.Module):
         return self.weight * violation**2
 
 
-# The defaults of seed 1's quarter car: the paper's stability criterion of Fig. 16 is an
-# instability indicator below 2.5 N (sensor noise alone gives ~0.8 N, seed1-equations.md), and a
-# design that saturates the valve current more than 1 % of the time is not a design.
-DEFAULT_CONSTRAINTS = (
-    Constraint("indicator_mean", 2.5),
-    Constraint("current_saturation_fraction", 0.01),
-)
+# The default of seed 1's quarter car on the training members: a design that saturates the valve
+# current more than 1 % of the time is not a design. (The instability indicator's limit of
+# 2.5 N belongs to the paper's own sine-road test: `Certification`, `tuning.quarter_car_objective`.)
+DEFAULT_CONSTRAINTS = (Constraint("current_saturation_fraction", 0.01),)
+
+#: The key stream of a `Certification`'s members: `fold_in(key, CERTIFICATION_STREAM)` of the
+#: training or validation key, so they never coincide with the training members of that key.
+CERTIFICATION_STREAM = zlib.crc32(b"tuning.certification")
+
+
+class Certification(eqx.Module):
+    """Constraints checked on a scenario of their own: the design must pass a fixed test (for
+    seed 1 the paper's: its sine road, where the instability indicator's 2.5 N limit was set)
+    while the loss is scored on the training members (random roads, where the same limit means
+    nothing: measured, the indicator's time-mean of the paper's gains is 3.1, 6.1 and 12.1 N on
+    ISO 8608 A, B and C roads at 20 m/s, road-driven band content, not instability).
+
+    **Fields:**
+
+    - `scenario`: a `jarc.Scenario` (the test).
+    - `uncertainty`: a `jarc.Uncertainty` over it (e.g. the plant's spread without the road).
+    - `members` (static, >= 1): members per evaluation, drawn from `fold_in(key,
+        CERTIFICATION_STREAM)` of the loss's key (so the training steps see fresh ones and the
+        validation set a fixed set).
+    - `constraints` (static): `Constraint`s on the test's metrics, each on its own risk
+        statistic over the `members`.
+    """
+
+    scenario: object
+    uncertainty: object
+    members: int = eqx.field(static=True, default=4)
+    constraints: tuple[Constraint, ...] = eqx.field(static=True, default=())
+
+    def __check_init__(self):
+        if isinstance(self.members, bool) or not isinstance(self.members, int) or self.members < 1:
+            raise ValueError(
+                f"Certification.members must be an integer >= 1 (members per evaluation), got "
+                f"{self.members!r}"
+            )
+        if not self.constraints:
+            raise ValueError("a Certification needs at least one Constraint")
+
+    def values(self, gains, key):
+        """The test's member values (`jarc.montecarlo_member`, each leaf of shape
+        `(members,)`) at `gains`, for the loss's `key`. Traceable."""
+        member = jarc.montecarlo_member(
+            self.scenario, self.uncertainty, jax.random.fold_in(key, CERTIFICATION_STREAM)
+        )
+        _, values = jarc.batch_map(member, gains, jnp.arange(self.members))
+        return values
+
+    def penalty(self, values):
+        """The sum of the constraints' penalties on the test's `values`."""
+        return sum(c.penalty(values) for c in self.constraints)
 
 
 class Objective(eqx.Module):
@@ -165,10 +215,15 @@ class Objective(eqx.Module):
     - `risk`: `"mean"`, `"cvar:A"` (the mean of the worst 1 - A of the members, A in (0, 1);
         the batch must hold a tail of at least one member) or `"blend:W:A"` ((1 - W) mean + W
         CVaR_A). Default `"mean"`.
-    - `constraints`: `Constraint`s; default `indicator_mean` <= 2.5 N and
-        `current_saturation_fraction` <= 0.01 (means over the batch, weight 10).
+    - `constraints`: `Constraint`s on the training members' metrics; default
+        `current_saturation_fraction` <= 0.01 (the mean over the batch, weight 10).
     - `failure_penalty`: a failed member's loss, in units of the terms (default 10: ten times
         a member at the scales).
+    - `certification`: a `Certification` (constraints on a test scenario of their own, run at
+        every evaluation of the loss: `tuning.make_loss`), or None (default).
+
+    `tuning.quarter_car_objective` builds seed 1's: force tracking, the saturation limit, and
+    the paper's instability criterion (indicator time-mean < 2.5 N) on the paper's sine road.
     """
 
     terms: tuple[tuple[str, float, float], ...] = eqx.field(
@@ -177,6 +232,7 @@ class Objective(eqx.Module):
     risk: str = eqx.field(static=True, default="mean")
     constraints: tuple[Constraint, ...] = eqx.field(static=True, default=DEFAULT_CONSTRAINTS)
     failure_penalty: float = eqx.field(static=True, default=10.0)
+    certification: Certification | None = None
 
     def __check_init__(self):
         parse_risk(self.risk)
@@ -235,21 +291,36 @@ class Objective(eqx.Module):
         penalty = jax.lax.stop_gradient(jnp.asarray(self.failure_penalty, dtype=total.dtype))
         return jnp.where(ok, total, penalty)
 
-    def __call__(self, values):
-        """The scalar loss of a batch of members' `values` (JAX, differentiable)."""
+    def __call__(self, values, certification_values=None):
+        """The scalar loss of a batch of members' `values` (JAX, differentiable), plus the
+        certification's penalties on `certification_values` (`Certification.values`; required
+        when the objective has a certification)."""
         loss = risk_statistic(self.member_losses(values), self.risk)
         for constraint in self.constraints:
             loss = loss + constraint.penalty(values)
+        if self.certification is not None:
+            if certification_values is None:
+                raise ValueError(
+                    "this Objective has a certification: pass its values "
+                    "(objective.certification.values(gains, key)) as certification_values"
+                )
+            loss = loss + self.certification.penalty(certification_values)
         return loss
 
-    def report(self, values) -> dict[str, float]:
+    def report(self, values, certification_values=None) -> dict[str, float]:
         """The loss and its parts as Python floats: `loss`, `risk` (the terms' risk statistic),
         per term `<metric>` (its mean over the members that did not fail, in the metric's
-        unit), per constraint `<metric>_statistic` and `<metric>_penalty`,
-        `failures` (count) and `failure_fraction`."""
+        unit), per constraint `<metric>_statistic` and `<metric>_penalty` (a certification's
+        as `certification_<metric>_statistic` / `_penalty`), `failures` (count) and
+        `failure_fraction`."""
         self._check_metrics(values)
         ok = values["ok"]
-        out = {"loss": float(self(values))}
+        out = {"loss": float(self(values, certification_values))}
+        if self.certification is not None:
+            for constraint in self.certification.constraints:
+                name = f"certification_{constraint.metric}"
+                out[f"{name}_statistic"] = float(constraint.statistic(certification_values))
+                out[f"{name}_penalty"] = float(constraint.penalty(certification_values))
         out["risk"] = float(risk_statistic(self.member_losses(values), self.risk))
         for metric, _, _ in self.terms:
             out[metric] = float(

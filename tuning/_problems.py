@@ -1,0 +1,81 @@
+"""The seed papers' tuning problems, ready to run: the scenario, the uncertainty, the gain
+space and the objective that `jarc tune` uses."""
+
+import jarc
+from jarc.seeds import seed1
+
+from ._gains import GainSpace
+from ._objective import Certification, Constraint, Objective
+
+
+#: The instability criterion of seed 1's Fig. 16: the indicator's time-mean after settling, N.
+INDICATOR_LIMIT = 2.5
+#: The largest fraction of samples at which the valve current may saturate.
+SATURATION_LIMIT = 0.01
+
+
+def quarter_car_test_uncertainty() -> jarc.Uncertainty:
+    """Seed 1's default uncertainty without its random road: the plant's spread and the
+    sensor's noise scale on the paper's own sine road (`seed1.make_scenario`'s), the test on
+    which the paper set its instability limit."""
+    parameters = seed1.default_uncertainty().parameters
+    return jarc.Uncertainty(
+        {name: d for name, d in parameters.items() if not name.startswith("road.")},
+        label="seed1 sine-road test",
+    )
+
+
+def quarter_car_objective(
+    controller: str = "one-state",
+    *,
+    horizon: float = 1.0,
+    risk: str = "mean",
+    test_members: int = 4,
+    indicator_limit: float = INDICATOR_LIMIT,
+    saturation_limit: float = SATURATION_LIMIT,
+) -> Objective:
+    """Seed 1's tuning objective for `controller` (a `seed1.MONTECARLO_CONTROLLERS` name):
+
+    - the term: force tracking, `force_error_std` over 100 N, under `risk` over the training
+      members (random ISO 8608 roads and the plant's spread, `seed1.default_uncertainty`);
+    - on the training members: `current_saturation_fraction` <= `saturation_limit` (its mean);
+    - a `Certification` on the paper's test: `test_members` members of the sine road of
+      `seed1.make_scenario` (`horizon` s) under `quarter_car_test_uncertainty`, whose
+      `indicator_mean` must average at most `indicator_limit` (2.5 N, the paper's Fig. 16
+      criterion).
+
+    Why the indicator is checked on the sine road and not on the training roads: the paper set
+    2.5 N where sensor noise alone gives ~0.8 N, on a 5 Hz road with nothing in the indicator's
+    70-150 Hz band. On random roads the band is full of road: the paper's own gains average
+    3.1, 6.1 and 12.1 N on ISO A, B and C roads at 20 m/s, and ~8 N over the default
+    uncertainty; a limit of 2.5 N there is infeasible for every stable design, and a tuner
+    held to it trades tracking for a quiet band (measured: held-out force-error std 105 N with
+    the paper's gains, 145 N "tuned"). An unstable design still shows on the random roads, as
+    saturated current (0.05-0.9 of the samples, measured) and a force error near its
+    indicator, which the saturation limit and the tracking term price.
+    """
+    kind = seed1.MONTECARLO_CONTROLLERS.get(controller, controller)
+    scenario, _ = seed1.make_scenario(kind, horizon=horizon)
+    test = Certification(
+        scenario=scenario,
+        uncertainty=quarter_car_test_uncertainty(),
+        members=test_members,
+        constraints=(Constraint("indicator_mean", indicator_limit),),
+    )
+    return Objective(
+        terms=(("force_error_std", 100.0, 1.0),),
+        risk=risk,
+        constraints=(Constraint("current_saturation_fraction", saturation_limit),),
+        certification=test,
+    )
+
+
+def quarter_car_space(controller: str = "one-state") -> GainSpace:
+    """The default gain space of seed 1's `controller`: `GainSpace.default_one_state()` for
+    the one-state ARC."""
+    if controller in ("one-state", "one_state"):
+        return GainSpace.default_one_state()
+    raise ValueError(
+        f"controller {controller!r}: no default gain space (one-state has one); build one with "
+        "tuning.GainSpace.from_bounds"
+    )

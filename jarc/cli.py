@@ -11,7 +11,6 @@ interrupted (`jarc tune` has written a checkpoint: run it again with `--resume`)
 import argparse
 import dataclasses
 import json
-import math
 import os
 import pathlib
 import sys
@@ -365,264 +364,11 @@ def _montecarlo_figures(results, out: pathlib.Path) -> list:
     return written
 
 
-#: `jarc tune quarter-car`: the per-member constraints of the held-out table (seed 1's
-#: `DEFAULT_CONSTRAINTS` of the tuning objective, checked member by member).
-_INDICATOR_LIMIT = 2.5  # N, indicator_mean
-_SATURATION_LIMIT = 0.01  # current_saturation_fraction
-
-
-def _positive_int(value, flag: str, unit: str) -> int:
-    if value < 1:
-        raise ValueError(f"{flag} must be an integer >= 1, got {value} {unit}")
-    return value
-
-
-def _positive_float(value, flag: str, unit: str) -> float:
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{flag} must be finite and > 0, got {value} {unit}")
-    return value
-
-
-def _check_tune_args(args) -> tuple[list[str], str]:
-    """Everything `jarc tune` can check before any JAX work: the gains, the sizes, the risk."""
-    import tuning
-
-    from .seeds import seed1
-
-    if args.controller != "one-state":
-        others = sorted(set(seed1.MONTECARLO_CONTROLLERS) - {"one-state"})
-        if args.controller in others:
-            raise ValueError(
-                f"--controller {args.controller}: not yet supported for tuning (only one-state "
-                f"is; {', '.join(others)} are not yet)"
-            )
-        raise ValueError(
-            f"--controller: unknown {args.controller!r}; choose one-state ({', '.join(others)} "
-            "are not yet supported)"
-        )
-    space = tuning.GainSpace.default_one_state()
-    names = [n.strip() for n in args.gains.split(",") if n.strip()]
-    unknown = [n for n in names if n not in space.names]
-    if not names or unknown:
-        raise ValueError(
-            f"--gains: unknown gain(s) {unknown or [args.gains]}; choose from "
-            f"{', '.join(space.names)} (comma-separated)"
-        )
-    if len(set(names)) != len(names):
-        raise ValueError(f"--gains: a gain is named twice in {args.gains!r}")
-    _positive_int(args.steps, "--steps", "optimiser steps")
-    _positive_int(args.members, "--members", "members")
-    _positive_int(args.validation_members, "--validation-members", "members")
-    _positive_int(args.heldout, "--heldout", "members")
-    _positive_float(args.learning_rate, "--learning-rate", "(relative change per step)")
-    _positive_float(args.horizon, "--horizon", "s")
-    _positive_float(args.heldout_horizon, "--heldout-horizon", "s")
-    try:
-        weight, alpha = tuning.parse_risk(args.risk)
-    except ValueError as err:
-        raise ValueError(f"--risk: {err}") from err
-    if alpha is not None and weight > 0:
-        for flag, n in (
-            ("--members", args.members),
-            ("--validation-members", args.validation_members),
-        ):
-            if (1.0 - alpha) * n < 1.0 - 1e-9:
-                raise ValueError(
-                    f"--risk {args.risk}: the CVaR tail (1 - {alpha:g}) x {flag} {n} holds less "
-                    f"than one member; give {flag} >= {math.ceil(1.0 / (1.0 - alpha) - 1e-9)} or a "
-                    "lower level"
-                )  # fmt: skip
-    return names, args.risk
-
-
-def _heldout_summary(result, gains, names, seconds: float, rollouts: int) -> dict:
-    import numpy as np
-
-    import tuning
-
-    s = result.summary
-    ok = np.asarray(result.ok)
-    satisfied = (
-        ok
-        & (np.where(ok, result.metrics["indicator_mean"], np.inf) < _INDICATOR_LIMIT)
-        & (np.where(ok, result.metrics["current_saturation_fraction"], np.inf) <= _SATURATION_LIMIT)
-    )  # fmt: skip
-    return {
-        "gains": {n: float(tuning.get_gain(gains, n)) for n in names},
-        "force_error_std_mean": s["force_error_std_mean"],
-        "force_error_std_p90": s["force_error_std_p90"],
-        "force_error_std_cvar90": s["force_error_std_cvar90"],
-        "force_error_std_max": s["force_error_std_max"],
-        "failure_fraction": s["failure_fraction"],
-        "failure_ci_low": s["failure_ci_low"],
-        "failure_ci_high": s["failure_ci_high"],
-        "failures": s["failures"],
-        "indicator_mean_mean": s["indicator_mean_mean"],
-        "current_saturation_fraction_mean": s["current_saturation_fraction_mean"],
-        "constraint_satisfaction": float(np.mean(satisfied)),
-        "heldout_members": s["n"],
-        "rollouts": rollouts,
-        "seconds": seconds,
-    }
-
-
-def _print_tune_table(baseline: dict, tuned: dict, title: str) -> None:
-    rows = [
-        ("force_error_std mean (N)", "force_error_std_mean", "{:.4g}"),
-        ("force_error_std p90 (N)", "force_error_std_p90", "{:.4g}"),
-        ("force_error_std CVaR0.9 (N)", "force_error_std_cvar90", "{:.4g}"),
-        ("force_error_std max (N)", "force_error_std_max", "{:.4g}"),
-        ("failure fraction", "failure_fraction", "{:.4g}"),
-        ("constraints met (members)", "constraint_satisfaction", "{:.4g}"),
-        ("rollouts", "rollouts", "{:d}"),
-        ("wall seconds", "seconds", "{:.1f}"),
-    ]
-    print(title)
-    width = max(len(r[0]) for r in rows)
-    print(f"{'':<{width}}  {'paper':>22} {'tuned':>22}")
-    for label, key, fmt in rows:
-        cells = ["-" if d[key] is None else fmt.format(d[key]) for d in (baseline, tuned)]
-        print(f"{label:<{width}}  {cells[0]:>22} {cells[1]:>22}")
-    interval = lambda d: f"[{d['failure_ci_low']:.3g}, {d['failure_ci_high']:.3g}]"
-    print(f"{'failure 95% interval':<{width}}  {interval(baseline):>22} {interval(tuned):>22}")
-    gains = lambda d: ", ".join(f"{k}={v:.5g}" for k, v in d["gains"].items())
-    print(f"paper gains: {gains(baseline)}\ntuned gains: {gains(tuned)}")
-
-
-def _plot_loss(history: list, start_val_loss: float):
-    """Training and validation loss per step: `(fig, ax)`."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
-    train = [(r["step"], r["loss"]) for r in history if not r["skipped"]]
-    validation = [(0, start_val_loss)] + [(r["step"], r["val_loss"]) for r in history
-                                          if r["val_loss"] is not None]  # fmt: skip
-    if train:
-        ax.plot(*zip(*train), "o-", label="training (the step's batch, before its update)")
-    ax.plot(*zip(*validation), "s-", label="validation (fixed members, after the update)")
-    ax.set_xlabel("step")
-    ax.set_ylabel("loss")
-    ax.set_title("jarc tune: loss per step")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    return fig, ax
-
-
 def tune_command(args) -> dict:
-    """`jarc tune quarter-car`: tune the one-state ARC's gains on seed 1's quarter car
-    (`tuning.tune`, pathwise gradient, checkpoints in `--out`/checkpoints), then run the paper's
-    and the tuned gains on one held-out Monte Carlo set (its own key, longer horizon): a table,
-    gains.json, history.jsonl, summary.json, samples.npz, loss.png and heldout_ecdf.png."""
-    out = _writable_out(args.out)
-    names, risk = _check_tune_args(args)
-    import tuning
+    """`jarc tune quarter-car` (`jarc._cli_tune`, imported when the command runs)."""
+    from ._cli_tune import tune_command as run
 
-    from .seeds import seed1
-
-    uncertainty = seed1.default_uncertainty()
-    _start_runtime(args)
-    _enable_x64()
-    import jax
-    import numpy as np
-
-    import jarc
-
-    scenario, paper_gains = seed1.make_scenario("one-state", horizon=args.horizon)
-    heldout_scenario, _ = seed1.make_scenario("one-state", horizon=args.heldout_horizon)
-    full = tuning.GainSpace.default_one_state()
-    space = tuning.GainSpace.from_bounds(
-        {n: (full.lows[full.names.index(n)], full.highs[full.names.index(n)]) for n in names}
-    )
-    objective = tuning.Objective(risk=risk)
-    # one root key: the tuning's (split again into training and validation) and the held-out
-    # set's, disjoint by construction
-    tune_key, heldout_key = jax.random.split(jax.random.key(args.seed))
-    print(f"tuning {', '.join(names)} of quarter-car one-state: {args.steps} steps x "
-          f"{args.members} members x {args.horizon:g} s, validation {args.validation_members}, "
-          f"risk {risk}, {len(jax.local_devices())} device(s)")  # fmt: skip
-
-    def progress(record):
-        if not args.no_progress:
-            val = "skipped" if record["val_loss"] is None else f"{record['val_loss']:.5g}"
-            print(f"  step {record['step']:>3}/{args.steps}: loss {record['loss']:.5g}, "
-                  f"|grad| {record['grad_norm']:.3g}, validation {val}", flush=True)  # fmt: skip
-
-    result = tuning.tune(
-        space, objective, scenario, uncertainty, paper_gains, steps=args.steps,
-        members=args.members, validation_members=args.validation_members, key=tune_key,
-        learning_rate=args.learning_rate, checkpoint_dir=out / "checkpoints",
-        resume=args.resume, callback=progress,
-    )  # fmt: skip
-    if result.resumed_from is not None:
-        print(f"resumed from the checkpoint of step {result.resumed_from}")
-    validated = sum(r["val_loss"] is not None for r in result.history)
-    tuning_rollouts = len(result.history) * args.members + (validated + 1) * args.validation_members
-
-    runs, summaries = {}, {}
-    for label, gains in (("baseline", paper_gains), ("tuned", result.gains)):
-        start = time.perf_counter()
-        runs[label] = jarc.montecarlo(
-            heldout_scenario, uncertainty, gains, n=args.heldout, key=heldout_key,
-            progress=not args.no_progress,
-        )  # fmt: skip
-        seconds = time.perf_counter() - start
-        rollouts = args.heldout
-        if label == "tuned":
-            seconds += result.wall_time
-            rollouts += tuning_rollouts
-        summaries[label] = _heldout_summary(runs[label], gains, names, seconds, rollouts)
-    _print_tune_table(
-        summaries["baseline"], summaries["tuned"],
-        f"\nheld-out set: {args.heldout} members x {args.heldout_horizon:g} s (own key; the tuned "
-        f"column's rollouts and seconds include the tuning's {tuning_rollouts} and "
-        f"{result.wall_time:.1f} s)",
-    )  # fmt: skip
-
-    tuning.save_gains(out / "gains.json", result.gains, space, paper_gains)
-    with open(out / "history.jsonl", "w") as f:
-        for record in result.history:
-            f.write(json.dumps(record) + "\n")
-    payload = {
-        "system": "quarter-car",
-        "controller": args.controller,
-        "tuned_gains": names,
-        "risk": risk,
-        "uncertainty": uncertainty.to_json(),
-        "tuning": {
-            "steps": args.steps, "members": args.members,
-            "validation_members": args.validation_members, "horizon_s": args.horizon,
-            "learning_rate": args.learning_rate, "seed": args.seed,
-            "steps_taken": len(result.history), "best_step": result.best_step,
-            "start_val_loss": result.start_val_loss, "best_val_loss": result.best_val_loss,
-            "skipped": result.skipped, "stopped": result.stopped,
-            "resumed_from": result.resumed_from, "rollouts": tuning_rollouts,
-            "seconds": result.wall_time,
-        },
-        "heldout": {"members": args.heldout, "horizon_s": args.heldout_horizon},
-        "baseline": summaries["baseline"],
-        "tuned": summaries["tuned"],
-    }  # fmt: skip
-    (out / "summary.json").write_text(json.dumps(_jsonable(payload), indent=2))
-    np.savez(
-        out / "samples.npz",
-        **{f"{label}/{k}": v for label, r in runs.items() for k, v in r.samples().items()},
-    )
-    fig, _ = _plot_loss(result.history, result.start_val_loss)
-    fig.savefig(out / "loss.png", dpi=110)
-    _close(fig)
-    fig, _ = jarc.plot_ecdf(
-        {
-            "paper gains": {"ok": runs["baseline"].ok, **runs["baseline"].metrics},
-            "tuned gains": {"ok": runs["tuned"].ok, **runs["tuned"].metrics},
-        },
-        "force_error_std",
-        unit="N",
-    )
-    fig.savefig(out / "heldout_ecdf.png", dpi=110)
-    _close(fig)
-    print(f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png and "
-          f"heldout_ecdf.png to {out}")  # fmt: skip
-    return payload
+    return run(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -712,23 +458,34 @@ def build_parser() -> argparse.ArgumentParser:
     tune = sub.add_parser("tune", help="robust gradient tuning of controller gains")
     tune_sub = tune.add_subparsers(dest="system", required=True)
     t = tune_sub.add_parser("quarter-car", help="seed 1 quarter car: tune the ARC's gains")
-    t.add_argument("--controller", default="one-state", help="one-state (others not yet)")
-    t.add_argument("--gains", default="p1,eps11,eps12", help="comma-separated gains to tune")
-    t.add_argument("--steps", type=int, default=30, help="optimiser steps")
+    t.add_argument("--controller", default="one-state",
+                   help="one-state, two-state or eps-adaptive")  # fmt: skip
+    t.add_argument("--gains", default=None,
+                   help="comma-separated gains to tune (default: the controller's space)")  # fmt: skip
+    t.add_argument("--steps", type=int, default=40, help="optimiser steps")
     t.add_argument("--members", type=int, default=8, help="training members per step")
     t.add_argument("--validation-members", type=int, default=16, help="validation members")
-    t.add_argument("--heldout", type=int, default=128, help="held-out members")
+    t.add_argument("--heldout", type=int, default=512, help="held-out members (random roads)")
+    t.add_argument("--test-members", type=int, default=32,
+                   help="held-out members of the paper's sine-road test")  # fmt: skip
     t.add_argument("--horizon", type=float, default=1.0, help="training horizon, s")
     t.add_argument("--heldout-horizon", type=float, default=3.0, help="held-out horizon, s")
     t.add_argument("--risk", default="mean", help="mean, cvar:ALPHA or blend:WEIGHT:ALPHA")
-    t.add_argument("--learning-rate", type=float, default=0.05,
+    t.add_argument("--estimator", default="pathwise", help="pathwise, smoothed or auto")
+    t.add_argument("--pairs", type=int, default=8, help="antithetic pairs (smoothed estimator)")
+    t.add_argument("--learning-rate", type=float, default=0.2,
                    help="Adam rate on log gains (relative change per step)")  # fmt: skip
+    t.add_argument("--baselines", default="random,cma",
+                   help="comma-separated searches on the same validation set: random, cma, "
+                   "grid (2 gains), or none")  # fmt: skip
+    t.add_argument("--baseline-evaluations", type=int, default=None,
+                   help="evaluations per baseline (default: the tuner's wall time instead)")  # fmt: skip
     t.add_argument("--seed", type=int, default=0, help="root key of training, validation, held-out")
     t.add_argument("--out", default="out/tune", help="output directory")
     t.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
     t.add_argument("--devices", type=int, default=None,
                    help="CPU devices to split each batch over (default: one per core)")  # fmt: skip
-    t.add_argument("--no-progress", action="store_true", help="no per-step lines or bars")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=tune_command, coordinator=None, num_processes=None, process_id=None)
     return parser
 

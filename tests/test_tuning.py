@@ -103,8 +103,9 @@ def test_objective_on_values():
         "ok": jnp.array([True, True, True, False]),
     }
     objective = tuning.Objective(risk="cvar:0.5")
-    # member losses 1, 2, 3 and the failure's 10; CVaR_0.5 = mean(10, 3) = 6.5; the indicator's
-    # mean counts the failure at the limit: (2 + 3 + 2 + 2.5) / 4 = 2.375 < 2.5, no penalty
+    # member losses 1, 2, 3 and the failure's 10; CVaR_0.5 = mean(10, 3) = 6.5; the default
+    # saturation constraint counts the failure at its limit: (0 + 0 + 0 + 0.01) / 4 < 0.01, no
+    # penalty
     assert float(objective(values)) == pytest.approx(6.5, rel=1e-12)
     report = objective.report(values)
     assert report["failures"] == 1 and report["failure_fraction"] == 0.25

@@ -122,7 +122,8 @@ def test_resuming_a_different_problem_is_refused(problem, tmp_path):
 # -- jarc tune quarter-car ---------------------------------------------------------------
 
 TINY = ["--steps", "2", "--members", "2", "--validation-members", "2", "--heldout", "4",
-        "--horizon", "0.2", "--heldout-horizon", "0.2"]  # fmt: skip
+        "--test-members", "2", "--horizon", "0.2", "--heldout-horizon", "0.2",
+        "--baselines", "random", "--baseline-evaluations", "2"]  # fmt: skip
 
 
 def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
@@ -135,18 +136,26 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
     assert re.search(r"force_error_std mean \(N\) +[\d.]+ +[\d.]+", done.stdout)
     for name in ("gains.json", "history.jsonl", "summary.json", "samples.npz"):
         assert (out / name).is_file(), name
-    for name in ("loss.png", "heldout_ecdf.png"):
+    for name in ("loss.png", "heldout_ecdf.png", "before_after.png"):
         assert (out / name).stat().st_size > 10_000, name
     assert sorted(p.name for p in (out / "checkpoints").glob("*.json")) == ["step-000002.json"]
     summary = json.loads((out / "summary.json").read_text())
-    assert set(summary["baseline"]) == set(summary["tuned"])
+    assert set(summary["baseline"]) == set(summary["tuned"]) == set(summary["random"])
     for key in ("force_error_std_mean", "force_error_std_cvar90", "failure_fraction",
-                "constraint_satisfaction", "rollouts", "seconds"):  # fmt: skip
+                "constraint_satisfaction", "test_pass_fraction", "shifted_force_error_std_mean",
+                "validation_loss", "rollouts", "seconds"):  # fmt: skip
         assert key in summary["tuned"], key
     assert summary["baseline"]["gains"] == {"p1": 140.0, "eps11": 15000.0, "eps12": 15000.0}
-    assert summary["baseline"]["rollouts"] == 4  # the held-out members alone
-    assert summary["tuned"]["rollouts"] == 4 + 2 * 2 + 3 * 2  # + 2 steps, 3 validations
-    assert summary["tuning"]["steps_taken"] == 2
+    held = 4 + 2 + 4  # random roads, the sine-road test, the shifted set
+    assert summary["baseline"]["rollouts"] == held  # the held-out members alone
+    # 2 steps and 3 validations, each on its members plus the 4 of the sine-road test
+    assert summary["tuned"]["rollouts"] == held + 2 * (2 + 4) + 3 * (2 + 4)
+    assert summary["random"]["rollouts"] == held + 2 * (2 + 4)
+    assert summary["random"]["evaluations"] == 2
+    assert summary["tuning"]["steps_taken"] == 2 and summary["tuning"]["traces"] == 1
+    assert isinstance(summary["tuned"]["heldout_members"], int)
+    assert set(summary["paired"]) == {"tuned - paper", "tuned - random"}
+    assert summary["paired"]["tuned - paper"]["pairs"] == 4
     history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
     assert [r["step"] for r in history] == [1, 2]
     samples = np.load(out / "samples.npz")
@@ -165,9 +174,18 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--gains", "p1,p9"], r"--gains: unknown gain\(s\) \['p9'\]; choose from p1, eps11"),
-        (["--controller", "two-state"], r"two-state: not yet supported for tuning"),
-        (["--controller", "pid"], r"unknown 'pid'; choose one-state"),
+        (
+            ["--gains", "p1,p9"],
+            r"--gains: unknown gain\(s\) \['p9'\] for one-state; choose from p1, eps11",
+        ),
+        (["--controller", "cancellation"], r"cancellation: not supported for tuning"),
+        (["--controller", "pid"], r"unknown 'pid'; choose from one-state"),
+        (["--baselines", "random,bayes"], r"--baselines: unknown \['bayes'\]"),
+        (["--baselines", "grid"], r"grid needs exactly 2 tuned gains \(a plane.*got 3"),
+        (["--estimator", "adjoint"], r"--estimator must be pathwise, smoothed or auto"),
+        (["--pairs", "0"], r"--pairs must be an integer >= 1, got 0"),
+        (["--test-members", "0"], r"--test-members must be an integer >= 1"),
+        (["--baseline-evaluations", "0"], r"--baseline-evaluations must be an integer >= 1"),
         (["--steps", "0"], r"--steps must be an integer >= 1, got 0"),
         (["--members", "-1"], r"--members must be an integer >= 1, got -1"),
         (["--validation-members", "0"], r"--validation-members must be an integer >= 1"),

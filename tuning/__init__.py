@@ -28,7 +28,12 @@ from ._gains import (
     unit_of as unit_of,
 )
 from ._io import load_gains as load_gains, save_gains as save_gains
-from ._loop import TuneResult as TuneResult, default_optimizer as default_optimizer, tune as tune
+from ._loop import (
+    TuneResult as TuneResult,
+    default_optimizer as default_optimizer,
+    tune as tune,
+    validation_loss as validation_loss,
+)
 from ._objective import (
     CERTIFICATION_STREAM as CERTIFICATION_STREAM,
     DEFAULT_CONSTRAINTS as DEFAULT_CONSTRAINTS,
@@ -43,8 +48,14 @@ from ._problems import (
     INDICATOR_LIMIT as INDICATOR_LIMIT,
     SATURATION_LIMIT as SATURATION_LIMIT,
     quarter_car_objective as quarter_car_objective,
+    quarter_car_shifted_uncertainty as quarter_car_shifted_uncertainty,
     quarter_car_space as quarter_car_space,
     quarter_car_test_uncertainty as quarter_car_test_uncertainty,
+)
+from ._report import (
+    paired_difference as paired_difference,
+    plot_before_after as plot_before_after,
+    plot_loss as plot_loss,
 )
 from ._smoothing import (
     check_estimators as check_estimators,
@@ -78,8 +89,12 @@ __all__ = [
     "load_gains",
     "loss_and_grad",
     "make_loss",
+    "paired_difference",
     "parse_risk",
+    "plot_before_after",
+    "plot_loss",
     "quarter_car_objective",
+    "quarter_car_shifted_uncertainty",
     "quarter_car_space",
     "quarter_car_test_uncertainty",
     "random_search",
@@ -89,4 +104,5 @@ __all__ = [
     "smoothed_loss_and_grad",
     "tune",
     "unit_of",
+    "validation_loss",
 ]

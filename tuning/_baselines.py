@@ -58,15 +58,33 @@ def _check_inside(space, z, name: str) -> np.ndarray:
     return z
 
 
-class _Counter:
-    """Calls `val_loss`, keeps the history and the best point."""
+def _check_seconds(max_seconds) -> None:
+    if max_seconds is not None and not (
+        isinstance(max_seconds, (int, float)) and math.isfinite(max_seconds) and max_seconds > 0
+    ):
+        raise ValueError(
+            f"max_seconds must be None or a finite number > 0 (s), got {max_seconds!r}"
+        )
 
-    def __init__(self, val_loss):
+
+class _Counter:
+    """Calls `val_loss`, keeps the history and the best point, and says when the wall-time
+    budget `max_seconds` is spent (never before the first evaluation)."""
+
+    def __init__(self, val_loss, max_seconds=None):
         self.val_loss = val_loss
         self.history: list = []
         self.best_z: np.ndarray | None = None
         self.best_loss = math.inf
         self.start = time.perf_counter()
+        self.max_seconds = max_seconds
+
+    def out_of_time(self) -> bool:
+        return (
+            self.max_seconds is not None
+            and bool(self.history)
+            and time.perf_counter() - self.start >= self.max_seconds
+        )
 
     def __call__(self, z) -> float:
         z = np.array(z, dtype=float)
@@ -98,7 +116,9 @@ class _Counter:
         )
 
 
-def random_search(val_loss, space, *, candidates: int, key, z0=None, members: int = 1):
+def random_search(
+    val_loss, space, *, candidates: int, key, z0=None, members: int = 1, max_seconds=None
+):
     """Random search: `candidates` points drawn uniformly in the box of `space`'s bounds, in its
     coordinates (log-uniform for a gain in log coordinates), each scored by `val_loss`; with
     `z0` (the start, e.g. `space.to_vector(base_gains)`) it is candidate 0 and the other
@@ -108,12 +128,15 @@ def random_search(val_loss, space, *, candidates: int, key, z0=None, members: in
     `(space.size,)`: the validation loss, on fixed members), `space` (a `GainSpace`),
     `candidates` (>= 1 evaluations), `key` (a PRNG key or an integer seed: same key, same
     candidates), `z0` (optional start, inside the bounds), `members` (Monte Carlo members one
-    `val_loss` call rolls out, for the `rollouts` count).
+    `val_loss` call rolls out, for the `rollouts` count), `max_seconds` (a wall-time budget in
+    s, compilation included: no candidate starts after it is spent, so `candidates` becomes an
+    upper bound; None, the default, evaluates them all).
 
     **Returns:** a `SearchResult`.
     """
     _check_count("candidates", candidates, 1, "evaluations of val_loss")
     _check_count("members", members, 1, "rollouts per evaluation")
+    _check_seconds(max_seconds)
     key = jax.random.key(key) if isinstance(key, int) else key
     lower, upper = space.coordinate_bounds()
     drawn = candidates if z0 is None else candidates - 1
@@ -121,8 +144,10 @@ def random_search(val_loss, space, *, candidates: int, key, z0=None, members: in
     points = lower[None, :] + unit * (upper - lower)[None, :]
     if z0 is not None:
         points = np.concatenate([_check_inside(space, z0, "z0")[None, :], points])
-    counter = _Counter(val_loss)
+    counter = _Counter(val_loss, max_seconds)
     for z in points:
+        if counter.out_of_time():
+            break
         counter(z)
     return counter.result(members)
 
@@ -136,6 +161,7 @@ def cma_search(
     sigma0: float = 0.3,
     seed: int,
     members: int = 1,
+    max_seconds=None,
 ):
     """CMA-ES (Hansen's pycma, `cma.CMAEvolutionStrategy`) from `z0` within `space`'s box, by
     ask and tell, for at most `budget_evaluations` calls of `val_loss`.
@@ -148,7 +174,9 @@ def cma_search(
     **Arguments:** `val_loss` and `members` as in `random_search`; `space` (a `GainSpace`),
     `z0` (the start, inside the bounds, shape `(space.size,)`), `budget_evaluations` (>= 1),
     `sigma0` (> 0: the initial step size in units of $z$; 0.3 is a ~35 % change of a gain in
-    log coordinates), `seed` (>= 1: pycma's seed; it takes 0 to mean the clock).
+    log coordinates), `seed` (>= 1: pycma's seed; it takes 0 to mean the clock),
+    `max_seconds` (a wall-time budget in s, as in `random_search`: the search stops at the
+    first evaluation that would start after it).
 
     **Returns:** a `SearchResult`.
     """
@@ -157,6 +185,7 @@ def cma_search(
     _check_count("budget_evaluations", budget_evaluations, 1, "evaluations of val_loss")
     _check_count("members", members, 1, "rollouts per evaluation")
     _check_count("seed", seed, 1, "pycma's random seed; 0 would mean the clock")
+    _check_seconds(max_seconds)
     if not (isinstance(sigma0, (int, float)) and math.isfinite(sigma0) and sigma0 > 0):
         raise ValueError(f"sigma0 must be > 0 (step size in units of z), got {sigma0!r}")
     z0 = _check_inside(space, z0, "z0")
@@ -167,7 +196,7 @@ def cma_search(
         "maxfevals": budget_evaluations,
         "verbose": -9,
     }
-    counter = _Counter(val_loss)
+    counter = _Counter(val_loss, max_seconds)
     with warnings.catch_warnings():
         # pycma warns about one-dimensional problems and about its own restarts
         warnings.simplefilter("ignore")
@@ -175,11 +204,13 @@ def cma_search(
         while not strategy.stop():
             solutions = strategy.ask()
             left = budget_evaluations - len(counter.history)
-            if len(solutions) > left:
-                for z in solutions[:left]:
-                    counter(z)
+            losses = []
+            for z in solutions[:left]:
+                if counter.out_of_time():
+                    break
+                losses.append(counter(z))
+            if len(losses) < len(solutions):  # out of budget mid-generation: not told
                 break
-            losses = [counter(z) for z in solutions]
             # pycma ranks the losses: a diverged design is just the worst
             strategy.tell(solutions, [f if math.isfinite(f) else 1e300 for f in losses])
             if len(counter.history) >= budget_evaluations:

@@ -12,6 +12,7 @@ import optax
 
 from ._checkpoint import clear_checkpoints, load_checkpoint, problem_fingerprint, save_checkpoint
 from ._estimators import _member_indices, make_loss
+from ._smoothing import ESTIMATORS, _check_positive, _smoothed, check_estimators, choose, hybrid
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,6 +34,9 @@ class TuneResult:
         recompiled).
     - `wall_time`: seconds of this call, compilation included.
     - `resumed_from`: the checkpoint step this call resumed from (None: it started afresh).
+    - `estimator`: the gradient estimator of each coordinate (`"pathwise"` / `"smoothed"`).
+    - `estimator_report`: with `estimator="auto"`, the `check_estimators` report it chose by
+        (None otherwise).
     """
 
     gains: object
@@ -46,6 +50,8 @@ class TuneResult:
     traces: int
     wall_time: float
     resumed_from: int | None = None
+    estimator: tuple[str, ...] = ()
+    estimator_report: dict | None = None
 
 
 def default_optimizer(steps: int, learning_rate: float = 0.05) -> optax.GradientTransformation:
@@ -75,6 +81,9 @@ def tune(
     checkpoint_every: int = 5,
     resume: bool = False,
     callback: Callable[[dict], None] | None = None,
+    estimator="pathwise",
+    pairs: int = 8,
+    sigma: float = 0.05,
 ) -> TuneResult:
     """Tune the gains of `space` for `objective` over `uncertainty` by gradient descent.
 
@@ -108,6 +117,14 @@ def tune(
         run takes the same steps with the same keys, so it ends with bit-identical results to
         an uninterrupted one. Without `resume` the directory's checkpoints are replaced.
     - `callback`: called with each step's history record after the step (e.g. progress).
+    - `estimator`: the gradient of each step: `"pathwise"` (default; reverse mode through the
+        rollouts' discrete adjoint, `loss_and_grad`), `"smoothed"` (antithetic Gaussian
+        smoothing of the exact loss, `smoothed_loss_and_grad`, with `pairs` pairs at scale
+        `sigma`, the perturbations drawn from the step's own key), a per-coordinate tuple of
+        those two names (`hybrid`), or `"auto"`: `check_estimators` on the validation members
+        at the start chooses per coordinate (`choose`), and the report is kept in the result.
+    - `pairs`, `sigma`: the smoothed estimator's antithetic pairs (>= 1) and scale (> 0, units
+        of $z$).
 
     **Returns:** a `TuneResult`.
 
@@ -127,28 +144,60 @@ def tune(
     ):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    if isinstance(pairs, bool) or not isinstance(pairs, int) or pairs < 1:
+        raise ValueError(
+            f"pairs must be an integer >= 1 (antithetic smoothing pairs), got {pairs!r}"
+        )
+    _check_positive("sigma", sigma, "smoothing scale in units of z: log gain for a log gain")
     if resume and checkpoint_dir is None:
         raise ValueError("resume=True needs a checkpoint_dir to resume from")
     key = jax.random.key(key) if isinstance(key, int) else key
+    train_key, validation_key = jax.random.split(key)
+    loss = make_loss(space, objective, scenario, uncertainty, base_gains)
+    validation_indices = _member_indices(validation_members)
+    report = None
+    if isinstance(estimator, str) and estimator == "auto":
+        report = check_estimators(
+            loss, space.to_vector(base_gains), validation_key, validation_indices,
+            pairs=pairs, sigma=sigma, smoothing_key=jax.random.fold_in(validation_key, 1),
+            names=space.names,
+        )  # fmt: skip
+        choice = choose(report)
+    else:
+        choice = _estimator_choice(estimator, space)
     fingerprint = problem_fingerprint(
         space, objective, scenario, uncertainty, base_gains, key=key, steps=steps,
         members=members, validation_members=validation_members,
         optimizer=f"default(learning_rate={learning_rate!r})" if optimizer is None else "custom",
         patience=patience, max_skipped=max_skipped,
     )  # fmt: skip
-    train_key, validation_key = jax.random.split(key)
-    loss = make_loss(space, objective, scenario, uncertainty, base_gains)
+    if "smoothed" in choice:
+        fingerprint = {**fingerprint, "estimator": list(choice), "pairs": pairs, "sigma": sigma}
+    else:
+        fingerprint = {**fingerprint, "estimator": list(choice)}
     optimizer = default_optimizer(steps, learning_rate) if optimizer is None else optimizer
     train_members = _member_indices(members)
-    validation_indices = _member_indices(validation_members)
     traces = [0]
+    smoothing_key = jax.random.fold_in(train_key, _SMOOTHING_STREAM)
+    scalar_loss = lambda z, k: loss(z, k, train_members)[0]
+
+    def gradient(z, step_key, step):
+        if "smoothed" not in choice:
+            return jax.value_and_grad(scalar_loss)(z, step_key)
+        noise_key = jax.random.fold_in(smoothing_key, step)
+        value, smooth = _smoothed(
+            loss, z, step_key, train_members, jnp.asarray(sigma, z.dtype), noise_key, pairs
+        )
+        if "pathwise" not in choice:
+            return value, smooth
+        return value, hybrid(choice, jax.grad(scalar_loss)(z, step_key), smooth)
 
     @jax.jit
     def train_step(z, opt_state, step):
         traces[0] += 1  # Python side effect: runs once per trace, never per call
         # the step number is data, so every step's key is computed in the one compiled step
         step_key = jax.random.fold_in(train_key, step)
-        value, grad = jax.value_and_grad(lambda z: loss(z, step_key, train_members)[0])(z)
+        value, grad = gradient(z, step_key, step)
         finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(grad))
         safe_grad = jnp.where(finite, grad, 0.0)
         updates, new_state = optimizer.update(safe_grad, opt_state, z)
@@ -230,7 +279,31 @@ def tune(
         traces=traces[0],
         wall_time=time.perf_counter() - start_time,
         resumed_from=resumed_from,
+        estimator=choice,
+        estimator_report=report,
     )
+
+
+# The smoothed estimator's perturbations of step t: fold_in(fold_in(train_key, this), t).
+_SMOOTHING_STREAM = 0x5304
+
+
+def _estimator_choice(estimator, space) -> tuple[str, ...]:
+    """`tune`'s `estimator` argument as one estimator name per coordinate."""
+    if isinstance(estimator, str):
+        if estimator not in ESTIMATORS:
+            raise ValueError(
+                f"estimator must be 'pathwise', 'smoothed', 'auto' or one of those two per "
+                f"coordinate, got {estimator!r}"
+            )
+        return (estimator,) * space.size
+    choice = tuple(estimator)
+    if len(choice) != space.size or any(c not in ESTIMATORS for c in choice):
+        raise ValueError(
+            f"estimator as a sequence names 'pathwise' or 'smoothed' for each of the "
+            f"{space.size} gains {space.names}, got {choice!r}"
+        )
+    return choice
 
 
 def _one_step(arrays, loop, train_step, validation_loss, patience, max_skipped):
@@ -272,3 +345,24 @@ def _one_step(arrays, loop, train_step, validation_loss, patience, max_skipped):
     if since_best >= patience:
         loop["stopped"] = "patience"
     return arrays, loop
+
+
+def validation_loss(
+    space, objective, scenario, uncertainty, base_gains, *, key=0, validation_members: int = 16
+) -> Callable:
+    """The validation loss `tune(..., key=key, validation_members=...)` selects by, as a
+    compiled function `val_loss(z) -> float` of the tuning vector: the baselines
+    (`random_search`, `cma_search`, `grid_search`) given it select on the same members as the
+    gradient run of the same key, so their validation losses compare directly."""
+    if (
+        isinstance(validation_members, bool)
+        or not isinstance(validation_members, int)
+        or (validation_members < 1)
+    ):
+        raise ValueError(f"validation_members must be an integer >= 1, got {validation_members!r}")
+    key = jax.random.key(key) if isinstance(key, int) else key
+    _, validation_key = jax.random.split(key)
+    loss = make_loss(space, objective, scenario, uncertainty, base_gains)
+    indices = _member_indices(validation_members)
+    compiled = jax.jit(lambda z: loss(z, validation_key, indices)[0])
+    return lambda z: float(compiled(np.asarray(z, dtype=float)))

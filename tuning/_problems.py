@@ -25,6 +25,18 @@ def quarter_car_test_uncertainty() -> jarc.Uncertainty:
     )
 
 
+def quarter_car_shifted_uncertainty() -> jarc.Uncertainty:
+    """A harsher world than the training's, for a report and never a gate: ISO 8608 classes C
+    and D (an average to a poor minor road) at 10-30 m/s, and a valve 20-60 % slower than the
+    nominal (the lag that destabilises the one-state ARC), the rest of the plant's spread as
+    in `seed1.default_uncertainty`."""
+    parameters = dict(seed1.default_uncertainty().parameters)
+    tau = float(seed1.make_plant(seed1.Seed1Setup()).servo_valve_time_constant)
+    parameters["road.roughness"] = jarc.iso8608_class_mix(("C", "D"))
+    parameters["plant.servo_valve_time_constant"] = jarc.Uniform(1.2 * tau, 1.6 * tau)
+    return jarc.Uncertainty(parameters, label="seed1 shifted: ISO C-D roads, slower valve")
+
+
 def quarter_car_objective(
     controller: str = "one-state",
     *,

@@ -2,6 +2,8 @@
 
 import math
 
+import numpy as np
+
 
 def format_value(x) -> str:
     """A compact Markdown cell: numbers to 4 significant digits, dicts and lists inline."""
@@ -18,14 +20,16 @@ def format_value(x) -> str:
 
 
 def jsonable(x):
-    """`x` with every number as a Python float (non-finite ones as strings: "inf", "nan"),
-    so `json.dumps` writes strict JSON."""
+    """`x` with every integer as a Python int and every other number as a Python float
+    (non-finite ones as strings: "inf", "nan"), so `json.dumps` writes strict JSON."""
     if isinstance(x, dict):
         return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, list | tuple):
         return [jsonable(v) for v in x]
     if isinstance(x, bool | str) or x is None:
         return x
+    if isinstance(x, int | np.integer):
+        return int(x)
     try:
         value = float(x)
     except (TypeError, ValueError):

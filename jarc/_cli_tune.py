@@ -1,0 +1,416 @@
+"""`jarc tune quarter-car`: the tuning package's run from the command line (imported by
+`jarc.cli` only when the command runs; it imports `tuning` and the seed studies)."""
+
+import json
+import math
+import pathlib
+import time
+
+from .cli import _close, _enable_x64, _jsonable, _start_runtime, _writable_out
+
+
+#: Baseline searches `--baselines` may name.
+BASELINES = ("random", "cma", "grid")
+#: The per-design statistics of the held-out table and of `summary.json`, with their format.
+_ROWS = (
+    ("force_error_std mean (N)", "force_error_std_mean", "{:.4g}"),
+    ("force_error_std p90 (N)", "force_error_std_p90", "{:.4g}"),
+    ("force_error_std CVaR0.9 (N)", "force_error_std_cvar90", "{:.4g}"),
+    ("force_error_std max (N)", "force_error_std_max", "{:.4g}"),
+    ("failure fraction", "failure_fraction", "{:.4g}"),
+    ("saturation <= 1% (members)", "constraint_satisfaction", "{:.4g}"),
+    ("sine test: indicator mean (N)", "test_indicator_mean", "{:.3g}"),
+    ("sine test: Ind < 2.5 N (members)", "test_pass_fraction", "{:.3g}"),
+    ("shifted: force_error_std mean (N)", "shifted_force_error_std_mean", "{:.4g}"),
+    ("shifted: CVaR0.9 (N)", "shifted_force_error_std_cvar90", "{:.4g}"),
+    ("shifted: failure fraction", "shifted_failure_fraction", "{:.4g}"),
+    ("validation loss", "validation_loss", "{:.4g}"),
+    ("rollouts", "rollouts", "{:d}"),
+    ("wall seconds", "seconds", "{:.1f}"),
+)
+
+
+def _positive_int(value, flag: str, unit: str) -> int:
+    if value < 1:
+        raise ValueError(f"{flag} must be an integer >= 1, got {value} {unit}")
+    return value
+
+
+def _positive_float(value, flag: str, unit: str) -> float:
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{flag} must be finite and > 0, got {value} {unit}")
+    return value
+
+
+def check_args(args):
+    """Everything `jarc tune` can check before any JAX work: the controller, the gains, the
+    sizes, the risk, the estimator, the baselines. Returns `(space, names, baselines)`."""
+    import tuning
+
+    from .seeds import seed1
+
+    if args.controller not in seed1.MONTECARLO_CONTROLLERS:
+        raise ValueError(
+            f"--controller: unknown {args.controller!r}; choose from "
+            f"{', '.join(seed1.MONTECARLO_CONTROLLERS)}"
+        )
+    try:
+        full = tuning.quarter_car_space(args.controller)
+    except ValueError as err:
+        raise ValueError(
+            f"--controller {args.controller}: not supported for tuning ({err})"
+        ) from err
+    names = (
+        full.names
+        if args.gains is None
+        else [n.strip() for n in args.gains.split(",") if n.strip()]
+    )
+    unknown = [n for n in names if n not in full.names]
+    if not names or unknown:
+        raise ValueError(
+            f"--gains: unknown gain(s) {unknown or [args.gains]} for {args.controller}; choose "
+            f"from {', '.join(full.names)} (comma-separated)"
+        )
+    if len(set(names)) != len(names):
+        raise ValueError(f"--gains: a gain is named twice in {args.gains!r}")
+    space = tuning.GainSpace.from_bounds(
+        {n: (full.lows[full.names.index(n)], full.highs[full.names.index(n)]) for n in names}
+    )
+    _positive_int(args.steps, "--steps", "optimiser steps")
+    _positive_int(args.members, "--members", "members")
+    _positive_int(args.validation_members, "--validation-members", "members")
+    _positive_int(args.heldout, "--heldout", "members")
+    _positive_int(args.test_members, "--test-members", "members")
+    _positive_int(args.pairs, "--pairs", "antithetic pairs")
+    if args.baseline_evaluations is not None:
+        _positive_int(args.baseline_evaluations, "--baseline-evaluations", "evaluations")
+    _positive_float(args.learning_rate, "--learning-rate", "(relative change per step)")
+    _positive_float(args.horizon, "--horizon", "s")
+    _positive_float(args.heldout_horizon, "--heldout-horizon", "s")
+    if args.estimator not in ("pathwise", "smoothed", "auto"):
+        raise ValueError(f"--estimator must be pathwise, smoothed or auto, got {args.estimator!r}")
+    baselines = [b.strip() for b in args.baselines.split(",") if b.strip()]
+    baselines = [] if baselines == ["none"] else baselines
+    wrong = [b for b in baselines if b not in BASELINES]
+    if wrong:
+        raise ValueError(
+            f"--baselines: unknown {wrong}; choose from {', '.join(BASELINES)} (comma-separated) "
+            "or none"
+        )
+    if "grid" in baselines and space.size != 2:
+        raise ValueError(
+            f"--baselines grid needs exactly 2 tuned gains (a plane, as seed 1's Fig. 16), got "
+            f"{space.size} ({', '.join(names)}); use random or cma"
+        )
+    try:
+        weight, alpha = tuning.parse_risk(args.risk)
+    except ValueError as err:
+        raise ValueError(f"--risk: {err}") from err
+    if alpha is not None and weight > 0:
+        for flag, n in (
+            ("--members", args.members),
+            ("--validation-members", args.validation_members),
+        ):
+            if (1.0 - alpha) * n < 1.0 - 1e-9:
+                raise ValueError(
+                    f"--risk {args.risk}: the CVaR tail (1 - {alpha:g}) x {flag} {n} holds less "
+                    f"than one member; give {flag} >= {math.ceil(1.0 / (1.0 - alpha) - 1e-9)} or a "
+                    "lower level"
+                )  # fmt: skip
+    return space, list(names), baselines
+
+
+def _progress_bar(total: int, show: bool):
+    if not show:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, unit="step", desc="tune", dynamic_ncols=True)
+
+
+def _design_summary(gains, names, runs, *, seconds, rollouts, val_loss, evaluations):
+    """One design's row of the held-out table: the same keys for every design."""
+    import numpy as np
+
+    import tuning
+
+    main, test, shifted = runs["heldout"], runs["test"], runs["shifted"]
+    s, t, h = main.summary, test.summary, shifted.summary
+    ok = np.asarray(main.ok)
+    saturation = np.where(ok, main.metrics["current_saturation_fraction"], np.inf)
+    test_ok = np.asarray(test.ok)
+    indicator = np.where(test_ok, test.metrics["indicator_mean"], np.inf)
+    return {
+        "gains": {n: float(tuning.get_gain(gains, n)) for n in names},
+        **{
+            f"force_error_std_{k}": s[f"force_error_std_{k}"]
+            for k in ("mean", "p90", "cvar90", "max")
+        },
+        "failure_fraction": s["failure_fraction"],
+        "failure_ci_low": s["failure_ci_low"],
+        "failure_ci_high": s["failure_ci_high"],
+        "failures": int(s["failures"]),
+        "indicator_mean_mean": s["indicator_mean_mean"],
+        "current_saturation_fraction_mean": s["current_saturation_fraction_mean"],
+        "constraint_satisfaction": float(np.mean(ok & (saturation <= tuning.SATURATION_LIMIT))),
+        "test_indicator_mean": t["indicator_mean_mean"],
+        "test_pass_fraction": float(np.mean(test_ok & (indicator < tuning.INDICATOR_LIMIT))),
+        "test_failures": int(t["failures"]),
+        "shifted_force_error_std_mean": h["force_error_std_mean"],
+        "shifted_force_error_std_cvar90": h["force_error_std_cvar90"],
+        "shifted_failure_fraction": h["failure_fraction"],
+        "validation_loss": val_loss,
+        "evaluations": int(evaluations),
+        "heldout_members": int(s["n"]),
+        "rollouts": int(rollouts),
+        "seconds": float(seconds),
+    }
+
+
+def _print_table(summaries: dict, title: str) -> None:
+    labels = list(summaries)
+    width = max(len(r[0]) for r in _ROWS)
+    print(title)
+    print(f"{'':<{width}}  " + " ".join(f"{label:>13}" for label in labels))
+    for label, key, fmt in _ROWS:
+        cells = []
+        for d in summaries.values():
+            value = d.get(key)
+            cells.append("-" if value is None else fmt.format(value))
+        print(f"{label:<{width}}  " + " ".join(f"{c:>13}" for c in cells))
+    for label, d in summaries.items():
+        print(f"{label} gains: " + ", ".join(f"{k}={v:.5g}" for k, v in d["gains"].items()))
+
+
+def _print_paired(paired: dict) -> None:
+    print("paired on the held-out members (negative: the first design is better), 95% bootstrap:")
+    for name, p in paired.items():
+        if p["mean_difference"] is None:
+            print(f"  {name}: no member shared")
+            continue
+        tail = "no tail" if p["cvar_difference"] is None else (
+            f"{p['cvar_difference']:+.3g} N [{p['cvar_ci_low']:+.3g}, {p['cvar_ci_high']:+.3g}]"
+        )
+        print(f"  {name}: mean {p['mean_difference']:+.3g} N [{p['mean_ci_low']:+.3g}, "
+              f"{p['mean_ci_high']:+.3g}], CVaR0.9 {tail} ({p['pairs']} pairs)")  # fmt: skip
+
+
+def tune_command(args) -> dict:
+    """`jarc tune quarter-car`: tune seed 1's controller gains (`tuning.tune` on
+    `tuning.quarter_car_objective`), run the baseline searches on the same validation set for
+    the same wall time, and score the paper's, the tuned and the baselines' gains on the same
+    held-out sets (random roads, the paper's sine-road test, a shifted world): a table,
+    gains.json, history.jsonl, summary.json, samples.npz, loss.png, before_after.png,
+    heldout_ecdf.png and checkpoints/ in `--out`."""
+    out = _writable_out(args.out)
+    space, names, baselines = check_args(args)
+    import tuning
+
+    from .seeds import seed1
+
+    uncertainty = seed1.default_uncertainty()
+    _start_runtime(args)
+    _enable_x64()
+    import jax
+    import numpy as np
+
+    import jarc
+
+    lead = jax.process_index() == 0
+    kind = seed1.MONTECARLO_CONTROLLERS[args.controller]
+    scenario, paper_gains = seed1.make_scenario(kind, horizon=args.horizon)
+    heldout_scenario, _ = seed1.make_scenario(kind, horizon=args.heldout_horizon)
+    objective = tuning.quarter_car_objective(args.controller, horizon=args.horizon, risk=args.risk)
+    per_evaluation = objective.certification.members  # the sine-road test's rollouts
+    # one root key: the tuning's (split again into training and validation) and the held-out
+    # sets', disjoint by construction
+    tune_key, heldout_key = jax.random.split(jax.random.key(args.seed))
+    if lead:
+        print(f"tuning {', '.join(names)} of quarter-car {args.controller}: {args.steps} steps x "
+              f"{args.members} members x {args.horizon:g} s ({args.estimator} gradient), "
+              f"validation {args.validation_members}, risk {args.risk}, "
+              f"{len(jax.local_devices())} device(s) x {jax.process_count()} process(es)")  # fmt: skip
+    bar = _progress_bar(args.steps, lead and not args.no_progress)
+
+    def progress(record):
+        if bar is not None:
+            val = "skip" if record["val_loss"] is None else f"{record['val_loss']:.4g}"
+            skipped = sum(1 for r in [record] if r["skipped"])
+            bar.set_postfix(loss=f"{record['loss']:.4g}", grad=f"{record['grad_norm']:.3g}",
+                            val=val, skipped=progress.skipped + skipped)  # fmt: skip
+            progress.skipped += skipped
+            bar.update(1)
+
+    progress.skipped = 0
+    try:
+        result = tuning.tune(
+            space, objective, scenario, uncertainty, paper_gains, steps=args.steps,
+            members=args.members, validation_members=args.validation_members, key=tune_key,
+            learning_rate=args.learning_rate, checkpoint_dir=out / "checkpoints",
+            resume=args.resume, callback=progress, estimator=args.estimator, pairs=args.pairs,
+        )  # fmt: skip
+    finally:
+        if bar is not None:
+            bar.close()
+    if lead and result.resumed_from is not None:
+        print(f"resumed from the checkpoint of step {result.resumed_from}")
+    if lead and result.estimator_report is not None:
+        print("estimator per gain (check_estimators): " + ", ".join(
+            f"{n}: {e}" for n, e in zip(names, result.estimator)))  # fmt: skip
+    validated = sum(r["val_loss"] is not None for r in result.history)
+    forwards = 1 if args.estimator == "pathwise" else 2 * args.pairs + 1
+    tuning_rollouts = len(result.history) * (args.members + per_evaluation) * forwards + (
+        validated + 1
+    ) * (args.validation_members + per_evaluation)
+
+    designs = {"paper": (paper_gains, 0, 0.0, 0)}
+    val_loss = tuning.validation_loss(
+        space, objective, scenario, uncertainty, paper_gains, key=tune_key,
+        validation_members=args.validation_members,
+    )  # fmt: skip
+    designs["tuned"] = (result.gains, tuning_rollouts, result.wall_time, len(result.history))
+    searches = {}
+    z0 = np.asarray(space.to_vector(paper_gains))
+    cap = args.baseline_evaluations or 100_000
+    budget = None if args.baseline_evaluations else result.wall_time
+    members_per_evaluation = args.validation_members + per_evaluation
+    if baselines:
+        # compiled before any search's clock starts: each search gets the tuner's whole wall
+        # time (which includes the tuner's own compilation) for evaluations alone
+        val_loss(z0)
+    for name in baselines:
+        if lead:
+            limit = f"{budget:.1f} s" if budget else f"{cap} evaluations"
+            print(f"baseline {name}: {limit} on the validation set", flush=True)
+        if name == "random":
+            search = tuning.random_search(val_loss, space, candidates=cap, key=args.seed + 1, z0=z0,
+                                          members=members_per_evaluation, max_seconds=budget)  # fmt: skip
+        elif name == "cma":
+            search = tuning.cma_search(val_loss, space, z0, budget_evaluations=cap, seed=args.seed + 1,
+                                       members=members_per_evaluation, max_seconds=budget)  # fmt: skip
+        else:
+            side = max(2, int(math.isqrt(cap))) if args.baseline_evaluations else 8
+            search = tuning.grid_search(val_loss, space, points_per_axis=side,
+                                        members=members_per_evaluation)  # fmt: skip
+        searches[name] = search
+        designs[name] = (space.from_vector(search.best_z, paper_gains), search.rollouts,
+                         search.seconds, search.evaluations)  # fmt: skip
+
+    test_scenario, _ = seed1.make_scenario(kind, horizon=args.heldout_horizon)
+    sets = {
+        "heldout": (heldout_scenario, uncertainty, args.heldout, heldout_key),
+        "test": (test_scenario, tuning.quarter_car_test_uncertainty(), args.test_members,
+                 jax.random.fold_in(heldout_key, 1)),
+        "shifted": (heldout_scenario, tuning.quarter_car_shifted_uncertainty(), args.heldout,
+                    jax.random.fold_in(heldout_key, 2)),
+    }  # fmt: skip
+    runs, summaries = {}, {}
+    for label, (gains, rollouts, seconds, evaluations) in designs.items():
+        start = time.perf_counter()
+        runs[label] = {
+            name: jarc.montecarlo(s, u, gains, n=n, key=k, progress=False)
+            for name, (s, u, n, k) in sets.items()
+        }
+        spent = time.perf_counter() - start
+        held = sum(n for _, _, n, _ in sets.values())
+        summaries[label] = _design_summary(
+            gains, names, runs[label], seconds=seconds + spent, rollouts=rollouts + held,
+            val_loss=val_loss(space.to_vector(gains)), evaluations=evaluations,
+        )  # fmt: skip
+    paired = {}
+    tuned_run = runs["tuned"]["heldout"]
+    for label in designs:
+        if label != "tuned":
+            other = runs[label]["heldout"]
+            paired[f"tuned - {label}"] = tuning.paired_difference(
+                tuned_run.metrics["force_error_std"], other.metrics["force_error_std"],
+                tuned_run.ok, other.ok, seed=args.seed,
+            )  # fmt: skip
+    payload = {
+        "system": "quarter-car",
+        "controller": args.controller,
+        "tuned_gains": names,
+        "risk": args.risk,
+        "estimator": list(result.estimator),
+        "uncertainty": uncertainty.to_json(),
+        "tuning": {
+            "steps": args.steps, "members": args.members,
+            "validation_members": args.validation_members, "horizon_s": args.horizon,
+            "learning_rate": args.learning_rate, "seed": args.seed,
+            "steps_taken": len(result.history), "best_step": result.best_step,
+            "start_val_loss": result.start_val_loss, "best_val_loss": result.best_val_loss,
+            "skipped": result.skipped, "stopped": result.stopped,
+            "resumed_from": result.resumed_from, "rollouts": tuning_rollouts,
+            "seconds": result.wall_time, "traces": result.traces,
+        },
+        "heldout": {"members": args.heldout, "horizon_s": args.heldout_horizon,
+                    "test_members": args.test_members,
+                    "shifted": tuning.quarter_car_shifted_uncertainty().label},
+        "baseline": summaries["paper"],
+        "tuned": summaries["tuned"],
+        **{name: summaries[name] for name in baselines},
+        "paired": paired,
+    }  # fmt: skip
+    if not lead:
+        return payload
+    _print_table(
+        summaries,
+        f"\nheld-out: {args.heldout} members x {args.heldout_horizon:g} s on random roads (own "
+        f"key), the sine-road test ({args.test_members} members) and the shifted set; "
+        "rollouts and seconds include each design's search",
+    )
+    _print_paired(paired)
+    _write(out, args, result, space, paper_gains, payload, runs, searches)
+    return payload
+
+
+def _write(out: pathlib.Path, args, result, space, paper_gains, payload, runs, searches) -> None:
+    import jax
+    import numpy as np
+
+    import jarc
+    import tuning
+
+    tuning.save_gains(out / "gains.json", result.gains, space, paper_gains)
+    with open(out / "history.jsonl", "w") as f:
+        for record in result.history:
+            f.write(json.dumps(record) + "\n")
+    (out / "summary.json").write_text(json.dumps(_jsonable(payload), indent=2))
+    np.savez(
+        out / "samples.npz",
+        **{f"{label if label != 'paper' else 'baseline'}{'' if s == 'heldout' else '/' + s}/{k}": v
+           for label, sets in runs.items() for s, r in sets.items()
+           for k, v in r.samples().items()},
+    )  # fmt: skip
+    fig, _ = tuning.plot_loss(result.history, result.start_val_loss, searches)
+    fig.savefig(out / "loss.png", dpi=110)
+    _close(fig)
+    fig, _ = jarc.plot_ecdf(
+        {
+            f"{label} gains": {"ok": r["heldout"].ok, **r["heldout"].metrics}
+            for label, r in runs.items()
+        },
+        "force_error_std",
+        unit="N",
+    )
+    fig.savefig(out / "heldout_ecdf.png", dpi=110)
+    _close(fig)
+    # time responses: the paper's sine road (nominal plant) and held-out member 0's random road
+    from .seeds import seed1
+
+    kind = seed1.MONTECARLO_CONTROLLERS[args.controller]
+    sine, _ = seed1.make_scenario(kind, horizon=args.heldout_horizon)
+    key = jax.random.key(args.seed)
+    panels = {"the paper's sine road, nominal plant": {}, "a random road (a held-out draw)": {}}
+    draws = seed1.default_uncertainty()
+    for label, gains in (("paper", paper_gains), ("tuned", result.gains)):
+        panels["the paper's sine road, nominal plant"][label] = sine.rollout(gains, key)
+        drawn = draws.apply(sine, draws.draw(key, sine), key)
+        panels["a random road (a held-out draw)"][label] = drawn.rollout(gains, key)
+    fig, _ = tuning.plot_before_after(
+        panels, f"quarter-car {args.controller}: paper vs tuned gains"
+    )
+    fig.savefig(out / "before_after.png", dpi=110)
+    _close(fig)
+    print(f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png, "
+          f"before_after.png and heldout_ecdf.png to {out}")  # fmt: skip

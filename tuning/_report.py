@@ -1,0 +1,117 @@
+"""Held-out comparisons of tuned designs: paired bootstrap intervals, the per-design summary
+`jarc tune` writes, and its figures."""
+
+import math
+
+import numpy as np
+
+import jarc
+
+
+def paired_difference(
+    a, b, ok_a, ok_b, *, alpha: float = 0.9, resamples: int = 2000, confidence=0.95, seed=0
+) -> dict:
+    """Paired comparison of two designs on the same held-out members: design `a` minus design
+    `b` of a larger-is-worse metric, for its mean and its CVaR at `alpha`, with percentile
+    bootstrap intervals (members resampled with replacement, the same resample for both
+    designs, so the members' common variation cancels).
+
+    Only members that neither design failed enter (`pairs` says how many); failures are
+    compared by their own counts and intervals, never by a frozen trajectory's metric.
+
+    **Arguments:** `a`, `b` (shape `(n,)`, the metric per member), `ok_a`, `ok_b` (bool, shape
+    `(n,)`), `alpha` (the CVaR level, in (0, 1)), `resamples` (>= 100), `confidence` (the
+    interval's two-sided level), `seed` (the resampling's NumPy seed: same seed, same interval).
+
+    **Returns:** a dict: `pairs`; `mean_difference`, `mean_ci_low`, `mean_ci_high`;
+    `cvar_difference`, `cvar_ci_low`, `cvar_ci_high` (in the metric's unit; negative: `a` is
+    better); `confidence`, `resamples`. The values are None when no member is shared (the
+    CVaR's also when the pairs hold no tail of one member).
+    """
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha must be in (0, 1) (CVaR level), got {alpha!r}")
+    if isinstance(resamples, bool) or not isinstance(resamples, int) or resamples < 100:
+        raise ValueError(f"resamples must be an integer >= 100, got {resamples!r}")
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    both = np.asarray(ok_a, dtype=bool) & np.asarray(ok_b, dtype=bool)
+    a, b = a[both], b[both]
+    out = {"pairs": int(both.sum()), "confidence": confidence, "resamples": resamples}
+    names = ("mean_difference", "mean_ci_low", "mean_ci_high", "cvar_difference", "cvar_ci_low",
+             "cvar_ci_high")  # fmt: skip
+    if len(a) == 0:
+        return {**out, **dict.fromkeys(names)}
+    rng = np.random.default_rng(seed)
+    index = rng.integers(0, len(a), size=(resamples, len(a)))
+    tail = 0.5 * (1.0 - confidence)
+    low, high = 100.0 * tail, 100.0 * (1.0 - tail)
+    mean_diffs = np.mean(a[index] - b[index], axis=1)
+    out.update(
+        mean_difference=float(np.mean(a - b)),
+        mean_ci_low=float(np.percentile(mean_diffs, low)),
+        mean_ci_high=float(np.percentile(mean_diffs, high)),
+    )
+    if (1.0 - alpha) * len(a) < 1.0 - 1e-9:  # no tail of one member: no CVaR to compare
+        return {**out, "cvar_difference": None, "cvar_ci_low": None, "cvar_ci_high": None}
+    cvar_diffs = np.array([jarc.cvar(a[i], alpha) - jarc.cvar(b[i], alpha) for i in index])
+    return {
+        **out,
+        "cvar_difference": float(jarc.cvar(a, alpha) - jarc.cvar(b, alpha)),
+        "cvar_ci_low": float(np.percentile(cvar_diffs, low)),
+        "cvar_ci_high": float(np.percentile(cvar_diffs, high)),
+    }
+
+
+def plot_loss(history: list, start_val_loss: float, searches: dict | None = None):
+    """Training and validation loss per step of a `tune` run, and the best validation loss
+    so far of each baseline search against its evaluations (`searches`: name ->
+    `SearchResult`, drawn on a twin axis). Returns `(fig, ax)`."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    train = [(r["step"], r["loss"]) for r in history if not r["skipped"]]
+    validation = [(0, start_val_loss)] + [
+        (r["step"], r["val_loss"]) for r in history if r["val_loss"] is not None
+    ]
+    if train:
+        ax.plot(*zip(*train), "o-", ms=3, label="training (the step's batch, before its update)")
+    ax.plot(*zip(*validation), "s-", ms=3, label="validation (fixed members, after the update)")
+    ax.set_xlabel("gradient step")
+    ax.set_ylabel("loss")
+    finite = [v for _, v in validation if math.isfinite(v)]
+    if finite and max(finite) > 20 * min(finite) > 0:
+        ax.set_yscale("log")
+    if searches:
+        twin = ax.twiny()
+        for name, search in searches.items():
+            best = [(h["evaluation"], h["best_loss"]) for h in search.history
+                    if math.isfinite(h["best_loss"])]  # fmt: skip
+            if best:
+                twin.step(*zip(*best), where="post", ls="--", label=f"{name}: best validation")
+        twin.set_xlabel("baseline evaluation")
+        twin.legend(loc="upper center")
+    ax.set_title("jarc tune: loss")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right")
+    return fig, ax
+
+
+def plot_before_after(rollouts: dict, title: str):
+    """The force-tracking error $F_a - F_d'$ over time of each design on the same runs
+    (`rollouts`: panel title -> {design: `jarc.Rollout`}), one panel per run. Returns
+    `(fig, axes)`."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(rollouts), 1, figsize=(8, 2.8 * len(rollouts)), squeeze=False,
+                             constrained_layout=True)  # fmt: skip
+    for ax, (panel, runs) in zip(axes[:, 0], rollouts.items()):
+        for design, rollout in runs.items():
+            error = np.asarray(rollout.force_error)
+            std = float(np.std(error))
+            ax.plot(np.asarray(rollout.ts), error, lw=0.8, label=f"{design} (std {std:.1f} N)")
+        ax.set_title(panel)
+        ax.set_ylabel("F_a - F_d' (N)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right")
+    axes[-1, 0].set_xlabel("t (s)")
+    fig.suptitle(title)
+    return fig, axes

@@ -5,6 +5,7 @@ and sums the gains' gradient once; bad input and a late call are clear errors.""
 import json
 import os
 import re
+import socket
 import subprocess
 import sys
 from functools import partial
@@ -241,3 +242,58 @@ def test_devices_after_the_backend_started_raise_and_change_nothing():
     with pytest.raises(RuntimeError, match="use_cpu_devices must be called before the first"):
         jarc.use_cpu_devices(2)
     assert len(jax.devices()) == before
+
+
+_PROCESSES = """
+import json
+import sys
+import jax
+import jarc
+jarc.use_cpu_devices(2)
+jax.config.update("jax_cpu_collectives_implementation", "gloo")
+jax.distributed.initialize(f"127.0.0.1:{sys.argv[2]}", num_processes=2, process_id=int(sys.argv[1]))
+import jax.numpy as jnp
+split = jax.jit(lambda m: jarc.batch_map(lambda s, x: x * s, 2.0, m))
+total = jax.jit(lambda m: jnp.sum(jarc.batch_map(lambda s, x: x * s, 2.0, m)))
+found = {}
+for size in (2, 3, 4, 5):
+    members = jnp.arange(size, dtype=jnp.float32)
+    devices = split(members).sharding.device_set
+    found[size] = [len(devices), sorted({d.process_index for d in devices}), float(total(members))]
+print(json.dumps(found))
+"""
+
+
+def test_batch_map_over_two_processes_gives_each_a_share_or_runs_unsplit():
+    """Under `jax.distributed` (2 processes of 2 CPU devices on localhost) the devices are taken
+    in turns over the processes: a batch of 2 goes to one device of each, not to process 0's
+    two; a batch no split of which reaches both processes (5) runs whole in each. Every process
+    gets the replicated sum."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = str(s.getsockname()[1])
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _PROCESSES, str(i), port],
+            text=True,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )  # fmt: skip
+        for i in (0, 1)
+    ]
+    try:
+        outputs = [proc.communicate(timeout=300) for proc in procs]
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    for i, (proc, (out, err)) in enumerate(zip(procs, outputs)):
+        assert proc.returncode == 0, err
+        found = json.loads(out.strip().splitlines()[-1])
+        assert found == {
+            "2": [2, [0, 1], 2.0],
+            "3": [3, [0, 1], 6.0],
+            "4": [4, [0, 1], 12.0],
+            "5": [1, [i], 20.0],
+        }

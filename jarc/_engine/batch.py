@@ -48,6 +48,16 @@ def batch_map(
     - `devices`: the devices to split over; default `jax.devices()`. The batch goes to the
         largest number of them that divides it evenly (a batch of 255 on 2 devices runs on 1).
 
+    Under `jax.distributed.initialize`, `jax.devices()` holds every process's devices, and a
+    split over them is one program across the processes: each process runs its devices' part
+    of the batch and a reduction of the outputs (a loss, its gradient) is a collective, so every
+    process gets the same replicated result. Every process must then call `batch_map` alike,
+    with the same `shared` and `members`. The devices are taken in turn from each process (the
+    first device of every process, then the second, ...), and a split that would leave a
+    process out runs unsplit instead, in every process (a batch of 2 over 2 processes of 2
+    devices each goes to one device of each process; a batch of 3 over 2 processes runs whole in
+    each).
+
     **Returns:** `fn`'s outputs with a leading batch axis, laid out over the devices used.
     """
     leaves = jtu.tree_leaves(members)
@@ -62,8 +72,8 @@ def batch_map(
             f"member, got leading sizes {sizes} members"
         )
     size = sizes[0]
-    devices = list(jax.devices() if devices is None else devices)
-    used = _devices_used(size, len(devices))
+    devices = _by_process(list(jax.devices() if devices is None else devices))
+    used = _devices_used(size, len(devices), len({d.process_index for d in devices}))
     if used == 1:
         return jax.vmap(fn, in_axes=(None, 0))(shared, members)
 
@@ -77,6 +87,18 @@ def batch_map(
     return jtu.tree_map(place, jax.vmap(fn)(shared, members))
 
 
-def _devices_used(size: int, available: int) -> int:
-    """The largest device count <= `available` that splits `size` members evenly."""
-    return max([1] + [n for n in range(2, min(available, size) + 1) if size % n == 0])
+def _by_process(devices: list) -> list:
+    """`devices` in turns over their processes: the first device of each process, then the
+    second, ... (the order given, where they are all of one process)."""
+    rank, seen = {}, {}
+    for d in devices:
+        rank[d] = seen.get(d.process_index, 0)
+        seen[d.process_index] = rank[d] + 1
+    return sorted(devices, key=lambda d: (rank[d], d.process_index))
+
+
+def _devices_used(size: int, available: int, processes: int = 1) -> int:
+    """The largest device count <= `available` that splits `size` members evenly and, over
+    several processes, gives each of them at least one device (1: unsplit)."""
+    counts = range(max(2, processes), min(available, size) + 1)
+    return max([1] + [n for n in counts if size % n == 0])

@@ -508,11 +508,35 @@ def _plot_loss(history: list, start_val_loss: float):
     return fig, ax
 
 
+def _heldout_chunk(n: int, processes: int) -> int:
+    """The chunk size of `jarc tune`'s held-out runs: `jarc.montecarlo`'s default (256) in one
+    process; over several, a chunk for every process (a member's numbers do not depend on it).
+
+    **Raises:** `ValueError` when `n` members cannot give every process a chunk of >= 2."""
+    if processes == 1:
+        return 256
+    chunk = max(2, math.ceil(n / processes))
+    while chunk > 2 and math.ceil(n / chunk) < processes:
+        chunk -= 1
+    if math.ceil(n / chunk) < processes:
+        raise ValueError(
+            f"--heldout {n} members cannot give each of --num-processes {processes} processes a "
+            f"chunk of at least 2 members; give --heldout >= {2 * processes - 1}"
+        )
+    return chunk
+
+
 def tune_command(args) -> dict:
     """`jarc tune quarter-car`: tune the one-state ARC's gains on seed 1's quarter car
     (`tuning.tune`, pathwise gradient, checkpoints in `--out`/checkpoints), then run the paper's
     and the tuned gains on one held-out Monte Carlo set (its own key, longer horizon): a table,
-    gains.json, history.jsonl, summary.json, samples.npz, loss.png and heldout_ecdf.png."""
+    gains.json, history.jsonl, summary.json, samples.npz, loss.png and heldout_ecdf.png.
+
+    Under `--coordinator` (`jax.distributed`) every process runs the same command: each tuning
+    batch is split over all the processes' devices and the loss and gradient reduced by JAX
+    collectives (`tuning.tune`), the held-out members are shared out by chunks
+    (`jarc.montecarlo`, which merges them through `--out`/heldout/, so `--out` must be a
+    directory every process can write), and process 0 alone prints and writes the files."""
     out = _writable_out(args.out)
     names, risk = _check_tune_args(args)
     import tuning
@@ -537,12 +561,15 @@ def tune_command(args) -> dict:
     # one root key: the tuning's (split again into training and validation) and the held-out
     # set's, disjoint by construction
     tune_key, heldout_key = jax.random.split(jax.random.key(args.seed))
-    print(f"tuning {', '.join(names)} of quarter-car one-state: {args.steps} steps x "
-          f"{args.members} members x {args.horizon:g} s, validation {args.validation_members}, "
-          f"risk {risk}, {len(jax.local_devices())} device(s)")  # fmt: skip
+    processes, lead = jax.process_count(), jax.process_index() == 0
+    chunk = _heldout_chunk(args.heldout, processes)
+    if lead:
+        print(f"tuning {', '.join(names)} of quarter-car one-state: {args.steps} steps x "
+              f"{args.members} members x {args.horizon:g} s, validation {args.validation_members}, "
+              f"risk {risk}, {len(jax.local_devices())} device(s) x {processes} process(es)")  # fmt: skip
 
     def progress(record):
-        if not args.no_progress:
+        if lead and not args.no_progress:
             val = "skipped" if record["val_loss"] is None else f"{record['val_loss']:.5g}"
             print(f"  step {record['step']:>3}/{args.steps}: loss {record['loss']:.5g}, "
                   f"|grad| {record['grad_norm']:.3g}, validation {val}", flush=True)  # fmt: skip
@@ -553,7 +580,7 @@ def tune_command(args) -> dict:
         learning_rate=args.learning_rate, checkpoint_dir=out / "checkpoints",
         resume=args.resume, callback=progress,
     )  # fmt: skip
-    if result.resumed_from is not None:
+    if lead and result.resumed_from is not None:
         print(f"resumed from the checkpoint of step {result.resumed_from}")
     validated = sum(r["val_loss"] is not None for r in result.history)
     tuning_rollouts = len(result.history) * args.members + (validated + 1) * args.validation_members
@@ -562,7 +589,8 @@ def tune_command(args) -> dict:
     for label, gains in (("baseline", paper_gains), ("tuned", result.gains)):
         start = time.perf_counter()
         runs[label] = jarc.montecarlo(
-            heldout_scenario, uncertainty, gains, n=args.heldout, key=heldout_key,
+            heldout_scenario, uncertainty, gains, n=args.heldout, key=heldout_key, chunk=chunk,
+            out=None if processes == 1 else out / "heldout" / label,
             progress=not args.no_progress,
         )  # fmt: skip
         seconds = time.perf_counter() - start
@@ -571,6 +599,8 @@ def tune_command(args) -> dict:
             seconds += result.wall_time
             rollouts += tuning_rollouts
         summaries[label] = _heldout_summary(runs[label], gains, names, seconds, rollouts)
+    if not lead:  # its held-out results hold its own chunks only: process 0 writes
+        return summaries
     _print_tune_table(
         summaries["baseline"], summaries["tuned"],
         f"\nheld-out set: {args.heldout} members x {args.heldout_horizon:g} s (own key; the tuned "
@@ -596,7 +626,7 @@ def tune_command(args) -> dict:
             "start_val_loss": result.start_val_loss, "best_val_loss": result.best_val_loss,
             "skipped": result.skipped, "stopped": result.stopped,
             "resumed_from": result.resumed_from, "rollouts": tuning_rollouts,
-            "seconds": result.wall_time,
+            "seconds": result.wall_time, "processes": processes,
         },
         "heldout": {"members": args.heldout, "horizon_s": args.heldout_horizon},
         "baseline": summaries["baseline"],
@@ -728,8 +758,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
     t.add_argument("--devices", type=int, default=None,
                    help="CPU devices to split each batch over (default: one per core)")  # fmt: skip
+    t.add_argument("--coordinator", default=None,
+                   help="host:port of process 0 for a multi-process run (jax.distributed)")  # fmt: skip
+    t.add_argument("--num-processes", type=int, default=None, help="processes in the run")
+    t.add_argument("--process-id", type=int, default=None, help="this process's number")
     t.add_argument("--no-progress", action="store_true", help="no per-step lines or bars")
-    t.set_defaults(func=tune_command, coordinator=None, num_processes=None, process_id=None)
+    t.set_defaults(func=tune_command)
     return parser
 
 

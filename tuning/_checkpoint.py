@@ -226,3 +226,46 @@ def load_checkpoint(directory, like, fingerprint: dict):
             continue
         return step, arrays, loop
     return None
+
+
+def share_checkpoint(load, like):
+    """`load()` (`load_checkpoint` of a directory, run in process 0 only) in every process of
+    a `jax.distributed` run: process 0's answer, `(step, arrays, loop)` or None, sent as bytes
+    by JAX collectives, so the other processes need not see the checkpoint directory.
+
+    **Returns:** process 0's answer, `arrays` shaped like `like`.
+
+    **Raises:** the `ValueError` of `load` in process 0, and a `ValueError` saying so in the
+    others (a checkpoint of another problem).
+    """
+    from jax.experimental import multihost_utils
+
+    data, error = b"", None
+    if jax.process_index() == 0:
+        try:
+            found = load()
+        except ValueError as err:
+            error = err
+        else:
+            if found is not None:
+                step, arrays, loop = found
+                buffer = io.BytesIO()
+                eqx.tree_serialise_leaves(buffer, arrays)
+                header = json.dumps({"step": step, "loop": loop}).encode()
+                data = len(header).to_bytes(8, "little") + header + buffer.getvalue()
+    size = -1 if error is not None else len(data)
+    size = int(multihost_utils.broadcast_one_to_all(np.asarray(size, dtype=np.int32)))
+    if error is not None:
+        raise error
+    if size < 0:
+        raise ValueError(
+            "process 0 could not resume from its checkpoint directory (its error says why)"
+        )
+    if size == 0:
+        return None
+    local = np.frombuffer(data, dtype=np.uint8) if data else np.zeros(size, dtype=np.uint8)
+    data = np.asarray(multihost_utils.broadcast_one_to_all(local)).tobytes()
+    length = int.from_bytes(data[:8], "little")
+    header = json.loads(data[8 : 8 + length])
+    arrays = eqx.tree_deserialise_leaves(io.BytesIO(data[8 + length :]), like)
+    return header["step"], arrays, header["loop"]

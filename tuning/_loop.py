@@ -10,7 +10,13 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from ._checkpoint import clear_checkpoints, load_checkpoint, problem_fingerprint, save_checkpoint
+from ._checkpoint import (
+    clear_checkpoints,
+    load_checkpoint,
+    problem_fingerprint,
+    save_checkpoint,
+    share_checkpoint,
+)
 from ._estimators import _member_indices, make_loss
 
 
@@ -107,7 +113,16 @@ def tune(
         is skipped with a warning and the one before it used; none: start afresh). The resumed
         run takes the same steps with the same keys, so it ends with bit-identical results to
         an uninterrupted one. Without `resume` the directory's checkpoints are replaced.
-    - `callback`: called with each step's history record after the step (e.g. progress).
+    - `callback`: called with each step's history record after the step (e.g. progress), in
+        every process of a multi-process run.
+
+    Under `jax.distributed.initialize` every process calls `tune` with the same arguments: each
+    batch is split over all the processes' devices (`jarc.batch_map` over `jax.devices()`), so
+    a process runs its share of the members and the loss and the gradient are reduced by JAX
+    collectives; the members, keys and loss are those of one process, and so are the results
+    (to round-off: each device runs a smaller batch). Only process 0 reads and writes
+    `checkpoint_dir` (it need not be shared); on `resume` it sends the checkpoint it loaded to
+    the other processes.
 
     **Returns:** a `TuneResult`.
 
@@ -168,12 +183,15 @@ def tune(
     arrays = {"z": z, "opt_state": opt_state, "best_z": z}
     loop = None
     resumed_from = None
+    # process 0 alone touches the checkpoints (the others' directory may be another one)
+    writer = jax.process_index() == 0
     directory = None if checkpoint_dir is None else pathlib.Path(checkpoint_dir)
     if directory is not None and resume:
-        found = load_checkpoint(directory, arrays, fingerprint)
+        load = lambda: load_checkpoint(directory, arrays, fingerprint)
+        found = load() if jax.process_count() == 1 else share_checkpoint(load, arrays)
         if found is not None:
             resumed_from, arrays, loop = found
-    elif directory is not None:
+    elif directory is not None and writer:
         clear_checkpoints(directory)
     if loop is None:
         loop = {
@@ -190,7 +208,7 @@ def tune(
         loop["best_val"] = loop["start_val"]
 
     def checkpoint():
-        if directory is not None:
+        if directory is not None and writer:
             save_checkpoint(directory, loop["step"], arrays, loop, fingerprint)
 
     saved_at = resumed_from
@@ -212,10 +230,11 @@ def tune(
         loop = {**loop, "stopped": "steps"}
     if saved_at != loop["step"]:
         checkpoint()
-    best_z = arrays["best_z"]
+    # host-local values: under several processes the loop's arrays span all their devices
+    best_z = np.asarray(arrays["best_z"])
     return TuneResult(
-        gains=space.from_vector(best_z, base_gains),
-        z=np.asarray(best_z),
+        gains=space.from_vector(jnp.asarray(best_z), base_gains),
+        z=best_z,
         best_step=loop["best_step"],
         best_val_loss=loop["best_val"],
         start_val_loss=loop["start_val"],

@@ -84,7 +84,7 @@ def _two_processes(out, deadline: float, *args, status: int = 0) -> list[str]:
     return outputs
 
 
-@pytest.mark.slow  # 100-220 s on 2 busy cores (three JAX processes compiling at once)
+@pytest.mark.slow  # 100-300 s on 2 busy cores (three JAX processes compiling at once)
 def test_two_processes_tune_to_the_gains_of_one(tmp_path):
     deadline = time.monotonic() + TIMEOUT
     single = subprocess.Popen(

@@ -120,6 +120,24 @@ def check_args(args):
     return space, list(names), baselines
 
 
+def _heldout_chunk(n: int, processes: int) -> int:
+    """The chunk size of `jarc tune`'s held-out runs: `jarc.montecarlo`'s default (256) in one
+    process; over several, a chunk for every process (a member's numbers do not depend on it).
+
+    **Raises:** `ValueError` when `n` members cannot give every process a chunk of >= 2."""
+    if processes == 1:
+        return 256
+    chunk = max(2, math.ceil(n / processes))
+    while chunk > 2 and math.ceil(n / chunk) < processes:
+        chunk -= 1
+    if math.ceil(n / chunk) < processes:
+        raise ValueError(
+            f"--heldout {n} members cannot give each of --num-processes {processes} processes a "
+            f"chunk of at least 2 members; give --heldout >= {2 * processes - 1}"
+        )
+    return chunk
+
+
 def _progress_bar(total: int, show: bool):
     if not show:
         return None
@@ -201,7 +219,15 @@ def tune_command(args) -> dict:
     the same wall time, and score the paper's, the tuned and the baselines' gains on the same
     held-out sets (random roads, the paper's sine-road test, a shifted world): a table,
     gains.json, history.jsonl, summary.json, samples.npz, loss.png, before_after.png,
-    heldout_ecdf.png and checkpoints/ in `--out`."""
+    heldout_ecdf.png and checkpoints/ in `--out`.
+
+    Under `--coordinator` (`jax.distributed`) every process runs the same command: each tuning
+    batch is split over all the processes' devices and the loss and gradient reduced by JAX
+    collectives (`tuning.tune`), the baselines' budget is in evaluations (equal rollouts to the
+    tuner's, unless `--baseline-evaluations`: a wall clock differs between hosts), the held-out
+    members are shared out by chunks (`jarc.montecarlo`, merged through `--out`/heldout/, so
+    `--out` must be a directory every process can write), and process 0 alone prints and writes
+    the files."""
     out = _writable_out(args.out)
     space, names, baselines = check_args(args)
     import tuning
@@ -216,7 +242,11 @@ def tune_command(args) -> dict:
 
     import jarc
 
-    lead = jax.process_index() == 0
+    processes, lead = jax.process_count(), jax.process_index() == 0
+    chunks = {
+        name: _heldout_chunk(n, processes)
+        for name, n in (("heldout", args.heldout), ("test", args.test_members))
+    }
     kind = seed1.MONTECARLO_CONTROLLERS[args.controller]
     scenario, paper_gains = seed1.make_scenario(kind, horizon=args.horizon)
     heldout_scenario, _ = seed1.make_scenario(kind, horizon=args.heldout_horizon)
@@ -271,9 +301,12 @@ def tune_command(args) -> dict:
     designs["tuned"] = (result.gains, tuning_rollouts, result.wall_time, len(result.history))
     searches = {}
     z0 = np.asarray(space.to_vector(paper_gains))
+    members_per_evaluation = args.validation_members + per_evaluation
     cap = args.baseline_evaluations or 100_000
     budget = None if args.baseline_evaluations else result.wall_time
-    members_per_evaluation = args.validation_members + per_evaluation
+    if processes > 1 and args.baseline_evaluations is None:
+        # every process must take the same evaluations: equal rollouts, not equal wall time
+        cap, budget = max(1, tuning_rollouts // members_per_evaluation), None
     if baselines:
         # compiled before any search's clock starts: each search gets the tuner's whole wall
         # time (which includes the tuner's own compilation) for evaluations alone
@@ -308,7 +341,10 @@ def tune_command(args) -> dict:
     for label, (gains, rollouts, seconds, evaluations) in designs.items():
         start = time.perf_counter()
         runs[label] = {
-            name: jarc.montecarlo(s, u, gains, n=n, key=k, progress=False)
+            name: jarc.montecarlo(
+                s, u, gains, n=n, key=k, progress=False, chunk=chunks.get(name, chunks["heldout"]),
+                out=None if processes == 1 else out / "heldout" / label / name,
+            )
             for name, (s, u, n, k) in sets.items()
         }
         spent = time.perf_counter() - start
@@ -341,7 +377,7 @@ def tune_command(args) -> dict:
             "start_val_loss": result.start_val_loss, "best_val_loss": result.best_val_loss,
             "skipped": result.skipped, "stopped": result.stopped,
             "resumed_from": result.resumed_from, "rollouts": tuning_rollouts,
-            "seconds": result.wall_time, "traces": result.traces,
+            "seconds": result.wall_time, "traces": result.traces, "processes": processes,
         },
         "heldout": {"members": args.heldout, "horizon_s": args.heldout_horizon,
                     "test_members": args.test_members,

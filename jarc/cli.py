@@ -485,8 +485,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
     t.add_argument("--devices", type=int, default=None,
                    help="CPU devices to split each batch over (default: one per core)")  # fmt: skip
+    t.add_argument("--coordinator", default=None,
+                   help="host:port of process 0 for a multi-process run (jax.distributed)")  # fmt: skip
+    t.add_argument("--num-processes", type=int, default=None, help="processes in the run")
+    t.add_argument("--process-id", type=int, default=None, help="this process's number")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
-    t.set_defaults(func=tune_command, coordinator=None, num_processes=None, process_id=None)
+    t.set_defaults(func=tune_command)
     return parser
 
 

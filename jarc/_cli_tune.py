@@ -102,6 +102,10 @@ def check_args(args):
             f"--baselines grid needs exactly 2 tuned gains (a plane, as seed 1's Fig. 16), got "
             f"{space.size} ({', '.join(names)}); use random or cma"
         )
+    if args.num_processes is not None:
+        _positive_int(args.num_processes, "--num-processes", "processes")
+        for flag, n in (("--heldout", args.heldout), ("--test-members", args.test_members)):
+            _heldout_chunk(n, args.num_processes, flag)
     try:
         weight, alpha = tuning.parse_risk(args.risk)
     except ValueError as err:
@@ -120,7 +124,7 @@ def check_args(args):
     return space, list(names), baselines
 
 
-def _heldout_chunk(n: int, processes: int) -> int:
+def _heldout_chunk(n: int, processes: int, flag: str = "--heldout") -> int:
     """The chunk size of `jarc tune`'s held-out runs: `jarc.montecarlo`'s default (256) in one
     process; over several, a chunk for every process (a member's numbers do not depend on it).
 
@@ -132,8 +136,8 @@ def _heldout_chunk(n: int, processes: int) -> int:
         chunk -= 1
     if math.ceil(n / chunk) < processes:
         raise ValueError(
-            f"--heldout {n} members cannot give each of --num-processes {processes} processes a "
-            f"chunk of at least 2 members; give --heldout >= {2 * processes - 1}"
+            f"{flag} {n} members cannot give each of --num-processes {processes} processes a "
+            f"chunk of at least 2 members; give {flag} >= {2 * processes - 1}"
         )
     return chunk
 
@@ -244,8 +248,8 @@ def tune_command(args) -> dict:
 
     processes, lead = jax.process_count(), jax.process_index() == 0
     chunks = {
-        name: _heldout_chunk(n, processes)
-        for name, n in (("heldout", args.heldout), ("test", args.test_members))
+        "heldout": _heldout_chunk(args.heldout, processes),
+        "test": _heldout_chunk(args.test_members, processes, "--test-members"),
     }
     kind = seed1.MONTECARLO_CONTROLLERS[args.controller]
     scenario, paper_gains = seed1.make_scenario(kind, horizon=args.horizon)

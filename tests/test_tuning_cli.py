@@ -186,6 +186,11 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
         (["--pairs", "0"], r"--pairs must be an integer >= 1, got 0"),
         (["--test-members", "0"], r"--test-members must be an integer >= 1"),
         (["--baseline-evaluations", "0"], r"--baseline-evaluations must be an integer >= 1"),
+        (["--num-processes", "2", "--heldout", "2"],
+         r"--heldout 2 members cannot give each of --num-processes 2 processes a chunk of at "
+         r"least 2 members; give --heldout >= 3"),
+        (["--num-processes", "3", "--heldout", "8", "--test-members", "4"],
+         r"--test-members 4 members cannot give each of --num-processes 3 .* >= 5"),
         (["--steps", "0"], r"--steps must be an integer >= 1, got 0"),
         (["--members", "-1"], r"--members must be an integer >= 1, got -1"),
         (["--validation-members", "0"], r"--validation-members must be an integer >= 1"),

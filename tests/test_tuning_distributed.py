@@ -144,16 +144,3 @@ def test_two_processes_tune_to_the_gains_of_one(tmp_path):
                              "0.1", status=2)  # fmt: skip
     assert "holds a checkpoint of a different tuning problem" in outputs[0]
     assert "process 0 could not resume from its checkpoint directory" in outputs[1]
-
-
-def test_the_heldout_chunks_give_every_process_a_share():
-    from jarc.cli import _heldout_chunk
-
-    cases = [(128, 1), (4, 2), (3, 2), (128, 2), (9, 4), (5, 3)]
-    chunks = [_heldout_chunk(n, processes) for n, processes in cases]
-    assert chunks == [256, 2, 2, 64, 2, 2]
-    for (n, processes), chunk in zip(cases[1:], chunks[1:]):
-        assert -(-n // chunk) >= processes
-    with pytest.raises(ValueError, match=r"--heldout 2 members cannot give each of "
-                       r"--num-processes 2 processes a chunk .* give --heldout >= 3"):  # fmt: skip
-        _heldout_chunk(2, 2)

@@ -44,12 +44,22 @@ def _check_montecarlo_ecdf(out: str) -> None:
     assert re.search(rf"force_error_std cvar90: {NUMBER} N", out), out
 
 
+def _check_tune_two_gains(out: str) -> None:
+    loss = re.search(rf"validation loss {NUMBER} -> {NUMBER} \(step (\d+) of (\d+)", out)
+    assert loss, out
+    start, best = float(loss.group(1)), float(loss.group(2))
+    assert best <= start and int(loss.group(4)) >= 1, out  # best by validation, the start included
+    assert re.search(rf"^p1: 140 -> {NUMBER} 1/s$", out, flags=re.M), out
+    assert re.search(rf"^eps11: 15000 -> {NUMBER} N\^2/s$", out, flags=re.M), out
+
+
 # what each example must print; an example without an entry must exit 0 and print something
 CHECKS = {
     "differentiable_plant.py": _check_differentiable_plant,
     "what_if_batch.py": _check_what_if_batch,
     "tune_p1_eps.py": _check_tune_p1_eps,
     "montecarlo_ecdf.py": _check_montecarlo_ecdf,
+    "tune_two_gains.py": _check_tune_two_gains,
 }
 SCRIPTS = sorted(p.name for p in EXAMPLES.glob("*.py"))
 

@@ -103,13 +103,13 @@ def test_two_processes_tune_to_the_gains_of_one(tmp_path):
     assert single.returncode == 0, single_output
     # process 0 alone prints the run and writes the files
     assert "1 device(s) x 2 process(es)" in outputs[0] and "wrote gains.json" in outputs[0]
-    assert "tuning p1" not in outputs[1] and "held-out set" not in outputs[1]
+    assert "tuning p1" not in outputs[1] and "held-out:" not in outputs[1]
     multi, one = tmp_path / "multi", tmp_path / "single"
     assert sorted(p.name for p in (multi / "checkpoints").iterdir()) == [
         "step-000003.eqx",
         "step-000003.json",
     ]
-    assert sorted(p.name for p in (multi / "heldout").iterdir()) == ["baseline", "tuned"]
+    assert sorted(p.name for p in (multi / "heldout").iterdir()) == ["paper", "random", "tuned"]
 
     gains = [json.loads((d / "gains.json").read_text()) for d in (multi, one)]
     tuned = [_numbers(g) for g in gains]
@@ -118,7 +118,8 @@ def test_two_processes_tune_to_the_gains_of_one(tmp_path):
     assert max(gains_difference.values(), default=0.0) <= 1e-12, gains_difference
     summaries = [json.loads((d / "summary.json").read_text()) for d in (multi, one)]
     assert summaries[0]["tuning"]["processes"] == 2 and summaries[1]["tuning"]["processes"] == 1
-    numbers = [_numbers({k: s[k] for k in ("tuning", "baseline", "tuned")}) for s in summaries]
+    parts = ("tuning", "baseline", "tuned", "random", "paired")
+    numbers = [_numbers({k: s[k] for k in parts}) for s in summaries]
     summary_difference = _relative_differences(*numbers)
     assert max(summary_difference.values(), default=0.0) <= 1e-12, summary_difference
     print(f"2 processes against 1: gains differ by {gains_difference or 'nothing'}, the "

@@ -82,6 +82,7 @@ def check_args(args):
     _positive_int(args.heldout, "--heldout", "members")
     _positive_int(args.test_members, "--test-members", "members")
     _positive_int(args.pairs, "--pairs", "antithetic pairs")
+    _positive_int(args.checkpoint_every, "--checkpoint-every", "steps")
     if args.baseline_evaluations is not None:
         _positive_int(args.baseline_evaluations, "--baseline-evaluations", "evaluations")
     _positive_float(args.learning_rate, "--learning-rate", "(relative change per step)")
@@ -281,6 +282,7 @@ def tune_command(args) -> dict:
             space, objective, scenario, uncertainty, paper_gains, steps=args.steps,
             members=args.members, validation_members=args.validation_members, key=tune_key,
             learning_rate=args.learning_rate, checkpoint_dir=out / "checkpoints",
+            checkpoint_every=args.checkpoint_every,
             resume=args.resume, callback=progress, estimator=args.estimator, pairs=args.pairs,
         )  # fmt: skip
     finally:

@@ -470,7 +470,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="held-out members of the paper's sine-road test")  # fmt: skip
     t.add_argument("--horizon", type=float, default=1.0, help="training horizon, s")
     t.add_argument("--heldout-horizon", type=float, default=3.0, help="held-out horizon, s")
-    t.add_argument("--risk", default="mean", help="mean, cvar:ALPHA or blend:WEIGHT:ALPHA")
+    t.add_argument("--risk", default="cvar:0.75",
+                   help="mean, cvar:ALPHA or blend:WEIGHT:ALPHA over the members")  # fmt: skip
     t.add_argument("--estimator", default="pathwise", help="pathwise, smoothed or auto")
     t.add_argument("--pairs", type=int, default=8, help="antithetic pairs (smoothed estimator)")
     t.add_argument("--learning-rate", type=float, default=0.2,
@@ -483,6 +484,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0, help="root key of training, validation, held-out")
     t.add_argument("--out", default="out/tune", help="output directory")
     t.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
+    t.add_argument("--checkpoint-every", type=int, default=5, help="steps between checkpoints")
     t.add_argument("--devices", type=int, default=None,
                    help="CPU devices to split each batch over (default: one per core)")  # fmt: skip
     t.add_argument("--coordinator", default=None,

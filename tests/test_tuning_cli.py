@@ -123,7 +123,7 @@ def test_resuming_a_different_problem_is_refused(problem, tmp_path):
 
 TINY = ["--steps", "2", "--members", "2", "--validation-members", "2", "--heldout", "4",
         "--test-members", "2", "--horizon", "0.2", "--heldout-horizon", "0.2",
-        "--baselines", "random", "--baseline-evaluations", "2"]  # fmt: skip
+        "--baselines", "random", "--baseline-evaluations", "2", "--risk", "mean"]  # fmt: skip
 
 
 def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
@@ -211,3 +211,55 @@ def test_jarc_tune_bad_input_is_exit_2_before_any_work(tmp_path, capsys, args, m
     assert code == 2
     assert err.startswith("jarc: error: ") and re.search(message, err), err
     assert sorted(out.iterdir()) == []  # nothing ran: no checkpoint, no file
+
+
+def _summary_numbers(path) -> dict:
+    """summary.json without its wall times (a rerun's differ by nature)."""
+
+    def strip(tree):
+        if isinstance(tree, dict):
+            return {k: strip(v) for k, v in tree.items() if k not in ("seconds", "resumed_from")}
+        if isinstance(tree, list):
+            return [strip(v) for v in tree]
+        return tree
+
+    return strip(json.loads(pathlib.Path(path).read_text()))
+
+
+@pytest.mark.slow  # three runs of jarc tune: ~3 min on 2 cores
+def test_a_run_killed_by_sigkill_resumes_to_the_same_files(tmp_path):
+    """`kill -9` mid-tuning, then `--resume`: gains.json byte for byte and summary.json's
+    numbers (all but wall times) equal an uninterrupted run's with the same seed."""
+    import signal
+    import time
+
+    args = ["--steps", "60", "--members", "2", "--validation-members", "2", "--heldout", "4",
+            "--test-members", "2", "--horizon", "0.1", "--heldout-horizon", "0.1",
+            "--baselines", "random", "--baseline-evaluations", "2", "--risk", "mean",
+            "--checkpoint-every", "2", "--no-progress", "--seed", "3"]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    command = [sys.executable, "-m", "jarc", "tune", "quarter-car", *args]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    subprocess.run([*command, "--out", str(whole)], env=env, check=True, capture_output=True,
+                   timeout=900)  # fmt: skip
+    victim = subprocess.Popen([*command, "--out", str(cut)], env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)  # fmt: skip
+    deadline = time.monotonic() + 600
+    try:
+        while not list((cut / "checkpoints").glob("step-*.json")):
+            assert victim.poll() is None, "the run ended before its first checkpoint"
+            assert time.monotonic() < deadline
+            time.sleep(0.005)
+        victim.send_signal(signal.SIGKILL)
+    finally:
+        victim.kill()
+        victim.wait()
+    saved = sorted(p.name for p in (cut / "checkpoints").glob("step-*.json"))
+    assert saved and saved[-1] != "step-000060.json", saved  # killed mid-tuning
+    assert not (cut / "gains.json").exists()
+    resumed = subprocess.run([*command, "--out", str(cut), "--resume"], env=env,
+                             capture_output=True, text=True, timeout=900)  # fmt: skip
+    assert resumed.returncode == 0, resumed.stderr
+    assert "resumed from the checkpoint of step" in resumed.stdout
+    assert (cut / "gains.json").read_bytes() == (whole / "gains.json").read_bytes()
+    assert _summary_numbers(cut / "summary.json") == _summary_numbers(whole / "summary.json")

@@ -17,6 +17,13 @@ GAIN_UNITS: dict[str, str] = {
     "eps0": "N^2/s",
     "eps11": "N^2/s",
     "eps12": "N^2/s",
+    "eps2": "N^2/s",
+    "delta": "N",
+    "eta1": "1/s^2",
+    "eta2": "1/s^2",
+    "force_offset": "N",
+    "eps_min": "N^2/s",
+    "eps_max": "N^2/s",
     "lq_gain[0]": "N/m",
     "lq_gain[1]": "N s/m",
     "lq_gain[2]": "N/m",
@@ -25,6 +32,10 @@ GAIN_UNITS: dict[str, str] = {
     "filter_damping": "-",
     "theta1_hat0": "N/m^5",
 }
+
+# Relative slack of `GainSpace.check` on the bounds, far below any physical tolerance and far
+# above the few ulps of exp(log(bound)).
+_ROUNDING = 1e-12
 
 _PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
 
@@ -112,7 +123,7 @@ class GainSpace(eqx.Module):
     - `units`: per gain, its unit where known (`""` otherwise).
 
     Build one with `GainSpace.from_bounds({name: (low, high)}, log={name: bool})` or
-    `GainSpace.default_one_state()`.
+    `GainSpace.default_one_state()` (also `default_two_state()`, `default_eps_adaptive()`).
     """
 
     names: tuple[str, ...] = eqx.field(static=True)
@@ -193,6 +204,93 @@ class GainSpace(eqx.Module):
         """
         return cls.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6), "eps12": (1e3, 1e6)})
 
+    @classmethod
+    def default_two_state(cls) -> "GainSpace":
+        """The two-state ARC's gains of seed 1 (`jarc.TwoStateARCGains`, 2 kHz), in log
+        coordinates:
+
+        - `one_state.p1`, `one_state.eps11`, `one_state.eps12`: the first backstepping step
+          ($\\alpha_1$ is the one-state law), with the bounds and reasons of
+          `default_one_state`: [20, 2000] 1/s ($p_1 T_s = 1$ at 2 kHz) and [1e3, 1e6] N^2/s.
+        - `p2` in [20, 2000] 1/s: the pole of $z_2 = u - \\alpha_1$ (sheet section 5). 2000 1/s
+          is $p_2 T_s = 1$ at 2 kHz, the dead-beat limit of the sampled $z_2$ dynamics, as for
+          $p_1$; 20 1/s (a 50 ms time constant) is ten times slower than the open valve's own
+          lag ($1/\\tau$ = 217 1/s): below it the second step asks the valve to follow
+          $\\alpha_1$ more slowly than it does unaided. The sheet's 400 1/s ($\\approx 2/\\tau$)
+          sits inside.
+        - `delta` in [2e4, 1e8] N: the weight of $z_2$ in $V_2 = V_1 + \\frac{\\delta}{2}z_2^2$.
+          Its cross term couples the two errors: $\\dot e_1 = -p_1e_1 + \\theta_1k_3z_2$,
+          $\\dot z_2 = -p_2z_2 - (\\theta_1k_3/\\delta)e_1$, a mode at
+          $\\omega^2 = p_1p_2 + (\\theta_1k_3)^2/\\delta$ with $\\theta_1k_3 \\approx$ 8.7e5
+          N^0.5/s (the geometric mean of the plant's 9.2e5 and the controller model's 8.3e5).
+          At 2e4 N the coupling alone puts that mode at 980 Hz, the 1 kHz Nyquist frequency of
+          2 kHz sampling: below, the designed loop cannot be sampled. At 1e8 N it is 87 rad/s,
+          $(\\theta_1k_3)^2/\\delta$ = 7.6e3 1/s^2 against $p_1p_2$ = 5.6e4 1/s^2 at the
+          defaults: above, $\\delta$ no longer shapes the linear loop and acts only through the
+          robust gain $\\delta h_2^2/(4\\varepsilon_2)$, which $\\varepsilon_2$ spans already.
+          The sheet's 1e6 N (a 139 Hz coupled mode) sits inside.
+        - `eps2` in [1e3, 1e6] N^2/s: the second step's robust tolerance; its gain
+          $\\delta h_2^2/(4\\varepsilon_2)$ goes as $1/\\varepsilon_2$. Measured on the sine road
+          (1 s, one member) it is 1430 1/s at the median with the sheet's 15000 (5-95 %:
+          550-5200 1/s), already near the sampled limit $1/T_s$ = 2000 1/s: 1e3 N^2/s makes it
+          15 times that (chatter against the sampling), 1e6 N^2/s makes it ~20 1/s, negligible
+          against $p_2$ (the design is plain backstepping). The sheet's 15000 sits inside.
+
+        `valve_time_constant` (the controller's $\\tau$, the plant's by default) is a model
+        number, not a gain, and the LQ gain is left out as in `default_one_state`.
+        """
+        return cls.from_bounds(
+            {
+                "one_state.p1": (20.0, 2000.0),
+                "one_state.eps11": (1e3, 1e6),
+                "one_state.eps12": (1e3, 1e6),
+                "p2": (20.0, 2000.0),
+                "delta": (2e4, 1e8),
+                "eps2": (1e3, 1e6),
+            }
+        )
+
+    @classmethod
+    def default_eps_adaptive(cls) -> "GainSpace":
+        """The epsilon adaptation's gains of seed 1 (`jarc.EpsilonAdaptationGains` around the
+        one-state ARC, 1 kHz as in Figs. 12-15), in log coordinates. The inner `eps11` and
+        `eps12` are left out: the adaptation overwrites them with $\\varepsilon_k$ every sample,
+        so they have no effect; $\\varepsilon$ is tuned through the adaptation's own gains.
+
+        - `inner.p1` in [20, 1000] 1/s: as `default_one_state`'s p1, with the dead-beat limit
+          $p_1 T_s = 1$ at the adaptation's 1 kHz.
+        - `eta1`, `eta2` in [30, 3e4] 1/s^2: the rates of
+          $\\dot\\varepsilon = \\pm\\eta s_k^2$, $s_k = 2Ind_k - F_{offset}$ (sheet section 9).
+          With $|s_k|$ = 10 N (Ind = 10 N rising, Ind = 0 falling, at the paper's offset) the
+          rate $\\eta \\cdot$ 100 N^2 crosses the clip [15000, 100000] N^2/s in 85000 /
+          ($100\\eta$) s: 28 s at 30 1/s^2, far longer than the 3 s runs of Figs. 12-15 (the
+          adaptation is off), and 28 ms at 3e4 1/s^2, about the indicator's own 20-sample
+          (20 ms) window: faster, the adaptation outruns its measurement and swings between the
+          clip's edges. The paper's 1000 sits inside (0.85 s).
+        - `force_offset` in [2, 40] N: the adaptation raises $\\varepsilon$ while
+          $Ind > F_{offset}/2$. At 2 N that is 1 N, the sensor noise's own indicator (~0.8 N,
+          sheet section 7): below, the adaptation reads noise as instability and rides at
+          $\\varepsilon_{max}$. At 40 N it is 20 N, the study's instability threshold
+          (`Seed1Setup.unstable_threshold`): above, it waits until the run counts as unstable.
+          The paper's 10 N sits inside.
+        - `eps0` in [15000, 60000] N^2/s: the initial $\\varepsilon$. The adaptation clips
+          $\\varepsilon$ to [`eps_min`, `eps_max`] = [15000, 100000] after the first sample (and
+          `jarc.EpsilonAdaptationGains.validate` rejects an `eps0` outside it), so a lower start
+          is the same design; 60000 is the paper's conservative constant $\\varepsilon$ (Fig. 15),
+          stable on the large road: a start above it is more cautious than any road of the
+          study asks. The paper's 15000 is the lower bound: the tuner may only raise it. (The
+          round trip through log coordinates gives 15000.000000000004, inside the clip.)
+        """
+        return cls.from_bounds(
+            {
+                "inner.p1": (20.0, 1000.0),
+                "eta1": (30.0, 3e4),
+                "eta2": (30.0, 3e4),
+                "force_offset": (2.0, 40.0),
+                "eps0": (15000.0, 60000.0),
+            }
+        )
+
     @property
     def size(self) -> int:
         """The number of tuned gains (the length of $z$)."""
@@ -207,11 +305,14 @@ class GainSpace(eqx.Module):
 
     def check(self, gains) -> None:
         """ValueError unless every name reaches one number of `gains` and every value lies
-        within its bounds (the message names the gain, its value, its unit and the bounds)."""
+        within its bounds (the message names the gain, its value, its unit and the bounds).
+        The bounds hold to 1e-12 of their size: the round trip through log coordinates lands a
+        gain at a bound up to an ulp outside it (`exp(log(20.0))` is 19.999999999999996)."""
         for name, low, high, unit in zip(self.names, self.lows, self.highs, self.units):
             value = float(get_gain(gains, name))
             unit_text = f" {unit}" if unit else ""
-            if not low <= value <= high:
+            slack = _ROUNDING * max(abs(low), abs(high))
+            if not low - slack <= value <= high + slack:
                 raise ValueError(
                     f"gain {name!r} starts at {value:.6g}{unit_text}, outside its bounds "
                     f"[{low:.6g}, {high:.6g}]{unit_text}; widen the bounds or start from gains "

@@ -71,11 +71,22 @@ def quarter_car_objective(
 
 
 def quarter_car_space(controller: str = "one-state") -> GainSpace:
-    """The default gain space of seed 1's `controller`: `GainSpace.default_one_state()` for
-    the one-state ARC."""
-    if controller in ("one-state", "one_state"):
-        return GainSpace.default_one_state()
-    raise ValueError(
-        f"controller {controller!r}: no default gain space (one-state has one); build one with "
-        "tuning.GainSpace.from_bounds"
-    )
+    """The default gain space of seed 1's `controller` (a `seed1.MONTECARLO_CONTROLLERS` name
+    or its study kind): `GainSpace.default_one_state()` for the one-state ARC and for the
+    valve cancellation (whose gains are the one-state ARC's: the filter's time constant and
+    speed-up are leaves of the wrapper, not gains), `GainSpace.default_two_state()` for the
+    two-state ARC, `GainSpace.default_eps_adaptive()` for the epsilon adaptation."""
+    spaces = {
+        "one_state": GainSpace.default_one_state,
+        "cancellation": GainSpace.default_one_state,
+        "two_state": GainSpace.default_two_state,
+        "epsilon_adaptation": GainSpace.default_eps_adaptive,
+    }
+    kind = seed1.MONTECARLO_CONTROLLERS.get(controller, controller)
+    if kind not in spaces:
+        raise ValueError(
+            f"controller {controller!r}: no default gain space; seed 1's controllers are "
+            f"{sorted(seed1.MONTECARLO_CONTROLLERS)} (or build one with "
+            "tuning.GainSpace.from_bounds)"
+        )
+    return spaces[kind]()

@@ -88,6 +88,8 @@ def check_args(args):
     _positive_float(args.learning_rate, "--learning-rate", "(relative change per step)")
     _positive_float(args.horizon, "--horizon", "s")
     _positive_float(args.heldout_horizon, "--heldout-horizon", "s")
+    if args.estimator is None:
+        args.estimator = "pathwise" if args.controller == "one-state" else "auto"
     if args.estimator not in ("pathwise", "smoothed", "auto"):
         raise ValueError(f"--estimator must be pathwise, smoothed or auto, got {args.estimator!r}")
     baselines = [b.strip() for b in args.baselines.split(",") if b.strip()]
@@ -294,7 +296,11 @@ def tune_command(args) -> dict:
         print("estimator per gain (check_estimators): " + ", ".join(
             f"{n}: {e}" for n, e in zip(names, result.estimator)))  # fmt: skip
     validated = sum(r["val_loss"] is not None for r in result.history)
-    forwards = 1 if args.estimator == "pathwise" else 2 * args.pairs + 1
+    # rollouts per member and step: one reverse pass for pathwise coordinates, 2 pairs + 1
+    # forwards for smoothed ones
+    forwards = (1 if "pathwise" in result.estimator else 0) + (
+        2 * args.pairs + 1 if "smoothed" in result.estimator else 0
+    )
     tuning_rollouts = len(result.history) * (args.members + per_evaluation) * forwards + (
         validated + 1
     ) * (args.validation_members + per_evaluation)

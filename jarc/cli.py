@@ -472,7 +472,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--heldout-horizon", type=float, default=3.0, help="held-out horizon, s")
     t.add_argument("--risk", default="cvar:0.75",
                    help="mean, cvar:ALPHA or blend:WEIGHT:ALPHA over the members")  # fmt: skip
-    t.add_argument("--estimator", default="pathwise", help="pathwise, smoothed or auto")
+    t.add_argument("--estimator", default=None,
+                   help="pathwise, smoothed or auto (default: pathwise for one-state, whose "
+                   "gradient check passes; auto for the others)")  # fmt: skip
     t.add_argument("--pairs", type=int, default=8, help="antithetic pairs (smoothed estimator)")
     t.add_argument("--learning-rate", type=float, default=0.2,
                    help="Adam rate on log gains (relative change per step)")  # fmt: skip

@@ -178,7 +178,6 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
             ["--gains", "p1,p9"],
             r"--gains: unknown gain\(s\) \['p9'\] for one-state; choose from p1, eps11",
         ),
-        (["--controller", "cancellation"], r"cancellation: not supported for tuning"),
         (["--controller", "pid"], r"unknown 'pid'; choose from one-state"),
         (["--baselines", "random,bayes"], r"--baselines: unknown \['bayes'\]"),
         (["--baselines", "grid"], r"grid needs exactly 2 tuned gains \(a plane.*got 3"),

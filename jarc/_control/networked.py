@@ -12,7 +12,13 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._custom_types import Array, Key, Scalar
-from .._signals.network import AbstractNetwork, IdealNetwork, NetworkState, OccupationSchedule
+from .._signals.network import (
+    AbstractNetwork,
+    ConstantOccupation,
+    IdealNetwork,
+    NetworkState,
+    OccupationSchedule,
+)
 from .base import AbstractController
 from .cylinder_arc import CylinderARC, CylinderARCGains, CylinderARCState
 
@@ -60,13 +66,14 @@ class NetworkedController(AbstractController):
       trigger of the chain.
     - `network`: an `AbstractNetwork` with the same `sample_period`.
     - `occupation_schedule`: optional `OccupationSchedule` overriding `network.occupation`
-      (e.g. a congested background for Exp. 2 under a `RateCap`, which reports none).
+      (e.g. a congested background for Exp. 2 under a `RateCap`, which reports none), or a
+      `ConstantOccupation` (its level a leaf, so a Monte Carlo can draw it).
     - `ack` (static): the trigger uses the actuator's held value.
     """
 
     inner: CylinderARC
     network: AbstractNetwork = eqx.field(default_factory=IdealNetwork)
-    occupation_schedule: OccupationSchedule | None = None
+    occupation_schedule: OccupationSchedule | ConstantOccupation | None = None
     ack: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
@@ -91,8 +98,12 @@ class NetworkedController(AbstractController):
         return self.inner.default_gains()
 
     def validate(self, gains: CylinderARCGains) -> None:
-        """The inner controller's checks (`CylinderARC.validate`)."""
+        """The inner controller's checks (`CylinderARC.validate`), and the occupation
+        schedule's own where it has them (a drawn `ConstantOccupation` level)."""
         self.inner.validate(gains)
+        check = getattr(self.occupation_schedule, "validate", None)
+        if check is not None:
+            check()
 
     def occupation(self, t) -> Array:
         """Bandwidth occupation the trigger sees at `t` (s), %."""

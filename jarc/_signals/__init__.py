@@ -6,13 +6,18 @@ from .load import LoadForce as LoadForce
 from .network import (
     AbstractNetwork as AbstractNetwork,
     CongestionDropout as CongestionDropout,
+    ConstantOccupation as ConstantOccupation,
     IdealNetwork as IdealNetwork,
     NetworkState as NetworkState,
     OccupationSchedule as OccupationSchedule,
     RateCap as RateCap,
     WindowCount as WindowCount,
 )
-from .references import SCurveReference as SCurveReference, SineReference as SineReference
+from .references import (
+    ReferenceFamily as ReferenceFamily,
+    SCurveReference as SCurveReference,
+    SineReference as SineReference,
+)
 from .roads import (
     ISO8608_CLASSES as ISO8608_CLASSES,
     AbstractRoad as AbstractRoad,

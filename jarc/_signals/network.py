@@ -45,6 +45,32 @@ class OccupationSchedule(eqx.Module):
         return level
 
 
+class ConstantOccupation(eqx.Module):
+    """A constant background bandwidth occupation $p$ in percent, held as a JAX leaf.
+
+    `OccupationSchedule` keeps its switch times and levels static (they shape the program); this
+    one's `level` is data, so a Monte Carlo can draw it per member inside one `jax.vmap`: as
+    `NetworkedController.occupation_schedule` it is the parameter
+    `controller.occupation_schedule.level` of a `jarc.Uncertainty` (what the ET-ARC and C1
+    triggers see through Eq. (37): $\\epsilon_j = p/100$ for $p \\in [10, 100]$ %).
+
+    **Fields:** `level` (%, in [0, 100]; default 80, the sheet's Exp. 2 background).
+    """
+
+    level: ScalarLike = leaf(80.0)  # %
+
+    def __check_init__(self):
+        self.validate()
+
+    def __call__(self, t):
+        """$p(t) = $ `level` at every time of `t` (s), %."""
+        return jnp.broadcast_to(jnp.asarray(self.level, dtype=float), jnp.shape(t))
+
+    def validate(self) -> None:
+        """Raise `ValueError` for a level outside [0, 100] % (skipped for a traced leaf)."""
+        check_in_range("ConstantOccupation.level", self.level, 0.0, 100.0, "%")
+
+
 class WindowCount(eqx.Module):
     """How many of the last `ring.shape[0]` samples carried a packet, kept exactly.
 

@@ -1,12 +1,14 @@
-"""Motion references for the cylinder: jerk-limited S-curves and sines (seed 2, sheet 2.8)."""
+"""Motion references for the cylinder: jerk-limited S-curves and sines (seed 2, sheet 2.8), and
+the family of both experiments' S-curves and a sinusoid that a Monte Carlo draws from."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._custom_types import Array, ScalarLike
 from .._engine.numerics import leaf
-from .._engine.validation import check_finite, check_positive
+from .._engine.validation import _concrete, check_finite, check_nonnegative, check_positive
 from .base import AbstractReference
 
 
@@ -214,4 +216,102 @@ class SineReference(AbstractReference):
         check_finite("SineReference.phase", self.phase, "rad")
 
 
-__all__ = ["SCurveReference", "SineReference"]
+# The paper's two S-curves (sheet 2.8) as (travel m, v m/s, a m/s^2, j m/s^3, dwell s): the
+# dwell is the half period minus the move, 5 - 3.1 s and 2.5 - 1.55 s.
+_EXPERIMENT_CURVES = ((0.30, 0.15, 0.15, 1.5, 1.9), (0.30, 0.25, 1.0, 10.0, 0.95))
+
+
+class ReferenceFamily(AbstractReference):
+    """One reference of a family, chosen by a leaf: the back-and-forth S-curve of Exp. 1 or of
+    Exp. 2 (sheet 2.8), or a sinusoid over the same stroke, each with a drawn amplitude, speed
+    and dwell. Every field is a JAX leaf, so a `jarc.Uncertainty` draws the shape with the rest
+    of a member (`reference.shape`, `reference.amplitude`, ...) and a whole Monte Carlo batch of
+    different references is one `jax.vmap`: the call evaluates the S-curve and the sinusoid and
+    selects with `jnp.where` (both are a few polynomial and trigonometric terms per sample).
+
+    - `shape` (-): 0 the Exp. 1 S-curve (0.30 m, 0.15 m/s, 0.15 m/s^2, 1.5 m/s^3, dwell 1.9 s),
+      1 the Exp. 2 S-curve (0.30 m, 0.25 m/s, 1.0 m/s^2, 10 m/s^3, dwell 0.95 s), 2 the sinusoid
+      $x_d = -\\tfrac{1}{2}L\\cos(2\\pi f t)$, which starts at rest at $-L/2$ like the
+      S-curves (draw it with `jarc.Choice((0, 1, 2))`).
+    - `amplitude` (-): the travel $L$ is 0.30 m times it; the S-curve's velocity, acceleration
+      and jerk limits scale with it too, so the move keeps its timing and shape.
+    - `speed` (-): a time scale $s$: the S-curve's limits become $s v$, $s^2 a$, $s^3 j$ (the
+      move takes $1/s$ of its time), the sinusoid's frequency $s f$.
+    - `dwell` (-): the rest after each S-curve move relative to the experiment's (1.9 s or
+      0.95 s); not scaled by `speed`. The sinusoid has none.
+    - `sine_frequency` (Hz): $f$ at speed 1; default 0.25 Hz (peak 0.24 m/s and 0.37 m/s^2 at
+      amplitude 1, inside the valve's 0.3 m/s).
+
+    At amplitude, speed and dwell 1, shapes 0 and 1 are `SCurveReference.exp1()` and `.exp2()`
+    (to round-off in the half period). Call it on a time array (s): `xd, xd1, xd2, xd3 =
+    ref(t)` (m, m/s, m/s^2, m/s^3).
+    """
+
+    shape: ScalarLike = leaf(1.0)  # -
+    amplitude: ScalarLike = leaf(1.0)  # -
+    speed: ScalarLike = leaf(1.0)  # -
+    dwell: ScalarLike = leaf(1.0)  # -
+    sine_frequency: ScalarLike = leaf(0.25)  # Hz
+
+    @classmethod
+    def exp1(cls, **overrides) -> "ReferenceFamily":
+        """The Exp. 1 S-curve (`shape` 0) at the paper's amplitude, speed and dwell."""
+        return cls(**{"shape": 0.0, **overrides})
+
+    @classmethod
+    def exp2(cls, **overrides) -> "ReferenceFamily":
+        """The Exp. 2 S-curve (`shape` 1) at the paper's amplitude, speed and dwell."""
+        return cls(**{"shape": 1.0, **overrides})
+
+    @classmethod
+    def sine(cls, **overrides) -> "ReferenceFamily":
+        """The sinusoid (`shape` 2)."""
+        return cls(**{"shape": 2.0, **overrides})
+
+    def _index(self):
+        return jnp.clip(jnp.round(jnp.asarray(self.shape, dtype=float)), 0.0, 2.0)
+
+    def s_curve(self) -> SCurveReference:
+        """The S-curve this member would follow (Exp. 1's limits for `shape` 0, else Exp. 2's),
+        scaled by `amplitude`, `speed` and `dwell`."""
+        first = self._index() == 0.0
+        travel, v, a, j, dwell = (
+            jnp.where(first, one, two) for one, two in zip(*_EXPERIMENT_CURVES)
+        )
+        k, s = self.amplitude, self.speed
+        curve = SCurveReference(k * travel, k * s * v, k * s**2 * a, k * s**3 * j, 1.0)
+        return eqx.tree_at(lambda c: c.half_period, curve, curve.move_duration + self.dwell * dwell)
+
+    def sinusoid(self) -> SineReference:
+        """The sinusoid this member would follow: amplitude $L/2$, frequency `speed` x
+        `sine_frequency`, from $-L/2$ at rest."""
+        travel = _EXPERIMENT_CURVES[1][0] * self.amplitude
+        return SineReference(0.5 * travel, self.speed * self.sine_frequency, 0.0, -0.5 * jnp.pi)
+
+    def __call__(self, t) -> tuple[Array, Array, Array, Array]:
+        """$(x_d, \\dot x_d, \\ddot x_d, x_d^{(3)})$ at times `t` (s): m, m/s, m/s^2, m/s^3."""
+        is_sine = self._index() == 2.0
+        curve, sine = self.s_curve()(t), self.sinusoid()(t)
+        return tuple(jnp.where(is_sine, b, a) for a, b in zip(curve, sine))
+
+    def derivatives(self, t) -> Array:
+        """`jnp.stack(self(t))`: shape `(4, *t.shape)`."""
+        return jnp.stack(self(t))
+
+    def validate(self) -> None:
+        """Raise `ValueError` for a `shape` other than 0, 1 or 2, a non-positive amplitude,
+        speed or sine frequency, or a negative dwell (skipped for traced leaves)."""
+        name = "ReferenceFamily"
+        shape = _concrete(self.shape)
+        if shape is not None and float(shape) not in (0.0, 1.0, 2.0):
+            raise ValueError(
+                f"{name}.shape must be 0 (Exp. 1 S-curve), 1 (Exp. 2 S-curve) or 2 (sinusoid) "
+                f"(dimensionless), got {float(shape)!r}"
+            )
+        check_positive(f"{name}.amplitude", self.amplitude, "(dimensionless, x 0.30 m)")
+        check_positive(f"{name}.speed", self.speed, "(dimensionless time scale)")
+        check_nonnegative(f"{name}.dwell", self.dwell, "(dimensionless, x the experiment's)")
+        check_positive(f"{name}.sine_frequency", self.sine_frequency, "Hz")
+
+
+__all__ = ["ReferenceFamily", "SCurveReference", "SineReference"]

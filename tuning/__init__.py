@@ -6,7 +6,9 @@ gains move within which physical bounds, an `Objective` scores a batch of Monte 
 `loss_and_grad` gives its pathwise gradient through the rollouts' discrete adjoint and
 `check_gradient` compares it with finite differences, `tune` runs the optax loop with a
 validation set, and `save_gains` / `load_gains` keep the result on disk.
-`quarter_car_objective` / `quarter_car_space` are seed 1's problem as `jarc tune` runs it.
+`quarter_car_objective` / `quarter_car_space` are seed 1's problem as `jarc tune` runs it;
+`cylinder_scenario` / `cylinder_training_uncertainty` / `cylinder_space` / `cylinder_objective`
+are seed 2's (the cylinder ARC's gains and the event trigger's thresholds).
 """
 
 from ._baselines import (
@@ -14,6 +16,16 @@ from ._baselines import (
     cma_search as cma_search,
     grid_search as grid_search,
     random_search as random_search,
+)
+from ._cylinder import (
+    CYLINDER_BOUNDS as CYLINDER_BOUNDS,
+    CYLINDER_TRIGGERS as CYLINDER_TRIGGERS,
+    L2_SCALE_PER_S as L2_SCALE_PER_S,
+    RATE_SCALE as RATE_SCALE,
+    cylinder_objective as cylinder_objective,
+    cylinder_scenario as cylinder_scenario,
+    cylinder_space as cylinder_space,
+    cylinder_training_uncertainty as cylinder_training_uncertainty,
 )
 from ._estimators import (
     check_gradient as check_gradient,
@@ -67,8 +79,12 @@ from ._smoothing import (
 
 __all__ = [
     "CERTIFICATION_STREAM",
+    "CYLINDER_BOUNDS",
+    "CYLINDER_TRIGGERS",
     "DEFAULT_CONSTRAINTS",
     "INDICATOR_LIMIT",
+    "L2_SCALE_PER_S",
+    "RATE_SCALE",
     "SATURATION_LIMIT",
     "Certification",
     "GAIN_UNITS",
@@ -82,6 +98,10 @@ __all__ = [
     "choose",
     "cma_search",
     "cvar",
+    "cylinder_objective",
+    "cylinder_scenario",
+    "cylinder_space",
+    "cylinder_training_uncertainty",
     "default_optimizer",
     "get_gain",
     "grid_search",

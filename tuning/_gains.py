@@ -24,6 +24,11 @@ GAIN_UNITS: dict[str, str] = {
     "filter_frequency": "Hz",
     "filter_damping": "-",
     "theta1_hat0": "N/m^5",
+    "k1": "1/s",
+    "K2": "1/s",
+    "K3": "1/s",
+    "sigma": "-",
+    "m": "V",
 }
 
 _PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")

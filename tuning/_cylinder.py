@@ -1,0 +1,272 @@
+"""Seed 2's tuning problem: the cylinder ARC's gains $k_1, K_2, K_3$ and the event trigger's
+thresholds $\\sigma$, $m$, trained over the plant's spread, the load, the network and a family
+of references, against tracking and communication."""
+
+import dataclasses
+import math
+from collections.abc import Mapping
+
+import equinox as eqx
+
+import jarc
+from jarc.seeds import seed2
+
+from ._gains import GainSpace
+from ._objective import Certification, Constraint, Objective
+
+
+#: The controllers a cylinder problem can tune (`seed2.MONTECARLO_CONTROLLERS`): the
+#: time-triggered RC and ARC, the event-triggered ET-ARC, and Exp. 1's C1 and C2.
+CYLINDER_TRIGGERS = tuple(seed2.MONTECARLO_CONTROLLERS)
+
+# The trigger thresholds each controller's law uses: ET-ARC sigma (-) and m (V), Eqs. (33)-(34);
+# C1 and C2 m alone (their sigma is 0 by construction); RC and ARC send every sample.
+_THRESHOLDS = {"rc": (), "arc": (), "etarc": ("sigma", "m"), "c1": ("m",), "c2": ("m",)}
+# The triggers whose thresholds scale with the occupation through Eq. (37) (C2's is static).
+_OCCUPATION_SCALED = ("etarc", "c1")
+
+#: The default bounds of the cylinder's gain space, in the gains' units (`cylinder_space`).
+CYLINDER_BOUNDS: dict[str, tuple[float, float]] = {
+    "k1": (10.0, 300.0),
+    "K2": (10.0, 1000.0),
+    "K3": (10.0, 1000.0),
+    "sigma": (1e-3, 0.9),
+    "m": (1e-3, 1.0),
+}
+
+#: The tracking term's scale per second of horizon, mm^2 s/s (`cylinder_objective`): the
+#: paper's Exp. 2 design (tamed Gamma, ET-ARC, ideal network) averages about this much
+#: $\\int z_1^2 dt$ per second on the training draws (measured, 32 members: 6.95e-3 at 1 s,
+#: 6.45e-3 at 2 s; the sinusoids 1.5-2x the S-curves).
+L2_SCALE_PER_S = 7e-3
+#: The communication term's default scale, updates/s: about the paper design's mean
+#: transmission rate on the training draws (measured, 32 members: 197/s at 1 s, 150/s at 2 s,
+#: the first second's transient included).
+RATE_SCALE = 150.0
+
+
+def _check_trigger(trigger) -> str:
+    if trigger not in CYLINDER_TRIGGERS:
+        raise ValueError(
+            f"trigger must be one of {CYLINDER_TRIGGERS} (a controller name), got {trigger!r}"
+        )
+    return trigger
+
+
+def cylinder_scenario(
+    trigger: str = "etarc",
+    *,
+    network: str = "ideal",
+    horizon: float = 1.0,
+    gamma: str = "tamed",
+    occupation: float = 80.0,
+):
+    """Seed 2's cylinder scenario for tuning: `seed2.make_scenario(trigger, network=network,
+    horizon=horizon, gamma=gamma)` with two leaves a training draw can vary.
+
+    - The reference is a `jarc.ReferenceFamily` at the Exp. 2 S-curve (shape 1, amplitude,
+      speed and dwell 1: the paper's reference, to round-off), so `reference.shape`,
+      `reference.amplitude`, ... are Monte Carlo parameters (`cylinder_training_uncertainty`).
+    - For a trigger whose thresholds scale with the occupation (ET-ARC, C1), on a network that
+      reports none (`ideal`, `ratecap:R`), the background occupation is a
+      `jarc.ConstantOccupation` of `occupation` % (the parameter
+      `controller.occupation_schedule.level`); 80 % is the sheet's Exp. 2 background, the
+      one Table I's ET-ARC rows see under both networks. (`seed2.make_scenario` gives ET-ARC
+      over a `RateCap` no occupation, so 0 % and $\\epsilon_j = 0.1$.) Over `congestion` the
+      network's own schedule stays: it also sets the drop probability.
+
+    **Arguments:** `trigger` (a `CYLINDER_TRIGGERS` name), `network` (`"ideal"`,
+    `"ratecap:R"` or `"congestion"`, `seed2.make_network`), `horizon` (s), `gamma` (`"tamed"`,
+    default, or `"paper"`: the printed $\\Gamma$), `occupation` (%, in [0, 100]).
+
+    **Returns:** `(scenario, gains)`: the scenario and the paper's Exp. 2 gains with that
+    $\\Gamma$ (the start of a tuning run).
+    """
+    trigger = _check_trigger(trigger)
+    if not (isinstance(occupation, (int, float)) and 0.0 <= occupation <= 100.0):
+        raise ValueError(
+            f"occupation must be a bandwidth occupation in [0, 100] %, got {occupation!r}"
+        )
+    scenario, gains = seed2.make_scenario(trigger, network=network, horizon=horizon, gamma=gamma)
+    scenario = eqx.tree_at(lambda s: s.reference, scenario, jarc.ReferenceFamily.exp2())
+    if trigger in _OCCUPATION_SCALED and network != "congestion":
+        scenario = eqx.tree_at(
+            lambda s: s.controller.occupation_schedule,
+            scenario,
+            jarc.ConstantOccupation(float(occupation)),
+            is_leaf=lambda x: x is None,
+        )
+    return dataclasses.replace(scenario, name=f"{scenario.name} (tuning)"), gains
+
+
+def cylinder_training_uncertainty(
+    trigger: str = "etarc", network: str = "ideal"
+) -> jarc.Uncertainty:
+    """The training draws of the cylinder problem, over a `cylinder_scenario(trigger,
+    network=network)`:
+
+    - the true plant inside the ARC's bounds and the load force: `seed2.default_uncertainty`
+      (mass 60-90 kg, friction, bulk modulus 7.5e8-1.5e9 Pa, leakage, load mean -150 to 50 N
+      and amplitude 0-40 N);
+    - the reference (`jarc.ReferenceFamily`): `reference.shape` the Exp. 1 S-curve, the Exp.
+      2 S-curve or the sinusoid with probabilities 1/4, 1/2, 1/4 (the paper's reference is
+      the one the held-out set scores); `reference.amplitude` 0.5-1.1 (travel 0.15-0.33 m);
+      `reference.speed` 0.6-1.0 (at most the paper's: Exp. 2 at amplitude 1.1 and speed 1
+      peaks at 0.275 m/s, inside the valve's 0.3 m/s; faster saturates the command at
+      +-10 V, the sheet's 17 mm regime); `reference.dwell` 0.3-2 (x the experiment's);
+    - the occupation the trigger sees, for ET-ARC and C1 outside `congestion`:
+      `controller.occupation_schedule.level` 20-95 % ($\\epsilon_j$ 0.2-0.95 by Eq. 37);
+    - the rate cap of a `ratecap:R` network: `controller.network.max_rate` R +- 25 %.
+
+    The thresholds then see more than one trajectory and more than one network: on the
+    unchanged paper design a reference of another shape can reverse ET-ARC's advantage under a
+    250 Hz cap, so draws of one S-curve would fit the thresholds to it.
+
+    **Raises:** `ValueError` for an unknown trigger or network name.
+    """
+    trigger = _check_trigger(trigger)
+    seed2.make_network(network, seed2.Seed2Setup().sample_period)  # checks the name
+    parameters = dict(seed2.default_uncertainty().parameters)
+    parameters.update(
+        {
+            "reference.shape": jarc.Choice((0.0, 1.0, 2.0), (0.25, 0.5, 0.25)),
+            "reference.amplitude": jarc.Uniform(0.5, 1.1),
+            "reference.speed": jarc.Uniform(0.6, 1.0),
+            "reference.dwell": jarc.Uniform(0.3, 2.0),
+        }
+    )
+    if trigger in _OCCUPATION_SCALED and network != "congestion":
+        parameters["controller.occupation_schedule.level"] = jarc.Uniform(20.0, 95.0)
+    if network.startswith("ratecap:"):
+        parameters["controller.network.max_rate"] = jarc.RelativeUniform(0.25)
+    return jarc.Uncertainty(
+        parameters, label=f"seed2 training ({trigger}, {network}): plant, load, network, references"
+    )
+
+
+def cylinder_space(
+    trigger: str = "etarc", *, bounds: Mapping[str, tuple[float, float]] | None = None
+) -> GainSpace:
+    """The gain space of the cylinder's `trigger`, every gain in log coordinates: $k_1$, $K_2$,
+    $K_3$ for every controller, plus the thresholds its trigger uses ($\\sigma$ and $m$ for
+    ET-ARC, $m$ for C1 and C2; none for the time-triggered RC and ARC). The default bounds
+    (`CYLINDER_BOUNDS`, each holding the paper's 60, 60, 60, 0.02, 0.02):
+
+    - `k1` in [10, 300] 1/s: the pole of $z_1 = z_2/(s + k_1)$. Below 10 1/s (a 100 ms time
+      constant, the length of the Exp. 2 S-curve's jerk phase) the position error is left to
+      drift through every move; 300 1/s is $k_1 T_s = 0.3$ at 1 kHz and about the hydraulic
+      natural frequency $\\omega_h \\approx 2\\pi \\cdot 46$ rad/s, above which no position
+      loop of this actuator is faster than its own oil column.
+    - `K2`, `K3` in [10, 1000] 1/s: the velocity and the force loops' pragmatic robust gains.
+      Below 10 1/s they are slower than the position loop's slowest allowed pole; 1000 1/s is
+      $K T_s = 1$, the dead-beat limit of the 1 kHz sampled loop.
+    - `sigma` in [0.001, 0.9] (-), ET-ARC only: the relative threshold of Eq. (33); Eq. (34)
+      needs $0 < \\sigma < 1$ (the law's robust term is scaled by $1 + \\sigma_j$ and the event
+      condition must leave a margin below the held value), 0.001 is 1/20 of the paper's.
+    - `m` in [0.001, 1] V: the absolute threshold; 1 mV is the order of a 14-bit converter's
+      step over +-10 V (a smaller hold error moves nothing), 1 V is 10 % of the command range.
+
+    **Arguments:** `trigger` (a `CYLINDER_TRIGGERS` name), `bounds` (optional `{name: (low,
+    high)}` replacing default bounds, in the gain's unit; only names of this trigger's space).
+
+    **Raises:** `ValueError` for an unknown trigger, a bound for a gain outside the space, or
+    for ET-ARC a `sigma` bound outside (0, 1).
+    """
+    trigger = _check_trigger(trigger)
+    names = ("k1", "K2", "K3") + _THRESHOLDS[trigger]
+    chosen = {name: CYLINDER_BOUNDS[name] for name in names}
+    for name, value in dict(bounds or {}).items():
+        if name not in chosen:
+            raise ValueError(
+                f"bounds name {name!r}, not a gain of the {trigger} space {names}; the "
+                "time-triggered rc and arc tune no threshold, c1 and c2 no sigma"
+            )
+        chosen[name] = (float(value[0]), float(value[1]))
+    if trigger == "etarc":
+        low, high = chosen["sigma"]
+        if not (0.0 < low and high < 1.0):
+            raise ValueError(
+                f"sigma's bounds must lie in (0, 1) (dimensionless) for ET-ARC, as Eq. (34) "
+                f"requires, got ({low!r}, {high!r})"
+            )
+    return GainSpace.from_bounds(chosen, log={name: True for name in names})
+
+
+def cylinder_objective(
+    *,
+    horizon: float = 1.0,
+    communication_weight: float = 0.0,
+    rate_limit: float | None = None,
+    rate_scale: float = RATE_SCALE,
+    drop_limit: float | None = None,
+    risk: str = "mean",
+    failure_penalty: float = 10.0,
+    certification: Certification | None = None,
+) -> Objective:
+    """Seed 2's tuning objective: tracking, plus communication as a weighted term or as a cap.
+
+    - The tracking term: `l2sq_mm2_s` ($\\int z_1^2 dt$, mm^2 s) over `L2_SCALE_PER_S` x
+      `horizon` (so the paper's design scores about 1 at any horizon), weight 1, under `risk`.
+    - The communication term: `transmissions_per_s` over `rate_scale` (updates/s) with weight
+      `communication_weight` (the trade-off of a Pareto front; 0: not priced, still reported).
+    - `rate_limit` (updates/s): the constraint mean `transmissions_per_s` <= `rate_limit`
+      (`Constraint`, hinge-squared on the relative excess, weight 10): tracking subject to a
+      bandwidth budget.
+    - `drop_fraction` (of the sent packets, under a `RateCap` or `CongestionDropout`) is a
+      term of weight 0, so `Objective.report` gives its mean; with `drop_limit` (in (0, 1])
+      also the constraint mean `drop_fraction` <= `drop_limit`.
+
+    - `certification`: an optional `Certification` (constraints on a scenario of its own),
+      e.g. the same rate budget on the paper's Exp. 2 S-curve: a budget met on average over
+      the training family need not hold on one reference (measured, 20 smoothed steps at
+      2 s: the family's mean rate 194 -> 173/s, the Exp. 2 S-curve's over 30 s 200 -> 272/s;
+      with the certification 200 -> 207/s).
+
+    The transmission count is piecewise constant in the thresholds (its pathwise gradient is
+    exactly 0): under an event trigger tune the thresholds with the smoothed estimator
+    (`tuning.check_estimators`, `tuning.choose`).
+
+    **Raises:** `ValueError` naming the field, the value and the unit: a horizon <= 0, a
+    communication weight < 0, a rate scale or a rate limit <= 0, a drop limit outside (0, 1].
+    """
+    if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon > 0):
+        raise ValueError(f"horizon must be a finite number > 0 (s), got {horizon!r}")
+    if not (
+        isinstance(communication_weight, (int, float))
+        and math.isfinite(communication_weight)
+        and communication_weight >= 0
+    ):
+        raise ValueError(
+            f"communication_weight must be a finite number >= 0 (per unit of "
+            f"transmissions_per_s / rate_scale, dimensionless), got {communication_weight!r}"
+        )
+    if not (isinstance(rate_scale, (int, float)) and math.isfinite(rate_scale) and rate_scale > 0):
+        raise ValueError(f"rate_scale must be a finite number > 0 (updates/s), got {rate_scale!r}")
+    constraints = []
+    if rate_limit is not None:
+        if not (
+            isinstance(rate_limit, (int, float)) and math.isfinite(rate_limit) and rate_limit > 0
+        ):
+            raise ValueError(
+                f"rate_limit must be a finite number > 0 (updates/s: the mean transmission "
+                f"rate allowed), got {rate_limit!r}"
+            )
+        constraints.append(Constraint("transmissions_per_s", float(rate_limit)))
+    if drop_limit is not None:
+        if not (isinstance(drop_limit, (int, float)) and 0.0 < drop_limit <= 1.0):
+            raise ValueError(
+                f"drop_limit must lie in (0, 1] (a fraction of the sent packets), got "
+                f"{drop_limit!r}"
+            )
+        constraints.append(Constraint("drop_fraction", float(drop_limit)))
+    return Objective(
+        terms=(
+            ("l2sq_mm2_s", L2_SCALE_PER_S * float(horizon), 1.0),
+            ("transmissions_per_s", float(rate_scale), float(communication_weight)),
+            ("drop_fraction", 1.0, 0.0),
+        ),
+        risk=risk,
+        constraints=tuple(constraints),
+        failure_penalty=failure_penalty,
+        certification=certification,
+    )

@@ -31,6 +31,11 @@ GAIN_UNITS: dict[str, str] = {
     "filter_frequency": "Hz",
     "filter_damping": "-",
     "theta1_hat0": "N/m^5",
+    "k1": "1/s",
+    "K2": "1/s",
+    "K3": "1/s",
+    "sigma": "-",
+    "m": "V",
 }
 
 # Relative slack of `GainSpace.check` on the bounds, far below any physical tolerance and far

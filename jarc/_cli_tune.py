@@ -82,6 +82,8 @@ def check_args(args):
     _positive_int(args.heldout, "--heldout", "members")
     _positive_int(args.test_members, "--test-members", "members")
     _positive_int(args.pairs, "--pairs", "antithetic pairs")
+    if args.screen < 0:
+        raise ValueError(f"--screen must be an integer >= 0, got {args.screen} candidates")
     _positive_int(args.checkpoint_every, "--checkpoint-every", "steps")
     if args.baseline_evaluations is not None:
         _positive_int(args.baseline_evaluations, "--baseline-evaluations", "evaluations")
@@ -279,9 +281,26 @@ def tune_command(args) -> dict:
             bar.update(1)
 
     progress.skipped = 0
+    val_loss = tuning.validation_loss(
+        space, objective, scenario, uncertainty, paper_gains, key=tune_key,
+        validation_members=args.validation_members,
+    )  # fmt: skip
+    z0 = np.asarray(space.to_vector(paper_gains))
+    members_per_evaluation = args.validation_members + per_evaluation
+    start_gains, screen = paper_gains, None
+    if args.screen:
+        # a global look before the local descent: the best of the paper's gains and --screen
+        # random candidates on the validation set is the gradient's start (own key stream)
+        screen = tuning.random_search(val_loss, space, candidates=args.screen + 1,
+                                      key=args.seed + 2, z0=z0, members=members_per_evaluation)  # fmt: skip
+        start_gains = space.from_vector(screen.best_z, paper_gains)
+        if lead:
+            print(f"screened {screen.evaluations} candidates in {screen.seconds:.1f} s: start at "
+                  + ", ".join(f"{n}={float(tuning.get_gain(start_gains, n)):.5g}" for n in names),
+                  flush=True)  # fmt: skip
     try:
         result = tuning.tune(
-            space, objective, scenario, uncertainty, paper_gains, steps=args.steps,
+            space, objective, scenario, uncertainty, start_gains, steps=args.steps,
             members=args.members, validation_members=args.validation_members, key=tune_key,
             learning_rate=args.learning_rate, checkpoint_dir=out / "checkpoints",
             checkpoint_every=args.checkpoint_every,
@@ -306,16 +325,13 @@ def tune_command(args) -> dict:
     ) * (args.validation_members + per_evaluation)
 
     designs = {"paper": (paper_gains, 0, 0.0, 0)}
-    val_loss = tuning.validation_loss(
-        space, objective, scenario, uncertainty, paper_gains, key=tune_key,
-        validation_members=args.validation_members,
-    )  # fmt: skip
-    designs["tuned"] = (result.gains, tuning_rollouts, result.wall_time, len(result.history))
+    tuner_seconds = result.wall_time + (screen.seconds if screen else 0.0)
+    if screen:
+        tuning_rollouts += screen.rollouts
+    designs["tuned"] = (result.gains, tuning_rollouts, tuner_seconds, len(result.history))
     searches = {}
-    z0 = np.asarray(space.to_vector(paper_gains))
-    members_per_evaluation = args.validation_members + per_evaluation
     cap = args.baseline_evaluations or 100_000
-    budget = None if args.baseline_evaluations else result.wall_time
+    budget = None if args.baseline_evaluations else tuner_seconds
     if processes > 1 and args.baseline_evaluations is None:
         # every process must take the same evaluations: equal rollouts, not equal wall time
         cap, budget = max(1, tuning_rollouts // members_per_evaluation), None
@@ -390,6 +406,8 @@ def tune_command(args) -> dict:
             "skipped": result.skipped, "stopped": result.stopped,
             "resumed_from": result.resumed_from, "rollouts": tuning_rollouts,
             "seconds": result.wall_time, "traces": result.traces, "processes": processes,
+            "screened": 0 if screen is None else screen.evaluations,
+            "screen_seconds": 0.0 if screen is None else screen.seconds,
         },
         "heldout": {"members": args.heldout, "horizon_s": args.heldout_horizon,
                     "test_members": args.test_members,

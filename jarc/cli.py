@@ -476,6 +476,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pathwise, smoothed or auto (default: pathwise for one-state, whose "
                    "gradient check passes; auto for the others)")  # fmt: skip
     t.add_argument("--pairs", type=int, default=8, help="antithetic pairs (smoothed estimator)")
+    t.add_argument("--screen", type=int, default=32,
+                   help="random candidates screened on the validation set; the best (or the "
+                   "paper's gains) starts the gradient (0: start at the paper's)")  # fmt: skip
     t.add_argument("--learning-rate", type=float, default=0.2,
                    help="Adam rate on log gains (relative change per step)")  # fmt: skip
     t.add_argument("--baselines", default="random,cma",

@@ -123,7 +123,8 @@ def test_resuming_a_different_problem_is_refused(problem, tmp_path):
 
 TINY = ["--steps", "2", "--members", "2", "--validation-members", "2", "--heldout", "4",
         "--test-members", "2", "--horizon", "0.2", "--heldout-horizon", "0.2",
-        "--baselines", "random", "--baseline-evaluations", "2", "--risk", "mean"]  # fmt: skip
+        "--baselines", "random", "--baseline-evaluations", "2", "--risk", "mean",
+        "--screen", "2"]  # fmt: skip
 
 
 def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
@@ -148,8 +149,10 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
     assert summary["baseline"]["gains"] == {"p1": 140.0, "eps11": 15000.0, "eps12": 15000.0}
     held = 4 + 2 + 4  # random roads, the sine-road test, the shifted set
     assert summary["baseline"]["rollouts"] == held  # the held-out members alone
-    # 2 steps and 3 validations, each on its members plus the 4 of the sine-road test
-    assert summary["tuned"]["rollouts"] == held + 2 * (2 + 4) + 3 * (2 + 4)
+    # 3 screened candidates (the paper's and 2 random), 2 steps and 3 validations, each on its
+    # members plus the 4 of the sine-road test
+    assert summary["tuned"]["rollouts"] == held + 3 * (2 + 4) + 2 * (2 + 4) + 3 * (2 + 4)
+    assert summary["tuning"]["screened"] == 3
     assert summary["random"]["rollouts"] == held + 2 * (2 + 4)
     assert summary["random"]["evaluations"] == 2
     assert summary["tuning"]["steps_taken"] == 2 and summary["tuning"]["traces"] == 1
@@ -185,6 +188,7 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
         (["--pairs", "0"], r"--pairs must be an integer >= 1, got 0"),
         (["--test-members", "0"], r"--test-members must be an integer >= 1"),
         (["--baseline-evaluations", "0"], r"--baseline-evaluations must be an integer >= 1"),
+        (["--screen", "-1"], r"--screen must be an integer >= 0, got -1 candidates"),
         (["--num-processes", "2", "--heldout", "2"],
          r"--heldout 2 members cannot give each of --num-processes 2 processes a chunk of at "
          r"least 2 members; give --heldout >= 3"),

@@ -23,7 +23,7 @@ def test_readme_tour_runs():
 
 def test_readme_has_the_two_commands_and_ci_runs_the_test_one():
     text = README.read_text()
-    assert "jarc simulate quarter-car" in text
+    assert "pip install -e . && jarc tune quarter-car --out out/" in text  # the main job
     test_command = "python -m pytest"
     assert test_command in text
     ci = (README.parent / ".ci" / "run").read_text()
@@ -67,6 +67,15 @@ def test_readme_lists_exactly_the_public_api():
         f"missing from the README: {sorted(set(jarc.__all__) - listed)}; "
         f"not in jarc.__all__: {sorted(listed - set(jarc.__all__))}"
     )
+
+
+def test_readme_lists_exactly_the_tuning_api():
+    import tuning
+
+    text = README.read_text()
+    body = text.split("### The `tuning` API\n", 1)[1].split("\n## ", 1)[0]
+    listed = set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)`", body)) - {"tuning"}
+    assert listed == set(tuning.__all__), (listed ^ set(tuning.__all__))
 
 
 def test_nothing_outside_the_package_imports_a_private_module():

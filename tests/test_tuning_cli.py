@@ -221,7 +221,8 @@ def _summary_numbers(path) -> dict:
 
     def strip(tree):
         if isinstance(tree, dict):
-            return {k: strip(v) for k, v in tree.items() if k not in ("seconds", "resumed_from")}
+            return {k: strip(v) for k, v in tree.items()
+                    if not k.endswith("seconds") and k != "resumed_from"}  # fmt: skip
         if isinstance(tree, list):
             return [strip(v) for v in tree]
         return tree

@@ -76,11 +76,27 @@ def check_args(args):
     space = tuning.GainSpace.from_bounds(
         {n: (full.lows[full.names.index(n)], full.highs[full.names.index(n)]) for n in names}
     )
+    if args.estimator is None:
+        args.estimator = "pathwise" if args.controller == "one-state" else "auto"
+    baselines = check_common(
+        args, space, names, (('--heldout', args.heldout), ('--test-members', args.test_members))
+    )
+    return space, list(names), baselines
+
+
+def check_common(args, space, names, held_sets=None) -> list:
+    """The checks `jarc tune quarter-car` and `jarc tune cylinder` share: the sizes, the
+    screen, the checkpoints, the learning rate, the horizons, the estimator, the baselines,
+    the processes and the risk. `held_sets`: the held-out sets' `(flag, members)` (default
+    `--heldout` alone). Returns the baselines' names."""
+    import tuning
+
+    held_sets = held_sets or (("--heldout", args.heldout),)
     _positive_int(args.steps, "--steps", "optimiser steps")
     _positive_int(args.members, "--members", "members")
     _positive_int(args.validation_members, "--validation-members", "members")
-    _positive_int(args.heldout, "--heldout", "members")
-    _positive_int(args.test_members, "--test-members", "members")
+    for flag, n in held_sets:
+        _positive_int(n, flag, "members")
     _positive_int(args.pairs, "--pairs", "antithetic pairs")
     if args.screen < 0:
         raise ValueError(f"--screen must be an integer >= 0, got {args.screen} candidates")
@@ -90,8 +106,6 @@ def check_args(args):
     _positive_float(args.learning_rate, "--learning-rate", "(relative change per step)")
     _positive_float(args.horizon, "--horizon", "s")
     _positive_float(args.heldout_horizon, "--heldout-horizon", "s")
-    if args.estimator is None:
-        args.estimator = "pathwise" if args.controller == "one-state" else "auto"
     if args.estimator not in ("pathwise", "smoothed", "auto"):
         raise ValueError(f"--estimator must be pathwise, smoothed or auto, got {args.estimator!r}")
     baselines = [b.strip() for b in args.baselines.split(",") if b.strip()]
@@ -107,10 +121,11 @@ def check_args(args):
             f"--baselines grid needs exactly 2 tuned gains (a plane, as seed 1's Fig. 16), got "
             f"{space.size} ({', '.join(names)}); use random or cma"
         )
-    if args.num_processes is not None:
-        _positive_int(args.num_processes, "--num-processes", "processes")
-        for flag, n in (("--heldout", args.heldout), ("--test-members", args.test_members)):
-            _heldout_chunk(n, args.num_processes, flag)
+    processes = getattr(args, "num_processes", None)
+    if processes is not None:
+        _positive_int(processes, "--num-processes", "processes")
+        for flag, n in held_sets:
+            _heldout_chunk(n, processes, flag)
     try:
         weight, alpha = tuning.parse_risk(args.risk)
     except ValueError as err:
@@ -126,7 +141,7 @@ def check_args(args):
                     f"than one member; give {flag} >= {math.ceil(1.0 / (1.0 - alpha) - 1e-9)} or a "
                     "lower level"
                 )  # fmt: skip
-    return space, list(names), baselines
+    return baselines
 
 
 def _heldout_chunk(n: int, processes: int, flag: str = "--heldout") -> int:
@@ -194,12 +209,12 @@ def _design_summary(gains, names, runs, *, seconds, rollouts, val_loss, evaluati
     }
 
 
-def _print_table(summaries: dict, title: str) -> None:
+def _print_table(summaries: dict, title: str, rows=_ROWS) -> None:
     labels = list(summaries)
-    width = max(len(r[0]) for r in _ROWS)
+    width = max(len(r[0]) for r in rows)
     print(title)
     print(f"{'':<{width}}  " + " ".join(f"{label:>13}" for label in labels))
-    for label, key, fmt in _ROWS:
+    for label, key, fmt in rows:
         cells = []
         for d in summaries.values():
             value = d.get(key)
@@ -209,66 +224,32 @@ def _print_table(summaries: dict, title: str) -> None:
         print(f"{label} gains: " + ", ".join(f"{k}={v:.5g}" for k, v in d["gains"].items()))
 
 
-def _print_paired(paired: dict) -> None:
+def _print_paired(paired: dict, unit: str = "N") -> None:
     print("paired on the held-out members (negative: the first design is better), 95% bootstrap:")
     for name, p in paired.items():
         if p["mean_difference"] is None:
             print(f"  {name}: no member shared")
             continue
         tail = "no tail" if p["cvar_difference"] is None else (
-            f"{p['cvar_difference']:+.3g} N [{p['cvar_ci_low']:+.3g}, {p['cvar_ci_high']:+.3g}]"
+            f"{p['cvar_difference']:+.3g} {unit} [{p['cvar_ci_low']:+.3g}, {p['cvar_ci_high']:+.3g}]"
         )
-        print(f"  {name}: mean {p['mean_difference']:+.3g} N [{p['mean_ci_low']:+.3g}, "
+        print(f"  {name}: mean {p['mean_difference']:+.3g} {unit} [{p['mean_ci_low']:+.3g}, "
               f"{p['mean_ci_high']:+.3g}], CVaR0.9 {tail} ({p['pairs']} pairs)")  # fmt: skip
 
 
-def tune_command(args) -> dict:
-    """`jarc tune quarter-car`: tune seed 1's controller gains (`tuning.tune` on
-    `tuning.quarter_car_objective`), run the baseline searches on the same validation set for
-    the same wall time, and score the paper's, the tuned and the baselines' gains on the same
-    held-out sets (random roads, the paper's sine-road test, a shifted world): a table,
-    gains.json, history.jsonl, summary.json, samples.npz, loss.png, before_after.png,
-    heldout_ecdf.png and checkpoints/ in `--out`.
+def _search(args, space, names, objective, scenario, uncertainty, paper_gains, baselines, *,
+            out, tune_key, per_evaluation=0, lead=True, processes=1):  # fmt: skip
+    """The shared search of `jarc tune`: the screen on the validation set (`--screen`), the
+    gradient run (`tuning.tune`, checkpointed in `out`/checkpoints), then each baseline search
+    on the same validation set for the tuner's wall time (or `--baseline-evaluations`).
+    `per_evaluation`: the members an evaluation adds to the validation set's (a certification's).
 
-    Under `--coordinator` (`jax.distributed`) every process runs the same command: each tuning
-    batch is split over all the processes' devices and the loss and gradient reduced by JAX
-    collectives (`tuning.tune`), the baselines' budget is in evaluations (equal rollouts to the
-    tuner's, unless `--baseline-evaluations`: a wall clock differs between hosts), the held-out
-    members are shared out by chunks (`jarc.montecarlo`, merged through `--out`/heldout/, so
-    `--out` must be a directory every process can write), and process 0 alone prints and writes
-    the files."""
-    out = _writable_out(args.out)
-    space, names, baselines = check_args(args)
-    import tuning
-
-    from .seeds import seed1
-
-    uncertainty = seed1.default_uncertainty()
-    _start_runtime(args)
-    _enable_x64()
-    import jax
+    Returns `(result, designs, searches, val_loss, tuning_rollouts, screen)`: `designs` maps
+    "paper", "tuned" and each baseline to `(gains, rollouts, seconds, evaluations)`."""
     import numpy as np
 
-    import jarc
+    import tuning
 
-    processes, lead = jax.process_count(), jax.process_index() == 0
-    chunks = {
-        "heldout": _heldout_chunk(args.heldout, processes),
-        "test": _heldout_chunk(args.test_members, processes, "--test-members"),
-    }
-    kind = seed1.MONTECARLO_CONTROLLERS[args.controller]
-    scenario, paper_gains = seed1.make_scenario(kind, horizon=args.horizon)
-    heldout_scenario, _ = seed1.make_scenario(kind, horizon=args.heldout_horizon)
-    objective = tuning.quarter_car_objective(args.controller, horizon=args.horizon, risk=args.risk)
-    per_evaluation = objective.certification.members  # the sine-road test's rollouts
-    # one root key: the tuning's (split again into training and validation) and the held-out
-    # sets', disjoint by construction
-    tune_key, heldout_key = jax.random.split(jax.random.key(args.seed))
-    if lead:
-        print(f"tuning {', '.join(names)} of quarter-car {args.controller}: {args.steps} steps x "
-              f"{args.members} members x {args.horizon:g} s ({args.estimator} gradient), "
-              f"validation {args.validation_members}, risk {args.risk}, "
-              f"{len(jax.local_devices())} device(s) x {jax.process_count()} process(es)")  # fmt: skip
     bar = _progress_bar(args.steps, lead and not args.no_progress)
 
     def progress(record):
@@ -356,6 +337,92 @@ def tune_command(args) -> dict:
         searches[name] = search
         designs[name] = (space.from_vector(search.best_z, paper_gains), search.rollouts,
                          search.seconds, search.evaluations)  # fmt: skip
+    return result, designs, searches, val_loss, tuning_rollouts, screen
+
+
+def _tuning_record(args, result, tuning_rollouts, screen, processes=1) -> dict:
+    """`summary.json`'s `tuning` object (both systems)."""
+    return {
+        "steps": args.steps, "members": args.members,
+        "validation_members": args.validation_members, "horizon_s": args.horizon,
+        "learning_rate": args.learning_rate, "seed": args.seed,
+        "steps_taken": len(result.history), "best_step": result.best_step,
+        "start_val_loss": result.start_val_loss, "best_val_loss": result.best_val_loss,
+        "skipped": result.skipped, "stopped": result.stopped,
+        "resumed_from": result.resumed_from, "rollouts": tuning_rollouts,
+        "seconds": result.wall_time, "traces": result.traces, "processes": processes,
+        "screened": 0 if screen is None else screen.evaluations,
+        "screen_seconds": 0.0 if screen is None else screen.seconds,
+    }  # fmt: skip
+
+
+def _paired(runs: dict, metric: str, seed: int, run_name: str = "heldout") -> dict:
+    """Tuned minus every other design on the shared held-out members
+    (`tuning.paired_difference` of `metric`)."""
+    import tuning
+
+    tuned_run = runs["tuned"][run_name]
+    paired = {}
+    for label, sets in runs.items():
+        if label != "tuned":
+            other = sets[run_name]
+            paired[f"tuned - {label}"] = tuning.paired_difference(
+                tuned_run.metrics[metric], other.metrics[metric], tuned_run.ok, other.ok,
+                seed=seed,
+            )  # fmt: skip
+    return paired
+
+
+def tune_command(args) -> dict:
+    """`jarc tune quarter-car`: tune seed 1's controller gains (`tuning.tune` on
+    `tuning.quarter_car_objective`), run the baseline searches on the same validation set for
+    the same wall time, and score the paper's, the tuned and the baselines' gains on the same
+    held-out sets (random roads, the paper's sine-road test, a shifted world): a table,
+    gains.json, history.jsonl, summary.json, samples.npz, loss.png, before_after.png,
+    heldout_ecdf.png and checkpoints/ in `--out`.
+
+    Under `--coordinator` (`jax.distributed`) every process runs the same command: each tuning
+    batch is split over all the processes' devices and the loss and gradient reduced by JAX
+    collectives (`tuning.tune`), the baselines' budget is in evaluations (equal rollouts to the
+    tuner's, unless `--baseline-evaluations`: a wall clock differs between hosts), the held-out
+    members are shared out by chunks (`jarc.montecarlo`, merged through `--out`/heldout/, so
+    `--out` must be a directory every process can write), and process 0 alone prints and writes
+    the files."""
+    out = _writable_out(args.out)
+    space, names, baselines = check_args(args)
+    import tuning
+
+    from .seeds import seed1
+
+    uncertainty = seed1.default_uncertainty()
+    _start_runtime(args)
+    _enable_x64()
+    import jax
+
+    import jarc
+
+    processes, lead = jax.process_count(), jax.process_index() == 0
+    chunks = {
+        "heldout": _heldout_chunk(args.heldout, processes),
+        "test": _heldout_chunk(args.test_members, processes, "--test-members"),
+    }
+    kind = seed1.MONTECARLO_CONTROLLERS[args.controller]
+    scenario, paper_gains = seed1.make_scenario(kind, horizon=args.horizon)
+    heldout_scenario, _ = seed1.make_scenario(kind, horizon=args.heldout_horizon)
+    objective = tuning.quarter_car_objective(args.controller, horizon=args.horizon, risk=args.risk)
+    per_evaluation = objective.certification.members  # the sine-road test's rollouts
+    # one root key: the tuning's (split again into training and validation) and the held-out
+    # sets', disjoint by construction
+    tune_key, heldout_key = jax.random.split(jax.random.key(args.seed))
+    if lead:
+        print(f"tuning {', '.join(names)} of quarter-car {args.controller}: {args.steps} steps x "
+              f"{args.members} members x {args.horizon:g} s ({args.estimator} gradient), "
+              f"validation {args.validation_members}, risk {args.risk}, "
+              f"{len(jax.local_devices())} device(s) x {jax.process_count()} process(es)")  # fmt: skip
+    result, designs, searches, val_loss, tuning_rollouts, screen = _search(
+        args, space, names, objective, scenario, uncertainty, paper_gains, baselines, out=out,
+        tune_key=tune_key, per_evaluation=per_evaluation, lead=lead, processes=processes,
+    )  # fmt: skip
 
     test_scenario, _ = seed1.make_scenario(kind, horizon=args.heldout_horizon)
     sets = {
@@ -381,15 +448,7 @@ def tune_command(args) -> dict:
             gains, names, runs[label], seconds=seconds + spent, rollouts=rollouts + held,
             val_loss=val_loss(space.to_vector(gains)), evaluations=evaluations,
         )  # fmt: skip
-    paired = {}
-    tuned_run = runs["tuned"]["heldout"]
-    for label in designs:
-        if label != "tuned":
-            other = runs[label]["heldout"]
-            paired[f"tuned - {label}"] = tuning.paired_difference(
-                tuned_run.metrics["force_error_std"], other.metrics["force_error_std"],
-                tuned_run.ok, other.ok, seed=args.seed,
-            )  # fmt: skip
+    paired = _paired(runs, "force_error_std", args.seed)
     payload = {
         "system": "quarter-car",
         "controller": args.controller,
@@ -397,18 +456,7 @@ def tune_command(args) -> dict:
         "risk": args.risk,
         "estimator": list(result.estimator),
         "uncertainty": uncertainty.to_json(),
-        "tuning": {
-            "steps": args.steps, "members": args.members,
-            "validation_members": args.validation_members, "horizon_s": args.horizon,
-            "learning_rate": args.learning_rate, "seed": args.seed,
-            "steps_taken": len(result.history), "best_step": result.best_step,
-            "start_val_loss": result.start_val_loss, "best_val_loss": result.best_val_loss,
-            "skipped": result.skipped, "stopped": result.stopped,
-            "resumed_from": result.resumed_from, "rollouts": tuning_rollouts,
-            "seconds": result.wall_time, "traces": result.traces, "processes": processes,
-            "screened": 0 if screen is None else screen.evaluations,
-            "screen_seconds": 0.0 if screen is None else screen.seconds,
-        },
+        "tuning": _tuning_record(args, result, tuning_rollouts, screen, processes),
         "heldout": {"members": args.heldout, "horizon_s": args.heldout_horizon,
                     "test_members": args.test_members,
                     "shifted": tuning.quarter_car_shifted_uncertainty().label},
@@ -426,12 +474,18 @@ def tune_command(args) -> dict:
         "rollouts and seconds include each design's search",
     )
     _print_paired(paired)
-    _write(out, args, result, space, paper_gains, payload, runs, searches)
+    _write_common(out, result, space, paper_gains, payload, runs, searches, "force_error_std", "N")
+    _write_before_after(out, args, result, paper_gains)
+    print(f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png, "
+          f"before_after.png and heldout_ecdf.png to {out}")  # fmt: skip
     return payload
 
 
-def _write(out: pathlib.Path, args, result, space, paper_gains, payload, runs, searches) -> None:
-    import jax
+def _write_common(out: pathlib.Path, result, space, paper_gains, payload, runs, searches,
+                  metric: str, unit: str) -> None:  # fmt: skip
+    """The files both systems write: gains.json, history.jsonl, summary.json, samples.npz
+    (`baseline/...` for the paper's design, `<design>/<set>/...` beyond the main held-out set),
+    loss.png and heldout_ecdf.png (of `metric`, in `unit`)."""
     import numpy as np
 
     import jarc
@@ -456,12 +510,20 @@ def _write(out: pathlib.Path, args, result, space, paper_gains, payload, runs, s
             f"{label} gains": {"ok": r["heldout"].ok, **r["heldout"].metrics}
             for label, r in runs.items()
         },
-        "force_error_std",
-        unit="N",
+        metric,
+        unit=unit,
     )
     fig.savefig(out / "heldout_ecdf.png", dpi=110)
     _close(fig)
-    # time responses: the paper's sine road (nominal plant) and held-out member 0's random road
+
+
+def _write_before_after(out: pathlib.Path, args, result, paper_gains) -> None:
+    """The quarter car's time responses: the paper's sine road (nominal plant) and held-out
+    member 0's random road, paper vs tuned gains."""
+    import jax
+
+    import tuning
+
     from .seeds import seed1
 
     kind = seed1.MONTECARLO_CONTROLLERS[args.controller]
@@ -478,5 +540,3 @@ def _write(out: pathlib.Path, args, result, space, paper_gains, payload, runs, s
     )
     fig.savefig(out / "before_after.png", dpi=110)
     _close(fig)
-    print(f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png, "
-          f"before_after.png and heldout_ecdf.png to {out}")  # fmt: skip

@@ -371,6 +371,13 @@ def tune_command(args) -> dict:
     return run(args)
 
 
+def tune_cylinder_command(args) -> dict:
+    """`jarc tune cylinder` (`jarc._cli_tune_cylinder`, imported when the command runs)."""
+    from ._cli_tune_cylinder import tune_cylinder_command as run
+
+    return run(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="jarc",
@@ -498,6 +505,56 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--process-id", type=int, default=None, help="this process's number")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=tune_command)
+    c = tune_sub.add_parser(
+        "cylinder", help="seed 2 cylinder: tune the ARC's gains and the trigger's thresholds"
+    )
+    c.add_argument("--trigger", default="etarc",
+                   help="etarc (k1, K2, K3, sigma, m), c1 or c2 (k1, K2, K3, m), arc or rc "
+                   "(k1, K2, K3)")  # fmt: skip
+    c.add_argument("--network", default="ideal",
+                   help="ideal, ratecap:RATE (updates/s) or congestion, optionally @PERIOD (s, "
+                   "must be the controller's 0.001)")  # fmt: skip
+    c.add_argument("--gamma", default="tamed", help="tamed (default) or paper (the printed Gamma)")
+    c.add_argument("--bounds", default=None,
+                   help="NAME=LOW:HIGH,... replacing the space's default bounds (gain units)")  # fmt: skip
+    c.add_argument("--rate-limit", default="paper",
+                   help="mean transmissions/s allowed (a constraint); paper (default: the paper "
+                   "design's mean rate on training draws) or none")  # fmt: skip
+    c.add_argument("--rate-weight", type=float, default=0.0,
+                   help="weight of transmissions_per_s / 150 in the loss (>= 0)")  # fmt: skip
+    c.add_argument("--steps", type=int, default=30, help="optimiser steps")
+    c.add_argument("--members", type=int, default=8, help="training members per step")
+    c.add_argument("--validation-members", type=int, default=16, help="validation members")
+    c.add_argument("--heldout", type=int, default=64,
+                   help="held-out members (each held-out set: the Exp. 2 S-curve, the unseen "
+                   "sinusoid)")  # fmt: skip
+    c.add_argument("--horizon", type=float, default=2.0, help="training horizon, s")
+    c.add_argument("--heldout-horizon", type=float, default=30.0,
+                   help="held-out horizon, s (default: the full Exp. 2 S-curve)")  # fmt: skip
+    c.add_argument("--risk", default="mean",
+                   help="mean, cvar:ALPHA or blend:WEIGHT:ALPHA over the members")  # fmt: skip
+    c.add_argument("--estimator", default=None,
+                   help="pathwise, smoothed or auto (default auto: check_estimators per gain)")  # fmt: skip
+    c.add_argument("--pairs", type=int, default=8, help="antithetic pairs (smoothed estimator)")
+    c.add_argument("--screen", type=int, default=16,
+                   help="random candidates screened on the validation set; the best (or the "
+                   "paper's design) starts the gradient (0: start at the paper's)")  # fmt: skip
+    c.add_argument("--learning-rate", type=float, default=0.1,
+                   help="Adam rate on log gains (relative change per step)")  # fmt: skip
+    c.add_argument("--baselines", default="random,cma",
+                   help="comma-separated searches on the same validation set: random, cma, "
+                   "or none")  # fmt: skip
+    c.add_argument("--baseline-evaluations", type=int, default=None,
+                   help="evaluations per baseline (default: the tuner's wall time instead)")  # fmt: skip
+    c.add_argument("--seed", type=int, default=0, help="root key of training, validation, held-out")
+    c.add_argument("--out", default="out/tune-cylinder", help="output directory")
+    c.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
+    c.add_argument("--checkpoint-every", type=int, default=5, help="steps between checkpoints")
+    c.add_argument("--devices", type=int, default=None,
+                   help="CPU devices to split each batch over (default: one per core)")  # fmt: skip
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    c.set_defaults(func=tune_cylinder_command, coordinator=None, num_processes=None,
+                   process_id=None)  # fmt: skip
     return parser
 
 

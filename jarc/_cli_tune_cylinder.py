@@ -1,0 +1,304 @@
+"""`jarc tune cylinder`: seed 2's tuning problem from the command line (imported by `jarc.cli`
+only when the command runs). The screen, the gradient run, the baselines, the paired
+differences and the common files are `jarc._cli_tune`'s, shared with `jarc tune quarter-car`."""
+
+import math
+import time
+
+from ._cli_tune import (
+    _paired,
+    _positive_float,
+    _print_paired,
+    _print_table,
+    _search,
+    _tuning_record,
+    _write_common,
+    check_common,
+)
+from .cli import _enable_x64, _start_runtime, _writable_out
+
+
+#: The held-out metrics of the cylinder, each reported as `<metric>_mean` and `<metric>_cvar90`.
+METRICS = ("l1_mm_s", "l2sq_mm2_s", "max_mm", "transmissions_per_s", "drop_fraction")
+_UNITS = {
+    "l1_mm_s": "mm s",
+    "l2sq_mm2_s": "mm^2 s",
+    "max_mm": "mm",
+    "transmissions_per_s": "1/s",
+    "drop_fraction": "-",
+}
+#: The references the training never saw (the `unseen` held-out set): a sinusoid of 0.4 Hz at
+#: amplitude 0.7 (0.21 m of travel, peak 0.26 m/s, inside the valve's 0.3 m/s). The training
+#: family's sinusoids run at 0.25 Hz x speed 0.6-1.0, i.e. 0.15-0.25 Hz.
+UNSEEN_REFERENCE = {"shape": 2.0, "sine_frequency": 0.4, "amplitude": 0.7}
+_GAMMAS = ("tamed", "paper")
+
+
+def _rows():
+    rows = []
+    for label, key in (("", ""), ("unseen: ", "unseen_")):
+        for metric in METRICS:
+            for stat, name in (("mean", "mean"), ("cvar90", "CVaR0.9")):
+                rows.append(
+                    (f"{label}{metric} {name} ({_UNITS[metric]})", f"{key}{metric}_{stat}", "{:.4g}")
+                )
+        rows.append((f"{label}failure fraction", f"{key}failure_fraction", "{:.4g}"))
+    rows += [
+        ("validation loss", "validation_loss", "{:.4g}"),
+        ("rollouts", "rollouts", "{:d}"),
+        ("wall seconds", "seconds", "{:.1f}"),
+    ]
+    return tuple(rows)
+
+
+def parse_network(spec: str, sample_period: float) -> str:
+    """`--network`: `ideal`, `ratecap:R` (R updates/s) or `congestion`, optionally followed by
+    `@T`, the network's sample period in s, which must equal the controller's. Returns the
+    name without the period (`seed2.make_network`'s)."""
+    from .seeds import seed2
+
+    name, _, period = spec.partition("@")
+    if period:
+        try:
+            value = float(period)
+        except ValueError:
+            raise ValueError(
+                f"--network {spec}: the sample period after '@' must be a number of s, got "
+                f"{period!r}"
+            ) from None
+        if not math.isclose(value, sample_period, rel_tol=1e-9, abs_tol=0.0):
+            raise ValueError(
+                f"--network {spec}: the network's sample period {value:g} s differs from the "
+                f"controller's {sample_period:g} s (the trigger and the network run at the "
+                "controller's rate)"
+            )
+    if name.startswith("ratecap:"):
+        rate = name.split(":", 1)[1]
+        try:
+            float(rate)
+        except ValueError:
+            raise ValueError(
+                f"--network {spec}: the rate cap must be a number of updates/s, got {rate!r}"
+            ) from None
+    try:
+        seed2.make_network(name, sample_period)
+    except ValueError as err:
+        raise ValueError(f"--network {spec}: {err}") from err
+    return name
+
+
+def _parse_bounds(text):
+    if not text:
+        return None
+    bounds = {}
+    for item in (p.strip() for p in text.split(",") if p.strip()):
+        name, _, rng = item.partition("=")
+        low, _, high = rng.partition(":")
+        try:
+            bounds[name.strip()] = (float(low), float(high))
+        except ValueError:
+            raise ValueError(
+                f"--bounds: {item!r} is not NAME=LOW:HIGH (in the gain's unit: k1, K2, K3 1/s, "
+                "sigma -, m V)"
+            ) from None
+        if not (bounds[name.strip()][0] < bounds[name.strip()][1]):
+            raise ValueError(f"--bounds: {item!r}: LOW must be below HIGH")
+    return bounds
+
+
+def check_cylinder_args(args):
+    """Everything `jarc tune cylinder` can check before any JAX work. Returns `(space, names,
+    baselines, network, rate_limit)`: `rate_limit` a number of updates/s, `"paper"` (the
+    paper design's mean rate on the validation members, measured first) or None."""
+    import tuning
+
+    from .seeds import seed2
+
+    if args.trigger not in tuning.CYLINDER_TRIGGERS:
+        raise ValueError(
+            f"--trigger: unknown {args.trigger!r}; choose from "
+            f"{', '.join(tuning.CYLINDER_TRIGGERS)}"
+        )
+    if args.gamma not in _GAMMAS:
+        raise ValueError(f"--gamma must be tamed or paper, got {args.gamma!r}")
+    network = parse_network(args.network, seed2.Seed2Setup().sample_period)
+    try:
+        space = tuning.cylinder_space(args.trigger, bounds=_parse_bounds(args.bounds))
+    except ValueError as err:
+        raise ValueError(f"--bounds {args.bounds}: {err}") from err
+    if not (math.isfinite(args.rate_weight) and args.rate_weight >= 0):
+        raise ValueError(
+            f"--rate-weight must be a finite number >= 0 (dimensionless, per "
+            f"{tuning.RATE_SCALE:g} transmissions/s), got {args.rate_weight}"
+        )
+    limit = str(args.rate_limit).strip().lower()
+    if limit in ("paper", "none"):
+        rate_limit = None if limit == "none" else "paper"
+    else:
+        try:
+            rate_limit = float(limit)
+        except ValueError:
+            raise ValueError(
+                f"--rate-limit must be a number of transmissions/s, paper or none, got "
+                f"{args.rate_limit!r}"
+            ) from None
+        _positive_float(rate_limit, "--rate-limit", "transmissions/s")
+    if args.estimator is None:
+        args.estimator = "auto"
+    names = list(space.names)
+    baselines = check_common(args, space, names)
+    return space, names, baselines, network, rate_limit
+
+
+def _design_summary(gains, names, runs, *, seconds, rollouts, val_loss, evaluations):
+    """One design's row: the same keys for every design."""
+    import tuning
+
+    row = {"gains": {n: float(tuning.get_gain(gains, n)) for n in names}}
+    for prefix, name in (("", "heldout"), ("unseen_", "unseen")):
+        s = runs[name].summary
+        for metric in METRICS:
+            for stat in ("mean", "p90", "cvar90", "max"):
+                row[f"{prefix}{metric}_{stat}"] = s[f"{metric}_{stat}"]
+        row[f"{prefix}failure_fraction"] = s["failure_fraction"]
+        row[f"{prefix}failures"] = int(s["failures"])
+    s = runs["heldout"].summary
+    row.update(
+        {
+            "failure_ci_low": s["failure_ci_low"],
+            "failure_ci_high": s["failure_ci_high"],
+            "validation_loss": val_loss,
+            "evaluations": int(evaluations),
+            "heldout_members": int(s["n"]),
+            "rollouts": int(rollouts),
+            "seconds": float(seconds),
+        }
+    )
+    return row
+
+
+def tune_cylinder_command(args) -> dict:
+    """`jarc tune cylinder`: tune seed 2's ARC gains and its trigger's thresholds
+    (`tuning.tune` on `tuning.cylinder_objective` over `tuning.cylinder_training_uncertainty`),
+    run the baseline searches on the same validation set for the same wall time, and score the
+    paper's, the tuned and the baselines' designs on the same held-out members: the Exp. 2
+    S-curve (own key, `--heldout-horizon`) and, reported separately, `UNSEEN_REFERENCE`, a
+    sinusoid the training never saw. Writes gains.json, history.jsonl, summary.json,
+    samples.npz, loss.png, heldout_ecdf.png and checkpoints/ in `--out`."""
+    out = _writable_out(args.out)
+    space, names, baselines, network, rate_limit = check_cylinder_args(args)
+    import tuning
+
+    from .seeds import seed2
+
+    _start_runtime(args)
+    _enable_x64()
+    import dataclasses
+
+    import equinox as eqx
+    import jax
+    import numpy as np
+
+    import jarc
+
+    scenario, paper_gains = tuning.cylinder_scenario(
+        args.trigger, network=network, horizon=args.horizon, gamma=args.gamma
+    )
+    uncertainty = tuning.cylinder_training_uncertainty(args.trigger, network)
+    tune_key, heldout_key = jax.random.split(jax.random.key(args.seed))
+    measured_rate = None
+    if rate_limit == "paper":
+        # the budget: the paper design's own mean rate on training draws of their own key
+        probe = jarc.montecarlo(
+            scenario, uncertainty, paper_gains, n=args.validation_members,
+            key=jax.random.fold_in(tune_key, 7), progress=False,
+        )  # fmt: skip
+        measured_rate = float(np.nanmean(probe.metrics["transmissions_per_s"]))
+        rate_limit = measured_rate
+    objective = tuning.cylinder_objective(
+        horizon=args.horizon, communication_weight=args.rate_weight, rate_limit=rate_limit,
+        risk=args.risk,
+    )  # fmt: skip
+    limit_text = "none" if rate_limit is None else f"{rate_limit:.4g}/s"
+    if measured_rate is not None:
+        limit_text += " (the paper design's mean on the training draws)"
+    print(f"tuning {', '.join(names)} of cylinder {args.trigger} over {args.network} "
+          f"({args.gamma} Gamma): {args.steps} steps x {args.members} members x "
+          f"{args.horizon:g} s ({args.estimator} gradient), validation "
+          f"{args.validation_members}, risk {args.risk}, rate limit {limit_text}, rate weight "
+          f"{args.rate_weight:g}, {len(jax.local_devices())} device(s)", flush=True)  # fmt: skip
+    result, designs, searches, val_loss, tuning_rollouts, screen = _search(
+        args, space, names, objective, scenario, uncertainty, paper_gains, baselines, out=out,
+        tune_key=tune_key,
+    )  # fmt: skip
+
+    heldout_scenario, _ = tuning.cylinder_scenario(
+        args.trigger, network=network, horizon=args.heldout_horizon, gamma=args.gamma
+    )
+    unseen_scenario = eqx.tree_at(
+        lambda s: s.reference, heldout_scenario, jarc.ReferenceFamily(**UNSEEN_REFERENCE)
+    )
+    unseen_scenario = dataclasses.replace(unseen_scenario, name=f"{heldout_scenario.name} unseen")
+    held_uncertainty = seed2.default_uncertainty()  # plant and load; the paper's reference
+    sets = {
+        "heldout": (heldout_scenario, args.heldout, heldout_key),
+        "unseen": (unseen_scenario, args.heldout, jax.random.fold_in(heldout_key, 1)),
+    }
+    runs, summaries = {}, {}
+    for label, (gains, rollouts, seconds, evaluations) in designs.items():
+        start = time.perf_counter()
+        runs[label] = {
+            name: jarc.montecarlo(s, held_uncertainty, gains, n=n, key=k, progress=False)
+            for name, (s, n, k) in sets.items()
+        }
+        spent = time.perf_counter() - start
+        held = sum(n for _, n, _ in sets.values())
+        summaries[label] = _design_summary(
+            gains, names, runs[label], seconds=seconds + spent, rollouts=rollouts + held,
+            val_loss=val_loss(space.to_vector(gains)), evaluations=evaluations,
+        )  # fmt: skip
+    paired = _paired(runs, "l2sq_mm2_s", args.seed)
+    payload = {
+        "system": "cylinder",
+        "trigger": args.trigger,
+        "network": args.network,
+        "gamma": args.gamma,
+        "tuned_gains": names,
+        "risk": args.risk,
+        "estimator": list(result.estimator),
+        "objective": {
+            "rate_limit_per_s": rate_limit, "rate_limit_from_paper": measured_rate is not None,
+            "rate_weight": args.rate_weight, "rate_scale_per_s": tuning.RATE_SCALE,
+            "l2_scale_mm2_s": tuning.L2_SCALE_PER_S * args.horizon,
+        },
+        "uncertainty": uncertainty.to_json(),
+        "tuning": _tuning_record(args, result, tuning_rollouts, screen),
+        "heldout": {
+            "members": args.heldout, "horizon_s": args.heldout_horizon,
+            "reference": "the Exp. 2 S-curve", "uncertainty": held_uncertainty.to_json(),
+            "unseen_reference": UNSEEN_REFERENCE,
+        },
+        "baseline": summaries["paper"],
+        "tuned": summaries["tuned"],
+        **{name: summaries[name] for name in baselines},
+        "paired": paired,
+        "paired_transmissions_per_s": _paired(runs, "transmissions_per_s", args.seed),
+        "paired_unseen": _paired(runs, "l2sq_mm2_s", args.seed, "unseen"),
+    }  # fmt: skip
+    _print_table(
+        summaries,
+        f"\nheld-out: {args.heldout} members x {args.heldout_horizon:g} s of the Exp. 2 S-curve "
+        f"(own key) and, unseen:, of a {UNSEEN_REFERENCE['sine_frequency']:g} Hz sinusoid; "
+        "rollouts and seconds include each design's search",
+        _rows(),
+    )
+    print("l2sq_mm2_s, Exp. 2 S-curve:")
+    _print_paired(paired, "mm^2 s")
+    print("transmissions_per_s, Exp. 2 S-curve:")
+    _print_paired(payload["paired_transmissions_per_s"], "1/s")
+    print("l2sq_mm2_s, unseen sinusoid:")
+    _print_paired(payload["paired_unseen"], "mm^2 s")
+    _write_common(out, result, space, paper_gains, payload, runs, searches, "l2sq_mm2_s", "mm^2 s")
+    print(f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png and "
+          f"heldout_ecdf.png to {out}")  # fmt: skip
+    return payload

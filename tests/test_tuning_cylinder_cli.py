@@ -1,0 +1,122 @@
+"""`jarc tune cylinder`: a tiny run's files and keys, and bad input before any work."""
+
+import json
+import os
+import pathlib
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import tuning
+from jarc.cli import main
+
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+TINY = ["--steps", "2", "--members", "2", "--validation-members", "2", "--heldout", "4",
+        "--horizon", "0.1", "--heldout-horizon", "0.2", "--baselines", "random",
+        "--baseline-evaluations", "2", "--screen", "2", "--pairs", "2",
+        "--estimator", "smoothed", "--no-progress"]  # fmt: skip
+METRICS = ("l1_mm_s", "l2sq_mm2_s", "max_mm", "transmissions_per_s", "drop_fraction")
+
+
+def test_jarc_tune_cylinder_writes_its_files(tmp_path):
+    out = tmp_path / "tune"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    command = [sys.executable, "-m", "jarc.cli", "tune", "cylinder", *TINY, "--out", str(out)]
+    done = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True)
+    print(done.stdout, done.stderr)
+    assert done.returncode == 0, done.stderr
+    assert re.search(r"l2sq_mm2_s mean \(mm\^2 s\) +[\d.e-]+ +[\d.e-]+", done.stdout)
+    for name in ("gains.json", "history.jsonl", "summary.json", "samples.npz"):
+        assert (out / name).is_file(), name
+    for name in ("loss.png", "heldout_ecdf.png"):
+        assert (out / name).stat().st_size > 10_000, name
+    assert sorted(p.name for p in (out / "checkpoints").glob("*.json")) == ["step-000002.json"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["baseline"]) == set(summary["tuned"]) == set(summary["random"])
+    for prefix in ("", "unseen_"):
+        for metric in METRICS:
+            for stat in ("mean", "cvar90"):
+                assert f"{prefix}{metric}_{stat}" in summary["tuned"], (prefix, metric, stat)
+        assert f"{prefix}failure_fraction" in summary["tuned"]
+    for key in ("rollouts", "seconds", "validation_loss", "gains"):
+        assert key in summary["tuned"], key
+    assert summary["baseline"]["gains"] == {"k1": 60.0, "K2": 60.0, "K3": 60.0, "sigma": 0.02,
+                                            "m": 0.02}  # fmt: skip
+    held = 4 + 4  # the Exp. 2 S-curve and the unseen sinusoid
+    assert summary["baseline"]["rollouts"] == held
+    # 3 screened candidates, 2 steps of 2 members x (2 pairs x 2 + 1) forwards, 3 validations
+    assert summary["tuned"]["rollouts"] == held + 3 * 2 + 2 * 2 * 5 + 3 * 2
+    assert summary["random"]["rollouts"] == held + 2 * 2
+    assert summary["estimator"] == ["smoothed"] * 5
+    # the rate budget defaults to the paper design's own rate on training draws
+    assert summary["objective"]["rate_limit_from_paper"] is True
+    assert summary["objective"]["rate_limit_per_s"] > 0
+    assert summary["heldout"]["horizon_s"] == 0.2
+    assert set(summary["paired"]) == {"tuned - paper", "tuned - random"}
+    assert summary["paired"]["tuned - paper"]["pairs"] == 4
+    assert set(summary["paired_unseen"]) == set(summary["paired"])
+    samples = np.load(out / "samples.npz")
+    assert samples["baseline/metric/l2sq_mm2_s"].shape == (4,)
+    assert samples["tuned/unseen/metric/l2sq_mm2_s"].shape == (4,)
+    np.testing.assert_array_equal(samples["baseline/draw/plant.mass"],
+                                  samples["tuned/draw/plant.mass"])  # fmt: skip
+    _, paper = tuning.cylinder_scenario("etarc", horizon=0.1)
+    loaded = tuning.load_gains(out / "gains.json", like=paper)
+    for name in tuning.cylinder_space("etarc").names:
+        assert float(tuning.get_gain(loaded, name)) == summary["tuned"]["gains"][name]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        # the quarter car's list
+        (["--steps", "0"], r"--steps must be an integer >= 1, got 0"),
+        (["--members", "-1"], r"--members must be an integer >= 1, got -1"),
+        (["--validation-members", "0"], r"--validation-members must be an integer >= 1"),
+        (["--heldout", "0"], r"--heldout must be an integer >= 1"),
+        (["--pairs", "0"], r"--pairs must be an integer >= 1, got 0"),
+        (["--screen", "-1"], r"--screen must be an integer >= 0, got -1 candidates"),
+        (["--baseline-evaluations", "0"], r"--baseline-evaluations must be an integer >= 1"),
+        (["--baselines", "random,bayes"], r"--baselines: unknown \['bayes'\]"),
+        (["--baselines", "grid"], r"grid needs exactly 2 tuned gains \(a plane.*got 5"),
+        (["--estimator", "adjoint"], r"--estimator must be pathwise, smoothed or auto"),
+        (["--learning-rate", "nan"], r"--learning-rate must be finite and > 0, got nan"),
+        (["--horizon", "-1"], r"--horizon must be finite and > 0, got -1.0 s"),
+        (["--heldout-horizon", "0"], r"--heldout-horizon must be finite and > 0, got 0.0 s"),
+        (["--risk", "cvar:1.5"], r"--risk: .*alpha must be in \(0, 1\)"),
+        (["--risk", "cvar:0.9"], r"CVaR tail .* --members 2 holds less than one member"),
+        # the cylinder's own
+        (["--rate-weight", "-0.1"],
+         r"--rate-weight must be a finite number >= 0 \(dimensionless, per 150 "
+         r"transmissions/s\), got -0.1"),
+        (["--rate-limit", "0"], r"--rate-limit must be finite and > 0, got 0.0 transmissions/s"),
+        (["--rate-limit", "-250"], r"--rate-limit must be finite and > 0, got -250.0 trans"),
+        (["--rate-limit", "fast"], r"--rate-limit must be a number of transmissions/s, paper"),
+        (["--bounds", "sigma=0.01:1.5"],
+         r"--bounds sigma=0.01:1.5: sigma's bounds must lie in \(0, 1\) \(dimensionless\) for "
+         r"ET-ARC.*got \(0.01, 1.5\)"),
+        (["--bounds", "sigma=0:0.5"], r"sigma's bounds must lie in \(0, 1\).*got \(0.0, 0.5\)"),
+        (["--trigger", "c1", "--bounds", "sigma=0.1:0.5"], r"bounds name 'sigma', not a gain"),
+        (["--trigger", "etarc2"],
+         r"--trigger: unknown 'etarc2'; choose from rc, arc, etarc, c1, c2"),
+        (["--network", "ideal@0.002"],
+         r"--network ideal@0.002: the network's sample period 0.002 s differs from the "
+         r"controller's 0.001 s"),
+        (["--network", "ratecap:250@0.0005"], r"sample period 0.0005 s differs"),
+        (["--network", "ratecap:0"], r"--network ratecap:0: network rate cap .*0.0.*updates/s"),
+        (["--network", "ratecap:fast"], r"the rate cap must be a number of updates/s, got 'fast'"),
+        (["--network", "wifi"], r"--network wifi: network must be 'ideal', 'ratecap:RATE'"),
+        (["--gamma", "wild"], r"--gamma must be tamed or paper, got 'wild'"),
+    ],
+)
+def test_jarc_tune_cylinder_bad_input_is_exit_2_before_any_work(tmp_path, capsys, args, message):
+    out = tmp_path / "tune"
+    code = main(["tune", "cylinder", *TINY, "--out", str(out), *args])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("jarc: error: ") and re.search(message, err), err
+    assert sorted(out.iterdir()) == []  # nothing ran: no checkpoint, no file

@@ -143,6 +143,8 @@ def check_cylinder_args(args):
                 f"{args.rate_limit!r}"
             ) from None
         _positive_float(rate_limit, "--rate-limit", "transmissions/s")
+    if args.certify < 0:
+        raise ValueError(f"--certify must be an integer >= 0, got {args.certify} members")
     if args.estimator is None:
         args.estimator = "auto"
     names = list(space.names)
@@ -215,13 +217,32 @@ def tune_cylinder_command(args) -> dict:
         )  # fmt: skip
         measured_rate = float(np.nanmean(probe.metrics["transmissions_per_s"]))
         rate_limit = measured_rate
+    certification, certified_rate = None, None
+    if rate_limit is not None and args.certify > 0:
+        # the budget held on the paper's own reference too: one met on average over the
+        # training family need not hold on the Exp. 2 S-curve (the family's nominal member,
+        # which the plant-and-load draws leave so)
+        plant_and_load = seed2.default_uncertainty()
+        certified_rate = rate_limit
+        if measured_rate is not None:
+            exp2 = jarc.montecarlo(
+                scenario, plant_and_load, paper_gains, n=args.validation_members,
+                key=jax.random.fold_in(tune_key, 8), progress=False,
+            )  # fmt: skip
+            certified_rate = float(np.nanmean(exp2.metrics["transmissions_per_s"]))
+        certification = tuning.Certification(
+            scenario=scenario, uncertainty=plant_and_load, members=args.certify,
+            constraints=(tuning.Constraint("transmissions_per_s", certified_rate),),
+        )  # fmt: skip
     objective = tuning.cylinder_objective(
         horizon=args.horizon, communication_weight=args.rate_weight, rate_limit=rate_limit,
-        risk=args.risk,
+        risk=args.risk, certification=certification,
     )  # fmt: skip
     limit_text = "none" if rate_limit is None else f"{rate_limit:.4g}/s"
     if measured_rate is not None:
         limit_text += " (the paper design's mean on the training draws)"
+    if certified_rate is not None:
+        limit_text += f", and {certified_rate:.4g}/s on {args.certify} Exp. 2 S-curve members"
     print(f"tuning {', '.join(names)} of cylinder {args.trigger} over {args.network} "
           f"({args.gamma} Gamma): {args.steps} steps x {args.members} members x "
           f"{args.horizon:g} s ({args.estimator} gradient), validation "
@@ -229,7 +250,7 @@ def tune_cylinder_command(args) -> dict:
           f"{args.rate_weight:g}, {len(jax.local_devices())} device(s)", flush=True)  # fmt: skip
     result, designs, searches, val_loss, tuning_rollouts, screen = _search(
         args, space, names, objective, scenario, uncertainty, paper_gains, baselines, out=out,
-        tune_key=tune_key,
+        tune_key=tune_key, per_evaluation=0 if certification is None else certification.members,
     )  # fmt: skip
 
     heldout_scenario, _ = tuning.cylinder_scenario(
@@ -268,6 +289,8 @@ def tune_cylinder_command(args) -> dict:
         "estimator": list(result.estimator),
         "objective": {
             "rate_limit_per_s": rate_limit, "rate_limit_from_paper": measured_rate is not None,
+            "certified_rate_per_s": certified_rate,
+            "certification_members": 0 if certification is None else certification.members,
             "rate_weight": args.rate_weight, "rate_scale_per_s": tuning.RATE_SCALE,
             "l2_scale_mm2_s": tuning.L2_SCALE_PER_S * args.horizon,
         },

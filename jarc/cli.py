@@ -520,6 +520,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--rate-limit", default="paper",
                    help="mean transmissions/s allowed (a constraint); paper (default: the paper "
                    "design's mean rate on training draws) or none")  # fmt: skip
+    c.add_argument("--certify", type=int, default=4,
+                   help="Exp. 2 S-curve members per evaluation that must also meet the rate "
+                   "budget (the paper design's rate there under --rate-limit paper; 0: none)")  # fmt: skip
     c.add_argument("--rate-weight", type=float, default=0.0,
                    help="weight of transmissions_per_s / 150 in the loss (>= 0)")  # fmt: skip
     c.add_argument("--steps", type=int, default=30, help="optimiser steps")

@@ -48,9 +48,12 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
                                             "m": 0.02}  # fmt: skip
     held = 4 + 4  # the Exp. 2 S-curve and the unseen sinusoid
     assert summary["baseline"]["rollouts"] == held
-    # 3 screened candidates, 2 steps of 2 members x (2 pairs x 2 + 1) forwards, 3 validations
-    assert summary["tuned"]["rollouts"] == held + 3 * 2 + 2 * 2 * 5 + 3 * 2
-    assert summary["random"]["rollouts"] == held + 2 * 2
+    # 3 screened candidates, 2 steps of 2 members x (2 pairs x 2 + 1) forwards, 3 validations,
+    # each with the 4 members of the Exp. 2 S-curve's rate certification
+    assert summary["tuned"]["rollouts"] == held + 3 * (2 + 4) + 2 * (2 + 4) * 5 + 3 * (2 + 4)
+    assert summary["random"]["rollouts"] == held + 2 * (2 + 4)
+    assert summary["objective"]["certification_members"] == 4
+    assert summary["objective"]["certified_rate_per_s"] > 0
     assert summary["estimator"] == ["smoothed"] * 5
     # the rate budget defaults to the paper design's own rate on training draws
     assert summary["objective"]["rate_limit_from_paper"] is True
@@ -110,6 +113,7 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
         (["--network", "ratecap:0"], r"--network ratecap:0: network rate cap .*0.0.*updates/s"),
         (["--network", "ratecap:fast"], r"the rate cap must be a number of updates/s, got 'fast'"),
         (["--network", "wifi"], r"--network wifi: network must be 'ideal', 'ratecap:RATE'"),
+        (["--certify", "-1"], r"--certify must be an integer >= 0, got -1 members"),
         (["--gamma", "wild"], r"--gamma must be tamed or paper, got 'wild'"),
     ],
 )

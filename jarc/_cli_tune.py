@@ -79,7 +79,7 @@ def check_args(args):
     if args.estimator is None:
         args.estimator = "pathwise" if args.controller == "one-state" else "auto"
     baselines = check_common(
-        args, space, names, (('--heldout', args.heldout), ('--test-members', args.test_members))
+        args, space, names, (("--heldout", args.heldout), ("--test-members", args.test_members))
     )
     return space, list(names), baselines
 

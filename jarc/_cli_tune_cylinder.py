@@ -40,7 +40,11 @@ def _rows():
         for metric in METRICS:
             for stat, name in (("mean", "mean"), ("cvar90", "CVaR0.9")):
                 rows.append(
-                    (f"{label}{metric} {name} ({_UNITS[metric]})", f"{key}{metric}_{stat}", "{:.4g}")
+                    (
+                        f"{label}{metric} {name} ({_UNITS[metric]})",
+                        f"{key}{metric}_{stat}",
+                        "{:.4g}",
+                    )
                 )
         rows.append((f"{label}failure fraction", f"{key}failure_fraction", "{:.4g}"))
     rows += [

@@ -93,22 +93,30 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
         (["--risk", "cvar:1.5"], r"--risk: .*alpha must be in \(0, 1\)"),
         (["--risk", "cvar:0.9"], r"CVaR tail .* --members 2 holds less than one member"),
         # the cylinder's own
-        (["--rate-weight", "-0.1"],
-         r"--rate-weight must be a finite number >= 0 \(dimensionless, per 150 "
-         r"transmissions/s\), got -0.1"),
+        (
+            ["--rate-weight", "-0.1"],
+            r"--rate-weight must be a finite number >= 0 \(dimensionless, per 150 "
+            r"transmissions/s\), got -0.1",
+        ),
         (["--rate-limit", "0"], r"--rate-limit must be finite and > 0, got 0.0 transmissions/s"),
         (["--rate-limit", "-250"], r"--rate-limit must be finite and > 0, got -250.0 trans"),
         (["--rate-limit", "fast"], r"--rate-limit must be a number of transmissions/s, paper"),
-        (["--bounds", "sigma=0.01:1.5"],
-         r"--bounds sigma=0.01:1.5: sigma's bounds must lie in \(0, 1\) \(dimensionless\) for "
-         r"ET-ARC.*got \(0.01, 1.5\)"),
+        (
+            ["--bounds", "sigma=0.01:1.5"],
+            r"--bounds sigma=0.01:1.5: sigma's bounds must lie in \(0, 1\) \(dimensionless\) for "
+            r"ET-ARC.*got \(0.01, 1.5\)",
+        ),
         (["--bounds", "sigma=0:0.5"], r"sigma's bounds must lie in \(0, 1\).*got \(0.0, 0.5\)"),
         (["--trigger", "c1", "--bounds", "sigma=0.1:0.5"], r"bounds name 'sigma', not a gain"),
-        (["--trigger", "etarc2"],
-         r"--trigger: unknown 'etarc2'; choose from rc, arc, etarc, c1, c2"),
-        (["--network", "ideal@0.002"],
-         r"--network ideal@0.002: the network's sample period 0.002 s differs from the "
-         r"controller's 0.001 s"),
+        (
+            ["--trigger", "etarc2"],
+            r"--trigger: unknown 'etarc2'; choose from rc, arc, etarc, c1, c2",
+        ),
+        (
+            ["--network", "ideal@0.002"],
+            r"--network ideal@0.002: the network's sample period 0.002 s differs from the "
+            r"controller's 0.001 s",
+        ),
         (["--network", "ratecap:250@0.0005"], r"sample period 0.0005 s differs"),
         (["--network", "ratecap:0"], r"--network ratecap:0: network rate cap .*0.0.*updates/s"),
         (["--network", "ratecap:fast"], r"the rate cap must be a number of updates/s, got 'fast'"),

@@ -147,6 +147,25 @@ def check_cylinder_args(args):
                 f"{args.rate_limit!r}"
             ) from None
         _positive_float(rate_limit, "--rate-limit", "transmissions/s")
+    weights = None
+    if args.pareto:
+        weights = []
+        for item in (w.strip() for w in args.pareto.split(",") if w.strip()):
+            try:
+                weights.append(float(item))
+            except ValueError:
+                raise ValueError(
+                    f"--pareto: {item!r} is not a communication weight (a number >= 0, "
+                    "dimensionless); give comma-separated weights"
+                ) from None
+            if not (math.isfinite(weights[-1]) and weights[-1] >= 0):
+                raise ValueError(
+                    f"--pareto: communication weight {item} must be a finite number >= 0 "
+                    f"(dimensionless, per {tuning.RATE_SCALE:g} transmissions/s)"
+                )
+        if len(weights) < 2:
+            raise ValueError(f"--pareto needs at least 2 weights, got {args.pareto!r}")
+        args.pareto_weights = sorted(set(weights))
     if args.certify < 0:
         raise ValueError(f"--certify must be an integer >= 0, got {args.certify} members")
     if args.estimator is None:
@@ -212,6 +231,9 @@ def tune_cylinder_command(args) -> dict:
     )
     uncertainty = tuning.cylinder_training_uncertainty(args.trigger, network)
     tune_key, heldout_key = jax.random.split(jax.random.key(args.seed))
+    if args.pareto:
+        return _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key,
+                       heldout_key, network, out)  # fmt: skip
     measured_rate = None
     if rate_limit == "paper":
         # the budget: the paper design's own mean rate on training draws of their own key
@@ -328,4 +350,109 @@ def tune_cylinder_command(args) -> dict:
     _write_common(out, result, space, paper_gains, payload, runs, searches, "l2sq_mm2_s", "mm^2 s")
     print(f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png and "
           f"heldout_ecdf.png to {out}")  # fmt: skip
+    return payload
+
+
+def _non_dominated(points) -> list:
+    """The indices of the points no other point dominates (both coordinates minimised)."""
+    keep = []
+    for i, (a, b) in enumerate(points):
+        if not any(
+            (c <= a and d <= b) and (c < a or d < b) for j, (c, d) in enumerate(points) if j != i
+        ):
+            keep.append(i)
+    return keep
+
+
+def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, heldout_key,
+            network, out) -> dict:  # fmt: skip
+    """`--pareto W1,W2,...`: one tuning run per communication weight (no rate budget), in
+    increasing order, each warm-started from its neighbour's gains; every point and the
+    paper's design scored on the same held-out Exp. 2 S-curve members; the non-dominated set
+    in (mean `transmissions_per_s`, mean `l2sq_mm2_s`). Writes pareto.json and pareto.png."""
+    import json
+
+    import matplotlib.pyplot as plt
+
+    import jarc
+    import tuning
+
+    from .cli import _close, _jsonable
+    from .seeds import seed2
+
+    heldout_scenario, _ = tuning.cylinder_scenario(
+        args.trigger, network=network, horizon=args.heldout_horizon, gamma=args.gamma
+    )
+    held = seed2.default_uncertainty()
+
+    def score(gains):
+        run = jarc.montecarlo(heldout_scenario, held, gains, n=args.heldout, key=heldout_key,
+                              progress=False)  # fmt: skip
+        s = run.summary
+        return {
+            **{f"{m}_{k}": s[f"{m}_{k}"] for m in METRICS for k in ("mean", "cvar90")},
+            "failure_fraction": s["failure_fraction"],
+        }
+
+    paper = {"gains": {n: float(tuning.get_gain(paper_gains, n)) for n in names},
+             **score(paper_gains)}  # fmt: skip
+    points, start = [], paper_gains
+    for weight in args.pareto_weights:
+        objective = tuning.cylinder_objective(
+            horizon=args.horizon, communication_weight=weight, risk=args.risk
+        )
+        result = tuning.tune(
+            space, objective, scenario, uncertainty, start, steps=args.steps,
+            members=args.members, validation_members=args.validation_members, key=tune_key,
+            learning_rate=args.learning_rate, estimator=args.estimator, pairs=args.pairs,
+            checkpoint_dir=out / "checkpoints" / f"weight-{weight:g}",
+            checkpoint_every=args.checkpoint_every, resume=args.resume,
+        )  # fmt: skip
+        start = result.gains  # the next weight's warm start
+        point = {
+            "weight": weight,
+            "gains": {n: float(tuning.get_gain(result.gains, n)) for n in names},
+            **score(result.gains),
+            "best_val_loss": result.best_val_loss,
+            "seconds": result.wall_time,
+        }
+        points.append(point)
+        print(f"weight {weight:g}: l2sq_mm2_s {point['l2sq_mm2_s_mean']:.4g}, "
+              f"transmissions_per_s {point['transmissions_per_s_mean']:.4g} "
+              f"({result.wall_time:.0f} s)", flush=True)  # fmt: skip
+    coords = [(p["transmissions_per_s_mean"], p["l2sq_mm2_s_mean"]) for p in points]
+    front = _non_dominated(coords)
+    dominating = [
+        i for i in front
+        if coords[i][0] <= paper["transmissions_per_s_mean"]
+        and coords[i][1] <= paper["l2sq_mm2_s_mean"]
+    ]  # fmt: skip
+    payload = {
+        "system": "cylinder", "trigger": args.trigger, "network": args.network,
+        "weights": args.pareto_weights, "rate_scale_per_s": tuning.RATE_SCALE,
+        "heldout": {"members": args.heldout, "horizon_s": args.heldout_horizon,
+                    "reference": "the Exp. 2 S-curve"},
+        "baseline": paper, "points": points, "non_dominated": front,
+        "dominating_the_paper": dominating,
+    }  # fmt: skip
+    (out / "pareto.json").write_text(json.dumps(_jsonable(payload), indent=2))
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.plot(*zip(*coords), "o", color="0.6", label="tuned, one per weight")
+    ordered = sorted(coords[i] for i in front)
+    ax.plot(*zip(*ordered), "-o", color="C0", label="non-dominated")
+    ax.plot(paper["transmissions_per_s_mean"], paper["l2sq_mm2_s_mean"], "s", color="C3",
+            label="paper design")  # fmt: skip
+    for p, (x, y) in zip(points, coords):
+        ax.annotate(f"{p['weight']:g}", (x, y), textcoords="offset points", xytext=(4, 4))
+    ax.set_xlabel("mean transmissions per s (held-out)")
+    ax.set_ylabel("mean integral of z1^2 (mm^2 s, held-out)")
+    ax.set_yscale("log")
+    ax.legend()
+    ax.set_title(f"cylinder {args.trigger}: tracking vs communication")
+    fig.tight_layout()
+    fig.savefig(out / "pareto.png", dpi=110)
+    _close(fig)
+    print(f"non-dominated: weights {[points[i]['weight'] for i in front]}; dominating the "
+          f"paper's design: {[points[i]['weight'] for i in dominating]}")  # fmt: skip
+    print(f"wrote pareto.json and pareto.png to {out}")
     return payload

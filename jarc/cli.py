@@ -525,6 +525,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "budget (the paper design's rate there under --rate-limit paper; 0: none)")  # fmt: skip
     c.add_argument("--rate-weight", type=float, default=0.0,
                    help="weight of transmissions_per_s / 150 in the loss (>= 0)")  # fmt: skip
+    c.add_argument("--pareto", default=None, metavar="W1,W2,...",
+                   help="the tracking-communication front instead of one run: one tuning per "
+                   "communication weight (no rate budget), warm-started from its neighbour; "
+                   "writes pareto.json and pareto.png")  # fmt: skip
     c.add_argument("--steps", type=int, default=30, help="optimiser steps")
     c.add_argument("--members", type=int, default=8, help="training members per step")
     c.add_argument("--validation-members", type=int, default=16, help="validation members")

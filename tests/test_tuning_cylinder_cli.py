@@ -132,3 +132,42 @@ def test_jarc_tune_cylinder_bad_input_is_exit_2_before_any_work(tmp_path, capsys
     assert code == 2
     assert err.startswith("jarc: error: ") and re.search(message, err), err
     assert sorted(out.iterdir()) == []  # nothing ran: no checkpoint, no file
+
+
+def test_jarc_tune_cylinder_pareto_writes_the_front(tmp_path):
+    out = tmp_path / "front"
+    args = ["--pareto", "1,0,3", "--steps", "1", "--members", "2", "--validation-members", "2",
+            "--heldout", "4", "--horizon", "0.1", "--heldout-horizon", "0.2", "--pairs", "2",
+            "--estimator", "smoothed", "--screen", "0", "--no-progress"]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}  # a fresh process: its own CPU devices
+    command = [sys.executable, "-m", "jarc.cli", "tune", "cylinder", *args, "--out", str(out)]
+    done = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "non-dominated: weights" in done.stdout
+    front = json.loads((out / "pareto.json").read_text())
+    assert front["weights"] == [0.0, 1.0, 3.0]  # sorted: each warm-starts the next
+    assert [p["weight"] for p in front["points"]] == [0.0, 1.0, 3.0]
+    for point in [front["baseline"], *front["points"]]:
+        for metric in METRICS:
+            assert f"{metric}_mean" in point and f"{metric}_cvar90" in point, metric
+    assert front["non_dominated"] and set(front["non_dominated"]) <= {0, 1, 2}
+    coords = [(p["transmissions_per_s_mean"], p["l2sq_mm2_s_mean"]) for p in front["points"]]
+    for i in front["non_dominated"]:  # no point is better in both coordinates
+        assert not any(c < coords[i][0] and d < coords[i][1] for c, d in coords)
+    assert (out / "pareto.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    "weights, message",
+    [
+        ("0,-1", r"--pareto: communication weight -1 must be a finite number >= 0"),
+        ("0,lots", r"--pareto: 'lots' is not a communication weight"),
+        ("0.3", r"--pareto needs at least 2 weights"),
+    ],
+)
+def test_jarc_tune_cylinder_pareto_bad_weights(tmp_path, capsys, weights, message):
+    out = tmp_path / "front"
+    assert main(["tune", "cylinder", *TINY, "--pareto", weights, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("jarc: error: ") and re.search(message, err), err
+    assert sorted(out.iterdir()) == []

@@ -22,7 +22,7 @@ TINY = ["quarter-car", "--steps", "3", "--members", "4", "--validation-members",
         "--no-progress"]  # fmt: skip
 TIMEOUT = 600  # s, for all the runs: a hung collective fails the test instead of hanging it
 #: summary.json's wall times and process counts differ between the runs by nature
-_RUN_ONLY = {"seconds", "processes"}
+_RUN_ONLY = {"seconds", "screen_seconds", "processes"}
 
 
 def _free_port() -> int:

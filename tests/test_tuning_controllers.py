@@ -113,6 +113,7 @@ TOLERANCE = 0.1
 PATHWISE = {"two-state": ("delta", "eps2"), "eps-adaptive": ("inner.p1",)}
 
 
+@pytest.mark.slow  # 25-45 s per controller on 2 cores; benchmarks/gradient_check_controllers.py
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_pathwise_gradient_follows_the_slopes_where_the_loss_has_one(controller):
     scenario, gains, space, objective = _problem(controller)

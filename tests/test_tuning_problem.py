@@ -108,6 +108,7 @@ def test_validation_loss_is_the_one_tune_selects_by(setup):
     assert val_loss(result.z) == result.history[0]["val_loss"]
 
 
+@pytest.mark.slow  # five short tuning runs: ~40-70 s on 2 cores
 def test_smoothed_and_hybrid_estimators_in_the_loop(setup):
     scenario, gains, uncertainty = setup
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6)})

@@ -34,10 +34,39 @@ UNSEEN_REFERENCE = {"shape": 2.0, "sine_frequency": 0.4, "amplitude": 0.7}
 _GAMMAS = ("tamed", "paper")
 
 
-def _rows():
+#: The network of the drop-fraction set (`ratecap250_*`): Table I's 250 updates/s cap.
+DROP_NETWORK = "ratecap:250"
+
+
+def _other_gamma(gamma: str) -> str:
+    return "paper" if gamma == "tamed" else "tamed"
+
+
+def _set_prefixes(args) -> dict:
+    """The held-out sets of `jarc tune cylinder` and their summary key prefixes: the Exp. 2
+    S-curve on `--network` (none), the unseen sinusoid (`unseen_`), the Exp. 2 S-curve over
+    `DROP_NETWORK` (`ratecap250_`, unless `--network` is that one already) and with the other
+    Gamma (`printed_gamma_` when tuning with the tamed one, `tamed_gamma_` else)."""
+    prefixes = {"heldout": "", "unseen": "unseen_"}
+    if args.network != DROP_NETWORK:
+        prefixes["ratecap250"] = "ratecap250_"
+    other = _other_gamma(args.gamma)
+    prefixes["other_gamma"] = f"{'printed' if other == 'paper' else 'tamed'}_gamma_"
+    return prefixes
+
+
+def _rows(prefixes: dict):
+    labels = {
+        "": "",
+        "unseen_": "unseen: ",
+        "ratecap250_": "RateCap(250): ",
+        "printed_gamma_": "printed Gamma: ",
+        "tamed_gamma_": "tamed Gamma: ",
+    }
     rows = []
-    for label, key in (("", ""), ("unseen: ", "unseen_")):
-        for metric in METRICS:
+    for key in prefixes.values():
+        label = labels[key]
+        for metric in METRICS if key in ("", "unseen_") else ("l2sq_mm2_s", *METRICS[3:]):
             for stat, name in (("mean", "mean"), ("cvar90", "CVaR0.9")):
                 rows.append(
                     (
@@ -165,6 +194,19 @@ def check_cylinder_args(args):
                 )
         if len(weights) < 2:
             raise ValueError(f"--pareto needs at least 2 weights, got {args.pareto!r}")
+        if args.trigger in ("arc", "rc"):
+            raise ValueError(
+                f"--pareto: the time-triggered {args.trigger} sends every sample (1000 "
+                "transmissions/s whatever its gains): no communication to trade; use etarc, c1 "
+                "or c2"
+            )
+        if isinstance(args.grid, bool) or not isinstance(args.grid, int) or args.grid < 0 or (
+            args.grid == 1
+        ):
+            raise ValueError(
+                f"--grid must be 0 (no grid) or an integer >= 2 (values per threshold), got "
+                f"{args.grid}"
+            )
         args.pareto_weights = sorted(set(weights))
     if args.certify < 0:
         raise ValueError(f"--certify must be an integer >= 0, got {args.certify} members")
@@ -175,12 +217,12 @@ def check_cylinder_args(args):
     return space, names, baselines, network, rate_limit
 
 
-def _design_summary(gains, names, runs, *, seconds, rollouts, val_loss, evaluations):
+def _design_summary(gains, names, runs, prefixes, *, seconds, rollouts, val_loss, evaluations):
     """One design's row: the same keys for every design."""
     import tuning
 
     row = {"gains": {n: float(tuning.get_gain(gains, n)) for n in names}}
-    for prefix, name in (("", "heldout"), ("unseen_", "unseen")):
+    for name, prefix in prefixes.items():
         s = runs[name].summary
         for metric in METRICS:
             for stat in ("mean", "p90", "cvar90", "max"):
@@ -202,6 +244,62 @@ def _design_summary(gains, names, runs, *, seconds, rollouts, val_loss, evaluati
     return row
 
 
+def heldout_sets(args, network: str, key) -> dict:
+    """The held-out sets every design of a `jarc tune cylinder` run is scored on, as `{name:
+    (scenario, members, key, gains_of)}` (`gains_of` maps a design's gains to the ones the set
+    runs), all over the plant-and-load spread of `seed2.default_uncertainty` (the reference
+    fixed per set), each set with its own key:
+
+    - `heldout`: the Exp. 2 S-curve over `--network` for `--heldout-horizon`;
+    - `unseen`: `UNSEEN_REFERENCE`, a reference the training never saw;
+    - `ratecap250`: the Exp. 2 S-curve over `DROP_NETWORK` (its drop fraction; skipped when
+      `--network` is that one);
+    - `other_gamma`: the Exp. 2 S-curve with the other Gamma in the design's gains (tuned on
+      the tamed Gamma, reported on the printed one: the paper's design as printed)."""
+    import dataclasses
+
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+
+    import jarc
+    import tuning
+
+    def scenario_on(net):
+        return tuning.cylinder_scenario(
+            args.trigger, network=net, horizon=args.heldout_horizon, gamma=args.gamma
+        )[0]
+
+    held = scenario_on(network)
+    unseen = eqx.tree_at(lambda s: s.reference, held, jarc.ReferenceFamily(**UNSEEN_REFERENCE))
+    unseen = dataclasses.replace(unseen, name=f"{held.name} unseen")
+    other = jnp.asarray(jarc.PAPER_GAMMA if _other_gamma(args.gamma) == "paper" else jarc.TAMED_GAMMA)
+    same = lambda gains: gains  # noqa: E731
+    sets = {
+        "heldout": (held, args.heldout, key, same),
+        "unseen": (unseen, args.heldout, jax.random.fold_in(key, 1), same),
+    }
+    if network != DROP_NETWORK:
+        sets["ratecap250"] = (scenario_on(DROP_NETWORK), args.heldout, jax.random.fold_in(key, 2),
+                              same)  # fmt: skip
+    sets["other_gamma"] = (held, args.heldout, jax.random.fold_in(key, 3),
+                           lambda gains: tuning.set_gain(gains, "Gamma", other))  # fmt: skip
+    return sets
+
+
+def _score(sets: dict, gains) -> dict:
+    """Every held-out set's `jarc.montecarlo` of one design."""
+    import jarc
+
+    from .seeds import seed2
+
+    plant_and_load = seed2.default_uncertainty()
+    return {
+        name: jarc.montecarlo(s, plant_and_load, gains_of(gains), n=n, key=k, progress=False)
+        for name, (s, n, k, gains_of) in sets.items()
+    }
+
+
 def tune_cylinder_command(args) -> dict:
     """`jarc tune cylinder`: tune seed 2's ARC gains and its trigger's thresholds
     (`tuning.tune` on `tuning.cylinder_objective` over `tuning.cylinder_training_uncertainty`),
@@ -210,6 +308,7 @@ def tune_cylinder_command(args) -> dict:
     S-curve (own key, `--heldout-horizon`) and, reported separately, `UNSEEN_REFERENCE`, a
     sinusoid the training never saw. Writes gains.json, history.jsonl, summary.json,
     samples.npz, loss.png, heldout_ecdf.png and checkpoints/ in `--out`."""
+    began = time.perf_counter()
     out = _writable_out(args.out)
     space, names, baselines, network, rate_limit = check_cylinder_args(args)
     import tuning
@@ -218,9 +317,7 @@ def tune_cylinder_command(args) -> dict:
 
     _start_runtime(args)
     _enable_x64()
-    import dataclasses
 
-    import equinox as eqx
     import jax
     import numpy as np
 
@@ -279,29 +376,18 @@ def tune_cylinder_command(args) -> dict:
         tune_key=tune_key, per_evaluation=0 if certification is None else certification.members,
     )  # fmt: skip
 
-    heldout_scenario, _ = tuning.cylinder_scenario(
-        args.trigger, network=network, horizon=args.heldout_horizon, gamma=args.gamma
-    )
-    unseen_scenario = eqx.tree_at(
-        lambda s: s.reference, heldout_scenario, jarc.ReferenceFamily(**UNSEEN_REFERENCE)
-    )
-    unseen_scenario = dataclasses.replace(unseen_scenario, name=f"{heldout_scenario.name} unseen")
-    held_uncertainty = seed2.default_uncertainty()  # plant and load; the paper's reference
-    sets = {
-        "heldout": (heldout_scenario, args.heldout, heldout_key),
-        "unseen": (unseen_scenario, args.heldout, jax.random.fold_in(heldout_key, 1)),
-    }
-    runs, summaries = {}, {}
+    sets = heldout_sets(args, network, heldout_key)
+    prefixes = _set_prefixes(args)
+    held_uncertainty = seed2.default_uncertainty()
+    runs, summaries, heldout_seconds = {}, {}, 0.0
     for label, (gains, rollouts, seconds, evaluations) in designs.items():
         start = time.perf_counter()
-        runs[label] = {
-            name: jarc.montecarlo(s, held_uncertainty, gains, n=n, key=k, progress=False)
-            for name, (s, n, k) in sets.items()
-        }
+        runs[label] = _score(sets, gains)
         spent = time.perf_counter() - start
-        held = sum(n for _, n, _ in sets.values())
+        heldout_seconds += spent
+        held = sum(n for _, n, _, _ in sets.values())
         summaries[label] = _design_summary(
-            gains, names, runs[label], seconds=seconds + spent, rollouts=rollouts + held,
+            gains, names, runs[label], prefixes, seconds=seconds + spent, rollouts=rollouts + held,
             val_loss=val_loss(space.to_vector(gains)), evaluations=evaluations,
         )  # fmt: skip
     paired = _paired(runs, "l2sq_mm2_s", args.seed)
@@ -326,6 +412,9 @@ def tune_cylinder_command(args) -> dict:
             "members": args.heldout, "horizon_s": args.heldout_horizon,
             "reference": "the Exp. 2 S-curve", "uncertainty": held_uncertainty.to_json(),
             "unseen_reference": UNSEEN_REFERENCE,
+            "sets": {name: {"prefix": prefixes[name], "members": n}
+                     for name, (_, n, _, _) in sets.items()},
+            "drop_network": DROP_NETWORK, "other_gamma": _other_gamma(args.gamma),
         },
         "baseline": summaries["paper"],
         "tuned": summaries["tuned"],
@@ -333,13 +422,24 @@ def tune_cylinder_command(args) -> dict:
         "paired": paired,
         "paired_transmissions_per_s": _paired(runs, "transmissions_per_s", args.seed),
         "paired_unseen": _paired(runs, "l2sq_mm2_s", args.seed, "unseen"),
+        "paired_other_gamma": _paired(runs, "l2sq_mm2_s", args.seed, "other_gamma"),
     }  # fmt: skip
+    if "ratecap250" in sets:
+        payload["paired_ratecap250_drop_fraction"] = _paired(runs, "drop_fraction", args.seed,
+                                                             "ratecap250")  # fmt: skip
+    payload["timing"] = {
+        "tuner_s": designs["tuned"][2],
+        **{f"{name}_s": designs[name][2] for name in baselines},
+        "heldout_s": heldout_seconds,
+        "total_s": time.perf_counter() - began,
+    }
     _print_table(
         summaries,
         f"\nheld-out: {args.heldout} members x {args.heldout_horizon:g} s of the Exp. 2 S-curve "
         f"(own key) and, unseen:, of a {UNSEEN_REFERENCE['sine_frequency']:g} Hz sinusoid; "
-        "rollouts and seconds include each design's search",
-        _rows(),
+        f"RateCap(250): the S-curve over {DROP_NETWORK}; {_other_gamma(args.gamma)} Gamma: "
+        "the S-curve with the other Gamma; rollouts and seconds include each design's search",
+        _rows(prefixes),
     )
     print("l2sq_mm2_s, Exp. 2 S-curve:")
     _print_paired(paired, "mm^2 s")
@@ -347,56 +447,85 @@ def tune_cylinder_command(args) -> dict:
     _print_paired(payload["paired_transmissions_per_s"], "1/s")
     print("l2sq_mm2_s, unseen sinusoid:")
     _print_paired(payload["paired_unseen"], "mm^2 s")
+    if "ratecap250" in sets:
+        print(f"drop_fraction, Exp. 2 S-curve over {DROP_NETWORK}:")
+        _print_paired(payload["paired_ratecap250_drop_fraction"], "-")
+    print(f"l2sq_mm2_s, Exp. 2 S-curve, {_other_gamma(args.gamma)} Gamma:")
+    _print_paired(payload["paired_other_gamma"], "mm^2 s")
+    timing = payload["timing"]
+    print("wall time: " + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in timing.items()))
     _write_common(out, result, space, paper_gains, payload, runs, searches, "l2sq_mm2_s", "mm^2 s")
     print(f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png and "
           f"heldout_ecdf.png to {out}")  # fmt: skip
     return payload
 
 
-def _non_dominated(points) -> list:
-    """The indices of the points no other point dominates (both coordinates minimised)."""
-    keep = []
-    for i, (a, b) in enumerate(points):
-        if not any(
-            (c <= a and d <= b) and (c < a or d < b) for j, (c, d) in enumerate(points) if j != i
-        ):
-            keep.append(i)
-    return keep
+#: The controllers a front is drawn beside, each with the paper's design on the same held-out
+#: members: ET-ARC (when the front is another trigger's), Exp. 1's C1 and C2, and the
+#: time-triggered ARC (every sample sent).
+_COMPARED = ("etarc", "c1", "c2", "arc")
+#: The reference point of the fronts' hypervolume, relative to the paper design's coordinates.
+HYPERVOLUME_REFERENCE = 1.1
+
+
+def _beyond_intervals(paired: dict) -> bool:
+    """Whether a design is better than the paper's in both coordinates beyond the paired
+    intervals: each mean difference's whole interval below 0."""
+    return all(p["mean_ci_high"] is not None and p["mean_ci_high"] < 0 for p in paired.values())
 
 
 def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, heldout_key,
             network, out) -> dict:  # fmt: skip
     """`--pareto W1,W2,...`: one tuning run per communication weight (no rate budget), in
-    increasing order, each warm-started from its neighbour's gains; every point and the
-    paper's design scored on the same held-out Exp. 2 S-curve members; the non-dominated set
-    in (mean `transmissions_per_s`, mean `l2sq_mm2_s`). Writes pareto.json and pareto.png."""
+    increasing order, each warm-started from its neighbour's gains; then the `--grid` x
+    `--grid` (sigma, m) grid at the paper's k1, K2, K3 (m alone for C1 and C2), the paper's
+    design and the other controllers of `_COMPARED` at their paper designs, every design on
+    the same held-out Exp. 2 S-curve members with the hard trigger. Coordinates: (mean
+    `transmissions_per_s`, mean `l2sq_mm2_s`); the tuned and the grid's non-dominated sets,
+    their 2-D hypervolumes against `HYPERVOLUME_REFERENCE` x the paper design's coordinates,
+    and per front point its paired differences from the paper's design. Writes pareto.json
+    and pareto.png."""
     import json
 
-    import matplotlib.pyplot as plt
+    import numpy as np
 
     import jarc
     import tuning
 
-    from .cli import _close, _jsonable
+    from .cli import _jsonable
     from .seeds import seed2
 
+    began = time.perf_counter()
     heldout_scenario, _ = tuning.cylinder_scenario(
         args.trigger, network=network, horizon=args.heldout_horizon, gamma=args.gamma
     )
     held = seed2.default_uncertainty()
+    axes = ("transmissions_per_s", "l2sq_mm2_s")
 
-    def score(gains):
-        run = jarc.montecarlo(heldout_scenario, held, gains, n=args.heldout, key=heldout_key,
-                              progress=False)  # fmt: skip
+    def run_on(s, gains):
+        return jarc.montecarlo(s, held, gains, n=args.heldout, key=heldout_key, progress=False)
+
+    def point_of(run, gains, gain_names):
         s = run.summary
         return {
+            "gains": {n: float(tuning.get_gain(gains, n)) for n in gain_names},
             **{f"{m}_{k}": s[f"{m}_{k}"] for m in METRICS for k in ("mean", "cvar90")},
             "failure_fraction": s["failure_fraction"],
         }
 
-    paper = {"gains": {n: float(tuning.get_gain(paper_gains, n)) for n in names},
-             **score(paper_gains)}  # fmt: skip
-    points, start = [], paper_gains
+    paper_run = run_on(heldout_scenario, paper_gains)
+    paper = point_of(paper_run, paper_gains, names)
+
+    def versus_paper(run) -> dict:
+        paired = {
+            metric: tuning.paired_difference(run.metrics[metric], paper_run.metrics[metric],
+                                             run.ok, paper_run.ok, seed=args.seed)  # fmt: skip
+            for metric in axes
+        }
+        return {"paired_vs_paper": paired, "dominates_paper_beyond_intervals":
+                _beyond_intervals(paired)}  # fmt: skip
+
+    points, start, tuning_seconds = [], paper_gains, 0.0
     for weight in args.pareto_weights:
         objective = tuning.cylinder_objective(
             horizon=args.horizon, communication_weight=weight, risk=args.risk
@@ -408,51 +537,116 @@ def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, he
             checkpoint_dir=out / "checkpoints" / f"weight-{weight:g}",
             checkpoint_every=args.checkpoint_every, resume=args.resume,
         )  # fmt: skip
+        tuning_seconds += result.wall_time
         start = result.gains  # the next weight's warm start
+        run = run_on(heldout_scenario, result.gains)
         point = {
-            "weight": weight,
-            "gains": {n: float(tuning.get_gain(result.gains, n)) for n in names},
-            **score(result.gains),
-            "best_val_loss": result.best_val_loss,
-            "seconds": result.wall_time,
-        }
+            "weight": weight, **point_of(run, result.gains, names), **versus_paper(run),
+            "best_val_loss": result.best_val_loss, "seconds": result.wall_time,
+        }  # fmt: skip
         points.append(point)
         print(f"weight {weight:g}: l2sq_mm2_s {point['l2sq_mm2_s_mean']:.4g}, "
               f"transmissions_per_s {point['transmissions_per_s_mean']:.4g} "
               f"({result.wall_time:.0f} s)", flush=True)  # fmt: skip
-    coords = [(p["transmissions_per_s_mean"], p["l2sq_mm2_s_mean"]) for p in points]
-    front = _non_dominated(coords)
-    dominating = [
-        i for i in front
-        if coords[i][0] <= paper["transmissions_per_s_mean"]
-        and coords[i][1] <= paper["l2sq_mm2_s_mean"]
-    ]  # fmt: skip
+
+    grid_start = time.perf_counter()
+    thresholds = [n for n in names if n in ("sigma", "m")]
+    grid, grid_runs = [], []
+    if args.grid and thresholds:
+        lower, upper = space.coordinate_bounds()
+        z0 = np.asarray(space.to_vector(paper_gains))
+        index = [names.index(n) for n in thresholds]
+        values = [np.linspace(lower[i], upper[i], args.grid) for i in index]
+        for combo in np.array(np.meshgrid(*values, indexing="ij")).reshape(len(index), -1).T:
+            z = z0.copy()
+            z[index] = combo
+            gains = space.from_vector(z, paper_gains)
+            grid_runs.append(run_on(heldout_scenario, gains))
+            grid.append(point_of(grid_runs[-1], gains, thresholds))
+    grid_seconds = time.perf_counter() - grid_start
+    others = {}
+    for trigger in (t for t in _COMPARED if t != args.trigger):
+        s, gains = tuning.cylinder_scenario(trigger, network=network,
+                                            horizon=args.heldout_horizon, gamma=args.gamma)  # fmt: skip
+        others[trigger] = point_of(run_on(s, gains), gains, tuning.cylinder_space(trigger).names)
+
+    def coordinates(rows):
+        return [(r["transmissions_per_s_mean"], r["l2sq_mm2_s_mean"]) for r in rows]
+
+    coords, grid_coords = coordinates(points), coordinates(grid)
+    paper_xy = (paper["transmissions_per_s_mean"], paper["l2sq_mm2_s_mean"])
+    reference = [HYPERVOLUME_REFERENCE * v for v in paper_xy]
+    front = tuning.pareto_front(coords)
+    grid_front = tuning.pareto_front(grid_coords) if grid else []
+    for i in grid_front:
+        grid[i].update(versus_paper(grid_runs[i]))
+    hv = tuning.hypervolume_2d(coords, reference)
+    grid_hv = tuning.hypervolume_2d(grid_coords, reference) if grid else None
+    distinct = len({(f"{x:.6g}", f"{y:.6g}") for x, y in (coords[i] for i in front)})
+    dominating = [i for i in front if points[i]["dominates_paper_beyond_intervals"]]
     payload = {
         "system": "cylinder", "trigger": args.trigger, "network": args.network,
-        "weights": args.pareto_weights, "rate_scale_per_s": tuning.RATE_SCALE,
+        "gamma": args.gamma, "weights": args.pareto_weights,
+        "rate_scale_per_s": tuning.RATE_SCALE, "axes": list(axes),
         "heldout": {"members": args.heldout, "horizon_s": args.heldout_horizon,
-                    "reference": "the Exp. 2 S-curve"},
+                    "reference": "the Exp. 2 S-curve", "uncertainty": held.to_json()},
         "baseline": paper, "points": points, "non_dominated": front,
-        "dominating_the_paper": dominating,
+        "distinct_front_points": distinct,
+        "dominating_the_paper": [i for i in front if tuning.dominates(coords[i], paper_xy)],
+        "dominating_the_paper_beyond_intervals": dominating,
+        "grid": {"points_per_axis": args.grid, "gains": thresholds, "points": grid,
+                 "non_dominated": grid_front},
+        "hypervolume": {"reference": reference, "relative_to_paper": HYPERVOLUME_REFERENCE,
+                        "tuned": hv, "grid": grid_hv,
+                        "tuned_over_grid": None if not grid_hv else hv / grid_hv},
+        "compared": others,
+        "timing": {"tuning_s": tuning_seconds, "grid_s": grid_seconds,
+                   "total_s": time.perf_counter() - began},
     }  # fmt: skip
     (out / "pareto.json").write_text(json.dumps(_jsonable(payload), indent=2))
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    ax.plot(*zip(*coords), "o", color="0.6", label="tuned, one per weight")
-    ordered = sorted(coords[i] for i in front)
-    ax.plot(*zip(*ordered), "-o", color="C0", label="non-dominated")
-    ax.plot(paper["transmissions_per_s_mean"], paper["l2sq_mm2_s_mean"], "s", color="C3",
-            label="paper design")  # fmt: skip
-    for p, (x, y) in zip(points, coords):
-        ax.annotate(f"{p['weight']:g}", (x, y), textcoords="offset points", xytext=(4, 4))
-    ax.set_xlabel("mean transmissions per s (held-out)")
-    ax.set_ylabel("mean integral of z1^2 (mm^2 s, held-out)")
-    ax.set_yscale("log")
-    ax.legend()
-    ax.set_title(f"cylinder {args.trigger}: tracking vs communication")
-    fig.tight_layout()
-    fig.savefig(out / "pareto.png", dpi=110)
-    _close(fig)
-    print(f"non-dominated: weights {[points[i]['weight'] for i in front]}; dominating the "
-          f"paper's design: {[points[i]['weight'] for i in dominating]}")  # fmt: skip
+    _plot_front(out / "pareto.png", args, payload, coords, grid_coords, paper_xy, reference)
+    print(f"paper design: transmissions_per_s {paper_xy[0]:.4g}, l2sq_mm2_s {paper_xy[1]:.4g}")
+    for trigger, row in others.items():
+        print(f"{trigger} (paper design): transmissions_per_s "
+              f"{row['transmissions_per_s_mean']:.4g}, l2sq_mm2_s {row['l2sq_mm2_s_mean']:.4g}")  # fmt: skip
+    print(f"non-dominated: weights {[points[i]['weight'] for i in front]} ({distinct} distinct); "
+          f"dominating the paper's design beyond the paired intervals: "
+          f"{[points[i]['weight'] for i in dominating]}")  # fmt: skip
+    if grid:
+        print(f"hypervolume against {HYPERVOLUME_REFERENCE:g}x the paper design: tuned {hv:.4g}, "
+              f"{args.grid}x{args.grid} grid {grid_hv:.4g} (mm^2 s x 1/s)"
+              + (f", ratio {hv / grid_hv:.3g}" if grid_hv else ""))  # fmt: skip
+    print("wall time: " + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in payload["timing"].items()))
     print(f"wrote pareto.json and pareto.png to {out}")
     return payload
+
+
+def _plot_front(path, args, payload, coords, grid_coords, paper_xy, reference) -> None:
+    import matplotlib.pyplot as plt
+
+    from .cli import _close
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.8))
+    if grid_coords:
+        ax.plot(*zip(*grid_coords), ".", color="0.75", label=f"{args.grid}x{args.grid} grid")
+        ordered = [grid_coords[i] for i in payload["grid"]["non_dominated"]]
+        ax.step(*zip(*ordered), where="post", color="0.45", ls="--", label="grid front")
+    ax.plot(*zip(*coords), "o", color="C0", alpha=0.4, label="tuned, one per weight")
+    ordered = [coords[i] for i in payload["non_dominated"]]
+    ax.step(*zip(*ordered), "-o", where="post", color="C0", label="tuned front")
+    for point, (x, y) in zip(payload["points"], coords):
+        ax.annotate(f"{point['weight']:g}", (x, y), textcoords="offset points", xytext=(4, 4))
+    ax.plot(*paper_xy, "s", color="C3", label=f"paper {args.trigger}")
+    for (trigger, row), marker in zip(payload["compared"].items(), "^vD<"):
+        ax.plot(row["transmissions_per_s_mean"], row["l2sq_mm2_s_mean"], marker,
+                label=f"paper {trigger}")  # fmt: skip
+    ax.plot(*reference, "x", color="k", label="hypervolume reference")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("mean transmissions per s (held-out)")
+    ax.set_ylabel("mean integral of z1^2 (mm^2 s, held-out)")
+    ax.legend(fontsize=7)
+    ax.set_title(f"cylinder {args.trigger}: tracking vs communication")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _close(fig)

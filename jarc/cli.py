@@ -529,10 +529,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the tracking-communication front instead of one run: one tuning per "
                    "communication weight (no rate budget), warm-started from its neighbour; "
                    "writes pareto.json and pareto.png")  # fmt: skip
+    c.add_argument("--grid", type=int, default=8,
+                   help="with --pareto: the (sigma, m) grid's values per threshold at the paper's "
+                   "k, scored beside the front (0: none)")  # fmt: skip
     c.add_argument("--steps", type=int, default=30, help="optimiser steps")
     c.add_argument("--members", type=int, default=8, help="training members per step")
     c.add_argument("--validation-members", type=int, default=16, help="validation members")
-    c.add_argument("--heldout", type=int, default=64,
+    c.add_argument("--heldout", type=int, default=256,
                    help="held-out members (each held-out set: the Exp. 2 S-curve, the unseen "
                    "sinusoid)")  # fmt: skip
     c.add_argument("--horizon", type=float, default=2.0, help="training horizon, s")

@@ -46,7 +46,8 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
         assert key in summary["tuned"], key
     assert summary["baseline"]["gains"] == {"k1": 60.0, "K2": 60.0, "K3": 60.0, "sigma": 0.02,
                                             "m": 0.02}  # fmt: skip
-    held = 4 + 4  # the Exp. 2 S-curve and the unseen sinusoid
+    # the Exp. 2 S-curve, the unseen sinusoid, the S-curve over RateCap(250), the printed Gamma
+    held = 4 * 4
     assert summary["baseline"]["rollouts"] == held
     # 3 screened candidates, 2 steps of 2 members x (2 pairs x 2 + 1) forwards, 3 validations,
     # each with the 4 members of the Exp. 2 S-curve's rate certification
@@ -62,12 +63,40 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
     assert set(summary["paired"]) == {"tuned - paper", "tuned - random"}
     assert summary["paired"]["tuned - paper"]["pairs"] == 4
     assert set(summary["paired_unseen"]) == set(summary["paired"])
+    assert set(summary["paired_other_gamma"]) == set(summary["paired"])
+    assert set(summary["paired_ratecap250_drop_fraction"]) == set(summary["paired"])
+    for prefix in ("ratecap250_", "printed_gamma_"):
+        for metric in METRICS:
+            assert f"{prefix}{metric}_mean" in summary["tuned"], (prefix, metric)
+    # no packet is dropped on the ideal network; the rate cap set is a RateCap's
+    assert summary["baseline"]["drop_fraction_mean"] == 0.0
+    assert summary["heldout"]["sets"]["ratecap250"] == {"prefix": "ratecap250_", "members": 4}
+    assert summary["heldout"]["other_gamma"] == "paper"
+    timing = summary["timing"]
+    assert set(timing) == {"tuner_s", "random_s", "heldout_s", "total_s"}
+    assert timing["total_s"] >= timing["tuner_s"] + timing["random_s"] + timing["heldout_s"]
     samples = np.load(out / "samples.npz")
     assert samples["baseline/metric/l2sq_mm2_s"].shape == (4,)
     assert samples["tuned/unseen/metric/l2sq_mm2_s"].shape == (4,)
     np.testing.assert_array_equal(samples["baseline/draw/plant.mass"],
                                   samples["tuned/draw/plant.mass"])  # fmt: skip
     _, paper = tuning.cylinder_scenario("etarc", horizon=0.1)
+    # the printed-Gamma set is the paper's design as printed: seed 2's own gains with the
+    # printed Gamma on the same members (the set's key is the held-out key's stream 3)
+    import jax
+
+    import jarc
+    from jarc.seeds import seed2
+
+    jax.config.update("jax_enable_x64", True)
+    scenario, printed = tuning.cylinder_scenario("etarc", horizon=0.2, gamma="paper")
+    heldout_key = jax.random.split(jax.random.key(0))[1]
+    direct = jarc.montecarlo(scenario, seed2.default_uncertainty(), printed, n=4,
+                             key=jax.random.fold_in(heldout_key, 3), progress=False)  # fmt: skip
+    np.testing.assert_allclose(samples["baseline/other_gamma/metric/l2sq_mm2_s"],
+                               direct.metrics["l2sq_mm2_s"], rtol=1e-12)  # fmt: skip
+    assert not np.allclose(samples["baseline/other_gamma/metric/l2sq_mm2_s"],
+                           samples["baseline/metric/l2sq_mm2_s"])  # fmt: skip
     loaded = tuning.load_gains(out / "gains.json", like=paper)
     for name in tuning.cylinder_space("etarc").names:
         assert float(tuning.get_gain(loaded, name)) == summary["tuned"]["gains"][name]
@@ -123,6 +152,8 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
         (["--network", "wifi"], r"--network wifi: network must be 'ideal', 'ratecap:RATE'"),
         (["--certify", "-1"], r"--certify must be an integer >= 0, got -1 members"),
         (["--gamma", "wild"], r"--gamma must be tamed or paper, got 'wild'"),
+        (["--trigger", "arc", "--pareto", "0,1"], r"--pareto: the time-triggered arc sends every"),
+        (["--pareto", "0,1", "--grid", "1"], r"--grid must be 0 \(no grid\) or an integer >= 2"),
     ],
 )
 def test_jarc_tune_cylinder_bad_input_is_exit_2_before_any_work(tmp_path, capsys, args, message):
@@ -138,7 +169,7 @@ def test_jarc_tune_cylinder_pareto_writes_the_front(tmp_path):
     out = tmp_path / "front"
     args = ["--pareto", "1,0,3", "--steps", "1", "--members", "2", "--validation-members", "2",
             "--heldout", "4", "--horizon", "0.1", "--heldout-horizon", "0.2", "--pairs", "2",
-            "--estimator", "smoothed", "--screen", "0", "--no-progress"]  # fmt: skip
+            "--estimator", "smoothed", "--screen", "0", "--grid", "2", "--no-progress"]  # fmt: skip
     env = {**os.environ, "PYTHONPATH": str(ROOT)}  # a fresh process: its own CPU devices
     command = [sys.executable, "-m", "jarc.cli", "tune", "cylinder", *args, "--out", str(out)]
     done = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True)
@@ -155,6 +186,31 @@ def test_jarc_tune_cylinder_pareto_writes_the_front(tmp_path):
     for i in front["non_dominated"]:  # no point is better in both coordinates
         assert not any(c < coords[i][0] and d < coords[i][1] for c, d in coords)
     assert (out / "pareto.png").stat().st_size > 10_000
+    # the 2 x 2 (sigma, m) grid at the paper's k, on the same members
+    grid = front["grid"]["points"]
+    assert len(grid) == 4 and front["grid"]["gains"] == ["sigma", "m"]
+    corners = sorted(
+        (round(np.log10(g["gains"]["sigma"]), 9), round(np.log10(g["gains"]["m"]), 9)) for g in grid
+    )
+    sigma_ends, m_ends = np.log10([1e-3, 0.9]), np.log10([1e-3, 1.0])
+    assert np.allclose(corners, [(s, m) for s in sigma_ends for m in m_ends], atol=1e-9)
+    paper = (front["baseline"]["transmissions_per_s_mean"], front["baseline"]["l2sq_mm2_s_mean"])
+    reference = front["hypervolume"]["reference"]
+    assert reference == pytest.approx([1.1 * paper[0], 1.1 * paper[1]])
+    grid_coords = [(g["transmissions_per_s_mean"], g["l2sq_mm2_s_mean"]) for g in grid]
+    assert front["hypervolume"]["tuned"] == pytest.approx(tuning.hypervolume_2d(coords, reference))
+    assert front["hypervolume"]["grid"] == pytest.approx(
+        tuning.hypervolume_2d(grid_coords, reference)
+    )
+    for i in front["non_dominated"]:
+        paired = front["points"][i]["paired_vs_paper"]
+        assert set(paired) == {"transmissions_per_s", "l2sq_mm2_s"}
+        assert paired["l2sq_mm2_s"]["pairs"] == 4
+    # the other controllers at their paper designs, on the same axes; the time-triggered ARC
+    # sends every 1 ms sample
+    assert set(front["compared"]) == {"c1", "c2", "arc"}
+    assert front["compared"]["arc"]["transmissions_per_s_mean"] == pytest.approx(1000.0, rel=0.01)
+    assert front["compared"]["c1"]["transmissions_per_s_mean"] < 1000.0
 
 
 @pytest.mark.parametrize(

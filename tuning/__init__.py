@@ -56,6 +56,11 @@ from ._objective import (
     parse_risk as parse_risk,
     risk_statistic as risk_statistic,
 )
+from ._pareto import (
+    dominates as dominates,
+    hypervolume_2d as hypervolume_2d,
+    pareto_front as pareto_front,
+)
 from ._problems import (
     INDICATOR_LIMIT as INDICATOR_LIMIT,
     SATURATION_LIMIT as SATURATION_LIMIT,
@@ -103,13 +108,16 @@ __all__ = [
     "cylinder_space",
     "cylinder_training_uncertainty",
     "default_optimizer",
+    "dominates",
     "get_gain",
     "grid_search",
     "hybrid",
+    "hypervolume_2d",
     "load_gains",
     "loss_and_grad",
     "make_loss",
     "paired_difference",
+    "pareto_front",
     "parse_risk",
     "plot_before_after",
     "plot_loss",

@@ -286,6 +286,7 @@ def _search(args, space, names, objective, scenario, uncertainty, paper_gains, b
             learning_rate=args.learning_rate, checkpoint_dir=out / "checkpoints",
             checkpoint_every=args.checkpoint_every,
             resume=args.resume, callback=progress, estimator=args.estimator, pairs=args.pairs,
+            patience=getattr(args, "patience", 10),
         )  # fmt: skip
     finally:
         if bar is not None:
@@ -346,6 +347,7 @@ def _tuning_record(args, result, tuning_rollouts, screen, processes=1) -> dict:
         "steps": args.steps, "members": args.members,
         "validation_members": args.validation_members, "horizon_s": args.horizon,
         "learning_rate": args.learning_rate, "seed": args.seed,
+        "patience": getattr(args, "patience", 10),
         "steps_taken": len(result.history), "best_step": result.best_step,
         "start_val_loss": result.start_val_loss, "best_val_loss": result.best_val_loss,
         "skipped": result.skipped, "stopped": result.stopped,

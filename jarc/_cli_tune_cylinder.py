@@ -8,6 +8,7 @@ import time
 from ._cli_tune import (
     _paired,
     _positive_float,
+    _positive_int,
     _print_paired,
     _print_table,
     _search,
@@ -34,12 +35,19 @@ UNSEEN_REFERENCE = {"shape": 2.0, "sine_frequency": 0.4, "amplitude": 0.7}
 _GAMMAS = ("tamed", "paper")
 
 
+#: The steps and the patience of each front point's run (`--pareto`) unless given.
+PARETO_STEPS, PARETO_PATIENCE = 80, 25
 #: The network of the drop-fraction set (`ratecap250_*`): Table I's 250 updates/s cap.
 DROP_NETWORK = "ratecap:250"
 
 
 def _other_gamma(gamma: str) -> str:
     return "paper" if gamma == "tamed" else "tamed"
+
+
+def _gamma_label(gamma: str) -> str:
+    """How the report names a Gamma: the printed one (`"paper"`) or the tamed one."""
+    return "printed" if gamma == "paper" else "tamed"
 
 
 def _set_prefixes(args) -> dict:
@@ -51,7 +59,7 @@ def _set_prefixes(args) -> dict:
     if args.network != DROP_NETWORK:
         prefixes["ratecap250"] = "ratecap250_"
     other = _other_gamma(args.gamma)
-    prefixes["other_gamma"] = f"{'printed' if other == 'paper' else 'tamed'}_gamma_"
+    prefixes["other_gamma"] = f"{_gamma_label(other)}_gamma_"
     return prefixes
 
 
@@ -147,6 +155,13 @@ def check_cylinder_args(args):
 
     from .seeds import seed2
 
+    # a front's warm-started runs adjust a neighbour's optimum through a noisy validation:
+    # more steps, more patience (measured: 6 weights, 50 steps and patience 10 gave 4
+    # distinct front points, 80 and 25 gave 5)
+    if args.steps is None:
+        args.steps = PARETO_STEPS if args.pareto else 50
+    if args.patience is None:
+        args.patience = PARETO_PATIENCE if args.pareto else 10
     if args.trigger not in tuning.CYLINDER_TRIGGERS:
         raise ValueError(
             f"--trigger: unknown {args.trigger!r}; choose from "
@@ -155,6 +170,13 @@ def check_cylinder_args(args):
     if args.gamma not in _GAMMAS:
         raise ValueError(f"--gamma must be tamed or paper, got {args.gamma!r}")
     network = parse_network(args.network, seed2.Seed2Setup().sample_period)
+    if args.relaxation is not None:
+        if args.trigger in ("arc", "rc"):
+            raise ValueError(
+                f"--relaxation: the time-triggered {args.trigger} has no event decision to "
+                "relax; use etarc, c1 or c2"
+            )
+        _positive_float(args.relaxation, "--relaxation", "V")
     try:
         space = tuning.cylinder_space(args.trigger, bounds=_parse_bounds(args.bounds))
     except ValueError as err:
@@ -176,6 +198,29 @@ def check_cylinder_args(args):
                 f"{args.rate_limit!r}"
             ) from None
         _positive_float(rate_limit, "--rate-limit", "transmissions/s")
+    drop = str(args.drop_limit).strip().lower()
+    if drop == "none":
+        args.drop_value = None
+    elif network == "ideal":
+        raise ValueError(
+            f"--drop-limit {args.drop_limit}: the ideal network drops no packet; train over "
+            "--network ratecap:R or congestion to hold a drop fraction"
+        )
+    elif drop == "paper":
+        args.drop_value = "paper"
+    else:
+        try:
+            args.drop_value = float(drop)
+        except ValueError:
+            raise ValueError(
+                f"--drop-limit must be a fraction of the sent packets in (0, 1], paper or "
+                f"none, got {args.drop_limit!r}"
+            ) from None
+        if not 0.0 < args.drop_value <= 1.0:
+            raise ValueError(
+                f"--drop-limit must be a fraction of the sent packets in (0, 1], got "
+                f"{args.drop_limit}"
+            )
     weights = None
     if args.pareto:
         weights = []
@@ -208,6 +253,7 @@ def check_cylinder_args(args):
                 f"{args.grid}"
             )
         args.pareto_weights = sorted(set(weights))
+    _positive_int(args.patience, "--patience", "validations without improvement")
     if args.certify < 0:
         raise ValueError(f"--certify must be an integer >= 0, got {args.certify} members")
     if args.estimator is None:
@@ -323,23 +369,31 @@ def tune_cylinder_command(args) -> dict:
 
     import jarc
 
+    relaxation = None
+    if args.relaxation is not None:
+        relaxation = jarc.SigmoidRelaxation(args.relaxation, straight_through=True)
     scenario, paper_gains = tuning.cylinder_scenario(
-        args.trigger, network=network, horizon=args.horizon, gamma=args.gamma
-    )
+        args.trigger, network=network, horizon=args.horizon, gamma=args.gamma,
+        relaxation=relaxation,
+    )  # fmt: skip
     uncertainty = tuning.cylinder_training_uncertainty(args.trigger, network)
     tune_key, heldout_key = jax.random.split(jax.random.key(args.seed))
     if args.pareto:
         return _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key,
                        heldout_key, network, out)  # fmt: skip
-    measured_rate = None
-    if rate_limit == "paper":
-        # the budget: the paper design's own mean rate on training draws of their own key
+    measured_rate, drop_limit = None, args.drop_value
+    if rate_limit == "paper" or drop_limit == "paper":
+        # the budgets: the paper design's own mean rate (and drop fraction) on training draws
+        # of their own key
         probe = jarc.montecarlo(
             scenario, uncertainty, paper_gains, n=args.validation_members,
             key=jax.random.fold_in(tune_key, 7), progress=False,
         )  # fmt: skip
-        measured_rate = float(np.nanmean(probe.metrics["transmissions_per_s"]))
-        rate_limit = measured_rate
+        if rate_limit == "paper":
+            measured_rate = float(np.nanmean(probe.metrics["transmissions_per_s"]))
+            rate_limit = measured_rate
+        if drop_limit == "paper":
+            drop_limit = float(np.nanmean(probe.metrics["drop_fraction"]))
     certification, certified_rate = None, None
     if rate_limit is not None and args.certify > 0:
         # the budget held on the paper's own reference too: one met on average over the
@@ -359,13 +413,15 @@ def tune_cylinder_command(args) -> dict:
         )  # fmt: skip
     objective = tuning.cylinder_objective(
         horizon=args.horizon, communication_weight=args.rate_weight, rate_limit=rate_limit,
-        risk=args.risk, certification=certification,
+        drop_limit=drop_limit, risk=args.risk, certification=certification,
     )  # fmt: skip
     limit_text = "none" if rate_limit is None else f"{rate_limit:.4g}/s"
     if measured_rate is not None:
         limit_text += " (the paper design's mean on the training draws)"
     if certified_rate is not None:
         limit_text += f", and {certified_rate:.4g}/s on {args.certify} Exp. 2 S-curve members"
+    if drop_limit is not None:
+        limit_text += f", drop fraction limit {drop_limit:.4g}"
     print(f"tuning {', '.join(names)} of cylinder {args.trigger} over {args.network} "
           f"({args.gamma} Gamma): {args.steps} steps x {args.members} members x "
           f"{args.horizon:g} s ({args.estimator} gradient), validation "
@@ -396,12 +452,18 @@ def tune_cylinder_command(args) -> dict:
         "trigger": args.trigger,
         "network": args.network,
         "gamma": args.gamma,
+        "relaxation": None if relaxation is None else {
+            "temperature_V": args.relaxation, "straight_through": True,
+            "note": "training only; validation, the baselines and every held-out set run the "
+                    "hard trigger (a straight-through rollout is the hard one)",
+        },
         "tuned_gains": names,
         "risk": args.risk,
         "estimator": list(result.estimator),
         "objective": {
             "rate_limit_per_s": rate_limit, "rate_limit_from_paper": measured_rate is not None,
-            "certified_rate_per_s": certified_rate,
+            "certified_rate_per_s": certified_rate, "drop_limit": drop_limit,
+            "drop_limit_from_paper": args.drop_value == "paper",
             "certification_members": 0 if certification is None else certification.members,
             "rate_weight": args.rate_weight, "rate_scale_per_s": tuning.RATE_SCALE,
             "l2_scale_mm2_s": tuning.L2_SCALE_PER_S * args.horizon,
@@ -424,6 +486,8 @@ def tune_cylinder_command(args) -> dict:
         "paired_unseen": _paired(runs, "l2sq_mm2_s", args.seed, "unseen"),
         "paired_other_gamma": _paired(runs, "l2sq_mm2_s", args.seed, "other_gamma"),
     }  # fmt: skip
+    if network != "ideal":
+        payload["paired_drop_fraction"] = _paired(runs, "drop_fraction", args.seed)
     if "ratecap250" in sets:
         payload["paired_ratecap250_drop_fraction"] = _paired(runs, "drop_fraction", args.seed,
                                                              "ratecap250")  # fmt: skip
@@ -437,7 +501,8 @@ def tune_cylinder_command(args) -> dict:
         summaries,
         f"\nheld-out: {args.heldout} members x {args.heldout_horizon:g} s of the Exp. 2 S-curve "
         f"(own key) and, unseen:, of a {UNSEEN_REFERENCE['sine_frequency']:g} Hz sinusoid; "
-        f"RateCap(250): the S-curve over {DROP_NETWORK}; {_other_gamma(args.gamma)} Gamma: "
+        f"RateCap(250): the S-curve over {DROP_NETWORK}; {_gamma_label(_other_gamma(args.gamma))} "
+        "Gamma: "
         "the S-curve with the other Gamma; rollouts and seconds include each design's search",
         _rows(prefixes),
     )
@@ -447,10 +512,13 @@ def tune_cylinder_command(args) -> dict:
     _print_paired(payload["paired_transmissions_per_s"], "1/s")
     print("l2sq_mm2_s, unseen sinusoid:")
     _print_paired(payload["paired_unseen"], "mm^2 s")
+    if network != "ideal":
+        print(f"drop_fraction, Exp. 2 S-curve over {args.network}:")
+        _print_paired(payload["paired_drop_fraction"], "-")
     if "ratecap250" in sets:
         print(f"drop_fraction, Exp. 2 S-curve over {DROP_NETWORK}:")
         _print_paired(payload["paired_ratecap250_drop_fraction"], "-")
-    print(f"l2sq_mm2_s, Exp. 2 S-curve, {_other_gamma(args.gamma)} Gamma:")
+    print(f"l2sq_mm2_s, Exp. 2 S-curve, {_gamma_label(_other_gamma(args.gamma))} Gamma:")
     _print_paired(payload["paired_other_gamma"], "mm^2 s")
     timing = payload["timing"]
     print("wall time: " + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in timing.items()))
@@ -464,6 +532,8 @@ def tune_cylinder_command(args) -> dict:
 #: members: ET-ARC (when the front is another trigger's), Exp. 1's C1 and C2, and the
 #: time-triggered ARC (every sample sent).
 _COMPARED = ("etarc", "c1", "c2", "arc")
+#: The learning rate of a warm-started front point, relative to `--learning-rate`.
+WARM_START_RATE = 1.0 / 3.0
 #: The reference point of the fronts' hypervolume, relative to the paper design's coordinates.
 HYPERVOLUME_REFERENCE = 1.1
 
@@ -477,7 +547,8 @@ def _beyond_intervals(paired: dict) -> bool:
 def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, heldout_key,
             network, out) -> dict:  # fmt: skip
     """`--pareto W1,W2,...`: one tuning run per communication weight (no rate budget), in
-    increasing order, each warm-started from its neighbour's gains; then the `--grid` x
+    increasing order, each warm-started from its neighbour's gains (at `WARM_START_RATE` x
+    `--learning-rate`, with the estimator per gain the first run chose); then the `--grid` x
     `--grid` (sigma, m) grid at the paper's k1, K2, K3 (m alone for C1 and C2), the paper's
     design and the other controllers of `_COMPARED` at their paper designs, every design on
     the same held-out Exp. 2 S-curve members with the hard trigger. Coordinates: (mean
@@ -526,6 +597,7 @@ def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, he
                 _beyond_intervals(paired)}  # fmt: skip
 
     points, start, tuning_seconds = [], paper_gains, 0.0
+    estimator, learning_rate = args.estimator, args.learning_rate
     for weight in args.pareto_weights:
         objective = tuning.cylinder_objective(
             horizon=args.horizon, communication_weight=weight, risk=args.risk
@@ -533,16 +605,23 @@ def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, he
         result = tuning.tune(
             space, objective, scenario, uncertainty, start, steps=args.steps,
             members=args.members, validation_members=args.validation_members, key=tune_key,
-            learning_rate=args.learning_rate, estimator=args.estimator, pairs=args.pairs,
+            learning_rate=learning_rate, estimator=estimator, pairs=args.pairs,
+            patience=args.patience,
             checkpoint_dir=out / "checkpoints" / f"weight-{weight:g}",
             checkpoint_every=args.checkpoint_every, resume=args.resume,
         )  # fmt: skip
         tuning_seconds += result.wall_time
         start = result.gains  # the next weight's warm start
+        # the next weights: the same estimator per gain (checked once), and a fine adjustment
+        # from a neighbour's optimum: Adam's first steps move every gain by about the rate
+        estimator, learning_rate = result.estimator, args.learning_rate * WARM_START_RATE
         run = run_on(heldout_scenario, result.gains)
         point = {
             "weight": weight, **point_of(run, result.gains, names), **versus_paper(run),
-            "best_val_loss": result.best_val_loss, "seconds": result.wall_time,
+            "best_val_loss": result.best_val_loss, "start_val_loss": result.start_val_loss,
+            "best_step": result.best_step, "steps_taken": len(result.history),
+            "learning_rate": args.learning_rate * (WARM_START_RATE if points else 1.0),
+            "seconds": result.wall_time,
         }  # fmt: skip
         points.append(point)
         print(f"weight {weight:g}: l2sq_mm2_s {point['l2sq_mm2_s_mean']:.4g}, "
@@ -587,6 +666,9 @@ def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, he
     payload = {
         "system": "cylinder", "trigger": args.trigger, "network": args.network,
         "gamma": args.gamma, "weights": args.pareto_weights,
+        "relaxation_temperature_V": args.relaxation, "estimator": args.estimator,
+        "steps": args.steps, "patience": args.patience, "learning_rate": args.learning_rate,
+        "warm_start_rate": WARM_START_RATE,
         "rate_scale_per_s": tuning.RATE_SCALE, "axes": list(axes),
         "heldout": {"members": args.heldout, "horizon_s": args.heldout_horizon,
                     "reference": "the Exp. 2 S-curve", "uncertainty": held.to_json()},

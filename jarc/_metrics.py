@@ -129,8 +129,15 @@ def network_summary(
     delivered: Bool[Array, " time"] | None,
     sample_period: float,
     mask: Bool[Array, " time"] | None = None,
+    weight: Float[Array, " time"] | None = None,
 ) -> dict[str, Array]:
     """Per-rollout network statistics over the samples where `mask` is True (all by default).
+
+    `weight`: the trigger's transmit weight per sample (`signals["transmit_weight"]`), whose
+    sum carries the rate's derivative: `transmissions_per_s` is still the count of `transmit`
+    to the bit ($n + (s - \\mathrm{sg}(s))$ with $s$ the weights' sum), and its gradient that of
+    $s$: exactly 0 for the hard trigger (its weight is the flag), the relaxed count's under a
+    `SigmoidRelaxation`.
 
     **Returns** a dict: `transmissions`, `deliveries`, `drops` (counts), `duration_s`,
     `transmissions_per_s`, `deliveries_per_s`, `drop_fraction` (of the sent packets),
@@ -147,12 +154,16 @@ def network_summary(
     gaps = inter_event_times(transmit, sample_period)
     gaps = jnp.where(mask, gaps, jnp.nan)
     count = jnp.sum(jnp.isfinite(gaps))
+    sent_rate = sent / duration
+    if weight is not None:
+        soft = jnp.sum(jnp.where(mask & jnp.isfinite(weight), weight, 0.0))
+        sent_rate = (sent + (soft - jax.lax.stop_gradient(soft))) / duration
     return {
         "transmissions": sent,
         "deliveries": got,
         "drops": sent - got,
         "duration_s": duration,
-        "transmissions_per_s": sent / duration,
+        "transmissions_per_s": sent_rate,
         "deliveries_per_s": got / duration,
         "drop_fraction": jnp.where(sent > 0, (sent - got) / jnp.maximum(sent, 1), 0.0),
         "inter_event_mean_s": jnp.where(count > 0, jnp.nansum(gaps) / count, jnp.nan),
@@ -196,5 +207,7 @@ def cylinder_metrics(rollout: Rollout, reference, t0: float = 0.0, t1: float = m
         "ok": rollout.ok,
     }
     sig = rollout.signals
-    out.update(network_summary(sig["transmit"], sig.get("delivered"), dt, mask))
+    out.update(
+        network_summary(sig["transmit"], sig.get("delivered"), dt, mask, sig.get("transmit_weight"))
+    )
     return out

@@ -515,11 +515,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ideal, ratecap:RATE (updates/s) or congestion, optionally @PERIOD (s, "
                    "must be the controller's 0.001)")  # fmt: skip
     c.add_argument("--gamma", default="tamed", help="tamed (default) or paper (the printed Gamma)")
+    c.add_argument("--relaxation", type=float, default=None, metavar="T",
+                   help="experiment: train on a straight-through trigger of temperature T (V; "
+                   "hard forward, sigmoid backward), the estimator still per gain by "
+                   "check_estimators; every reported number from the hard trigger")  # fmt: skip
     c.add_argument("--bounds", default=None,
                    help="NAME=LOW:HIGH,... replacing the space's default bounds (gain units)")  # fmt: skip
     c.add_argument("--rate-limit", default="paper",
                    help="mean transmissions/s allowed (a constraint); paper (default: the paper "
                    "design's mean rate on training draws) or none")  # fmt: skip
+    c.add_argument("--drop-limit", default="none",
+                   help="mean drop fraction allowed (a constraint, in (0, 1]) over a network that "
+                   "drops (ratecap:R, congestion); paper (the paper design's on training draws) "
+                   "or none (default)")  # fmt: skip
     c.add_argument("--certify", type=int, default=4,
                    help="Exp. 2 S-curve members per evaluation that must also meet the rate "
                    "budget (the paper design's rate there under --rate-limit paper; 0: none)")  # fmt: skip
@@ -532,7 +540,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--grid", type=int, default=8,
                    help="with --pareto: the (sigma, m) grid's values per threshold at the paper's "
                    "k, scored beside the front (0: none)")  # fmt: skip
-    c.add_argument("--steps", type=int, default=30, help="optimiser steps")
+    c.add_argument("--steps", type=int, default=None,
+                   help="optimiser steps per run (default 50, 80 per weight of --pareto; a run "
+                   "stops after --patience without a better validation)")  # fmt: skip
+    c.add_argument("--patience", type=int, default=None,
+                   help="validations without improvement before a run stops (default 10, 25 "
+                   "per weight of --pareto)")  # fmt: skip
     c.add_argument("--members", type=int, default=8, help="training members per step")
     c.add_argument("--validation-members", type=int, default=16, help="validation members")
     c.add_argument("--heldout", type=int, default=256,
@@ -549,7 +562,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--screen", type=int, default=16,
                    help="random candidates screened on the validation set; the best (or the "
                    "paper's design) starts the gradient (0: start at the paper's)")  # fmt: skip
-    c.add_argument("--learning-rate", type=float, default=0.1,
+    c.add_argument("--learning-rate", type=float, default=0.3,
                    help="Adam rate on log gains (relative change per step)")  # fmt: skip
     c.add_argument("--baselines", default="random,cma",
                    help="comma-separated searches on the same validation set: random, cma, "

@@ -53,6 +53,19 @@ def _check_tune_two_gains(out: str) -> None:
     assert re.search(rf"^eps11: 15000 -> {NUMBER} N\^2/s$", out, flags=re.M), out
 
 
+def _check_pareto_two_thresholds(out: str) -> None:
+    rows = re.findall(rf"^\s+([\d.]+)\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}$", out, flags=re.M)
+    assert [float(r[0]) for r in rows] == [0.0, 0.3, 3.0], out
+    points = [(float(r[3]), float(r[4])) for r in rows]
+    front = re.search(r"non-dominated: \[([^\]]*)\]", out)
+    assert front and front.group(1), out
+    weights = [float(w) for w in front.group(1).split(",")]
+    for w in weights:  # no tuned point is better in both coordinates than a front point
+        x, y = points[[0.0, 0.3, 3.0].index(w)]
+        assert not any(a <= x and b <= y and (a < x or b < y) for a, b in points), out
+    assert re.search(rf"hypervolume against 1.1x the paper design: {NUMBER}", out), out
+
+
 # what each example must print; an example without an entry must exit 0 and print something
 CHECKS = {
     "differentiable_plant.py": _check_differentiable_plant,
@@ -60,6 +73,7 @@ CHECKS = {
     "tune_p1_eps.py": _check_tune_p1_eps,
     "montecarlo_ecdf.py": _check_montecarlo_ecdf,
     "tune_two_gains.py": _check_tune_two_gains,
+    "pareto_two_thresholds.py": _check_pareto_two_thresholds,
 }
 SCRIPTS = sorted(p.name for p in EXAMPLES.glob("*.py"))
 

@@ -305,3 +305,14 @@ def test_import_jarc_does_not_import_matplotlib():
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
     )
     assert json.loads(out.stdout.strip().splitlines()[-1]) is False
+
+
+def test_cvar_tail_splits_whole_members_and_the_next_ones_weight():
+    assert jarc.cvar_tail(20, 0.9) == (2, 0.0)  # 0.1 * 20 in floats is 1.9999999999999996
+    whole, fraction = jarc.cvar_tail(10, 0.75)
+    assert whole == 2 and fraction == pytest.approx(0.5)
+    assert jarc.cvar_tail(8, 0.75) == (2, 0.0)
+    with pytest.raises(ValueError, match=r"tail \(1 - alpha\) \* n must hold at least one member"):
+        jarc.cvar_tail(5, 0.9)
+    with pytest.raises(ValueError, match="alpha"):
+        jarc.cvar_tail(10, 1.0)

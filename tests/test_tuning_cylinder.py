@@ -126,6 +126,33 @@ def test_bad_input_names_the_field_the_value_and_the_unit():
         jarc.ReferenceFamily(shape=1.5).validate()
     with pytest.raises(ValueError, match=r"ConstantOccupation.level must lie in \[0.0, 100.0\] %"):
         jarc.ConstantOccupation(150.0)
+    relax = jarc.SigmoidRelaxation(5e-3, straight_through=True)
+    with pytest.raises(ValueError, match=r"relaxation: the time-triggered arc has no event"):
+        tuning.cylinder_scenario("arc", relaxation=relax)
+    with pytest.raises(ValueError, match=r"relaxation must be a jarc.SigmoidRelaxation"):
+        tuning.cylinder_scenario("etarc", relaxation=5e-3)
+
+
+def test_a_straight_through_scenario_runs_the_hard_trigger_and_prices_the_rate(problem):
+    # the experiment of a differentiable trigger: the forward rollout is the hard one to the
+    # bit, while the rate's pathwise gradient, exactly 0 through the hard decision, is not
+    scenario, gains, uncertainty = problem
+    relaxed, _ = tuning.cylinder_scenario(
+        "etarc", horizon=HORIZON, relaxation=jarc.SigmoidRelaxation(5e-3, straight_through=True)
+    )
+    space = tuning.cylinder_space("etarc")
+    hard = jarc.montecarlo(scenario, uncertainty, gains, n=2, key=3, progress=False)
+    soft = jarc.montecarlo(relaxed, uncertainty, gains, n=2, key=3, progress=False)
+    for metric in ("l2sq_mm2_s", "transmissions_per_s"):
+        np.testing.assert_array_equal(hard.metrics[metric], soft.metrics[metric])
+    rate_only = tuning.Objective(
+        terms=(("transmissions_per_s", tuning.RATE_SCALE, 1.0),), constraints=()
+    )
+    _, hard_grad = tuning.loss_and_grad(space, rate_only, scenario, uncertainty, gains, 3, 2)
+    _, soft_grad = tuning.loss_and_grad(space, rate_only, relaxed, uncertainty, gains, 3, 2)
+    sigma = space.names.index("sigma")
+    assert float(hard_grad[sigma]) == 0.0
+    assert float(soft_grad[sigma]) < 0.0  # a larger relative threshold sends less
 
 
 def test_the_objective_prices_tracking_and_communication():

@@ -153,6 +153,13 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
         (["--certify", "-1"], r"--certify must be an integer >= 0, got -1 members"),
         (["--gamma", "wild"], r"--gamma must be tamed or paper, got 'wild'"),
         (["--trigger", "arc", "--pareto", "0,1"], r"--pareto: the time-triggered arc sends every"),
+        (["--relaxation", "0"], r"--relaxation must be finite and > 0, got 0.0 V"),
+        (["--drop-limit", "0.05"], r"--drop-limit 0.05: the ideal network drops no packet"),
+        (["--network", "ratecap:250", "--drop-limit", "1.5"],
+         r"--drop-limit must be a fraction of the sent packets in \(0, 1\], got 1.5"),
+        (["--network", "ratecap:250", "--drop-limit", "lots"],
+         r"--drop-limit must be a fraction .*paper or none, got 'lots'"),
+        (["--trigger", "rc", "--relaxation", "0.005"], r"--relaxation: the time-triggered rc has"),
         (["--pareto", "0,1", "--grid", "1"], r"--grid must be 0 \(no grid\) or an integer >= 2"),
     ],
 )
@@ -169,7 +176,10 @@ def test_jarc_tune_cylinder_pareto_writes_the_front(tmp_path):
     out = tmp_path / "front"
     args = ["--pareto", "1,0,3", "--steps", "1", "--members", "2", "--validation-members", "2",
             "--heldout", "4", "--horizon", "0.1", "--heldout-horizon", "0.2", "--pairs", "2",
-            "--estimator", "smoothed", "--screen", "0", "--grid", "2", "--no-progress"]  # fmt: skip
+            "--screen", "0", "--grid", "2", "--no-progress",
+            # the straight-through experiment: pathwise through the relaxed trigger in training,
+            # every scored design on the hard one
+            "--relaxation", "0.005", "--estimator", "pathwise"]  # fmt: skip
     env = {**os.environ, "PYTHONPATH": str(ROOT)}  # a fresh process: its own CPU devices
     command = [sys.executable, "-m", "jarc.cli", "tune", "cylinder", *args, "--out", str(out)]
     done = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True)
@@ -177,6 +187,9 @@ def test_jarc_tune_cylinder_pareto_writes_the_front(tmp_path):
     assert "non-dominated: weights" in done.stdout
     front = json.loads((out / "pareto.json").read_text())
     assert front["weights"] == [0.0, 1.0, 3.0]  # sorted: each warm-starts the next
+    assert front["relaxation_temperature_V"] == 0.005 and front["estimator"] == "pathwise"
+    assert front["steps"] == 1 and front["patience"] == 25  # a front's default patience
+    assert [p["learning_rate"] for p in front["points"]] == pytest.approx([0.3, 0.1, 0.1])
     assert [p["weight"] for p in front["points"]] == [0.0, 1.0, 3.0]
     for point in [front["baseline"], *front["points"]]:
         for metric in METRICS:

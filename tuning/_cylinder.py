@@ -60,6 +60,7 @@ def cylinder_scenario(
     horizon: float = 1.0,
     gamma: str = "tamed",
     occupation: float = 80.0,
+    relaxation: jarc.SigmoidRelaxation | None = None,
 ):
     """Seed 2's cylinder scenario for tuning: `seed2.make_scenario(trigger, network=network,
     horizon=horizon, gamma=gamma)` with two leaves a training draw can vary.
@@ -75,9 +76,18 @@ def cylinder_scenario(
       over a `RateCap` no occupation, so 0 % and $\\epsilon_j = 0.1$.) Over `congestion` the
       network's own schedule stays: it also sets the drop probability.
 
+    - `relaxation`: an optional `jarc.SigmoidRelaxation` put on an event trigger (ET-ARC, C1,
+      C2), the experiment of a differentiable trigger. With `straight_through=True` the
+      rollout is still exactly the hard one (only the reverse pass sees the sigmoid of the
+      decision margin), so losses, validation and every reported number stay the exact
+      simulator's while the pathwise gradient becomes the straight-through surrogate, which
+      `tuning.check_estimators` then judges like any other; without it the forward pass blends
+      the command too and is no longer the hard trigger's.
+
     **Arguments:** `trigger` (a `CYLINDER_TRIGGERS` name), `network` (`"ideal"`,
     `"ratecap:R"` or `"congestion"`, `seed2.make_network`), `horizon` (s), `gamma` (`"tamed"`,
-    default, or `"paper"`: the printed $\\Gamma$), `occupation` (%, in [0, 100]).
+    default, or `"paper"`: the printed $\\Gamma$), `occupation` (%, in [0, 100]),
+    `relaxation` (None: the hard trigger).
 
     **Returns:** `(scenario, gains)`: the scenario and the paper's Exp. 2 gains with that
     $\\Gamma$ (the start of a tuning run).
@@ -96,7 +106,26 @@ def cylinder_scenario(
             jarc.ConstantOccupation(float(occupation)),
             is_leaf=lambda x: x is None,
         )
-    return dataclasses.replace(scenario, name=f"{scenario.name} (tuning)"), gains
+    name = f"{scenario.name} (tuning)"
+    if relaxation is not None:
+        if not _THRESHOLDS[trigger]:
+            raise ValueError(
+                f"relaxation: the time-triggered {trigger} has no event decision to relax; use "
+                "etarc, c1 or c2"
+            )
+        if not isinstance(relaxation, jarc.SigmoidRelaxation):
+            raise ValueError(
+                f"relaxation must be a jarc.SigmoidRelaxation or None, got {relaxation!r}"
+            )
+        scenario = eqx.tree_at(
+            lambda s: s.controller.inner.trigger.relaxation,
+            scenario,
+            relaxation,
+            is_leaf=lambda x: x is None,
+        )
+        kind = "straight-through" if relaxation.straight_through else "sigmoid"
+        name += f" ({kind} relaxation, T = {float(relaxation.temperature):g} V)"
+    return dataclasses.replace(scenario, name=name), gains
 
 
 def cylinder_training_uncertainty(

@@ -11,11 +11,6 @@ import jax.numpy as jnp
 import jarc
 
 
-# A tail (1 - alpha) n within this of a whole number counts as whole, as in `jarc.cvar`
-# (0.9 * 20 is 17.999999999999996 in floating point).
-_TAIL_SLACK = 1e-9
-
-
 def _parse_alpha(text: str, spec: str) -> float:
     try:
         alpha = float(text)
@@ -67,20 +62,7 @@ def cvar(x, alpha: float):
 
     **Raises:** `ValueError` for `alpha` outside (0, 1) or a tail $(1 - \\alpha) n < 1$ member.
     """
-    if not 0.0 < alpha < 1.0:
-        raise ValueError(f"alpha must be in (0, 1) (probability level), got {alpha!r}")
-    n = x.shape[0]
-    tail = (1.0 - alpha) * n
-    if tail < 1.0 - _TAIL_SLACK:
-        raise ValueError(
-            f"the CVaR tail (1 - alpha) * n must hold at least one member, got (1 - {alpha}) * "
-            f"{n} = {tail:.6g} members; use alpha <= {1.0 - 1.0 / n:.6g} or at least "
-            f"{math.ceil(1.0 / (1.0 - alpha) - _TAIL_SLACK)} members per batch"
-        )
-    whole = min(n, math.floor(tail + _TAIL_SLACK))
-    fraction = tail - whole
-    if fraction < _TAIL_SLACK * max(1.0, tail):
-        fraction = 0.0
+    whole, fraction = jarc.cvar_tail(x.shape[0], alpha)
     top, _ = jax.lax.top_k(x, whole + (1 if fraction > 0.0 else 0))
     total = jnp.sum(top[:whole])
     if fraction > 0.0:

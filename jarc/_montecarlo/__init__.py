@@ -21,6 +21,7 @@ from .scenario import (
 )
 from .statistics import (
     cvar as cvar,
+    cvar_tail as cvar_tail,
     parameter_importance as parameter_importance,
     summarize as summarize,
     wilson_interval as wilson_interval,

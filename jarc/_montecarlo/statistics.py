@@ -124,6 +124,32 @@ def wilson_interval(failures: int, n: int, confidence: float = 0.95) -> tuple[fl
     return low, high
 
 
+def cvar_tail(n: int, alpha: float) -> tuple[int, float]:
+    """The tail of the empirical CVaR of `n` members at level `alpha` (`cvar`): $m = (1 -
+    \\alpha) n$ members, as its whole part $\\lfloor m \\rfloor$ (the largest values that count
+    fully) and the fraction $m - \\lfloor m \\rfloor$ the next one is weighted by. A tail within
+    1e-9 of a whole number counts as whole (0.9 * 20 is 17.999999999999996 in floats), so the
+    NumPy `cvar` and a JAX one (`tuning.cvar`, through `jax.lax.top_k`) split alike.
+
+    **Returns:** `(whole, fraction)`, `whole` an int in [1, n], `fraction` in [0, 1).
+
+    **Raises:** `ValueError` for `alpha` outside (0, 1) or a tail of fewer than one member.
+    """
+    alpha = _open_unit("alpha", alpha, "(probability level)")
+    tail = (1.0 - alpha) * n
+    if tail < 1.0 - _TAIL_SLACK:
+        raise ValueError(
+            f"the CVaR tail (1 - alpha) * n must hold at least one member, got (1 - {alpha}) * "
+            f"{n} = {tail:.6g} members; use alpha <= {1.0 - 1.0 / n:.6g} or at least "
+            f"{math.ceil(1.0 / (1.0 - alpha) - _TAIL_SLACK)} members"
+        )
+    whole = min(n, math.floor(tail + _TAIL_SLACK))
+    fraction = tail - whole
+    if fraction < _TAIL_SLACK * max(1.0, tail):
+        fraction = 0.0
+    return whole, fraction
+
+
 def cvar(x, alpha: float = 0.9) -> float:
     """Conditional value at risk of a "larger is worse" sample: the mean of its worst
     $(1 - \\alpha)$ tail.
@@ -165,18 +191,8 @@ def cvar(x, alpha: float = 0.9) -> float:
         raise ValueError(f"x must be a 1-D sample of at least one member, got shape {values.shape}")
     if not np.all(np.isfinite(values)):
         raise ValueError(f"x must be finite, got non-finite values {values[~np.isfinite(values)]}")
+    whole, fraction = cvar_tail(values.size, alpha)
     n = values.size
-    tail = (1.0 - alpha) * n
-    if tail < 1.0 - _TAIL_SLACK:
-        raise ValueError(
-            f"the CVaR tail (1 - alpha) * n must hold at least one member, got (1 - {alpha}) * "
-            f"{n} = {tail:.6g} members; use alpha <= {1.0 - 1.0 / n:.6g} or at least "
-            f"{math.ceil(1.0 / (1.0 - alpha) - _TAIL_SLACK)} members"
-        )
-    whole = min(n, math.floor(tail + _TAIL_SLACK))
-    fraction = tail - whole
-    if fraction < _TAIL_SLACK * max(1.0, tail):
-        fraction = 0.0
     ordered = np.sort(values)
     total = float(np.sum(ordered[n - whole :]))
     if fraction > 0.0:

@@ -1,5 +1,6 @@
 """The tracking vs communication front of seed 2's event trigger, tuning its two thresholds
-sigma and m (ET-ARC, the paper's k1 = K2 = K3 = 60 kept), one tuning per communication weight.
+sigma and m (ET-ARC, the paper's k1 = K2 = K3 = 60 kept), one tuning per communication weight,
+each from the paper's design (`jarc tune cylinder --pareto` tunes the gains too and warm-starts).
 
     python examples/pareto_two_thresholds.py [--horizon SECONDS] [--steps N]
 """
@@ -17,7 +18,7 @@ from jarc.seeds import seed2  # noqa: E402
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--horizon", type=float, default=2.0, help="training horizon, s")
-parser.add_argument("--steps", type=int, default=10, help="smoothed-gradient steps per weight")
+parser.add_argument("--steps", type=int, default=20, help="smoothed-gradient steps per weight")
 args = parser.parse_args()
 heldout_horizon = min(30.0, 15 * args.horizon)  # the full Exp. 2 S-curve at the default
 
@@ -34,13 +35,12 @@ def score(gains):
 
 
 paper_xy = score(paper)
-points, start = [], paper
+points = []
 print(f"{'weight':>7} {'sigma':>8} {'m (V)':>8} {'rate (1/s)':>11} {'int z1^2 (mm^2 s)':>18}")
-for weight in (0.0, 0.3, 3.0):  # increasing: each tuning starts from the previous one's gains
+for weight in (0.0, 0.3, 3.0):
     objective = tuning.cylinder_objective(horizon=args.horizon, communication_weight=weight)
-    result = tuning.tune(space, objective, scenario, training, start, steps=args.steps,
-                         members=4, pairs=4, estimator="smoothed", key=0)  # fmt: skip
-    start = result.gains
+    result = tuning.tune(space, objective, scenario, training, paper, steps=args.steps,
+                         members=4, pairs=4, estimator="smoothed", learning_rate=0.3, key=0)  # fmt: skip
     points.append(score(result.gains))
     sigma, m = (float(tuning.get_gain(result.gains, n)) for n in ("sigma", "m"))
     print(f"{weight:7.3g} {sigma:8.4g} {m:8.4g} {points[-1][0]:11.4g} {points[-1][1]:18.4g}")

@@ -6,6 +6,7 @@ import math
 import time
 
 from ._cli_tune import (
+    _heldout_chunk,
     _paired,
     _positive_float,
     _positive_int,
@@ -239,6 +240,11 @@ def check_cylinder_args(args):
                 )
         if len(weights) < 2:
             raise ValueError(f"--pareto needs at least 2 weights, got {args.pareto!r}")
+        if args.coordinator or (args.num_processes or 1) > 1:
+            raise ValueError(
+                "--pareto runs in one process: drop --coordinator / --num-processes (a single "
+                "jarc tune cylinder run can use several)"
+            )
         if args.trigger in ("arc", "rc"):
             raise ValueError(
                 f"--pareto: the time-triggered {args.trigger} sends every sample (1000 "
@@ -259,7 +265,8 @@ def check_cylinder_args(args):
     if args.estimator is None:
         args.estimator = "auto"
     names = list(space.names)
-    baselines = check_common(args, space, names)
+    baselines = check_common(args, space, names, held_sets=(
+        ("--heldout", args.heldout), ("--validation-members", args.validation_members)))  # fmt: skip
     return space, names, baselines, network, rate_limit
 
 
@@ -333,17 +340,41 @@ def heldout_sets(args, network: str, key) -> dict:
     return sets
 
 
-def _score(sets: dict, gains) -> dict:
-    """Every held-out set's `jarc.montecarlo` of one design."""
+def _score(sets: dict, gains, *, chunk: int = 256, out=None) -> dict:
+    """Every held-out set's `jarc.montecarlo` of one design, in chunks of `chunk` members;
+    with `out` (several processes) each set merged through `out`/<set>/."""
     import jarc
 
     from .seeds import seed2
 
     plant_and_load = seed2.default_uncertainty()
     return {
-        name: jarc.montecarlo(s, plant_and_load, gains_of(gains), n=n, key=k, progress=False)
+        name: jarc.montecarlo(s, plant_and_load, gains_of(gains), n=n, key=k, progress=False,
+                              chunk=chunk, out=None if out is None else out / name)  # fmt: skip
         for name, (s, n, k, gains_of) in sets.items()
     }
+
+
+def _shared_mean(scenario, uncertainty, gains, metric, *, n, key, out, processes) -> float:
+    """The mean of `metric` over `n` members of `key` (`jarc.montecarlo`): over several
+    processes shared out by chunks through `out` and process 0's value sent to every process,
+    so that all of them build the same objective."""
+    import jax
+    import numpy as np
+
+    import jarc
+
+    run = jarc.montecarlo(
+        scenario, uncertainty, gains, n=n, key=key, progress=False,
+        chunk=_heldout_chunk(n, processes, "--validation-members"),
+        out=None if processes == 1 else out,
+    )  # fmt: skip
+    value = float(np.nanmean(run.metrics[metric])) if jax.process_index() == 0 else 0.0
+    if processes > 1:
+        from jax.experimental import multihost_utils
+
+        value = float(multihost_utils.broadcast_one_to_all(np.asarray(value)))
+    return value
 
 
 def tune_cylinder_command(args) -> dict:
@@ -365,9 +396,11 @@ def tune_cylinder_command(args) -> dict:
     _enable_x64()
 
     import jax
-    import numpy as np
 
     import jarc
+
+    processes, lead = jax.process_count(), jax.process_index() == 0
+    chunk = _heldout_chunk(args.heldout, processes)
 
     relaxation = None
     if args.relaxation is not None:
@@ -382,18 +415,18 @@ def tune_cylinder_command(args) -> dict:
         return _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key,
                        heldout_key, network, out)  # fmt: skip
     measured_rate, drop_limit = None, args.drop_value
-    if rate_limit == "paper" or drop_limit == "paper":
-        # the budgets: the paper design's own mean rate (and drop fraction) on training draws
-        # of their own key
-        probe = jarc.montecarlo(
-            scenario, uncertainty, paper_gains, n=args.validation_members,
-            key=jax.random.fold_in(tune_key, 7), progress=False,
-        )  # fmt: skip
-        if rate_limit == "paper":
-            measured_rate = float(np.nanmean(probe.metrics["transmissions_per_s"]))
-            rate_limit = measured_rate
-        if drop_limit == "paper":
-            drop_limit = float(np.nanmean(probe.metrics["drop_fraction"]))
+    probe = {"n": args.validation_members, "processes": processes}
+    # the budgets: the paper design's own mean rate (and drop fraction) on training draws of
+    # their own key
+    if rate_limit == "paper":
+        measured_rate = _shared_mean(scenario, uncertainty, paper_gains, "transmissions_per_s",
+                                     key=jax.random.fold_in(tune_key, 7),
+                                     out=out / "probes" / "training", **probe)  # fmt: skip
+        rate_limit = measured_rate
+    if drop_limit == "paper":
+        drop_limit = _shared_mean(scenario, uncertainty, paper_gains, "drop_fraction",
+                                  key=jax.random.fold_in(tune_key, 7),
+                                  out=out / "probes" / "training-drops", **probe)  # fmt: skip
     certification, certified_rate = None, None
     if rate_limit is not None and args.certify > 0:
         # the budget held on the paper's own reference too: one met on average over the
@@ -402,11 +435,10 @@ def tune_cylinder_command(args) -> dict:
         plant_and_load = seed2.default_uncertainty()
         certified_rate = rate_limit
         if measured_rate is not None:
-            exp2 = jarc.montecarlo(
-                scenario, plant_and_load, paper_gains, n=args.validation_members,
-                key=jax.random.fold_in(tune_key, 8), progress=False,
-            )  # fmt: skip
-            certified_rate = float(np.nanmean(exp2.metrics["transmissions_per_s"]))
+            certified_rate = _shared_mean(scenario, plant_and_load, paper_gains,
+                                          "transmissions_per_s",
+                                          key=jax.random.fold_in(tune_key, 8),
+                                          out=out / "probes" / "exp2", **probe)  # fmt: skip
         certification = tuning.Certification(
             scenario=scenario, uncertainty=plant_and_load, members=args.certify,
             constraints=(tuning.Constraint("transmissions_per_s", certified_rate),),
@@ -422,14 +454,17 @@ def tune_cylinder_command(args) -> dict:
         limit_text += f", and {certified_rate:.4g}/s on {args.certify} Exp. 2 S-curve members"
     if drop_limit is not None:
         limit_text += f", drop fraction limit {drop_limit:.4g}"
-    print(f"tuning {', '.join(names)} of cylinder {args.trigger} over {args.network} "
-          f"({args.gamma} Gamma): {args.steps} steps x {args.members} members x "
-          f"{args.horizon:g} s ({args.estimator} gradient), validation "
-          f"{args.validation_members}, risk {args.risk}, rate limit {limit_text}, rate weight "
-          f"{args.rate_weight:g}, {len(jax.local_devices())} device(s)", flush=True)  # fmt: skip
+    if lead:
+        print(f"tuning {', '.join(names)} of cylinder {args.trigger} over {args.network} "
+              f"({args.gamma} Gamma): {args.steps} steps x {args.members} members x "
+              f"{args.horizon:g} s ({args.estimator} gradient), validation "
+              f"{args.validation_members}, risk {args.risk}, rate limit {limit_text}, rate "
+              f"weight {args.rate_weight:g}, {len(jax.local_devices())} device(s) x "
+              f"{processes} process(es)", flush=True)  # fmt: skip
     result, designs, searches, val_loss, tuning_rollouts, screen = _search(
         args, space, names, objective, scenario, uncertainty, paper_gains, baselines, out=out,
         tune_key=tune_key, per_evaluation=0 if certification is None else certification.members,
+        lead=lead, processes=processes,
     )  # fmt: skip
 
     sets = heldout_sets(args, network, heldout_key)
@@ -438,7 +473,8 @@ def tune_cylinder_command(args) -> dict:
     runs, summaries, heldout_seconds = {}, {}, 0.0
     for label, (gains, rollouts, seconds, evaluations) in designs.items():
         start = time.perf_counter()
-        runs[label] = _score(sets, gains)
+        runs[label] = _score(sets, gains, chunk=chunk,
+                             out=None if processes == 1 else out / "heldout" / label)  # fmt: skip
         spent = time.perf_counter() - start
         heldout_seconds += spent
         held = sum(n for _, n, _, _ in sets.values())
@@ -446,6 +482,8 @@ def tune_cylinder_command(args) -> dict:
             gains, names, runs[label], prefixes, seconds=seconds + spent, rollouts=rollouts + held,
             val_loss=val_loss(space.to_vector(gains)), evaluations=evaluations,
         )  # fmt: skip
+    if not lead:  # process 0 holds every member and writes the files
+        return {"system": "cylinder", "process": jax.process_index()}
     paired = _paired(runs, "l2sq_mm2_s", args.seed)
     payload = {
         "system": "cylinder",
@@ -469,7 +507,7 @@ def tune_cylinder_command(args) -> dict:
             "l2_scale_mm2_s": tuning.L2_SCALE_PER_S * args.horizon,
         },
         "uncertainty": uncertainty.to_json(),
-        "tuning": _tuning_record(args, result, tuning_rollouts, screen),
+        "tuning": _tuning_record(args, result, tuning_rollouts, screen, processes),
         "heldout": {
             "members": args.heldout, "horizon_s": args.heldout_horizon,
             "reference": "the Exp. 2 S-curve", "uncertainty": held_uncertainty.to_json(),

@@ -209,6 +209,18 @@ _MC_DEFAULTS = {
 }
 
 
+def _add_runtime_flags(parser) -> None:
+    """The flags of a batch command's runtime (`_start_runtime`): CPU devices, the
+    `jax.distributed` coordinator, process count and number, and the progress bar."""
+    parser.add_argument("--devices", type=int, default=None,
+                        help="CPU devices to split each batch over (default: one per core)")  # fmt: skip
+    parser.add_argument("--coordinator", default=None,
+                        help="host:port of process 0 for a multi-process run (jax.distributed)")  # fmt: skip
+    parser.add_argument("--num-processes", type=int, default=None, help="processes in the run")
+    parser.add_argument("--process-id", type=int, default=None, help="this process's number")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
 def _start_runtime(args) -> None:
     """The process's JAX runtime for batch work, before any JAX computation: one CPU device
     per core (or `--devices`), and `jax.distributed.initialize` when a coordinator is given (by
@@ -451,13 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
         m.add_argument("--seed", type=int, default=0, help="key of the draws and the noise")
         m.add_argument("--resume", action="store_true", help="skip chunks already in --out")
         m.add_argument("--out", default=f"out/montecarlo-{system}", help="output directory")
-        m.add_argument("--devices", type=int, default=None,
-                       help="CPU devices to split each batch over (default: one per core)")  # fmt: skip
-        m.add_argument("--coordinator", default=None,
-                       help="host:port of process 0 for a multi-process run (jax.distributed)")  # fmt: skip
-        m.add_argument("--num-processes", type=int, default=None, help="processes in the run")
-        m.add_argument("--process-id", type=int, default=None, help="this process's number")
-        m.add_argument("--no-progress", action="store_true", help="no progress bar")
+        _add_runtime_flags(m)
         if system == "cylinder":
             m.add_argument("--network", default="ideal",
                            help="ideal, ratecap:RATE (updates/s) or congestion")  # fmt: skip
@@ -497,13 +503,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", default="out/tune", help="output directory")
     t.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
     t.add_argument("--checkpoint-every", type=int, default=5, help="steps between checkpoints")
-    t.add_argument("--devices", type=int, default=None,
-                   help="CPU devices to split each batch over (default: one per core)")  # fmt: skip
-    t.add_argument("--coordinator", default=None,
-                   help="host:port of process 0 for a multi-process run (jax.distributed)")  # fmt: skip
-    t.add_argument("--num-processes", type=int, default=None, help="processes in the run")
-    t.add_argument("--process-id", type=int, default=None, help="this process's number")
-    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_runtime_flags(t)
     t.set_defaults(func=tune_command)
     c = tune_sub.add_parser(
         "cylinder", help="seed 2 cylinder: tune the ARC's gains and the trigger's thresholds"
@@ -573,11 +573,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", default="out/tune-cylinder", help="output directory")
     c.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
     c.add_argument("--checkpoint-every", type=int, default=5, help="steps between checkpoints")
-    c.add_argument("--devices", type=int, default=None,
-                   help="CPU devices to split each batch over (default: one per core)")  # fmt: skip
-    c.add_argument("--no-progress", action="store_true", help="no progress bar")
-    c.set_defaults(func=tune_cylinder_command, coordinator=None, num_processes=None,
-                   process_id=None)  # fmt: skip
+    _add_runtime_flags(c)
+    c.set_defaults(func=tune_cylinder_command)
     return parser
 
 

@@ -154,6 +154,8 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
         (["--gamma", "wild"], r"--gamma must be tamed or paper, got 'wild'"),
         (["--trigger", "arc", "--pareto", "0,1"], r"--pareto: the time-triggered arc sends every"),
         (["--relaxation", "0"], r"--relaxation must be finite and > 0, got 0.0 V"),
+        (["--pareto", "0,1", "--num-processes", "2"], r"--pareto runs in one process"),
+        (["--num-processes", "2"], r"--validation-members 2 members cannot give each of"),
         (["--drop-limit", "0.05"], r"--drop-limit 0.05: the ideal network drops no packet"),
         (["--network", "ratecap:250", "--drop-limit", "1.5"],
          r"--drop-limit must be a fraction of the sent packets in \(0, 1\], got 1.5"),

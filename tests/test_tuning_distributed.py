@@ -31,8 +31,17 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _jarc_tune(*args) -> list:
-    return [sys.executable, "-m", "jarc", "tune", *TINY, *args]
+#: seed 2's cylinder: every default probe and held-out set (the rate budget from the paper
+#: design, its Exp. 2 certification, RateCap(250), the printed Gamma), tiny
+TINY_CYLINDER = ["cylinder", "--steps", "2", "--members", "4", "--validation-members", "4",
+                 "--heldout", "4", "--horizon", "0.05", "--heldout-horizon", "0.05",
+                 "--baselines", "random", "--baseline-evaluations", "2", "--screen", "2",
+                 "--pairs", "2", "--estimator", "smoothed", "--devices", "1",
+                 "--no-progress"]  # fmt: skip
+
+
+def _jarc_tune(*args, tiny=TINY) -> list:
+    return [sys.executable, "-m", "jarc", "tune", *tiny, *args]
 
 
 def _numbers(tree, path=""):
@@ -52,7 +61,7 @@ def _relative_differences(a: dict, b: dict) -> dict:
     return {k: abs(a[k] - b[k]) / max(abs(b[k]), 1e-300) for k in a if a[k] != b[k]}
 
 
-def _two_processes(out, deadline: float, *args, status: int = 0) -> list[str]:
+def _two_processes(out, deadline: float, *args, status: int = 0, tiny=TINY) -> list[str]:
     """Run `jarc tune` as processes 0 and 1 of a localhost `jax.distributed` run and check
     that both exit with `status`: their outputs. Both are killed at `deadline`
     (`time.monotonic()`) or as soon as one fails (the other would wait for it in a
@@ -65,7 +74,7 @@ def _two_processes(out, deadline: float, *args, status: int = 0) -> list[str]:
             with open(log, "w") as f:
                 procs.append(subprocess.Popen(
                     _jarc_tune("--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
-                               "--process-id", str(i), "--out", str(out), *args),
+                               "--process-id", str(i), "--out", str(out), *args, tiny=tiny),
                     cwd=out.parent, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=f,
                     stderr=subprocess.STDOUT,
                 ))  # fmt: skip
@@ -145,3 +154,31 @@ def test_two_processes_tune_to_the_gains_of_one(tmp_path):
                              "0.1", status=2)  # fmt: skip
     assert "holds a checkpoint of a different tuning problem" in outputs[0]
     assert "process 0 could not resume from its checkpoint directory" in outputs[1]
+
+
+@pytest.mark.slow  # 100-200 s on 2 busy cores
+def test_two_processes_tune_the_cylinder_like_one(tmp_path):
+    deadline = time.monotonic() + TIMEOUT
+    one, multi = tmp_path / "single", tmp_path / "multi"
+    single = subprocess.run(
+        _jarc_tune("--out", str(one), tiny=TINY_CYLINDER), cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True,
+        timeout=TIMEOUT,
+    )  # fmt: skip
+    assert single.returncode == 0, single.stdout + single.stderr
+    outputs = _two_processes(multi, deadline, tiny=TINY_CYLINDER)
+    assert "1 device(s) x 2 process(es)" in outputs[0] and "wrote gains.json" in outputs[0]
+    assert "held-out:" not in outputs[1]
+    assert sorted(p.name for p in (multi / "heldout").iterdir()) == ["paper", "random", "tuned"]
+    gains = [_numbers(json.loads((d / "gains.json").read_text())) for d in (multi, one)]
+    gains_difference = _relative_differences(*gains)
+    assert max(gains_difference.values(), default=0.0) <= 1e-12, gains_difference
+    summaries = [json.loads((d / "summary.json").read_text()) for d in (multi, one)]
+    assert summaries[0]["tuning"]["processes"] == 2
+    # the budgets measured from the paper design's members are the same in both runs
+    assert summaries[0]["objective"] == summaries[1]["objective"]
+    parts = ("baseline", "tuned", "random", "paired", "paired_ratecap250_drop_fraction",
+             "paired_other_gamma")  # fmt: skip
+    numbers = [_numbers({k: s[k] for k in parts}) for s in summaries]
+    summary_difference = _relative_differences(*numbers)
+    assert max(summary_difference.values(), default=0.0) <= 1e-12, summary_difference

@@ -51,17 +51,13 @@ def _gamma_label(gamma: str) -> str:
     return "printed" if gamma == "paper" else "tamed"
 
 
-def _set_prefixes(args) -> dict:
-    """The held-out sets of `jarc tune cylinder` and their summary key prefixes: the Exp. 2
-    S-curve on `--network` (none), the unseen sinusoid (`unseen_`), the Exp. 2 S-curve over
-    `DROP_NETWORK` (`ratecap250_`, unless `--network` is that one already) and with the other
-    Gamma (`printed_gamma_` when tuning with the tamed one, `tamed_gamma_` else)."""
-    prefixes = {"heldout": "", "unseen": "unseen_"}
-    if args.network != DROP_NETWORK:
-        prefixes["ratecap250"] = "ratecap250_"
-    other = _other_gamma(args.gamma)
-    prefixes["other_gamma"] = f"{_gamma_label(other)}_gamma_"
-    return prefixes
+def _set_prefixes(sets: dict, gamma: str) -> dict:
+    """The summary key prefix of each of `heldout_sets`' sets: none for the Exp. 2 S-curve on
+    `--network`, `unseen_`, `ratecap250_` and, for the other Gamma than `gamma`,
+    `printed_gamma_` (tuning with the tamed one) or `tamed_gamma_`."""
+    fixed = {"heldout": "", "unseen": "unseen_", "ratecap250": "ratecap250_",
+             "other_gamma": f"{_gamma_label(_other_gamma(gamma))}_gamma_"}  # fmt: skip
+    return {name: fixed[name] for name in sets}
 
 
 def _rows(prefixes: dict):
@@ -355,9 +351,9 @@ def _score(sets: dict, gains, *, chunk: int = 256, out=None) -> dict:
     }
 
 
-def _shared_mean(scenario, uncertainty, gains, metric, *, n, key, out, processes) -> float:
-    """The mean of `metric` over `n` members of `key` (`jarc.montecarlo`): over several
-    processes shared out by chunks through `out` and process 0's value sent to every process,
+def _shared_means(scenario, uncertainty, gains, metrics, *, n, key, out, processes) -> dict:
+    """The means of `metrics` over `n` members of `key` (`jarc.montecarlo`): over several
+    processes shared out by chunks through `out` and process 0's values sent to every process,
     so that all of them build the same objective."""
     import jax
     import numpy as np
@@ -369,12 +365,13 @@ def _shared_mean(scenario, uncertainty, gains, metric, *, n, key, out, processes
         chunk=_heldout_chunk(n, processes, "--validation-members"),
         out=None if processes == 1 else out,
     )  # fmt: skip
-    value = float(np.nanmean(run.metrics[metric])) if jax.process_index() == 0 else 0.0
+    values = np.array([np.nanmean(run.metrics[m]) if jax.process_index() == 0 else 0.0
+                       for m in metrics])  # fmt: skip
     if processes > 1:
         from jax.experimental import multihost_utils
 
-        value = float(multihost_utils.broadcast_one_to_all(np.asarray(value)))
-    return value
+        values = np.asarray(multihost_utils.broadcast_one_to_all(values))
+    return {m: float(v) for m, v in zip(metrics, values)}
 
 
 def tune_cylinder_command(args) -> dict:
@@ -418,15 +415,16 @@ def tune_cylinder_command(args) -> dict:
     probe = {"n": args.validation_members, "processes": processes}
     # the budgets: the paper design's own mean rate (and drop fraction) on training draws of
     # their own key
-    if rate_limit == "paper":
-        measured_rate = _shared_mean(scenario, uncertainty, paper_gains, "transmissions_per_s",
-                                     key=jax.random.fold_in(tune_key, 7),
-                                     out=out / "probes" / "training", **probe)  # fmt: skip
-        rate_limit = measured_rate
-    if drop_limit == "paper":
-        drop_limit = _shared_mean(scenario, uncertainty, paper_gains, "drop_fraction",
-                                  key=jax.random.fold_in(tune_key, 7),
-                                  out=out / "probes" / "training-drops", **probe)  # fmt: skip
+    wanted = [m for m, limit in (("transmissions_per_s", rate_limit),
+                                 ("drop_fraction", drop_limit)) if limit == "paper"]  # fmt: skip
+    if wanted:
+        paper_means = _shared_means(scenario, uncertainty, paper_gains, wanted,
+                                    key=jax.random.fold_in(tune_key, 7),
+                                    out=out / "probes" / "training", **probe)  # fmt: skip
+        if rate_limit == "paper":
+            measured_rate = rate_limit = paper_means["transmissions_per_s"]
+        if drop_limit == "paper":
+            drop_limit = paper_means["drop_fraction"]
     certification, certified_rate = None, None
     if rate_limit is not None and args.certify > 0:
         # the budget held on the paper's own reference too: one met on average over the
@@ -435,10 +433,11 @@ def tune_cylinder_command(args) -> dict:
         plant_and_load = seed2.default_uncertainty()
         certified_rate = rate_limit
         if measured_rate is not None:
-            certified_rate = _shared_mean(scenario, plant_and_load, paper_gains,
-                                          "transmissions_per_s",
-                                          key=jax.random.fold_in(tune_key, 8),
-                                          out=out / "probes" / "exp2", **probe)  # fmt: skip
+            certified_rate = _shared_means(scenario, plant_and_load, paper_gains,
+                                           ["transmissions_per_s"],
+                                           key=jax.random.fold_in(tune_key, 8),
+                                           out=out / "probes" / "exp2",
+                                           **probe)["transmissions_per_s"]  # fmt: skip
         certification = tuning.Certification(
             scenario=scenario, uncertainty=plant_and_load, members=args.certify,
             constraints=(tuning.Constraint("transmissions_per_s", certified_rate),),
@@ -468,7 +467,7 @@ def tune_cylinder_command(args) -> dict:
     )  # fmt: skip
 
     sets = heldout_sets(args, network, heldout_key)
-    prefixes = _set_prefixes(args)
+    prefixes = _set_prefixes(sets, args.gamma)
     held_uncertainty = seed2.default_uncertainty()
     runs, summaries, heldout_seconds = {}, {}, 0.0
     for label, (gains, rollouts, seconds, evaluations) in designs.items():
@@ -539,9 +538,9 @@ def tune_cylinder_command(args) -> dict:
         summaries,
         f"\nheld-out: {args.heldout} members x {args.heldout_horizon:g} s of the Exp. 2 S-curve "
         f"(own key) and, unseen:, of a {UNSEEN_REFERENCE['sine_frequency']:g} Hz sinusoid; "
-        f"RateCap(250): the S-curve over {DROP_NETWORK}; {_gamma_label(_other_gamma(args.gamma))} "
-        "Gamma: "
-        "the S-curve with the other Gamma; rollouts and seconds include each design's search",
+        f"RateCap(250): the S-curve over {DROP_NETWORK}; "
+        f"{_gamma_label(_other_gamma(args.gamma))} Gamma: the S-curve with the other Gamma; "
+        "rollouts and seconds include each design's search",
         _rows(prefixes),
     )
     print("l2sq_mm2_s, Exp. 2 S-curve:")
@@ -605,9 +604,7 @@ def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, he
     from .seeds import seed2
 
     began = time.perf_counter()
-    heldout_scenario, _ = tuning.cylinder_scenario(
-        args.trigger, network=network, horizon=args.heldout_horizon, gamma=args.gamma
-    )
+    heldout_scenario = heldout_sets(args, network, heldout_key)["heldout"][0]
     held = seed2.default_uncertainty()
     axes = ("transmissions_per_s", "l2sq_mm2_s")
 

@@ -209,6 +209,31 @@ _MC_DEFAULTS = {
 }
 
 
+def _add_search_flags(parser, *, risk: str, screen: int, learning_rate: float, out: str) -> None:
+    """The flags both `jarc tune` commands share (`jarc._cli_tune._search`): the batch sizes,
+    the risk, the smoothed estimator's pairs, the screen, the Adam rate, the baselines' budget,
+    the seed, the output and the checkpoints; the defaults that differ are arguments."""
+    parser.add_argument("--members", type=int, default=8, help="training members per step")
+    parser.add_argument("--validation-members", type=int, default=16, help="validation members")
+    parser.add_argument("--risk", default=risk,
+                        help="mean, cvar:ALPHA or blend:WEIGHT:ALPHA over the members")  # fmt: skip
+    parser.add_argument("--pairs", type=int, default=8,
+                        help="antithetic pairs (smoothed estimator)")  # fmt: skip
+    parser.add_argument("--screen", type=int, default=screen,
+                        help="random candidates screened on the validation set; the best (or "
+                        "the paper's design) starts the gradient (0: start at the paper's)")  # fmt: skip
+    parser.add_argument("--learning-rate", type=float, default=learning_rate,
+                        help="Adam rate on log gains (relative change per step)")  # fmt: skip
+    parser.add_argument("--baseline-evaluations", type=int, default=None,
+                        help="evaluations per baseline (default: the tuner's wall time instead)")  # fmt: skip
+    parser.add_argument("--seed", type=int, default=0,
+                        help="root key of training, validation, held-out")  # fmt: skip
+    parser.add_argument("--out", default=out, help="output directory")
+    parser.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
+    parser.add_argument("--checkpoint-every", type=int, default=5,
+                        help="steps between checkpoints")  # fmt: skip
+
+
 def _add_runtime_flags(parser) -> None:
     """The flags of a batch command's runtime (`_start_runtime`): CPU devices, the
     `jax.distributed` coordinator, process count and number, and the progress bar."""
@@ -476,33 +501,18 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--gains", default=None,
                    help="comma-separated gains to tune (default: the controller's space)")  # fmt: skip
     t.add_argument("--steps", type=int, default=40, help="optimiser steps")
-    t.add_argument("--members", type=int, default=8, help="training members per step")
-    t.add_argument("--validation-members", type=int, default=16, help="validation members")
     t.add_argument("--heldout", type=int, default=512, help="held-out members (random roads)")
     t.add_argument("--test-members", type=int, default=32,
                    help="held-out members of the paper's sine-road test")  # fmt: skip
     t.add_argument("--horizon", type=float, default=1.0, help="training horizon, s")
     t.add_argument("--heldout-horizon", type=float, default=3.0, help="held-out horizon, s")
-    t.add_argument("--risk", default="cvar:0.75",
-                   help="mean, cvar:ALPHA or blend:WEIGHT:ALPHA over the members")  # fmt: skip
     t.add_argument("--estimator", default=None,
                    help="pathwise, smoothed or auto (default: pathwise for one-state, whose "
                    "gradient check passes; auto for the others)")  # fmt: skip
-    t.add_argument("--pairs", type=int, default=8, help="antithetic pairs (smoothed estimator)")
-    t.add_argument("--screen", type=int, default=32,
-                   help="random candidates screened on the validation set; the best (or the "
-                   "paper's gains) starts the gradient (0: start at the paper's)")  # fmt: skip
-    t.add_argument("--learning-rate", type=float, default=0.2,
-                   help="Adam rate on log gains (relative change per step)")  # fmt: skip
     t.add_argument("--baselines", default="random,cma",
                    help="comma-separated searches on the same validation set: random, cma, "
                    "grid (2 gains), or none")  # fmt: skip
-    t.add_argument("--baseline-evaluations", type=int, default=None,
-                   help="evaluations per baseline (default: the tuner's wall time instead)")  # fmt: skip
-    t.add_argument("--seed", type=int, default=0, help="root key of training, validation, held-out")
-    t.add_argument("--out", default="out/tune", help="output directory")
-    t.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
-    t.add_argument("--checkpoint-every", type=int, default=5, help="steps between checkpoints")
+    _add_search_flags(t, risk="cvar:0.75", screen=32, learning_rate=0.2, out="out/tune")
     _add_runtime_flags(t)
     t.set_defaults(func=tune_command)
     c = tune_sub.add_parser(
@@ -546,33 +556,18 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--patience", type=int, default=None,
                    help="validations without improvement before a run stops (default 10, 25 "
                    "per weight of --pareto)")  # fmt: skip
-    c.add_argument("--members", type=int, default=8, help="training members per step")
-    c.add_argument("--validation-members", type=int, default=16, help="validation members")
     c.add_argument("--heldout", type=int, default=256,
-                   help="held-out members (each held-out set: the Exp. 2 S-curve, the unseen "
-                   "sinusoid)")  # fmt: skip
+                   help="held-out members of each held-out set (the Exp. 2 S-curve, the unseen "
+                   "sinusoid, the S-curve over RateCap(250), the other Gamma)")  # fmt: skip
     c.add_argument("--horizon", type=float, default=2.0, help="training horizon, s")
     c.add_argument("--heldout-horizon", type=float, default=30.0,
                    help="held-out horizon, s (default: the full Exp. 2 S-curve)")  # fmt: skip
-    c.add_argument("--risk", default="mean",
-                   help="mean, cvar:ALPHA or blend:WEIGHT:ALPHA over the members")  # fmt: skip
     c.add_argument("--estimator", default=None,
                    help="pathwise, smoothed or auto (default auto: check_estimators per gain)")  # fmt: skip
-    c.add_argument("--pairs", type=int, default=8, help="antithetic pairs (smoothed estimator)")
-    c.add_argument("--screen", type=int, default=16,
-                   help="random candidates screened on the validation set; the best (or the "
-                   "paper's design) starts the gradient (0: start at the paper's)")  # fmt: skip
-    c.add_argument("--learning-rate", type=float, default=0.3,
-                   help="Adam rate on log gains (relative change per step)")  # fmt: skip
     c.add_argument("--baselines", default="random,cma",
                    help="comma-separated searches on the same validation set: random, cma, "
                    "or none")  # fmt: skip
-    c.add_argument("--baseline-evaluations", type=int, default=None,
-                   help="evaluations per baseline (default: the tuner's wall time instead)")  # fmt: skip
-    c.add_argument("--seed", type=int, default=0, help="root key of training, validation, held-out")
-    c.add_argument("--out", default="out/tune-cylinder", help="output directory")
-    c.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
-    c.add_argument("--checkpoint-every", type=int, default=5, help="steps between checkpoints")
+    _add_search_flags(c, risk="mean", screen=16, learning_rate=0.3, out="out/tune-cylinder")
     _add_runtime_flags(c)
     c.set_defaults(func=tune_cylinder_command)
     return parser

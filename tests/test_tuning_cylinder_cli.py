@@ -102,6 +102,21 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
         assert float(tuning.get_gain(loaded, name)) == summary["tuned"]["gains"][name]
 
 
+def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path, capsys):
+    # the network given with its sample period is still RateCap(250): the main set has the
+    # drops, no separate RateCap(250) set is run
+    out = tmp_path / "cap"
+    tiny = list(TINY)
+    tiny[tiny.index("--baselines") + 1] = "none"
+    assert main(["tune", "cylinder", *tiny, "--network", "ratecap:250@0.001", "--rate-limit",
+                 "none", "--out", str(out)]) == 0  # fmt: skip
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["heldout"]["sets"]) == {"heldout", "unseen", "other_gamma"}
+    assert "ratecap250_drop_fraction_mean" not in summary["tuned"]
+    assert summary["paired_drop_fraction"]["tuned - paper"]["pairs"] == 4
+    assert "drop_fraction, Exp. 2 S-curve over ratecap:250@0.001" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize(
     "args, message",
     [

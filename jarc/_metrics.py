@@ -172,7 +172,14 @@ def network_summary(
     }
 
 
-def cylinder_metrics(rollout: Rollout, reference, t0: float = 0.0, t1: float = math.inf):
+def cylinder_metrics(
+    rollout: Rollout,
+    reference,
+    t0: float = 0.0,
+    t1: float = math.inf,
+    *,
+    differentiable_rate: bool = False,
+):
     """Tracking and network metrics of one cylinder rollout (seed 2, Table I) over the samples $t_k \\in [t_0, t_1)$ (vmappable):
 
     - `l1_mm_s` $=\\int|z_1|dt$ (mm s), `l2sq_mm2_s` $=\\int z_1^2dt$ (mm^2 s), `l2_mm_s05`
@@ -181,7 +188,10 @@ def cylinder_metrics(rollout: Rollout, reference, t0: float = 0.0, t1: float = m
     - `u_rms_V`, `u_abs_integral_V_s` ($\\int|u|dt$), `saturation_fraction` of the applied
       (held) command $|u| \\ge 10$ V; `max_abs_u_V`;
     - the network statistics of `network_summary` (transmissions per second, drops,
-      inter-event times);
+      inter-event times); with `differentiable_rate` (static) the rate carries the
+      derivative of the trigger's transmit weights (`signals["transmit_weight"]`, the
+      `network_summary` `weight`), its value unchanged; off by default, as only a relaxed
+      trigger's weights have one and recording them costs a forward pass ~10 %;
     - `ok` of the rollout.
     """
     ts = rollout.ts
@@ -207,7 +217,6 @@ def cylinder_metrics(rollout: Rollout, reference, t0: float = 0.0, t1: float = m
         "ok": rollout.ok,
     }
     sig = rollout.signals
-    out.update(
-        network_summary(sig["transmit"], sig.get("delivered"), dt, mask, sig.get("transmit_weight"))
-    )
+    weight = sig.get("transmit_weight") if differentiable_rate else None
+    out.update(network_summary(sig["transmit"], sig.get("delivered"), dt, mask, weight))
     return out

@@ -102,19 +102,22 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
         assert float(tuning.get_gain(loaded, name)) == summary["tuned"]["gains"][name]
 
 
-def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path, capsys):
+def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path):
     # the network given with its sample period is still RateCap(250): the main set has the
     # drops, no separate RateCap(250) set is run
     out = tmp_path / "cap"
     tiny = list(TINY)
     tiny[tiny.index("--baselines") + 1] = "none"
-    assert main(["tune", "cylinder", *tiny, "--network", "ratecap:250@0.001", "--rate-limit",
-                 "none", "--out", str(out)]) == 0  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}  # a fresh process: its own CPU devices
+    command = [sys.executable, "-m", "jarc.cli", "tune", "cylinder", *tiny, "--network",
+               "ratecap:250@0.001", "--rate-limit", "none", "--out", str(out)]  # fmt: skip
+    done = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["heldout"]["sets"]) == {"heldout", "unseen", "other_gamma"}
     assert "ratecap250_drop_fraction_mean" not in summary["tuned"]
     assert summary["paired_drop_fraction"]["tuned - paper"]["pairs"] == 4
-    assert "drop_fraction, Exp. 2 S-curve over ratecap:250@0.001" in capsys.readouterr().out
+    assert "drop_fraction, Exp. 2 S-curve over ratecap:250@0.001" in done.stdout
 
 
 @pytest.mark.parametrize(

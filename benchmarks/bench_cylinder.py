@@ -26,7 +26,7 @@ import numpy as np  # noqa: E402
 
 import jarc  # noqa: E402
 from jarc import LoadForce  # noqa: E402
-from jarc.seeds.seed2 import initial_state, make_driver, make_reference  # noqa: E402
+from jarc.studies.cylinder import initial_state, make_driver, make_reference  # noqa: E402
 
 
 def build(horizon):

@@ -5,7 +5,7 @@ Usage: `.venv/bin/python benchmarks/bench_montecarlo.py [--quick]`.
 Every configuration runs in a fresh subprocess (the CPU device count is fixed when JAX starts,
 and peak RSS is per process); wall times include compilation. Quarter car, LQ + one-state ARC
 at 2 kHz, 3 s horizons, 10 RK4 substeps, the seed-1 default uncertainty
-(`jarc.seeds.seed1.default_uncertainty()`: random spectral ISO 8608 roads per member) or the
+(`jarc.studies.quarter_car.default_uncertainty()`: random spectral ISO 8608 roads per member) or the
 same without the road parameters (the sine road of the study). Sections:
 
 1. 10,000 members with random roads and with sine roads, one CPU device per core (target:
@@ -40,9 +40,9 @@ if args.get("coordinator"):
 jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp
 import numpy as np
-from jarc.seeds import seed1
-scenario, gains = seed1.make_scenario("one_state", horizon=args["horizon"])
-u = seed1.default_uncertainty()
+from jarc.studies import quarter_car
+scenario, gains = quarter_car.make_scenario("one_state", horizon=args["horizon"])
+u = quarter_car.default_uncertainty()
 if not args["roads"]:
     u = jarc.Uncertainty({k: v for k, v in u.parameters.items() if not k.startswith("road.")},
                          label="default without roads")

@@ -14,7 +14,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from jarc.seeds import seed1  # noqa: E402
+from jarc.studies import quarter_car  # noqa: E402
 
 
 def main():
@@ -24,7 +24,7 @@ def main():
     args = parser.parse_args()
     out = args.out or tempfile.mkdtemp(prefix="jarc_seed1_")
     start = time.perf_counter()
-    payload = seed1.reproduce(out, quick=args.quick, verbose=False)
+    payload = quarter_car.reproduce(out, quick=args.quick, verbose=False)
     wall = time.perf_counter() - start
     print(f"jarc reproduce seed1 ({'quick' if args.quick else 'full'}) -> {out}")
     for part, seconds in payload["timings_s"].items():

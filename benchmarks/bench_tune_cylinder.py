@@ -41,10 +41,10 @@ def reference_seconds() -> float:
     jarc.use_cpu_devices()
     jax.config.update("jax_enable_x64", True)
     import tuning
-    from jarc.seeds import seed2
+    from jarc.studies import cylinder
 
     scenario, gains = tuning.cylinder_scenario("etarc", horizon=30.0)
-    plant_and_load = seed2.default_uncertainty()
+    plant_and_load = cylinder.default_uncertainty()
     jarc.montecarlo(scenario, plant_and_load, gains, n=256, key=0, progress=False)  # compile
     start = time.perf_counter()
     jarc.montecarlo(scenario, plant_and_load, gains, n=256, key=1, progress=False)

@@ -40,10 +40,10 @@ def loop_speed(steps: int, members: int) -> dict:
     import jax.numpy as jnp
 
     import tuning
-    from jarc.seeds import seed1
+    from jarc.studies import quarter_car
 
-    scenario, gains = seed1.make_scenario("one-state", horizon=1.0)
-    uncertainty = seed1.default_uncertainty()
+    scenario, gains = quarter_car.make_scenario("one-state", horizon=1.0)
+    uncertainty = quarter_car.default_uncertainty()
     objective = tuning.quarter_car_objective(horizon=1.0)
     space = tuning.quarter_car_space()
 

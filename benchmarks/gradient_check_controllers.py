@@ -5,7 +5,7 @@ Usage: `.venv/bin/python benchmarks/gradient_check_controllers.py [--controllers
 eps-adaptive] [--members 4] [--seeds 0 1] [--horizon 1.0]`.
 
 For each controller and seed: `tuning.check_estimators` on `tuning.quarter_car_objective(
-controller, horizon=H)` at the paper's gains (`seed1.make_scenario`), in the controller's
+controller, horizon=H)` at the paper's gains (`quarter_car.make_scenario`), in the controller's
 default space (`tuning.quarter_car_space`), windows 0.05 and 0.2 (log gain), tolerance 0.2.
 Prints, per gain, the pathwise and smoothed gradients, the two slopes, the pathwise relative
 error at each window and what `tuning.choose` picks, and the wall time.
@@ -20,14 +20,14 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import tuning  # noqa: E402
-from jarc.seeds import seed1  # noqa: E402
+from jarc.studies import quarter_car  # noqa: E402
 
 
 def check(controller: str, members: int, seed: int, horizon: float) -> dict:
-    scenario, gains = seed1.make_scenario(controller, horizon=horizon)
+    scenario, gains = quarter_car.make_scenario(controller, horizon=horizon)
     space = tuning.quarter_car_space(controller)
     objective = tuning.quarter_car_objective(controller, horizon=horizon)
-    loss = tuning.make_loss(space, objective, scenario, seed1.default_uncertainty(), gains)
+    loss = tuning.make_loss(space, objective, scenario, quarter_car.default_uncertainty(), gains)
     start = time.perf_counter()
     report = tuning.check_estimators(
         loss, space.to_vector(gains), seed, members, names=space.names, smoothing_key=seed

@@ -16,8 +16,8 @@ Usage: `.venv/bin/python benchmarks/tune_cylinder_probe.py [--steps 20] [--horiz
    per coordinate (`tuning.choose`) that the run then uses.
 3. `tuning.tune` from the paper's Exp. 2 gains.
 4. The held-out set: `jarc.montecarlo` of the paper's and the tuned gains on `--heldout`
-   members of the paper's own Exp. 2 scenario (`seed2.make_scenario("etarc")`, the 30 s S-curve)
-   under `seed2.default_uncertainty()`, with keys the training never drew; then the same on the
+   members of the paper's own Exp. 2 scenario (`cylinder.make_scenario("etarc")`, the 30 s S-curve)
+   under `cylinder.default_uncertainty()`, with keys the training never drew; then the same on the
    training family of references (other members of the same distribution, 10 s). Means and
    paired bootstrap intervals (tuned minus paper) of l2sq_mm2_s and transmissions_per_s.
 
@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 
 import jarc  # noqa: E402
 import tuning  # noqa: E402
-from jarc.seeds import seed2  # noqa: E402
+from jarc.studies import cylinder  # noqa: E402
 
 
 def check_table(horizon, gamma, members, key):
@@ -121,7 +121,7 @@ def main():
     if not args.no_certify:
         # the same budget held on the paper's own reference: the family's nominal member is the
         # Exp. 2 S-curve at 80 %, and the plant-and-load draws leave it so
-        plant_and_load = seed2.default_uncertainty()
+        plant_and_load = cylinder.default_uncertainty()
         exp2_draws = jarc.montecarlo(
             scenario, plant_and_load, paper, n=32, key=8, chunk=32, block=32, progress=False
         )
@@ -173,11 +173,11 @@ def main():
     )
 
     section = time.perf_counter()
-    heldout, _ = seed2.make_scenario("etarc", horizon=args.heldout_horizon, gamma="tamed")
-    results = evaluate(heldout, seed2.default_uncertainty(), designs, args.heldout, key=2024)
+    heldout, _ = cylinder.make_scenario("etarc", horizon=args.heldout_horizon, gamma="tamed")
+    results = evaluate(heldout, cylinder.default_uncertainty(), designs, args.heldout, key=2024)
     compare(
         f"held-out: {args.heldout} members x {args.heldout_horizon:g} s of the paper's Exp. 2 "
-        f"S-curve, seed2.default_uncertainty [{time.perf_counter() - section:.0f} s]",
+        f"S-curve, cylinder.default_uncertainty [{time.perf_counter() - section:.0f} s]",
         results,
     )
     section = time.perf_counter()

@@ -2,7 +2,7 @@
 better at force tracking than the one-state ARC, each tuned by `tuning.tune`? (A measurement,
 not a test.) With the paper's hand-picked gains it tracks better but is not smoother: 5.93
 against 4.29 N above 30 Hz, with a force-error std of 60.6 against 257.2 N on the same run
-(`seed1.claim_two_state_smoother`).
+(`quarter_car.claim_two_state_smoother`).
 
 Usage: `.venv/bin/python benchmarks/tuned_two_state_vs_one_state.py [--steps 40] [--members 8]
 [--validation-members 16] [--learning-rate 0.2] [--patience 40] [--heldout 128] [--seed 0]`
@@ -12,13 +12,13 @@ For the one-state and the two-state ARC, from the paper's gains:
 
 1. `tuning.tune` in `tuning.quarter_car_space(controller)` on
    `tuning.quarter_car_objective(controller, horizon=1.0)` (force tracking over random roads
-   of `seed1.default_uncertainty()`, the saturation limit, the paper's indicator test on the
+   of `quarter_car.default_uncertainty()`, the saturation limit, the paper's indicator test on the
    sine road), the root key split into the tuning's and the held-out set's as `jarc tune`
    does; both controllers see the same training, validation and held-out members.
 2. Held-out tracking: `jarc.montecarlo` of the paper's and the tuned gains on `--heldout`
    members x 3 s of the same uncertainty, own key: the mean, p90 and max of `force_error_std`.
-3. Smoothness: the high-frequency RMS of $F_a$ above 30 Hz (`seed1.high_frequency_content`)
-   on the run behind Figs. 7 and 8 (`seed1.scenarios`' fig7 / fig8: 0.01 m, 5 Hz sine road,
+3. Smoothness: the high-frequency RMS of $F_a$ above 30 Hz (`quarter_car.high_frequency_content`)
+   on the run behind Figs. 7 and 8 (`quarter_car.scenarios`' fig7 / fig8: 0.01 m, 5 Hz sine road,
    1.5 s at 2 kHz, settled after 0.5 s, sensor key 0, as `claim_two_state_smoother` measures
    5.93 vs 4.29 N), and its mean over `--noise-keys` sensor-noise keys.
 
@@ -36,14 +36,14 @@ jax.config.update("jax_enable_x64", True)
 
 import jarc  # noqa: E402
 import tuning  # noqa: E402
-from jarc.seeds import seed1  # noqa: E402
+from jarc.studies import quarter_car  # noqa: E402
 
 
 CONTROLLERS = ("one-state", "two-state")
 
 
 def tune_controller(controller, args, tune_key, uncertainty):
-    scenario, paper = seed1.make_scenario(controller, horizon=args.horizon)
+    scenario, paper = quarter_car.make_scenario(controller, horizon=args.horizon)
     space = tuning.quarter_car_space(controller)
     objective = tuning.quarter_car_objective(controller, horizon=args.horizon)
     result = tuning.tune(
@@ -55,7 +55,7 @@ def tune_controller(controller, args, tune_key, uncertainty):
 
 
 def heldout(controller, gains, args, heldout_key, uncertainty):
-    scenario, _ = seed1.make_scenario(controller, horizon=args.heldout_horizon)
+    scenario, _ = quarter_car.make_scenario(controller, horizon=args.heldout_horizon)
     run = jarc.montecarlo(
         scenario, uncertainty, gains, n=args.heldout, key=heldout_key, progress=False
     )
@@ -70,12 +70,12 @@ def heldout(controller, gains, args, heldout_key, uncertainty):
 
 
 def sine_road(controller, designs, noise_keys):
-    """The fig7 / fig8 run (`seed1.scenarios`) with each of `designs` (`{label: gains}`): the
+    """The fig7 / fig8 run (`quarter_car.scenarios`) with each of `designs` (`{label: gains}`): the
     high-frequency RMS above 30 Hz and the settled force-error std, at sensor key 0 (the
     claim's) and averaged over `noise_keys` keys."""
-    setup = seed1.Seed1Setup()
-    figure = seed1.scenarios(setup)["fig7" if controller == "one-state" else "fig8"]
-    scenario, _ = seed1.make_scenario(
+    setup = quarter_car.QuarterCarSetup()
+    figure = quarter_car.scenarios(setup)["fig7" if controller == "one-state" else "fig8"]
+    scenario, _ = quarter_car.make_scenario(
         figure.kind, setup, horizon=figure.horizon, sample_rate=figure.sample_rate,
         road=figure.road,
     )  # fmt: skip
@@ -83,7 +83,7 @@ def sine_road(controller, designs, noise_keys):
     out = {}
     for label, gains in designs.items():
         rows = [
-            seed1.scenario_metrics(rollout(gains, jax.random.key(k)), setup)
+            quarter_car.scenario_metrics(rollout(gains, jax.random.key(k)), setup)
             for k in range(noise_keys)
         ]
         out[label] = {
@@ -112,7 +112,7 @@ def main():
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     start = time.perf_counter()
-    uncertainty = seed1.default_uncertainty()
+    uncertainty = quarter_car.default_uncertainty()
     # one root key, as jarc tune: the tuning's (split again into training and validation) and
     # the held-out set's, disjoint by construction and the same for both controllers
     tune_key, heldout_key = jax.random.split(jax.random.key(args.seed))

@@ -10,7 +10,7 @@ import argparse
 import jax
 
 import jarc
-from jarc.seeds import seed2
+from jarc.studies import cylinder
 
 
 jax.config.update("jax_enable_x64", True)
@@ -18,18 +18,18 @@ parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--horizon", type=float, default=2.0, help="simulated time (s)")
 horizon = parser.parse_args().horizon
 
-setup = seed2.Seed2Setup()
+setup = cylinder.CylinderSetup()
 plant, load = jarc.SingleRodCylinder.true_plant(), jarc.LoadForce()
-reference = seed2.make_reference(2)
+reference = cylinder.make_reference(2)
 controller = jarc.NetworkedController(
     jarc.CylinderARC(trigger=jarc.AdjustableTrigger()), jarc.RateCap(max_rate=250.0),
     occupation_schedule=jarc.OccupationSchedule((0.0,), (80.0,)),
 )  # fmt: skip
 rollout = jarc.simulate(
     plant, controller, jarc.CylinderARCGains.exp2(), load, horizon=horizon,
-    key=jax.random.key(0), sensor=seed2.make_sensor(setup), driver=seed2.make_driver(),
-    reference=reference, y0=seed2.initial_state(plant, reference, load),
-    substeps=seed2.substeps_for(setup.sample_period, setup.plant_step),
+    key=jax.random.key(0), sensor=cylinder.make_sensor(setup), driver=cylinder.make_driver(),
+    reference=reference, y0=cylinder.initial_state(plant, reference, load),
+    substeps=cylinder.substeps_for(setup.sample_period, setup.plant_step),
 )  # fmt: skip
 metrics = jarc.cylinder_metrics(rollout, reference)
 for name in ("l1_mm_s", "l2sq_mm2_s", "max_mm", "mean_abs_mm", "max_abs_u_V"):

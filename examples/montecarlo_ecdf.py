@@ -14,7 +14,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 import jarc  # noqa: E402
-from jarc.seeds import seed1  # noqa: E402
+from jarc.studies import quarter_car  # noqa: E402
 
 
 def main(argv=None):
@@ -24,8 +24,8 @@ def main(argv=None):
     parser.add_argument("--out", default="out/montecarlo_ecdf.png", help="the ECDF figure")
     args = parser.parse_args(argv)
 
-    scenario, gains = seed1.make_scenario("one_state", horizon=args.horizon)
-    uncertainty = seed1.default_uncertainty()
+    scenario, gains = quarter_car.make_scenario("one_state", horizon=args.horizon)
+    uncertainty = quarter_car.default_uncertainty()
     result = jarc.montecarlo(
         scenario, uncertainty, gains, n=args.n, key=0, chunk=32, block=16, progress=False
     )

@@ -13,7 +13,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import jarc  # noqa: E402
 import tuning  # noqa: E402
-from jarc.seeds import seed2  # noqa: E402
+from jarc.studies import cylinder  # noqa: E402
 
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -30,7 +30,7 @@ space = tuning.GainSpace.from_bounds({"sigma": (1e-3, 0.9), "m": (1e-3, 1.0)})
 
 def score(gains):
     """Mean transmissions/s and mean integral of z1^2 (mm^2 s) on 32 held-out members."""
-    run = jarc.montecarlo(heldout, seed2.default_uncertainty(), gains, n=32, key=1, progress=False)
+    run = jarc.montecarlo(heldout, cylinder.default_uncertainty(), gains, n=32, key=1, progress=False)
     return run.summary["transmissions_per_s_mean"], run.summary["l2sq_mm2_s_mean"]
 
 

@@ -11,7 +11,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 import tuning  # noqa: E402
-from jarc.seeds import seed1  # noqa: E402
+from jarc.studies import quarter_car  # noqa: E402
 
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -19,10 +19,10 @@ parser.add_argument("--horizon", type=float, default=1.0, help="training horizon
 parser.add_argument("--steps", type=int, default=20, help="gradient steps")
 args = parser.parse_args()
 
-scenario, paper = seed1.make_scenario("one-state", horizon=args.horizon)
+scenario, paper = quarter_car.make_scenario("one-state", horizon=args.horizon)
 space = tuning.GainSpace.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6)})
 objective = tuning.quarter_car_objective(horizon=args.horizon)  # tracking + the paper's test
-result = tuning.tune(space, objective, scenario, seed1.default_uncertainty(), paper,
+result = tuning.tune(space, objective, scenario, quarter_car.default_uncertainty(), paper,
                      steps=args.steps, members=8, learning_rate=0.2, key=0)  # fmt: skip
 print(f"validation loss {result.start_val_loss:.4g} -> {result.best_val_loss:.4g} "
       f"(step {result.best_step} of {len(result.history)}, {result.wall_time:.0f} s)")  # fmt: skip

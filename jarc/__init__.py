@@ -1,7 +1,7 @@
 """jarc: differentiable simulation of electro-hydraulic systems under Adaptive Robust Control.
 
 The core API: engine, plants, signals, control laws, metrics and figures. The two papers'
-studies live in `jarc.seeds.seed1` and `jarc.seeds.seed2`; the command line in `jarc.cli`.
+studies live in `jarc.studies.quarter_car` and `jarc.studies.cylinder`; the command line in `jarc.cli`.
 """
 
 from ._control import (

@@ -47,12 +47,12 @@ def check_args(args):
     sizes, the risk, the estimator, the baselines. Returns `(space, names, baselines)`."""
     import tuning
 
-    from .seeds import seed1
+    from .studies import quarter_car
 
-    if args.controller not in seed1.MONTECARLO_CONTROLLERS:
+    if args.controller not in quarter_car.MONTECARLO_CONTROLLERS:
         raise ValueError(
             f"--controller: unknown {args.controller!r}; choose from "
-            f"{', '.join(seed1.MONTECARLO_CONTROLLERS)}"
+            f"{', '.join(quarter_car.MONTECARLO_CONTROLLERS)}"
         )
     try:
         full = tuning.quarter_car_space(args.controller)
@@ -394,9 +394,9 @@ def tune_command(args) -> dict:
     space, names, baselines = check_args(args)
     import tuning
 
-    from .seeds import seed1
+    from .studies import quarter_car
 
-    uncertainty = seed1.default_uncertainty()
+    uncertainty = quarter_car.default_uncertainty()
     _start_runtime(args)
     _enable_x64()
     import jax
@@ -408,9 +408,9 @@ def tune_command(args) -> dict:
         "heldout": _heldout_chunk(args.heldout, processes),
         "test": _heldout_chunk(args.test_members, processes, "--test-members"),
     }
-    kind = seed1.MONTECARLO_CONTROLLERS[args.controller]
-    scenario, paper_gains = seed1.make_scenario(kind, horizon=args.horizon)
-    heldout_scenario, _ = seed1.make_scenario(kind, horizon=args.heldout_horizon)
+    kind = quarter_car.MONTECARLO_CONTROLLERS[args.controller]
+    scenario, paper_gains = quarter_car.make_scenario(kind, horizon=args.horizon)
+    heldout_scenario, _ = quarter_car.make_scenario(kind, horizon=args.heldout_horizon)
     objective = tuning.quarter_car_objective(args.controller, horizon=args.horizon, risk=args.risk)
     per_evaluation = objective.certification.members  # the sine-road test's rollouts
     # one root key: the tuning's (split again into training and validation) and the held-out
@@ -426,7 +426,7 @@ def tune_command(args) -> dict:
         tune_key=tune_key, per_evaluation=per_evaluation, lead=lead, processes=processes,
     )  # fmt: skip
 
-    test_scenario, _ = seed1.make_scenario(kind, horizon=args.heldout_horizon)
+    test_scenario, _ = quarter_car.make_scenario(kind, horizon=args.heldout_horizon)
     sets = {
         "heldout": (heldout_scenario, uncertainty, args.heldout, heldout_key),
         "test": (test_scenario, tuning.quarter_car_test_uncertainty(), args.test_members,
@@ -526,13 +526,13 @@ def _write_before_after(out: pathlib.Path, args, result, paper_gains) -> None:
 
     import tuning
 
-    from .seeds import seed1
+    from .studies import quarter_car
 
-    kind = seed1.MONTECARLO_CONTROLLERS[args.controller]
-    sine, _ = seed1.make_scenario(kind, horizon=args.heldout_horizon)
+    kind = quarter_car.MONTECARLO_CONTROLLERS[args.controller]
+    sine, _ = quarter_car.make_scenario(kind, horizon=args.heldout_horizon)
     key = jax.random.key(args.seed)
     panels = {"the paper's sine road, nominal plant": {}, "a random road (a held-out draw)": {}}
-    draws = seed1.default_uncertainty()
+    draws = quarter_car.default_uncertainty()
     for label, gains in (("paper", paper_gains), ("tuned", result.gains)):
         panels["the paper's sine road, nominal plant"][label] = sine.rollout(gains, key)
         drawn = draws.apply(sine, draws.draw(key, sine), key)

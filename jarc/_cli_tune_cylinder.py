@@ -92,8 +92,8 @@ def _rows(prefixes: dict):
 def parse_network(spec: str, sample_period: float) -> str:
     """`--network`: `ideal`, `ratecap:R` (R updates/s) or `congestion`, optionally followed by
     `@T`, the network's sample period in s, which must equal the controller's. Returns the
-    name without the period (`seed2.make_network`'s)."""
-    from .seeds import seed2
+    name without the period (`cylinder.make_network`'s)."""
+    from .studies import cylinder
 
     name, _, period = spec.partition("@")
     if period:
@@ -119,7 +119,7 @@ def parse_network(spec: str, sample_period: float) -> str:
                 f"--network {spec}: the rate cap must be a number of updates/s, got {rate!r}"
             ) from None
     try:
-        seed2.make_network(name, sample_period)
+        cylinder.make_network(name, sample_period)
     except ValueError as err:
         raise ValueError(f"--network {spec}: {err}") from err
     return name
@@ -150,7 +150,7 @@ def check_cylinder_args(args):
     paper design's mean rate on the validation members, measured first) or None."""
     import tuning
 
-    from .seeds import seed2
+    from .studies import cylinder
 
     # a front's warm-started runs adjust a neighbour's optimum through a noisy validation:
     # more steps, more patience (measured: 6 weights, 50 steps and patience 10 gave 4
@@ -166,7 +166,7 @@ def check_cylinder_args(args):
         )
     if args.gamma not in _GAMMAS:
         raise ValueError(f"--gamma must be tamed or paper, got {args.gamma!r}")
-    network = parse_network(args.network, seed2.Seed2Setup().sample_period)
+    network = parse_network(args.network, cylinder.CylinderSetup().sample_period)
     if args.relaxation is not None:
         if args.trigger in ("arc", "rc"):
             raise ValueError(
@@ -296,7 +296,7 @@ def _design_summary(gains, names, runs, prefixes, *, seconds, rollouts, val_loss
 def heldout_sets(args, network: str, key) -> dict:
     """The held-out sets every design of a `jarc tune cylinder` run is scored on, as `{name:
     (scenario, members, key, gains_of)}` (`gains_of` maps a design's gains to the ones the set
-    runs), all over the plant-and-load spread of `seed2.default_uncertainty` (the reference
+    runs), all over the plant-and-load spread of `cylinder.default_uncertainty` (the reference
     fixed per set), each set with its own key:
 
     - `heldout`: the Exp. 2 S-curve over `--network` for `--heldout-horizon`;
@@ -341,9 +341,9 @@ def _score(sets: dict, gains, *, chunk: int = 256, out=None) -> dict:
     with `out` (several processes) each set merged through `out`/<set>/."""
     import jarc
 
-    from .seeds import seed2
+    from .studies import cylinder
 
-    plant_and_load = seed2.default_uncertainty()
+    plant_and_load = cylinder.default_uncertainty()
     return {
         name: jarc.montecarlo(s, plant_and_load, gains_of(gains), n=n, key=k, progress=False,
                               chunk=chunk, out=None if out is None else out / name)  # fmt: skip
@@ -387,7 +387,7 @@ def tune_cylinder_command(args) -> dict:
     space, names, baselines, network, rate_limit = check_cylinder_args(args)
     import tuning
 
-    from .seeds import seed2
+    from .studies import cylinder
 
     _start_runtime(args)
     _enable_x64()
@@ -430,7 +430,7 @@ def tune_cylinder_command(args) -> dict:
         # the budget held on the paper's own reference too: one met on average over the
         # training family need not hold on the Exp. 2 S-curve (the family's nominal member,
         # which the plant-and-load draws leave so)
-        plant_and_load = seed2.default_uncertainty()
+        plant_and_load = cylinder.default_uncertainty()
         certified_rate = rate_limit
         if measured_rate is not None:
             certified_rate = _shared_means(scenario, plant_and_load, paper_gains,
@@ -468,7 +468,7 @@ def tune_cylinder_command(args) -> dict:
 
     sets = heldout_sets(args, network, heldout_key)
     prefixes = _set_prefixes(sets, args.gamma)
-    held_uncertainty = seed2.default_uncertainty()
+    held_uncertainty = cylinder.default_uncertainty()
     runs, summaries, heldout_seconds = {}, {}, 0.0
     for label, (gains, rollouts, seconds, evaluations) in designs.items():
         start = time.perf_counter()
@@ -601,11 +601,11 @@ def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, he
     import tuning
 
     from .cli import _jsonable
-    from .seeds import seed2
+    from .studies import cylinder
 
     began = time.perf_counter()
     heldout_scenario = heldout_sets(args, network, heldout_key)["heldout"][0]
-    held = seed2.default_uncertainty()
+    held = cylinder.default_uncertainty()
     axes = ("transmissions_per_s", "l2sq_mm2_s")
 
     def run_on(s, gains):

@@ -6,9 +6,9 @@ import jax
 import jax.numpy as jnp
 
 from ._control.filters import design_bandpass, rolling_std, sos_filter
-from ._custom_types import Array, Bool, Float
+from ._core.custom_types import Array, Bool, Float
+from ._core.validation import check_nonnegative
 from ._engine.engine import Rollout
-from ._engine.validation import check_nonnegative
 
 
 def _window_mask(rollout: Rollout, final_window: float | None):

@@ -33,7 +33,7 @@ def _enable_x64():
 
 
 def _jsonable(x):
-    from .seeds._report import jsonable
+    from .studies._report import jsonable
 
     return jsonable(x)
 
@@ -186,9 +186,9 @@ def reproduce_seed1(args) -> dict:
     _writable_out(args.out)
     _enable_x64()
 
-    from .seeds import seed1
+    from .studies import quarter_car
 
-    return seed1.reproduce(args.out, quick=args.quick)
+    return quarter_car.reproduce(args.out, quick=args.quick)
 
 
 def reproduce_seed2(args) -> dict:
@@ -197,9 +197,9 @@ def reproduce_seed2(args) -> dict:
     _writable_out(args.out)
     _enable_x64()
 
-    from .seeds import seed2
+    from .studies import cylinder
 
-    return seed2.reproduce(args.out, quick=args.quick)
+    return cylinder.reproduce(args.out, quick=args.quick)
 
 
 #: `jarc montecarlo` defaults per system: controllers, horizon (s), members.
@@ -295,13 +295,13 @@ def montecarlo_command(args) -> dict:
     n = defaults["n"] if args.n is None else args.n
     horizon = defaults["horizon"] if args.horizon is None else args.horizon
     controllers = [c.strip() for c in (args.controller or defaults["controller"]).split(",")]
-    from .seeds import seed1, seed2
+    from .studies import cylinder, quarter_car
 
-    seed_module = seed1 if args.system == "quarter-car" else seed2
+    seed_module = quarter_car if args.system == "quarter-car" else cylinder
     known = (
-        tuple(seed1.MONTECARLO_CONTROLLERS)
+        tuple(quarter_car.MONTECARLO_CONTROLLERS)
         if args.system == "quarter-car"
-        else seed2.MONTECARLO_CONTROLLERS
+        else cylinder.MONTECARLO_CONTROLLERS
     )
     unknown = [c for c in controllers if c not in known]
     if unknown:
@@ -317,9 +317,9 @@ def montecarlo_command(args) -> dict:
     results, summaries = {}, {}
     for name in controllers:
         if args.system == "quarter-car":
-            scenario, gains = seed1.make_scenario(name, horizon=horizon)
+            scenario, gains = quarter_car.make_scenario(name, horizon=horizon)
         else:
-            scenario, gains = seed2.make_scenario(name, network=args.network, horizon=horizon)
+            scenario, gains = cylinder.make_scenario(name, network=args.network, horizon=horizon)
         if jax.process_index() == 0:
             print(f"{args.system} {name}: {n} members x {horizon:g} s, {uncertainty.label or 'custom'} uncertainty, "
                   f"{len(jax.local_devices())} device(s) x {jax.process_count()} process(es)")  # fmt: skip

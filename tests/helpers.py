@@ -3,7 +3,7 @@ the path)."""
 
 import numpy as np
 
-from jarc.seeds import seed1
+from jarc.studies import quarter_car
 
 
 def max_relative_error(a, b) -> float:
@@ -14,4 +14,4 @@ def max_relative_error(a, b) -> float:
 
 def high_frequency_force(rollout, settle: float = 0.1) -> float:
     """RMS of the true actuator force in the 70-150 Hz band (N), after `settle` s."""
-    return float(seed1.high_frequency_content(rollout, band=(70.0, 150.0), settle=settle))
+    return float(quarter_car.high_frequency_content(rollout, band=(70.0, 150.0), settle=settle))

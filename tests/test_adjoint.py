@@ -383,7 +383,7 @@ def test_cylinder_vjp_matches_autodiff(valve_lag):
 def test_cylinder_rollout_discrete_adjoint_equals_autodiff():
     """Seed 2's Exp. 2 loop (ARC with its 7 adapted parameters), 50 ms: gradient of the
     tracking cost w.r.t. every gain leaf, and the plant's bulk modulus."""
-    from jarc.seeds.seed2 import initial_state, make_driver, make_reference
+    from jarc.studies.cylinder import initial_state, make_driver, make_reference
 
     plant = jarc.SingleRodCylinder.true_plant()
     reference, load = make_reference(2), jarc.LoadForce()

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import jarc
-from jarc.seeds import seed1, seed2
+from jarc.studies import cylinder, quarter_car
 
 
 pytestmark = pytest.mark.xdist_group("montecarlo")
@@ -26,9 +26,9 @@ HORIZON = 0.1
 
 
 @pytest.fixture(scope="module")
-def quarter_car():
-    scenario, gains = seed1.make_scenario("one_state", horizon=HORIZON)
-    return scenario, gains, seed1.default_uncertainty()
+def qc_case():
+    scenario, gains = quarter_car.make_scenario("one_state", horizon=HORIZON)
+    return scenario, gains, quarter_car.default_uncertainty()
 
 
 def _run(qc, **kwargs):
@@ -38,9 +38,9 @@ def _run(qc, **kwargs):
     return jarc.montecarlo(scenario, uncertainty, gains, key=7, **kwargs)
 
 
-def test_member_results_do_not_depend_on_chunk_or_n(quarter_car):
-    a = _run(quarter_car, n=6, chunk=2)
-    b = _run(quarter_car, n=9, chunk=4)
+def test_member_results_do_not_depend_on_chunk_or_n(qc_case):
+    a = _run(qc_case, n=6, chunk=2)
+    b = _run(qc_case, n=9, chunk=4)
     for name in a.metrics:
         assert np.array_equal(a.metrics[name], b.metrics[name][:6]), name
     for name in a.draws:
@@ -48,10 +48,10 @@ def test_member_results_do_not_depend_on_chunk_or_n(quarter_car):
     assert np.array_equal(a.index, np.arange(6)) and np.array_equal(b.index, np.arange(9))
 
 
-def test_draws_follow_the_member_keys(quarter_car):
-    scenario, gains, uncertainty = quarter_car
+def test_draws_follow_the_member_keys(qc_case):
+    scenario, gains, uncertainty = qc_case
     direct = uncertainty.sample(jax.random.key(7), 5, scenario)
-    result = _run(quarter_car, n=5, chunk=2)
+    result = _run(qc_case, n=5, chunk=2)
     for name, values in direct.items():
         assert np.array_equal(np.asarray(values), result.draws[name]), name
     # the relative spreads stay inside their bounds, the class mix takes only its classes
@@ -66,9 +66,9 @@ def test_draws_follow_the_member_keys(quarter_car):
     assert eqx.tree_equal(member.controller, scenario.controller)
 
 
-def test_perturbed_members_differ_and_the_nominal_set_repeats_the_nominal(quarter_car):
-    scenario, gains, _ = quarter_car
-    varied = _run(quarter_car, n=4, chunk=4)
+def test_perturbed_members_differ_and_the_nominal_set_repeats_the_nominal(qc_case):
+    scenario, gains, _ = qc_case
+    varied = _run(qc_case, n=4, chunk=4)
     assert len(np.unique(varied.metrics["force_error_std"])) == 4
     nominal = jarc.montecarlo(
         scenario, jarc.Uncertainty.nominal(), gains, n=2, key=7, block=2, progress=False
@@ -87,26 +87,26 @@ def _rollout_stream():
     return zlib.crc32(b"rollout") & 0x7FFFFFFF
 
 
-def test_resume_skips_finished_chunks_and_ends_with_the_same_samples(quarter_car, tmp_path):
-    full = _run(quarter_car, n=6, chunk=2, out=tmp_path / "a")
-    first = _run(quarter_car, n=6, chunk=2, out=tmp_path / "b")
+def test_resume_skips_finished_chunks_and_ends_with_the_same_samples(qc_case, tmp_path):
+    full = _run(qc_case, n=6, chunk=2, out=tmp_path / "a")
+    first = _run(qc_case, n=6, chunk=2, out=tmp_path / "b")
     chunks = sorted((tmp_path / "b" / "chunks").glob("chunk_*.npz"))
     assert len(chunks) == 3
     stamp = chunks[0].stat().st_mtime_ns
     chunks[2].write_bytes(b"cut short by a kill")  # a truncated file is recomputed
     chunks[1].unlink()
-    resumed = _run(quarter_car, n=6, chunk=2, out=tmp_path / "b", resume=True)
+    resumed = _run(qc_case, n=6, chunk=2, out=tmp_path / "b", resume=True)
     assert chunks[0].stat().st_mtime_ns == stamp  # finished chunk not recomputed
     for name in full.metrics:
         assert np.array_equal(full.metrics[name], resumed.metrics[name])
         assert np.array_equal(first.metrics[name], resumed.metrics[name])
 
 
-def test_resume_with_another_specification_names_what_differs(quarter_car, tmp_path):
-    _run(quarter_car, n=4, chunk=2, out=tmp_path)
+def test_resume_with_another_specification_names_what_differs(qc_case, tmp_path):
+    _run(qc_case, n=4, chunk=2, out=tmp_path)
     with pytest.raises(ValueError, match=r"n: was 4, now 6"):
-        _run(quarter_car, n=6, chunk=2, out=tmp_path, resume=True)
-    scenario, gains, uncertainty = quarter_car
+        _run(qc_case, n=6, chunk=2, out=tmp_path, resume=True)
+    scenario, gains, uncertainty = qc_case
     other = jarc.Uncertainty({"plant.sprung_mass": jarc.RelativeUniform(0.1)})
     with pytest.raises(ValueError, match="uncertainty"):
         jarc.montecarlo(
@@ -115,8 +115,8 @@ def test_resume_with_another_specification_names_what_differs(quarter_car, tmp_p
         )  # fmt: skip
 
 
-def test_a_diverging_member_is_a_failure_with_its_draw_and_no_metrics(quarter_car):
-    scenario, gains, _ = quarter_car
+def test_a_diverging_member_is_a_failure_with_its_draw_and_no_metrics(qc_case):
+    scenario, gains, _ = qc_case
     # the literal paper road 30x over: the quarter car leaves its envelope for large amplitudes
     uncertainty = jarc.Uncertainty({"exogenous.amplitude": jarc.Choice([0.01, 3.0])})
     result = jarc.montecarlo(
@@ -143,9 +143,9 @@ def test_a_diverging_member_is_a_failure_with_its_draw_and_no_metrics(quarter_ca
         (dict(n=4, block=1), r"block must be an integer >= 2, got 1 members per device"),
     ],
 )
-def test_bad_run_settings_are_named(quarter_car, kwargs, match):
+def test_bad_run_settings_are_named(qc_case, kwargs, match):
     with pytest.raises(ValueError, match=match):
-        _run(quarter_car, **{"chunk": 2, **kwargs})
+        _run(qc_case, **{"chunk": 2, **kwargs})
 
 
 @pytest.mark.parametrize(
@@ -164,26 +164,26 @@ def test_bad_run_settings_are_named(quarter_car, kwargs, match):
         ({"plant.bulk_modulus": jarc.Uniform(-1e7, 4e7)}, r"QuarterCar.bulk_modulus must be > 0"),
     ],
 )
-def test_bad_uncertainty_is_named(quarter_car, parameters, match):
-    scenario, gains, _ = quarter_car
+def test_bad_uncertainty_is_named(qc_case, parameters, match):
+    scenario, gains, _ = qc_case
     with pytest.raises(ValueError, match=match):
         jarc.Uncertainty(parameters).validate(scenario)
 
 
 def test_uncertainty_json_round_trip_and_fingerprint(tmp_path):
-    for u in (seed1.default_uncertainty(), seed2.default_uncertainty()):
+    for u in (quarter_car.default_uncertainty(), cylinder.default_uncertainty()):
         data = json.loads(json.dumps(u.to_json()))
         back = jarc.Uncertainty.from_json(data)
         assert back.to_json() == u.to_json() and back.fingerprint() == u.fingerprint()
         path = tmp_path / "u.json"
         path.write_text(json.dumps(u.to_json()))
         assert jarc.Uncertainty.from_json(str(path)).fingerprint() == u.fingerprint()
-    assert seed1.default_uncertainty().fingerprint() != seed2.default_uncertainty().fingerprint()
+    assert quarter_car.default_uncertainty().fingerprint() != cylinder.default_uncertainty().fingerprint()
 
 
 def test_seed2_default_draws_stay_inside_the_arc_bounds():
-    scenario, gains = seed2.make_scenario("etarc", horizon=0.05)
-    u = seed2.default_uncertainty()
+    scenario, gains = cylinder.make_scenario("etarc", horizon=0.05)
+    u = cylinder.default_uncertainty()
     draws = u.sample(jax.random.key(0), 512, scenario)
     mass = np.asarray(draws["plant.mass"])
     theta = [
@@ -201,7 +201,7 @@ def test_seed2_default_draws_stay_inside_the_arc_bounds():
 
 
 def test_cylinder_members_start_from_their_own_equilibrium():
-    scenario, gains = seed2.make_scenario("arc", horizon=0.05)
+    scenario, gains = cylinder.make_scenario("arc", horizon=0.05)
     u = jarc.Uncertainty({"exogenous.mean": jarc.Fixed(-400.0)})
     member = u.apply(scenario, {"exogenous.mean": jnp.asarray(-400.0)})
     y0 = np.asarray(member.initial_y0())
@@ -219,9 +219,9 @@ import jax
 import jarc
 jarc.use_cpu_devices(int(sys.argv[1]))
 jax.config.update("jax_enable_x64", True)
-from jarc.seeds import seed1
-scenario, gains = seed1.make_scenario("one_state", horizon=0.1)
-r = jarc.montecarlo(scenario, seed1.default_uncertainty(), gains, n=8, key=3, chunk=8, block=2,
+from jarc.studies import quarter_car
+scenario, gains = quarter_car.make_scenario("one_state", horizon=0.1)
+r = jarc.montecarlo(scenario, quarter_car.default_uncertainty(), gains, n=8, key=3, chunk=8, block=2,
                     progress=False)
 print(json.dumps({"devices": r.devices, "std": r.metrics["force_error_std"].tolist(),
                   "travel": r.metrics["suspension_travel_max"].tolist()}))
@@ -249,9 +249,9 @@ import equinox as eqx
 import jax
 jax.config.update("jax_enable_x64", True)
 import jarc
-from jarc.seeds import seed1
-scenario, gains = seed1.make_scenario("one_state", horizon=0.1)
-jarc.montecarlo(scenario, seed1.default_uncertainty(), gains, n=200, key=5, chunk=2, block=2,
+from jarc.studies import quarter_car
+scenario, gains = quarter_car.make_scenario("one_state", horizon=0.1)
+jarc.montecarlo(scenario, quarter_car.default_uncertainty(), gains, n=200, key=5, chunk=2, block=2,
                 out=sys.argv[1], resume=True, progress=False)
 """
 
@@ -368,8 +368,8 @@ def test_cli_bad_input_is_a_clear_error(tmp_path, args, message):
     assert message in run.stderr
 
 
-def test_perturb_model_rebuilds_the_controller_from_the_drawn_plant(quarter_car):
-    scenario, gains, _ = quarter_car
+def test_perturb_model_rebuilds_the_controller_from_the_drawn_plant(qc_case):
+    scenario, gains, _ = qc_case
     draw = {"plant.bulk_modulus": jnp.asarray(5.5e7)}
     true_only = jarc.Uncertainty({"plant.bulk_modulus": jarc.RelativeUniform(0.3)})
     both = jarc.Uncertainty({"plant.bulk_modulus": jarc.RelativeUniform(0.3)}, perturb_model=True)
@@ -386,8 +386,8 @@ def test_perturb_model_rebuilds_the_controller_from_the_drawn_plant(quarter_car)
         both.validate(bare)
 
 
-def test_a_second_run_with_other_gains_reuses_the_compiled_program(quarter_car):
-    scenario, gains, uncertainty = quarter_car
+def test_a_second_run_with_other_gains_reuses_the_compiled_program(qc_case):
+    scenario, gains, uncertainty = qc_case
     traces = []
 
     def counted(s, rollout):  # traced once per compilation of the member function

@@ -8,7 +8,7 @@ import pytest
 
 import jarc
 from jarc import LoadForce, NetworkedController, inter_event_times, network_summary
-from jarc.seeds.seed2 import Seed2Setup, initial_state, make_driver, make_reference
+from jarc.studies.cylinder import CylinderSetup, initial_state, make_driver, make_reference
 
 
 def _rollout(network, trigger=None, ack=False, horizon=0.4, key=0):
@@ -160,5 +160,5 @@ def test_bad_input_names_field_value_and_unit():
     plant.check_state(plant.equilibrium_state(0.1))  # a good state passes
     _raises(lambda: NetworkedController(ctrl, jarc.RateCap(sample_period=1e-4)),
             "sample_period", "0.0001", "s")  # fmt: skip
-    _raises(lambda: Seed2Setup(rate_cap=0.0), "rate_cap", "updates/s")
-    _raises(lambda: Seed2Setup(exp2_occupation=150.0), "exp2_occupation", "150", "%")
+    _raises(lambda: CylinderSetup(rate_cap=0.0), "rate_cap", "updates/s")
+    _raises(lambda: CylinderSetup(exp2_occupation=150.0), "exp2_occupation", "150", "%")

@@ -96,7 +96,7 @@ def test_import_jarc_is_the_core_only():
     code = (
         "import sys, json; import jarc; "
         "print(json.dumps({'mpl': 'matplotlib' in sys.modules, "
-        "'seeds': 'jarc.seeds' in sys.modules, 'tuning': 'tuning' in sys.modules}))"
+        "'seeds': 'jarc.studies' in sys.modules, 'tuning': 'tuning' in sys.modules}))"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True

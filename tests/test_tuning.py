@@ -9,7 +9,7 @@ import pytest
 
 import jarc
 import tuning
-from jarc.seeds import seed1
+from jarc.studies import quarter_car
 
 
 HORIZON = 0.25  # s: settled metrics over the last half
@@ -17,8 +17,8 @@ HORIZON = 0.25  # s: settled metrics over the last half
 
 @pytest.fixture(scope="module")
 def setup():
-    scenario, gains = seed1.make_scenario("one_state", horizon=HORIZON)
-    return scenario, gains, seed1.default_uncertainty()
+    scenario, gains = quarter_car.make_scenario("one_state", horizon=HORIZON)
+    return scenario, gains, quarter_car.default_uncertainty()
 
 
 # -- gain space --------------------------------------------------------------------------

@@ -15,7 +15,7 @@ import pytest
 
 import tuning
 from jarc.cli import main
-from jarc.seeds import seed1
+from jarc.studies import quarter_car
 
 
 HORIZON = 0.25  # s
@@ -25,9 +25,9 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def problem():
-    scenario, gains = seed1.make_scenario("one_state", horizon=HORIZON)
+    scenario, gains = quarter_car.make_scenario("one_state", horizon=HORIZON)
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 600.0), "eps11": (1e3, 1e6)})
-    return space, tuning.Objective(constraints=()), scenario, seed1.default_uncertainty(), gains
+    return space, tuning.Objective(constraints=()), scenario, quarter_car.default_uncertainty(), gains
 
 
 def _tune(problem, **kwargs):
@@ -102,7 +102,7 @@ def test_resuming_a_different_problem_is_refused(problem, tmp_path):
             space, other, scenario, uncertainty, gains, steps=1, members=2,
             validation_members=2, learning_rate=0.2, key=3, checkpoint_dir=tmp_path, resume=True,
         )  # fmt: skip
-    longer, _ = seed1.make_scenario("one_state", horizon=2 * HORIZON)
+    longer, _ = quarter_car.make_scenario("one_state", horizon=2 * HORIZON)
     with pytest.raises(ValueError, match=r"different tuning problem: scenario \("):
         _tune((space, objective, longer, uncertainty, gains), steps=1, checkpoint_dir=tmp_path,
               resume=True)  # fmt: skip
@@ -167,7 +167,7 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
     # the same held-out members: the same draws for both
     np.testing.assert_array_equal(samples["baseline/draw/plant.sprung_mass"],
                                   samples["tuned/draw/plant.sprung_mass"])  # fmt: skip
-    _, paper = seed1.make_scenario("one_state", horizon=0.2)
+    _, paper = quarter_car.make_scenario("one_state", horizon=0.2)
     space = tuning.GainSpace.default_one_state()
     loaded = tuning.load_gains(out / "gains.json", like=paper)
     for name in space.names:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import tuning
-from jarc.seeds import seed1
+from jarc.studies import quarter_car
 
 
 HORIZON = 0.25  # s: settled metrics over the last half
@@ -26,7 +26,7 @@ NAMES = {
 
 
 def _problem(controller, **objective_options):
-    scenario, gains = seed1.make_scenario(controller, horizon=HORIZON)
+    scenario, gains = quarter_car.make_scenario(controller, horizon=HORIZON)
     space = tuning.quarter_car_space(controller)
     objective = tuning.quarter_car_objective(controller, horizon=HORIZON, **objective_options)
     return scenario, gains, space, objective
@@ -37,9 +37,9 @@ def _problem(controller, **objective_options):
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_space_resolves_and_holds_the_paper_gains(controller):
-    scenario, gains = seed1.make_scenario(controller, horizon=HORIZON)
+    scenario, gains = quarter_car.make_scenario(controller, horizon=HORIZON)
     space = tuning.quarter_car_space(controller)
-    kind = seed1.MONTECARLO_CONTROLLERS[controller]
+    kind = quarter_car.MONTECARLO_CONTROLLERS[controller]
     assert tuning.quarter_car_space(kind) == space  # the study's kind names it too
     assert space.names == NAMES[controller]
     assert all(space.log) and all(space.units), space.units
@@ -61,7 +61,7 @@ def test_space_resolves_and_holds_the_paper_gains(controller):
 
 
 def test_cancellation_has_the_one_state_space_and_unknown_controllers_raise():
-    scenario, gains = seed1.make_scenario("cancellation", horizon=HORIZON)
+    scenario, gains = quarter_car.make_scenario("cancellation", horizon=HORIZON)
     space = tuning.quarter_car_space("cancellation")
     assert space == tuning.GainSpace.default_one_state()
     space.check(gains)
@@ -76,7 +76,7 @@ def test_cancellation_has_the_one_state_space_and_unknown_controllers_raise():
 def test_short_tune_is_finite_and_keeps_the_best_validation_point(controller):
     scenario, gains, space, objective = _problem(controller, test_members=2)
     result = tuning.tune(
-        space, objective, scenario, seed1.default_uncertainty(), gains, steps=3, members=2,
+        space, objective, scenario, quarter_car.default_uncertainty(), gains, steps=3, members=2,
         validation_members=2, learning_rate=0.2, key=3,
     )  # fmt: skip
     print(controller, result.history, result.start_val_loss, result.best_val_loss)
@@ -117,7 +117,7 @@ PATHWISE = {"two-state": ("delta", "eps2"), "eps-adaptive": ("inner.p1",)}
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_pathwise_gradient_follows_the_slopes_where_the_loss_has_one(controller):
     scenario, gains, space, objective = _problem(controller)
-    loss = tuning.make_loss(space, objective, scenario, seed1.default_uncertainty(), gains)
+    loss = tuning.make_loss(space, objective, scenario, quarter_car.default_uncertainty(), gains)
     report = tuning.check_estimators(
         loss, space.to_vector(gains), 0, 4, names=space.names, tolerance=TOLERANCE
     )

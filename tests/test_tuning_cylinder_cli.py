@@ -86,12 +86,12 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
     import jax
 
     import jarc
-    from jarc.seeds import seed2
+    from jarc.studies import cylinder
 
     jax.config.update("jax_enable_x64", True)
     scenario, printed = tuning.cylinder_scenario("etarc", horizon=0.2, gamma="paper")
     heldout_key = jax.random.split(jax.random.key(0))[1]
-    direct = jarc.montecarlo(scenario, seed2.default_uncertainty(), printed, n=4,
+    direct = jarc.montecarlo(scenario, cylinder.default_uncertainty(), printed, n=4,
                              key=jax.random.fold_in(heldout_key, 3), progress=False)  # fmt: skip
     np.testing.assert_allclose(samples["baseline/other_gamma/metric/l2sq_mm2_s"],
                                direct.metrics["l2sq_mm2_s"], rtol=1e-12)  # fmt: skip

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import tuning
-from jarc.seeds import seed1
+from jarc.studies import quarter_car
 
 
 HORIZON = 0.25  # s, as in test_tuning.py
@@ -24,10 +24,10 @@ def quadratic_loss(z, key, members):
 
 
 @pytest.fixture(scope="module")
-def quarter_car():
-    scenario, gains = seed1.make_scenario("one_state", horizon=HORIZON)
+def qc_case():
+    scenario, gains = quarter_car.make_scenario("one_state", horizon=HORIZON)
     space = tuning.GainSpace.default_one_state()
-    loss = tuning.make_loss(space, tuning.Objective(), scenario, seed1.default_uncertainty(), gains)
+    loss = tuning.make_loss(space, tuning.Objective(), scenario, quarter_car.default_uncertainty(), gains)
     return space, loss, space.to_vector(gains)
 
 
@@ -97,8 +97,8 @@ def test_check_estimators_on_a_quadratic_passes_both():
     assert tuning.choose(report) == ("pathwise",) * 3
 
 
-def test_smoothed_and_pathwise_on_the_quarter_car(quarter_car):
-    space, loss, z = quarter_car
+def test_smoothed_and_pathwise_on_the_quarter_car(qc_case):
+    space, loss, z = qc_case
     value, smoothed = tuning.smoothed_loss_and_grad(
         loss, z, 0, MEMBERS, pairs=32, sigma=0.05, smoothing_key=1
     )
@@ -108,8 +108,8 @@ def test_smoothed_and_pathwise_on_the_quarter_car(quarter_car):
     assert np.sign(smoothed[0]) == np.sign(pathwise[0]) != 0  # p1
 
 
-def test_check_estimators_on_the_quarter_car(quarter_car):
-    space, loss, z = quarter_car
+def test_check_estimators_on_the_quarter_car(qc_case):
+    space, loss, z = qc_case
     report = tuning.check_estimators(loss, z, 0, MEMBERS, names=space.names)
     for key in ("names", "slopes", "pathwise", "smoothed", "passes", "reasons"):
         print(key, report[key])

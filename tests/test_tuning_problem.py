@@ -16,7 +16,7 @@ import pytest
 
 import jarc
 import tuning
-from jarc.seeds import seed1
+from jarc.studies import quarter_car
 
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -25,8 +25,8 @@ HORIZON = 0.25  # s
 
 @pytest.fixture(scope="module")
 def setup():
-    scenario, gains = seed1.make_scenario("one_state", horizon=HORIZON)
-    return scenario, gains, seed1.default_uncertainty()
+    scenario, gains = quarter_car.make_scenario("one_state", horizon=HORIZON)
+    return scenario, gains, quarter_car.default_uncertainty()
 
 
 def _with(gains, **values):
@@ -84,7 +84,7 @@ def test_the_paper_test_passes_the_paper_gains_and_fails_an_unstable_design():
     1.1-1.4 N (measured at 1 s); which members oscillate depends on the drawn valve lag."""
     objective = tuning.quarter_car_objective(horizon=1.0, test_members=4)
     test = objective.certification
-    _, paper = seed1.make_scenario("one_state", horizon=1.0)
+    _, paper = quarter_car.make_scenario("one_state", horizon=1.0)
     key = jax.random.key(0)
     stable = test.values(paper, key)
     unstable = test.values(_with(paper, p1=1500.0, eps11=3e4, eps12=3e4), key)
@@ -152,11 +152,11 @@ def test_tune_compiles_its_step_once_on_two_devices(tmp_path):
         "import jarc\n"
         "jarc.use_cpu_devices(2)\n"
         "import tuning\n"
-        "from jarc.seeds import seed1\n"
-        "scenario, gains = seed1.make_scenario('one_state', horizon=0.05)\n"
+        "from jarc.studies import quarter_car\n"
+        "scenario, gains = quarter_car.make_scenario('one_state', horizon=0.05)\n"
         "objective = tuning.quarter_car_objective(horizon=0.05, test_members=2)\n"
         "result = tuning.tune(tuning.quarter_car_space(), objective, scenario,\n"
-        "                     seed1.default_uncertainty(), gains, steps=3, members=4,\n"
+        "                     quarter_car.default_uncertainty(), gains, steps=3, members=4,\n"
         "                     validation_members=4)\n"
         "print(len(jax.devices()), result.traces)\n"
     )

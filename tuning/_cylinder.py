@@ -9,15 +9,15 @@ from collections.abc import Mapping
 import equinox as eqx
 
 import jarc
-from jarc.seeds import seed2
+from jarc.studies import cylinder
 
 from ._gains import GainSpace
 from ._objective import Certification, Constraint, Objective
 
 
-#: The controllers a cylinder problem can tune (`seed2.MONTECARLO_CONTROLLERS`): the
+#: The controllers a cylinder problem can tune (`cylinder.MONTECARLO_CONTROLLERS`): the
 #: time-triggered RC and ARC, the event-triggered ET-ARC, and Exp. 1's C1 and C2.
-CYLINDER_TRIGGERS = tuple(seed2.MONTECARLO_CONTROLLERS)
+CYLINDER_TRIGGERS = tuple(cylinder.MONTECARLO_CONTROLLERS)
 
 # The trigger thresholds each controller's law uses: ET-ARC sigma (-) and m (V), Eqs. (33)-(34);
 # C1 and C2 m alone (their sigma is 0 by construction); RC and ARC send every sample.
@@ -62,7 +62,7 @@ def cylinder_scenario(
     occupation: float = 80.0,
     relaxation: jarc.SigmoidRelaxation | None = None,
 ):
-    """Seed 2's cylinder scenario for tuning: `seed2.make_scenario(trigger, network=network,
+    """Seed 2's cylinder scenario for tuning: `cylinder.make_scenario(trigger, network=network,
     horizon=horizon, gamma=gamma)` with two leaves a training draw can vary.
 
     - The reference is a `jarc.ReferenceFamily` at the Exp. 2 S-curve (shape 1, amplitude,
@@ -72,7 +72,7 @@ def cylinder_scenario(
       reports none (`ideal`, `ratecap:R`), the background occupation is a
       `jarc.ConstantOccupation` of `occupation` % (the parameter
       `controller.occupation_schedule.level`); 80 % is the sheet's Exp. 2 background, the
-      one Table I's ET-ARC rows see under both networks. (`seed2.make_scenario` gives ET-ARC
+      one Table I's ET-ARC rows see under both networks. (`cylinder.make_scenario` gives ET-ARC
       over a `RateCap` no occupation, so 0 % and $\\epsilon_j = 0.1$.) Over `congestion` the
       network's own schedule stays: it also sets the drop probability.
 
@@ -85,7 +85,7 @@ def cylinder_scenario(
       the command too and is no longer the hard trigger's.
 
     **Arguments:** `trigger` (a `CYLINDER_TRIGGERS` name), `network` (`"ideal"`,
-    `"ratecap:R"` or `"congestion"`, `seed2.make_network`), `horizon` (s), `gamma` (`"tamed"`,
+    `"ratecap:R"` or `"congestion"`, `cylinder.make_network`), `horizon` (s), `gamma` (`"tamed"`,
     default, or `"paper"`: the printed $\\Gamma$), `occupation` (%, in [0, 100]),
     `relaxation` (None: the hard trigger).
 
@@ -97,7 +97,7 @@ def cylinder_scenario(
         raise ValueError(
             f"occupation must be a bandwidth occupation in [0, 100] %, got {occupation!r}"
         )
-    scenario, gains = seed2.make_scenario(trigger, network=network, horizon=horizon, gamma=gamma)
+    scenario, gains = cylinder.make_scenario(trigger, network=network, horizon=horizon, gamma=gamma)
     scenario = eqx.tree_at(lambda s: s.reference, scenario, jarc.ReferenceFamily.exp2())
     if trigger in _OCCUPATION_SCALED and network != "congestion":
         scenario = eqx.tree_at(
@@ -134,7 +134,7 @@ def cylinder_training_uncertainty(
     """The training draws of the cylinder problem, over a `cylinder_scenario(trigger,
     network=network)`:
 
-    - the true plant inside the ARC's bounds and the load force: `seed2.default_uncertainty`
+    - the true plant inside the ARC's bounds and the load force: `cylinder.default_uncertainty`
       (mass 60-90 kg, friction, bulk modulus 7.5e8-1.5e9 Pa, leakage, load mean -150 to 50 N
       and amplitude 0-40 N);
     - the reference (`jarc.ReferenceFamily`): `reference.shape` the Exp. 1 S-curve, the Exp.
@@ -154,8 +154,8 @@ def cylinder_training_uncertainty(
     **Raises:** `ValueError` for an unknown trigger or network name.
     """
     trigger = _check_trigger(trigger)
-    seed2.make_network(network, seed2.Seed2Setup().sample_period)  # checks the name
-    parameters = dict(seed2.default_uncertainty().parameters)
+    cylinder.make_network(network, cylinder.CylinderSetup().sample_period)  # checks the name
+    parameters = dict(cylinder.default_uncertainty().parameters)
     parameters.update(
         {
             "reference.shape": jarc.Choice((0.0, 1.0, 2.0), (0.25, 0.5, 0.25)),

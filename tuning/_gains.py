@@ -276,7 +276,7 @@ class GainSpace(eqx.Module):
           $Ind > F_{offset}/2$. At 2 N that is 1 N, the sensor noise's own indicator (~0.8 N,
           sheet section 7): below, the adaptation reads noise as instability and rides at
           $\\varepsilon_{max}$. At 40 N it is 20 N, the study's instability threshold
-          (`Seed1Setup.unstable_threshold`): above, it waits until the run counts as unstable.
+          (`QuarterCarSetup.unstable_threshold`): above, it waits until the run counts as unstable.
           The paper's 10 N sits inside.
         - `eps0` in [15000, 60000] N^2/s: the initial $\\varepsilon$. The adaptation clips
           $\\varepsilon$ to [`eps_min`, `eps_max`] = [15000, 100000] after the first sample (and

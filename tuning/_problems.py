@@ -2,7 +2,7 @@
 space and the objective that `jarc tune` uses."""
 
 import jarc
-from jarc.seeds import seed1
+from jarc.studies import quarter_car
 
 from ._gains import GainSpace
 from ._objective import Certification, Constraint, Objective
@@ -16,9 +16,9 @@ SATURATION_LIMIT = 0.01
 
 def quarter_car_test_uncertainty() -> jarc.Uncertainty:
     """Seed 1's default uncertainty without its random road: the plant's spread and the
-    sensor's noise scale on the paper's own sine road (`seed1.make_scenario`'s), the test on
+    sensor's noise scale on the paper's own sine road (`quarter_car.make_scenario`'s), the test on
     which the paper set its instability limit."""
-    parameters = seed1.default_uncertainty().parameters
+    parameters = quarter_car.default_uncertainty().parameters
     return jarc.Uncertainty(
         {name: d for name, d in parameters.items() if not name.startswith("road.")},
         label="seed1 sine-road test",
@@ -29,9 +29,9 @@ def quarter_car_shifted_uncertainty() -> jarc.Uncertainty:
     """A harsher world than the training's, for a report and never a gate: ISO 8608 classes C
     and D (an average to a poor minor road) at 10-30 m/s, and a valve 20-60 % slower than the
     nominal (the lag that destabilises the one-state ARC), the rest of the plant's spread as
-    in `seed1.default_uncertainty`."""
-    parameters = dict(seed1.default_uncertainty().parameters)
-    tau = float(seed1.make_plant(seed1.Seed1Setup()).servo_valve_time_constant)
+    in `quarter_car.default_uncertainty`."""
+    parameters = dict(quarter_car.default_uncertainty().parameters)
+    tau = float(quarter_car.make_plant(quarter_car.QuarterCarSetup()).servo_valve_time_constant)
     parameters["road.roughness"] = jarc.iso8608_class_mix(("C", "D"))
     parameters["plant.servo_valve_time_constant"] = jarc.Uniform(1.2 * tau, 1.6 * tau)
     return jarc.Uncertainty(parameters, label="seed1 shifted: ISO C-D roads, slower valve")
@@ -46,13 +46,13 @@ def quarter_car_objective(
     indicator_limit: float = INDICATOR_LIMIT,
     saturation_limit: float = SATURATION_LIMIT,
 ) -> Objective:
-    """Seed 1's tuning objective for `controller` (a `seed1.MONTECARLO_CONTROLLERS` name):
+    """Seed 1's tuning objective for `controller` (a `quarter_car.MONTECARLO_CONTROLLERS` name):
 
     - the term: force tracking, `force_error_std` over 100 N, under `risk` over the training
-      members (random ISO 8608 roads and the plant's spread, `seed1.default_uncertainty`);
+      members (random ISO 8608 roads and the plant's spread, `quarter_car.default_uncertainty`);
     - on the training members: `current_saturation_fraction` <= `saturation_limit` (its mean);
     - a `Certification` on the paper's test: `test_members` members of the sine road of
-      `seed1.make_scenario` (`horizon` s) under `quarter_car_test_uncertainty`, whose
+      `quarter_car.make_scenario` (`horizon` s) under `quarter_car_test_uncertainty`, whose
       `indicator_mean` must average at most `indicator_limit` (2.5 N, the paper's Fig. 16
       criterion).
 
@@ -66,8 +66,8 @@ def quarter_car_objective(
     saturated current (0.05-0.9 of the samples, measured) and a force error near its
     indicator, which the saturation limit and the tracking term price.
     """
-    kind = seed1.MONTECARLO_CONTROLLERS.get(controller, controller)
-    scenario, _ = seed1.make_scenario(kind, horizon=horizon)
+    kind = quarter_car.MONTECARLO_CONTROLLERS.get(controller, controller)
+    scenario, _ = quarter_car.make_scenario(kind, horizon=horizon)
     test = Certification(
         scenario=scenario,
         uncertainty=quarter_car_test_uncertainty(),
@@ -83,7 +83,7 @@ def quarter_car_objective(
 
 
 def quarter_car_space(controller: str = "one-state") -> GainSpace:
-    """The default gain space of seed 1's `controller` (a `seed1.MONTECARLO_CONTROLLERS` name
+    """The default gain space of seed 1's `controller` (a `quarter_car.MONTECARLO_CONTROLLERS` name
     or its study kind): `GainSpace.default_one_state()` for the one-state ARC and for the
     valve cancellation (whose gains are the one-state ARC's: the filter's time constant and
     speed-up are leaves of the wrapper, not gains), `GainSpace.default_two_state()` for the
@@ -94,11 +94,11 @@ def quarter_car_space(controller: str = "one-state") -> GainSpace:
         "two_state": GainSpace.default_two_state,
         "epsilon_adaptation": GainSpace.default_eps_adaptive,
     }
-    kind = seed1.MONTECARLO_CONTROLLERS.get(controller, controller)
+    kind = quarter_car.MONTECARLO_CONTROLLERS.get(controller, controller)
     if kind not in spaces:
         raise ValueError(
             f"controller {controller!r}: no default gain space; seed 1's controllers are "
-            f"{sorted(seed1.MONTECARLO_CONTROLLERS)} (or build one with "
+            f"{sorted(quarter_car.MONTECARLO_CONTROLLERS)} (or build one with "
             "tuning.GainSpace.from_bounds)"
         )
     return spaces[kind]()

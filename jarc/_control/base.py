@@ -4,7 +4,7 @@ import abc
 
 import equinox as eqx
 
-from .._custom_types import Array, Key
+from .._core.custom_types import Array, Key
 
 
 class AbstractController(eqx.Module):

@@ -17,9 +17,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._custom_types import Array, Key, Scalar, ScalarLike
-from .._engine.numerics import leaf, safe_sqrt
-from .._engine.validation import _concrete, check_in_range, check_nonnegative, check_positive
+from .._core.custom_types import Array, Key, Scalar, ScalarLike
+from .._core.numerics import leaf, safe_sqrt
+from .._core.validation import _concrete, check_in_range, check_nonnegative, check_positive
 from .._plants.cylinder import SingleRodCylinder, smooth_sign
 from .base import AbstractController
 from .triggers import (

@@ -6,9 +6,9 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.signal
 
-from .._custom_types import Array, Float
-from .._engine.numerics import safe_sqrt
-from .._engine.validation import check_in_range, check_positive
+from .._core.custom_types import Array, Float
+from .._core.numerics import safe_sqrt
+from .._core.validation import check_in_range, check_positive
 
 
 def zoh_discretize(a, b, sample_period):

@@ -3,7 +3,7 @@
 import jax
 import jax.numpy as jnp
 
-from .._custom_types import Array, Float
+from .._core.custom_types import Array, Float
 
 
 #: The paper's LQ gain for $X = [x_w - x_r, \dot x_w, x_c - x_w, \dot x_c]$ (N/m, N s/m, N/m, N s/m).

@@ -3,7 +3,7 @@
 import jax.numpy as jnp
 import numpy as np
 
-from .._custom_types import Array, Float
+from .._core.custom_types import Array, Float
 from .._plants.quarter_car import QuarterCar
 from .lq import _lyapunov
 from .one_state import EPS_FLOOR, ARCGains, ForceModel

@@ -11,7 +11,7 @@ flags into per-rollout counts and inter-event statistics (Theorem 1: no Zeno beh
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._custom_types import Array, Key, Scalar
+from .._core.custom_types import Array, Key, Scalar
 from .._signals.network import (
     AbstractNetwork,
     ConstantOccupation,

@@ -3,9 +3,9 @@
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._custom_types import Array, Float, Scalar, ScalarLike
-from .._engine.numerics import leaf, safe_sqrt
-from .._engine.validation import check_finite, check_nonnegative, check_positive, check_tree_finite
+from .._core.custom_types import Array, Float, Scalar, ScalarLike
+from .._core.numerics import leaf, safe_sqrt
+from .._core.validation import check_finite, check_nonnegative, check_positive, check_tree_finite
 from .._plants.quarter_car import QuarterCar
 from .base import AbstractController
 from .filters import DesiredForceFilter

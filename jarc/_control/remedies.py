@@ -5,9 +5,9 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .._custom_types import Array, Float, Int, Scalar, ScalarLike
-from .._engine.numerics import leaf, safe_sqrt
-from .._engine.validation import (
+from .._core.custom_types import Array, Float, Int, Scalar, ScalarLike
+from .._core.numerics import leaf, safe_sqrt
+from .._core.validation import (
     _concrete,
     check_finite,
     check_nonnegative,

@@ -41,9 +41,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._custom_types import Array, Bool, Int, Scalar, ScalarLike
-from .._engine.numerics import leaf
-from .._engine.validation import _concrete, check_positive
+from .._core.custom_types import Array, Bool, Int, Scalar, ScalarLike
+from .._core.numerics import leaf
+from .._core.validation import _concrete, check_positive
 
 
 if TYPE_CHECKING:

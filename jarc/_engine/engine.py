@@ -7,13 +7,13 @@ import jax.numpy as jnp
 import jax.tree_util as jtu
 
 from .._control.base import AbstractController
-from .._custom_types import Array, Bool, Float, Key
+from .._core.custom_types import Array, Bool, Float, Key
+from .._core.validation import check_finite, num_samples
 from .._plants.base import AbstractPlant
 from .._signals.base import AbstractExogenous, AbstractReference
 from .._signals.hardware import CurrentDriver, SensorChain
 from .adjoint import rk4_adjoint_integrate
 from .solver import FusedRK4, integrate_fixed
-from .validation import check_finite, num_samples
 
 
 class Rollout(eqx.Module):

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import jax.tree_util as jtu
 import numpy as np
 
-from .._custom_types import Key
+from .._core.custom_types import Key
 from .._engine.batch import batch_map
 from .scenario import Scenario
 from .statistics import summarize, worst_members

@@ -6,9 +6,9 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._control.base import AbstractController
-from .._custom_types import Array, Key
+from .._core.custom_types import Array, Key
+from .._core.validation import check_positive, num_samples
 from .._engine.engine import Rollout, simulate, validate
-from .._engine.validation import check_positive, num_samples
 from .._metrics import (
     current_saturation_fraction,
     cylinder_metrics,

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._custom_types import Array, Key
+from .._core.custom_types import Array, Key
 from .._signals.roads import ISO8608_CLASSES
 from .scenario import Scenario
 

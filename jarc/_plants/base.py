@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._custom_types import Array, Float, Input, State
+from .._core.custom_types import Array, Float, Input, State
 
 
 class AbstractPlant(eqx.Module):

@@ -8,9 +8,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._custom_types import Array, Input, ScalarLike, State
-from .._engine.numerics import leaf, safe_sqrt
-from .._engine.validation import check_finite, check_nonnegative, check_positive
+from .._core.custom_types import Array, Input, ScalarLike, State
+from .._core.numerics import leaf, safe_sqrt
+from .._core.validation import check_finite, check_nonnegative, check_positive
 from .base import AbstractPlant
 
 

@@ -4,9 +4,9 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .._custom_types import Array, Float, ScalarLike
-from .._engine.numerics import leaf, quantize
-from .._engine.validation import check_nonnegative, check_positive
+from .._core.custom_types import Array, Float, ScalarLike
+from .._core.numerics import leaf, quantize
+from .._core.validation import check_nonnegative, check_positive
 
 
 class SensorChain(eqx.Module):

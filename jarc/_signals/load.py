@@ -2,9 +2,9 @@
 
 import jax.numpy as jnp
 
-from .._custom_types import Array, ScalarLike
-from .._engine.numerics import leaf
-from .._engine.validation import check_finite, check_nonnegative
+from .._core.custom_types import Array, ScalarLike
+from .._core.numerics import leaf
+from .._core.validation import check_finite, check_nonnegative
 from .base import AbstractExogenous
 
 

@@ -17,9 +17,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._custom_types import Array, Bool, Int, ScalarLike
-from .._engine.numerics import leaf
-from .._engine.validation import check_in_range, check_positive
+from .._core.custom_types import Array, Bool, Int, ScalarLike
+from .._core.numerics import leaf
+from .._core.validation import check_in_range, check_positive
 
 
 class OccupationSchedule(eqx.Module):

@@ -6,9 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._custom_types import Array, ScalarLike
-from .._engine.numerics import leaf
-from .._engine.validation import _concrete, check_finite, check_nonnegative, check_positive
+from .._core.custom_types import Array, ScalarLike
+from .._core.numerics import leaf
+from .._core.validation import _concrete, check_finite, check_nonnegative, check_positive
 from .base import AbstractReference
 
 

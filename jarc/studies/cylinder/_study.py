@@ -2,7 +2,7 @@
 with unlimited and rate-capped bandwidth), Zeno statistics, and the paper's claims as checks
 (Chen et al., IEEE TSMC 2025; sheet `seed2-model.md`).
 
-Everything is a function of a `Seed2Setup` (the documented [A] choices of the sheet) and a key.
+Everything is a function of a `CylinderSetup` (the documented [A] choices of the sheet) and a key.
 Each claim function returns `{"holds": bool, "measured": {...}, "paper": {...}}`.
 
 "Better tracking" is decided on the three metrics of Table I: $\\|z_1\\|_1 = \\int|z_1|dt$,
@@ -73,7 +73,7 @@ DECIDING_METRICS = ("l1_mm_s", "l2sq_mm2_s", "max_mm")
 
 
 @dataclasses.dataclass(frozen=True)
-class Seed2Setup:
+class CylinderSetup:
     """Calibration of the seed 2 study; every field is a sheet [A] default unless marked.
 
     - `gamma`: `"paper"` (the printed $\\Gamma$ [P], default) or `"tamed"`
@@ -120,18 +120,18 @@ class Seed2Setup:
 
     def __post_init__(self):
         if self.gamma not in ("paper", "tamed"):
-            raise ValueError(f"Seed2Setup.gamma must be 'paper' or 'tamed', got {self.gamma!r}")
-        check_positive("Seed2Setup.horizon", self.horizon, "s")
-        check_positive("Seed2Setup.sample_period", self.sample_period, "s")
-        check_positive("Seed2Setup.plant_step", self.plant_step, "s")
-        check_positive("Seed2Setup.rate_cap", self.rate_cap, "updates/s")
-        check_positive("Seed2Setup.rate_cap_sensitivity", list(self.rate_cap_sensitivity),
+            raise ValueError(f"CylinderSetup.gamma must be 'paper' or 'tamed', got {self.gamma!r}")
+        check_positive("CylinderSetup.horizon", self.horizon, "s")
+        check_positive("CylinderSetup.sample_period", self.sample_period, "s")
+        check_positive("CylinderSetup.plant_step", self.plant_step, "s")
+        check_positive("CylinderSetup.rate_cap", self.rate_cap, "updates/s")
+        check_positive("CylinderSetup.rate_cap_sensitivity", list(self.rate_cap_sensitivity),
                        "updates/s")  # fmt: skip
-        check_in_range("Seed2Setup.exp2_occupation", self.exp2_occupation, 0.0, 100.0, "%")
-        check_in_range("Seed2Setup.exp1_levels", list(self.exp1_levels), 0.0, 100.0, "%")
-        check_nonnegative("Seed2Setup.noise_std", list(self.noise_std), "(m, m/s, Pa, Pa)")
+        check_in_range("CylinderSetup.exp2_occupation", self.exp2_occupation, 0.0, 100.0, "%")
+        check_in_range("CylinderSetup.exp1_levels", list(self.exp1_levels), 0.0, 100.0, "%")
+        check_nonnegative("CylinderSetup.noise_std", list(self.noise_std), "(m, m/s, Pa, Pa)")
 
-    def shortened(self, horizon: float) -> "Seed2Setup":
+    def shortened(self, horizon: float) -> "CylinderSetup":
         """The same setup over `horizon` s, the Exp. 1 congestion starting at half of it."""
         return dataclasses.replace(
             self, horizon=horizon, exp1_switch_time=horizon / 2.0,
@@ -142,7 +142,7 @@ class Seed2Setup:
 # --- scenario builders -----------------------------------------------------------------------
 
 
-def make_plant(setup: Seed2Setup | None = None) -> SingleRodCylinder:
+def make_plant(setup: CylinderSetup | None = None) -> SingleRodCylinder:
     """The sheet's mismatched true plant (`SingleRodCylinder.true_plant()`)."""
     del setup
     return SingleRodCylinder.true_plant()
@@ -157,7 +157,7 @@ def make_reference(experiment: int) -> SCurveReference:
     raise ValueError(f"experiment must be 1 or 2, got {experiment!r}")
 
 
-def make_sensor(setup: Seed2Setup) -> SensorChain:
+def make_sensor(setup: CylinderSetup) -> SensorChain:
     """Ideal 4-channel sensors, or with white noise of `setup.noise_std` (no lag, no ADC)."""
     names = ("position", "velocity", "p1", "p2")
     if not setup.sensor_noise:
@@ -206,7 +206,7 @@ _TRIGGERS = {
 }
 
 
-def make_controller(kind: str, setup: Seed2Setup, network, *, sample_period=None,
+def make_controller(kind: str, setup: CylinderSetup, network, *, sample_period=None,
                     occupation=None) -> NetworkedController:  # fmt: skip
     """`kind` in `"rc"`, `"arc"` (time-triggered, Yao 2000), `"etarc"`, `"c1"`, `"c2"`,
     wrapped with `network` (whose `sample_period` must match)."""
@@ -233,7 +233,7 @@ def _simulate(plant, controller, gains, load, reference, setup, key, horizon, su
     )  # fmt: skip
 
 
-def exp2_batch(kind: str, setup: Seed2Setup, rate_caps, gammas=("tamed",), keys=None,
+def exp2_batch(kind: str, setup: CylinderSetup, rate_caps, gammas=("tamed",), keys=None,
                horizon=None, sample_period=None, occupation=None) -> Rollout:  # fmt: skip
     """Exp. 2 rollouts of controller `kind` under `RateCap(max_rate)` for every combination
     of `rate_caps` (updates/s; `UNLIMITED_RATE` for the infinite-bandwidth rows), `gammas`
@@ -268,7 +268,7 @@ def exp2_batch(kind: str, setup: Seed2Setup, rate_caps, gammas=("tamed",), keys=
     return jax.jit(functools.partial(batch_map, one, gains0))((caps, gam, ks))
 
 
-def exp1_batch(kind: str, setup: Seed2Setup, gammas=("tamed",), keys=None,
+def exp1_batch(kind: str, setup: CylinderSetup, gammas=("tamed",), keys=None,
                horizon=None) -> Rollout:  # fmt: skip
     """Exp. 1 rollouts of `kind` (`"c1"` or `"c2"`) over `CongestionDropout` with the
     idle/congested schedule, batched over `gammas` x `keys`."""
@@ -456,7 +456,7 @@ def claim_no_zeno(coarse: dict, fine: dict, coarse_period: float, fine_period: f
 __all__ = [
     "DECIDING_METRICS",
     "PAPER_TABLE1",
-    "Seed2Setup",
+    "CylinderSetup",
     "UNLIMITED_RATE",
     "better",
     "claim_etarc_below_cap",
@@ -489,7 +489,7 @@ MONTECARLO_CONTROLLERS = ("rc", "arc", "etarc", "c1", "c2")
 def make_network(spec: str, sample_period: float):
     """A network from its command-line name: `"ideal"`, `"ratecap:R"` (a `RateCap` at R
     updates/s, stochastic drops) or `"congestion"` (`CongestionDropout` with the Exp. 1
-    idle/congested schedule of `Seed2Setup`)."""
+    idle/congested schedule of `CylinderSetup`)."""
     from jarc import IdealNetwork
 
     if spec == "ideal":
@@ -499,7 +499,7 @@ def make_network(spec: str, sample_period: float):
         check_positive("network rate cap", rate, "updates/s")
         return RateCap(sample_period=sample_period, max_rate=rate)
     if spec == "congestion":
-        setup = Seed2Setup()
+        setup = CylinderSetup()
         schedule = OccupationSchedule((0.0, float(setup.exp1_switch_time)),
                                       tuple(float(v) for v in setup.exp1_levels))  # fmt: skip
         return CongestionDropout(sample_period=sample_period, occupation_schedule=schedule)
@@ -516,7 +516,7 @@ def _equilibrium_start(scenario):
 
 def make_scenario(
     kind: str = "etarc",
-    setup: Seed2Setup = Seed2Setup(),
+    setup: CylinderSetup = CylinderSetup(),
     *,
     network: str = "ideal",
     experiment: int = 2,

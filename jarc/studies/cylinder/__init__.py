@@ -9,7 +9,7 @@ from ._study import (
     MONTECARLO_CONTROLLERS as MONTECARLO_CONTROLLERS,
     PAPER_TABLE1 as PAPER_TABLE1,
     UNLIMITED_RATE as UNLIMITED_RATE,
-    Seed2Setup as Seed2Setup,
+    CylinderSetup as CylinderSetup,
     better as better,
     claim_etarc_below_cap as claim_etarc_below_cap,
     claim_exp1_congested as claim_exp1_congested,

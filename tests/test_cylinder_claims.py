@@ -12,7 +12,7 @@ import json
 
 import pytest
 
-from jarc.seeds.seed2 import CLAIM_KEYS, reproduce as reproduce_seed2
+from jarc.studies.cylinder import CLAIM_KEYS, reproduce as reproduce_seed2
 
 
 # the module fixture is expensive: its tests share one worker under `-n 2`

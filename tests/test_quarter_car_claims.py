@@ -1,7 +1,7 @@
 """Seed 1's qualitative claims (Figs. 7-16) as tests on shortened scenarios.
 
 Each test asserts the paper's claim. Where it does not hold under jarc's documented defaults
-(`seed1.Seed1Setup`), the test is `xfail(strict=True, raises=AssertionError)` with the measured
+(`quarter_car.QuarterCarSetup`), the test is `xfail(strict=True, raises=AssertionError)` with the measured
 numbers as the reason, so it documents the discrepancy and flags any change in behaviour: a claim
 that starts to hold fails the test (strict), and so does any other exception (a missing controller
 or scenario raises, it is not an expected failure).
@@ -12,10 +12,10 @@ import dataclasses
 import jax
 import pytest
 
-from jarc.seeds import seed1
+from jarc.studies import quarter_car
 
 
-SETUP = seed1.Seed1Setup().shortened(0.5)  # Figs. 7-10: 0.75 s; Figs. 12-15: 1.5 s, switch 0.5 s
+SETUP = quarter_car.QuarterCarSetup().shortened(0.5)  # Figs. 7-10: 0.75 s; Figs. 12-15: 1.5 s, switch 0.5 s
 
 
 @pytest.fixture(scope="module")
@@ -30,13 +30,13 @@ def metrics():
     "two-state ARC tracks far better (std 60 vs 257 N) but its command saturates 30 mA",
 )
 def test_two_state_less_high_frequency(metrics):
-    claim = seed1.claim_two_state_smoother(SETUP, jax.random.key(0), metrics)
+    claim = quarter_car.claim_two_state_smoother(SETUP, jax.random.key(0), metrics)
     m = claim["measured"]
     assert m["hf_rms_two_state_N"] < m["hf_rms_one_state_N"], m
 
 
 def test_cancellation_improves_tracking(metrics):
-    m = seed1.claim_cancellation_smoother(SETUP, jax.random.key(0), metrics)["measured"]
+    m = quarter_car.claim_cancellation_smoother(SETUP, jax.random.key(0), metrics)["measured"]
     assert m["std_cancellation_N"] < m["std_one_state_N"], m  # "slightly improved"
 
 
@@ -47,7 +47,7 @@ def test_cancellation_improves_tracking(metrics):
     "not 'greatly' (< 0.5x)",
 )
 def test_cancellation_reduces_high_frequency(metrics):
-    claim = seed1.claim_cancellation_smoother(SETUP, jax.random.key(0), metrics)
+    claim = quarter_car.claim_cancellation_smoother(SETUP, jax.random.key(0), metrics)
     assert claim["holds"], claim["measured"]
 
 
@@ -58,7 +58,7 @@ def test_cancellation_reduces_high_frequency(metrics):
     "in the 1.5 s run), while cancellation vibrates from the start (Ind max 69.8 N, onset 0.1 s)",
 )
 def test_large_input_one_state_unstable_cancellation_stable(metrics):
-    claim = seed1.claim_large_input_instability(SETUP, jax.random.key(0), metrics)
+    claim = quarter_car.claim_large_input_instability(SETUP, jax.random.key(0), metrics)
     assert claim["holds"], claim["measured"]
 
 
@@ -66,7 +66,7 @@ def test_epsilon_adaptation():
     # The paper's 3 s / switch at 1 s: eps needs the 2 s after the switch to come back down
     # (with a 1.5 s run the final-window std is 314 vs 306 N for eps = 60000).
     setup = dataclasses.replace(SETUP, adaptation_horizon=3.0, switch_time=1.0, final_window=1.0)
-    claim = seed1.claim_epsilon_adaptation(setup, jax.random.key(0), {})
+    claim = quarter_car.claim_epsilon_adaptation(setup, jax.random.key(0), {})
     m = claim["measured"]
     assert m["stable"], m
     assert m["epsilon_max"] > m["epsilon_initial"]
@@ -84,12 +84,12 @@ def test_epsilon_adaptation():
     "one-state",
 )
 def test_sampling_frequency_order():
-    study = seed1.sampling_study(
-        seed1.Seed1Setup(),
+    study = quarter_car.sampling_study(
+        quarter_car.QuarterCarSetup(),
         sample_rates=(400.0, 1000.0, 2000.0),
         num_candidates=16,
         horizon=0.5,
         settle=0.25,
     )
-    claim = seed1.claim_sampling_order(study)
+    claim = quarter_car.claim_sampling_order(study)
     assert claim["holds"], claim["measured"]

@@ -16,7 +16,7 @@ from ._study import (
     PAPER_TABLE1,
     TABLE1_LABELS,
     UNLIMITED_RATE,
-    Seed2Setup,
+    CylinderSetup,
     claim_etarc_below_cap,
     claim_exp1_congested,
     claim_exp1_idle,
@@ -85,7 +85,7 @@ ASSUMPTIONS = (
     ),
     (
         "Gamma",
-        "claims on the printed (paper) Gamma by default (Seed2Setup.gamma); the tamed Gamma "
+        "claims on the printed (paper) Gamma by default (CylinderSetup.gamma); the tamed Gamma "
         "(gamma2 = gamma3 = 1e-5) reported beside",
         "paper [P]; tamed: sheet 0.2 [A]",
     ),
@@ -114,9 +114,9 @@ ASSUMPTIONS = (
 )
 
 
-def quick_setup() -> Seed2Setup:
+def quick_setup() -> CylinderSetup:
     """The `--quick` smoke run: 6 s horizons, congestion from 3 s, Zeno run over 1 s."""
-    return dataclasses.replace(Seed2Setup().shortened(6.0), zeno_horizon=1.0)
+    return dataclasses.replace(CylinderSetup().shortened(6.0), zeno_horizon=1.0)
 
 
 def _other(gamma: str) -> str:
@@ -366,7 +366,7 @@ def _write_report(out, setup, table, table_other, sensitivity, exp1, zeno, claim
 
 
 def reproduce(
-    out_dir, quick: bool = False, *, setup: Seed2Setup | None = None, verbose: bool = True
+    out_dir, quick: bool = False, *, setup: CylinderSetup | None = None, verbose: bool = True
 ) -> dict:
     """Run the seed 2 study and write `out_dir/report.md`, `out_dir/metrics.json` and the
     PNG figures (Figs. 4-10 styles and an inter-event histogram).
@@ -379,7 +379,7 @@ def reproduce(
     """
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    setup = (quick_setup() if quick else Seed2Setup()) if setup is None else setup
+    setup = (quick_setup() if quick else CylinderSetup()) if setup is None else setup
     timings, figures = {}, []
     g, o = setup.gamma, _other(setup.gamma)
     key = jax.random.key(setup.seeds[0])

@@ -6,60 +6,60 @@ import jax
 import numpy as np
 import pytest
 
-from jarc.seeds import seed1
+from jarc.studies import quarter_car
 
 
 def test_sweep_rate_without_whole_samples_raises():
     with pytest.raises(ValueError, match="whole number of sample periods"):
-        seed1.sampling_study(seed1.Seed1Setup(), sample_rates=(400.0, 333.3), horizon=1.0)
+        quarter_car.sampling_study(quarter_car.QuarterCarSetup(), sample_rates=(400.0, 333.3), horizon=1.0)
 
 
 def test_sweep_rate_below_indicator_band_raises():
-    designs = seed1.candidate_designs(4, jax.random.key(0))
+    designs = quarter_car.candidate_designs(4, jax.random.key(0))
     with pytest.raises(ValueError, match="Nyquist"):
-        seed1.evaluate_designs(
-            "one_state", 250.0, designs, seed1.Seed1Setup(), horizon=1.0, settle=0.5,
+        quarter_car.evaluate_designs(
+            "one_state", 250.0, designs, quarter_car.QuarterCarSetup(), horizon=1.0, settle=0.5,
             key=jax.random.key(0),
         )  # fmt: skip
 
 
 def test_with_design_names_each_controllers_fields():
-    setup = seed1.Seed1Setup()
+    setup = quarter_car.QuarterCarSetup()
     gains = {
-        k: seed1.make_controller(k, setup, 2000.0).default_gains() for k in seed1.CONTROLLER_KINDS
+        k: quarter_car.make_controller(k, setup, 2000.0).default_gains() for k in quarter_car.CONTROLLER_KINDS
     }
-    one = seed1.with_design(gains["one_state"], p1=100.0, eps=2e4, filter_frequency=20.0)
+    one = quarter_car.with_design(gains["one_state"], p1=100.0, eps=2e4, filter_frequency=20.0)
     assert (float(one.p1), float(one.eps11), float(one.eps12)) == (100.0, 2e4, 2e4)
     assert float(one.filter_frequency) == 20.0
-    two = seed1.with_design(gains["two_state"], p1=100.0, eps=2e4, p2=300.0, delta=2e6)
+    two = quarter_car.with_design(gains["two_state"], p1=100.0, eps=2e4, p2=300.0, delta=2e6)
     assert (float(two.one_state.p1), float(two.one_state.eps11)) == (100.0, 2e4)
     assert (float(two.p2), float(two.delta)) == (300.0, 2e6)
-    canc = seed1.with_design(gains["cancellation"], eps=2e4)
+    canc = quarter_car.with_design(gains["cancellation"], eps=2e4)
     assert float(canc.eps12) == 2e4
     # the adaptation drives the inner eps11/eps12: eps sets its initial value eps0
-    ada = seed1.with_design(gains["epsilon_adaptation"], p1=100.0, eps=2e4)
+    ada = quarter_car.with_design(gains["epsilon_adaptation"], p1=100.0, eps=2e4)
     assert (float(ada.eps0), float(ada.inner.p1)) == (2e4, 100.0)
     assert float(ada.inner.eps11) == float(gains["epsilon_adaptation"].inner.eps11)
     with pytest.raises(ValueError, match="two-state ARC.*ARCGains"):
-        seed1.with_design(gains["one_state"], p2=300.0)
+        quarter_car.with_design(gains["one_state"], p2=300.0)
     with pytest.raises(TypeError, match="got QuarterCar"):
-        seed1.with_design(seed1.make_plant(setup), p1=100.0)
+        quarter_car.with_design(quarter_car.make_plant(setup), p1=100.0)
 
 
 def test_evaluate_designs_validates_every_candidate():
-    designs = seed1.candidate_designs(4, jax.random.key(0))
+    designs = quarter_car.candidate_designs(4, jax.random.key(0))
     designs = dict(designs, p1=designs["p1"].at[2].set(-1.0))
     with pytest.raises(ValueError, match="ARCGains.p1 must be > 0"):
-        seed1.evaluate_designs(
-            "one_state", 1000.0, designs, seed1.Seed1Setup(), horizon=0.3, settle=0.15,
+        quarter_car.evaluate_designs(
+            "one_state", 1000.0, designs, quarter_car.QuarterCarSetup(), horizon=0.3, settle=0.15,
             key=jax.random.key(0),
         )  # fmt: skip
 
 
 def test_candidate_designs_include_paper_design_and_ranges():
-    d = seed1.candidate_designs(64, jax.random.key(3))
+    d = quarter_car.candidate_designs(64, jax.random.key(3))
     assert float(d["p1"][0]) == 140.0 and float(d["eps"][0]) == 15000.0
-    lo, hi = seed1.SEARCH_RANGES["p1"]
+    lo, hi = quarter_car.SEARCH_RANGES["p1"]
     assert np.all((np.asarray(d["p1"][1:]) >= lo) & (np.asarray(d["p1"][1:]) <= hi))
 
 
@@ -72,15 +72,15 @@ def _brute_force(std, ind, ok, limit):
 
 
 def test_select_best_matches_brute_force_on_a_simulated_batch():
-    designs = seed1.candidate_designs(8, jax.random.key(1))
-    std, ind, ok = seed1.evaluate_designs(
-        "one_state", 1000.0, designs, seed1.Seed1Setup(), horizon=0.3, settle=0.15,
+    designs = quarter_car.candidate_designs(8, jax.random.key(1))
+    std, ind, ok = quarter_car.evaluate_designs(
+        "one_state", 1000.0, designs, quarter_car.QuarterCarSetup(), horizon=0.3, settle=0.15,
         key=jax.random.key(2), chunk=4,
     )  # fmt: skip
     assert std.shape == ind.shape == ok.shape == (8,)
     for limit in (np.median(ind), np.max(ind) + 1.0, np.min(ind)):
-        assert seed1.select_best(std, ind, ok, limit) == _brute_force(std, ind, ok, limit)
-    assert seed1.select_best(std, ind, ok, np.min(ind)) == -1  # strict: nothing below the min
+        assert quarter_car.select_best(std, ind, ok, limit) == _brute_force(std, ind, ok, limit)
+    assert quarter_car.select_best(std, ind, ok, np.min(ind)) == -1  # strict: nothing below the min
 
 
 def test_select_best_synthetic():
@@ -89,14 +89,14 @@ def test_select_best_synthetic():
         std, ind = rng.uniform(10, 100, 64), rng.uniform(0, 5, 64)
         ok = rng.uniform(size=64) > 0.2
         std[rng.integers(64)] = np.nan
-        assert seed1.select_best(std, ind, ok, 2.5) == _brute_force(std, ind, ok, 2.5)
+        assert quarter_car.select_best(std, ind, ok, 2.5) == _brute_force(std, ind, ok, 2.5)
 
 
 def test_reproduce_quick_writes_report_and_claims(tmp_path):
-    payload = seed1.reproduce(tmp_path, quick=True, verbose=False)
+    payload = quarter_car.reproduce(tmp_path, quick=True, verbose=False)
     report = (tmp_path / "report.md").read_text()
     metrics = json.loads((tmp_path / "metrics.json").read_text())
-    keys = set(seed1.CLAIM_KEYS)
+    keys = set(quarter_car.CLAIM_KEYS)
     assert set(metrics["claims"]) == keys == set(payload["claims"])
     for claim in metrics["claims"].values():
         assert isinstance(claim["holds"], bool)

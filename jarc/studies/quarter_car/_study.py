@@ -1,9 +1,9 @@
 """Seed 1 study: the scenarios of Figs. 7-15, the sampling-frequency study of Fig. 16 and the
 paper's qualitative claims as measurable checks (Chantranuwathana & Peng; sheet sections 10-12).
 
-Everything a figure needs is a function of a `Seed1Setup` (the calibration: road amplitudes,
+Everything a figure needs is a function of a `QuarterCarSetup` (the calibration: road amplitudes,
 controller model mismatch, noise, filter corner, valve time constant, horizons) and a `key`.
-`Seed1Setup()` holds the documented defaults; `Seed1Setup.paper_literal()` the printed values.
+`QuarterCarSetup()` holds the documented defaults; `QuarterCarSetup.paper_literal()` the printed values.
 Each claim function returns `{"holds": bool, "measured": {...}, "paper": {...}}`; it raises
 (it does not return `holds=False`) when a run it needs cannot be made.
 """
@@ -59,7 +59,7 @@ CONTROLLER_KINDS = ("one_state", "two_state", "cancellation", "epsilon_adaptatio
 
 
 @dataclasses.dataclass(frozen=True)
-class Seed1Setup:
+class QuarterCarSetup:
     """Calibration of the seed 1 study. Each field says the paper's value beside the default.
 
     - `road_amplitude` (m): Figs. 7-9, 16 and the second phase of Fig. 12. Paper: "0.1sin(10πt)";
@@ -113,12 +113,12 @@ class Seed1Setup:
     substep: float = 5e-5
 
     @classmethod
-    def paper_literal(cls) -> "Seed1Setup":
+    def paper_literal(cls) -> "QuarterCarSetup":
         """The printed values where the paper gives one: the 0.1 m road (and 3x it for the large
         input, the paper gives none), everything else as the defaults (which are the paper's)."""
         return cls(road_amplitude=0.1, large_road_amplitude=0.3)
 
-    def shortened(self, factor: float = 0.5) -> "Seed1Setup":
+    def shortened(self, factor: float = 0.5) -> "QuarterCarSetup":
         """Every horizon, window and switch time scaled by `factor` (for tests)."""
         return dataclasses.replace(
             self,
@@ -133,26 +133,26 @@ class Seed1Setup:
 # --- building blocks -------------------------------------------------------------------------
 
 
-def make_plant(setup: Seed1Setup) -> QuarterCar:
+def make_plant(setup: QuarterCarSetup) -> QuarterCar:
     """Table 1 quarter car with the setup's valve time constant and bulk modulus."""
     return QuarterCar(
         servo_valve_time_constant=setup.valve_time_constant, bulk_modulus=setup.bulk_modulus
     )
 
 
-def make_sensor(setup: Seed1Setup) -> SensorChain:
+def make_sensor(setup: QuarterCarSetup) -> SensorChain:
     """The sheet's sensor chain (500 Hz lag, noise, 12-bit ADC) with noise times `noise_scale`."""
     sensor = SensorChain.quarter_car(noise=setup.noise_scale > 0)
     return eqx.tree_at(lambda s: s.noise_std, sensor, sensor.noise_std * setup.noise_scale)
 
 
-def _one_state(setup: Seed1Setup, plant: QuarterCar, sample_rate: float) -> OneStateARC:
+def _one_state(setup: QuarterCarSetup, plant: QuarterCar, sample_rate: float) -> OneStateARC:
     return OneStateARC.from_plant(
         plant, sample_rate=sample_rate, k1_factor=setup.k1_factor, k3_factor=setup.k3_factor
     )
 
 
-def make_controller(kind: str, setup: Seed1Setup, sample_rate: float, plant=None):
+def make_controller(kind: str, setup: QuarterCarSetup, sample_rate: float, plant=None):
     """The controller `kind` (one of `CONTROLLER_KINDS`) at `sample_rate` Hz, with the setup's
     model mismatch."""
     plant = make_plant(setup) if plant is None else plant
@@ -216,7 +216,7 @@ def with_design(gains, *, p1=None, eps=None, p2=None, delta=None, filter_frequen
     return gains
 
 
-def substeps_for(sample_rate: float, setup: Seed1Setup) -> int:
+def substeps_for(sample_rate: float, setup: QuarterCarSetup) -> int:
     """Integrator steps per sample so that the step is at most `setup.substep`."""
     return max(1, math.ceil((1.0 / sample_rate) / setup.substep - 1e-9))
 
@@ -225,7 +225,7 @@ def substeps_for(sample_rate: float, setup: Seed1Setup) -> int:
 
 
 @dataclasses.dataclass(frozen=True)
-class Seed1Scenario:
+class FigureRun:
     """One figure's run: controller kind, rate (Hz), road, horizon (s) and constant eps (N^2/s,
     `None` keeps the controller's default)."""
 
@@ -238,7 +238,7 @@ class Seed1Scenario:
     description: str
 
 
-def scenarios(setup: Seed1Setup = Seed1Setup()) -> dict[str, Seed1Scenario]:
+def scenarios(setup: QuarterCarSetup = QuarterCarSetup()) -> dict[str, FigureRun]:
     """The runs behind Figs. 7-15 (sheet section 10).
 
     - `fig7` one-state ARC, `fig8` two-state ARC, `fig9` one-state + cancellation: base road,
@@ -254,25 +254,25 @@ def scenarios(setup: Seed1Setup = Seed1Setup()) -> dict[str, Seed1Scenario]:
     fs, fa = setup.sample_rate, setup.adaptation_sample_rate
     h, ha, e = setup.horizon, setup.adaptation_horizon, setup.eps_design
     items = [
-        Seed1Scenario("fig7", "one_state", fs, base, h, e, "one-state ARC, base road"),
-        Seed1Scenario("fig8", "two_state", fs, base, h, None, "two-state ARC, base road"),
-        Seed1Scenario("fig9", "cancellation", fs, base, h, e, "one-state + cancellation"),
-        Seed1Scenario("fig10", "cancellation", fs, large, h, e, "cancellation, large road"),
-        Seed1Scenario(
+        FigureRun("fig7", "one_state", fs, base, h, e, "one-state ARC, base road"),
+        FigureRun("fig8", "two_state", fs, base, h, None, "two-state ARC, base road"),
+        FigureRun("fig9", "cancellation", fs, base, h, e, "one-state + cancellation"),
+        FigureRun("fig10", "cancellation", fs, large, h, e, "cancellation, large road"),
+        FigureRun(
             "fig10_no_cancellation", "one_state", fs, large, h, e, "one-state, large road"
         ),
-        Seed1Scenario("fig12", "epsilon_adaptation", fa, switched, ha, None, "eps adaptation"),
-        Seed1Scenario(
+        FigureRun("fig12", "epsilon_adaptation", fa, switched, ha, None, "eps adaptation"),
+        FigureRun(
             "fig12_no_adaptation", "one_state", fa, switched, ha, e, "constant eps = 15000"
         ),
-        Seed1Scenario(
+        FigureRun(
             "fig15", "one_state", fa, switched, ha, setup.eps_conservative, "constant eps = 60000"
         ),
     ]
     return {s.name: s for s in items}
 
 
-def run_scenario(scenario: Seed1Scenario, setup: Seed1Setup, key) -> Rollout:
+def run_scenario(scenario: FigureRun, setup: QuarterCarSetup, key) -> Rollout:
     """Simulate one figure's run through its `jarc.Scenario` (`make_scenario`), jit-compiled
     once per call, with the figure's constant $\varepsilon$."""
     num_samples(scenario.horizon, scenario.sample_rate)
@@ -331,7 +331,7 @@ def instability_onset(rollout: Rollout, *, threshold: float = 20.0, settle: floa
     return jnp.minimum(onset, rollout.failure_time)
 
 
-def scenario_metrics(rollout: Rollout, setup: Seed1Setup) -> dict[str, float]:
+def scenario_metrics(rollout: Rollout, setup: QuarterCarSetup) -> dict[str, float]:
     """Numbers the claims and the report use, as Python floats."""
     settled = _after(rollout, setup.settle)
     ind = instability_indicator(rollout)
@@ -385,7 +385,7 @@ def _get(metrics, name, setup, key):
     return metrics[name]
 
 
-def claim_two_state_smoother(setup=Seed1Setup(), key=None, metrics=None):
+def claim_two_state_smoother(setup=QuarterCarSetup(), key=None, metrics=None):
     """Figs. 7 vs 8: the two-state ARC's $F_a$ has less high-frequency content than the
     one-state ARC's (RMS of $F_a$ above `setup.high_frequency_cutoff` Hz)."""
     paper = {"statement": "two-state ARC has a smoother force signal, less high frequency"}
@@ -403,7 +403,7 @@ def claim_two_state_smoother(setup=Seed1Setup(), key=None, metrics=None):
     return _claim(two["high_frequency_rms"] < one["high_frequency_rms"], measured, paper)
 
 
-def claim_cancellation_smoother(setup=Seed1Setup(), key=None, metrics=None, reduction=0.5):
+def claim_cancellation_smoother(setup=QuarterCarSetup(), key=None, metrics=None, reduction=0.5):
     """Fig. 9 vs 7: cancellation cuts the high-frequency RMS of $F_a$ to below `reduction` of
     the one-state ARC's ("greatly") and lowers the force-error std ("slightly improved")."""
     paper = {
@@ -424,7 +424,7 @@ def claim_cancellation_smoother(setup=Seed1Setup(), key=None, metrics=None, redu
     return _claim(holds, measured, paper)
 
 
-def claim_large_input_instability(setup=Seed1Setup(), key=None, metrics=None, window=(0.1, 0.5)):
+def claim_large_input_instability(setup=QuarterCarSetup(), key=None, metrics=None, window=(0.1, 0.5)):
     """Fig. 10: under the large road, the one-state ARC becomes unstable (Ind > threshold) at a
     time inside `window` s (paper: about 0.25 s) while the cancellation design never does."""
     paper = {"onset_one_state_s": 0.25, "cancellation": "stable"}
@@ -445,7 +445,7 @@ def claim_large_input_instability(setup=Seed1Setup(), key=None, metrics=None, wi
     return _claim(holds, measured, paper)
 
 
-def claim_epsilon_adaptation(setup=Seed1Setup(), key=None, metrics=None):
+def claim_epsilon_adaptation(setup=QuarterCarSetup(), key=None, metrics=None):
     """Figs. 12-15: with eps adaptation the large-input run stays stable (Ind below the
     threshold over the final window and no divergence), eps rises within 0.2 s of the
     constant-eps onset (paper ~0.25 s), falls back by at least half of its rise by the end
@@ -525,7 +525,7 @@ def evaluate_designs(
     kind: str,
     sample_rate: float,
     designs: dict,
-    setup: Seed1Setup,
+    setup: QuarterCarSetup,
     *,
     horizon: float,
     settle: float,
@@ -616,7 +616,7 @@ class SamplingStudy:
 
 
 def sampling_study(
-    setup: Seed1Setup = Seed1Setup(),
+    setup: QuarterCarSetup = QuarterCarSetup(),
     *,
     sample_rates=DEFAULT_SAMPLE_RATES,
     kinds=("one_state", "two_state", "cancellation"),
@@ -730,7 +730,7 @@ MONTECARLO_CONTROLLERS = {
 
 def make_scenario(
     kind: str = "one_state",
-    setup: Seed1Setup = Seed1Setup(),
+    setup: QuarterCarSetup = QuarterCarSetup(),
     *,
     horizon: float = 3.0,
     sample_rate: float | None = None,

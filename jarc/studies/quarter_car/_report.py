@@ -26,8 +26,8 @@ from jarc import (
 from .._report import format_value, jsonable, write_report
 from ._study import (
     DEFAULT_SAMPLE_RATES,
+    QuarterCarSetup,
     SamplingStudy,
-    Seed1Setup,
     claim_cancellation_smoother,
     claim_epsilon_adaptation,
     claim_large_input_instability,
@@ -63,15 +63,15 @@ _FIGURE_TEXT = {
 }
 
 
-def quick_setup() -> Seed1Setup:
+def quick_setup() -> QuarterCarSetup:
     """The `--quick` calibration: defaults with horizons shortened to 0.4x (smoke run)."""
-    return Seed1Setup().shortened(0.4)
+    return QuarterCarSetup().shortened(0.4)
 
 
 # --- calibration evidence --------------------------------------------------------------------
 
 
-def calibration_table(setup: Seed1Setup, key, horizon: float = 1.0, settle: float = 0.5):
+def calibration_table(setup: QuarterCarSetup, key, horizon: float = 1.0, settle: float = 0.5):
     """One batched (`jarc.batch_map`) run of the one-state ARC at `setup.sample_rate` over the
     calibration knobs (road amplitude, eps, k1/k3 mismatch, noise, F_d' corner, valve time
     constant), common random numbers from `key`; each row changes one knob from `setup`.
@@ -243,7 +243,7 @@ def _write_report(out, setup, metrics, claims, calibration, study, timings, figu
         "",
         f"Mode: {'quick (smoke run, shortened horizons)' if quick else 'full'}. "
         "Numbers are jarc's; the paper's are beside them. Claim definitions are in "
-        "`jarc/seeds/seed1/_study.py` (each `claim_*` docstring).",
+        "`jarc/studies/quarter_car/_study.py` (each `claim_*` docstring).",
         "",
         "## Claims",
         "",
@@ -304,7 +304,7 @@ def _write_report(out, setup, metrics, claims, calibration, study, timings, figu
 
 
 def reproduce(
-    out_dir, *, quick: bool = False, setup: Seed1Setup | None = None, key=None, verbose=True
+    out_dir, *, quick: bool = False, setup: QuarterCarSetup | None = None, key=None, verbose=True
 ) -> dict:
     """Run the whole seed 1 study and write `out_dir/report.md`, `out_dir/metrics.json` and the
     PNG figures (Figs. 4-6, 7, 8, 9, 10, 12-15, 16). `quick=True` shortens every horizon
@@ -315,7 +315,7 @@ def reproduce(
     """
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    setup = (quick_setup() if quick else Seed1Setup()) if setup is None else setup
+    setup = (quick_setup() if quick else QuarterCarSetup()) if setup is None else setup
     key = jax.random.key(0) if key is None else key
     timings, figures = {}, []
 

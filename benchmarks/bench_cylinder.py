@@ -41,10 +41,21 @@ def build(horizon):
 
     def engine(k3, adjoint="auto"):
         g = eqx.tree_at(lambda x: x.K3, gains, k3)
-        r = jarc.simulate(plant, ctrl, g, load, horizon=horizon, key=jax.random.key(0),
-                          sensor=jarc.SensorChain.ideal((0, 1, 2, 3)), driver=make_driver(),
-                          reference=ref, y0=y0, substeps=substeps, validate=False,
-                          adjoint=adjoint)  # fmt: skip
+        r = jarc.simulate(
+            plant,
+            ctrl,
+            g,
+            load,
+            horizon=horizon,
+            key=jax.random.key(0),
+            sensor=jarc.SensorChain.ideal((0, 1, 2, 3)),
+            driver=make_driver(),
+            reference=ref,
+            y0=y0,
+            substeps=substeps,
+            validate=False,
+            adjoint=adjoint,
+        )
         return r.states[:, 0] - ref(r.ts)[0]
 
     def fused(k3):
@@ -104,8 +115,10 @@ def main():
     z_engine = np.asarray(jax.jit(engine)(60.0))
     z_fused = np.asarray(jax.jit(fused)(60.0))
     diff = np.max(np.abs(z_engine - z_fused))
-    print(f"same tracking error: max |z1_engine - z1_fused| = {diff:.3e} m "
-          f"(max |z1| = {np.max(np.abs(z_engine)):.3e} m)")  # fmt: skip
+    print(
+        f"same tracking error: max |z1_engine - z1_fused| = {diff:.3e} m "
+        f"(max |z1| = {np.max(np.abs(z_engine)):.3e} m)"
+    )
     assert diff < 1e-9, "the two loops disagree"
     print(f"{'batch':>6} {'jarc steps/s':>14} {'fused steps/s':>14} {'jarc/fused':>11}")
     for b in args.batches:

@@ -71,8 +71,11 @@ def _run(**args):
     args = {**defaults, **args}
     out = subprocess.run(
         [sys.executable, "-c", CHILD, json.dumps(args)],
-        capture_output=True, text=True, timeout=3600, check=True,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=3600,
+        check=True,
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -84,11 +87,24 @@ def _run_processes(n, horizon, processes=2):
     procs = []
     start = time.perf_counter()
     for p in range(processes):
-        args = dict(devices=1, horizon=horizon, roads=True, chunk=256, block=128, n=n,
-                    mode="montecarlo", coordinator=f"127.0.0.1:{port}", processes=processes,
-                    process=p, out=out)  # fmt: skip
-        procs.append(subprocess.Popen([sys.executable, "-c", CHILD, json.dumps(args)],
-                                      stdout=subprocess.PIPE, text=True))  # fmt: skip
+        args = dict(
+            devices=1,
+            horizon=horizon,
+            roads=True,
+            chunk=256,
+            block=128,
+            n=n,
+            mode="montecarlo",
+            coordinator=f"127.0.0.1:{port}",
+            processes=processes,
+            process=p,
+            out=out,
+        )
+        procs.append(
+            subprocess.Popen(
+                [sys.executable, "-c", CHILD, json.dumps(args)], stdout=subprocess.PIPE, text=True
+            )
+        )
     results = [json.loads(proc.communicate()[0].strip().splitlines()[-1]) for proc in procs]
     return time.perf_counter() - start, results
 
@@ -107,15 +123,19 @@ def main():
     for roads in (True, False):
         r = _run(n=big, roads=roads)
         rows.append((f"{big} members, {'random ISO' if roads else 'sine'} roads", r))
-        print(f"   {rows[-1][0]}: {r['wall']:.1f} s, {big / r['wall']:.0f} rollouts/s, "
-              f"{r['failures']} failures, RSS {r['rss_mb']:.0f} MB")  # fmt: skip
+        print(
+            f"   {rows[-1][0]}: {r['wall']:.1f} s, {big / r['wall']:.0f} rollouts/s, "
+            f"{r['failures']} failures, RSS {r['rss_mb']:.0f} MB"
+        )
 
     print("2. montecarlo against one batch_map call over the same members")
     ref = _run(n=mid, mode="batch_map")
     mc = _run(n=mid, chunk=256)
     ratio = ref["wall"] / mc["wall"]
-    print(f"   batch_map {ref['wall']:.1f} s, montecarlo {mc['wall']:.1f} s: montecarlo throughput "
-          f"{ratio:.2f}x the single call (mean std {mc['value']:.6g} vs {ref['value']:.6g} N)")  # fmt: skip
+    print(
+        f"   batch_map {ref['wall']:.1f} s, montecarlo {mc['wall']:.1f} s: montecarlo throughput "
+        f"{ratio:.2f}x the single call (mean std {mc['value']:.6g} vs {ref['value']:.6g} N)"
+    )
 
     print("3. peak RSS at two chunk sizes")
     for chunk in (256, 2048 // scale):
@@ -126,10 +146,12 @@ def main():
     one = _run(n=mid, devices=1, chunk=256)
     two = _run(n=mid, devices=2, chunk=256)
     wall, procs = _run_processes(mid, 3.0)
-    print(f"   1 device {one['wall']:.1f} s, 2 devices {two['wall']:.1f} s "
-          f"({one['wall'] / two['wall']:.2f}x); 2 processes x 1 device {wall:.1f} s "
-          f"({one['wall'] / wall:.2f}x the 1-process 1-device run); same mean std: "
-          f"{one['value'] == two['value'] == procs[0]['value']}")  # fmt: skip
+    print(
+        f"   1 device {one['wall']:.1f} s, 2 devices {two['wall']:.1f} s "
+        f"({one['wall'] / two['wall']:.2f}x); 2 processes x 1 device {wall:.1f} s "
+        f"({one['wall'] / wall:.2f}x the 1-process 1-device run); same mean std: "
+        f"{one['value'] == two['value'] == procs[0]['value']}"
+    )
 
 
 if __name__ == "__main__":

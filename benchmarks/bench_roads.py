@@ -77,9 +77,14 @@ def build(horizon):
         def member(key):
             road_key, key = jax.random.split(key)
             r = jarc.simulate(
-                plant, controller, gains, make_road(road_key), horizon=horizon, key=key,
+                plant,
+                controller,
+                gains,
+                make_road(road_key),
+                horizon=horizon,
+                key=key,
                 validate=False,
-            )  # fmt: skip
+            )
             return jarc.quarter_car_metrics(r)["suspension_travel_rms"], r.ok
 
         return jax.jit(jax.vmap(member))

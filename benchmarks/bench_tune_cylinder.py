@@ -52,8 +52,17 @@ def reference_seconds() -> float:
 
 
 def run_cli(args, out: pathlib.Path) -> float:
-    command = [sys.executable, "-m", "jarc.cli", "tune", "cylinder", *args, "--out", str(out),
-               "--no-progress"]  # fmt: skip
+    command = [
+        sys.executable,
+        "-m",
+        "jarc.cli",
+        "tune",
+        "cylinder",
+        *args,
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     start = time.perf_counter()
     done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
     wall = time.perf_counter() - start
@@ -106,17 +115,27 @@ def default_targets(summary: dict, wall: float, unit: float) -> list:
 def pareto_targets(front: dict, wall: float, unit: float) -> list:
     hv = front["hypervolume"]
     return [
-        ("distinct front points", front["distinct_front_points"],
-         front["distinct_front_points"] >= 5),
-        ("front points dominating the paper beyond the paired intervals (weights)",
-         [front["points"][i]["weight"] for i in front["dominating_the_paper_beyond_intervals"]],
-         bool(front["dominating_the_paper_beyond_intervals"])),
-        ("hypervolume tuned / grid (mm^2 s x 1/s)",
-         f"{hv['tuned']:.4g} / {hv['grid']:.4g} (ratio {hv['tuned_over_grid']:.3g})",
-         hv["tuned"] >= hv["grid"]),
-        (f"--pareto wall, s (x the reference {unit:.1f} s)", f"{wall:.0f} ({wall / unit:.1f}x)",
-         None),
-    ]  # fmt: skip
+        (
+            "distinct front points",
+            front["distinct_front_points"],
+            front["distinct_front_points"] >= 5,
+        ),
+        (
+            "front points dominating the paper beyond the paired intervals (weights)",
+            [front["points"][i]["weight"] for i in front["dominating_the_paper_beyond_intervals"]],
+            bool(front["dominating_the_paper_beyond_intervals"]),
+        ),
+        (
+            "hypervolume tuned / grid (mm^2 s x 1/s)",
+            f"{hv['tuned']:.4g} / {hv['grid']:.4g} (ratio {hv['tuned_over_grid']:.3g})",
+            hv["tuned"] >= hv["grid"],
+        ),
+        (
+            f"--pareto wall, s (x the reference {unit:.1f} s)",
+            f"{wall:.0f} ({wall / unit:.1f}x)",
+            None,
+        ),
+    ]
 
 
 def print_targets(title: str, rows: list) -> None:
@@ -139,8 +158,9 @@ def main() -> None:
     if args.pareto:
         wall = run_cli(["--pareto", PARETO_WEIGHTS], base / "pareto")
         front = json.loads((base / "pareto" / "pareto.json").read_text())
-        print_targets(f"jarc tune cylinder --pareto {PARETO_WEIGHTS}",
-                      pareto_targets(front, wall, unit))  # fmt: skip
+        print_targets(
+            f"jarc tune cylinder --pareto {PARETO_WEIGHTS}", pareto_targets(front, wall, unit)
+        )
     print(f"\nfiles in {base}")
 
 

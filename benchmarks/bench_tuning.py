@@ -63,10 +63,19 @@ def loop_speed(steps: int, members: int) -> dict:
     stamps = []
     start = time.perf_counter()
     result = tuning.tune(
-        space, objective, scenario, uncertainty, gains, steps=steps, members=members,
-        validation_members=16, key=0, patience=steps, learning_rate=0.2,
+        space,
+        objective,
+        scenario,
+        uncertainty,
+        gains,
+        steps=steps,
+        members=members,
+        validation_members=16,
+        key=0,
+        patience=steps,
+        learning_rate=0.2,
         callback=lambda r: stamps.append(time.perf_counter()),
-    )  # fmt: skip
+    )
     wall = time.perf_counter() - start
     # the first step holds the compilation of the step and of the validation loss
     per_step = (stamps[-1] - stamps[0]) / max(len(stamps) - 1, 1)
@@ -107,8 +116,7 @@ def compare(out: pathlib.Path) -> dict:
             targets[f"CVaR no worse than {name.split(' - ')[1]} (interval)"] = (
                 paired["cvar_ci_low"] <= 0.0
             )
-    return {"wall_s": wall, "mean_ratio": mean_ratio, "cvar_ratio": cvar_ratio,
-            "targets": targets}  # fmt: skip
+    return {"wall_s": wall, "mean_ratio": mean_ratio, "cvar_ratio": cvar_ratio, "targets": targets}
 
 
 def main() -> None:
@@ -118,17 +126,21 @@ def main() -> None:
     args = parser.parse_args()
     steps, members = (20, 16) if args.quick else (100, 64)
     speed = loop_speed(steps, members)
-    print(f"1. tuning loop: {speed['steps']} steps x {speed['members']} members x 1 s on "
-          f"{speed['devices']} device(s): {speed['wall_s']:.1f} s wall (target <= 120 s), first "
-          f"step {speed['first_step_s']:.1f} s (compilation), then {speed['per_step_s']:.3f} s "
-          f"per step = {speed['step_over_forward']:.2f}x one forward batch of the same members "
-          f"({speed['forward_batch_s']:.3f} s); traces {speed['traces']} (target 1)")  # fmt: skip
+    print(
+        f"1. tuning loop: {speed['steps']} steps x {speed['members']} members x 1 s on "
+        f"{speed['devices']} device(s): {speed['wall_s']:.1f} s wall (target <= 120 s), first "
+        f"step {speed['first_step_s']:.1f} s (compilation), then {speed['per_step_s']:.3f} s "
+        f"per step = {speed['step_over_forward']:.2f}x one forward batch of the same members "
+        f"({speed['forward_batch_s']:.3f} s); traces {speed['traces']} (target 1)"
+    )
     if args.compare:
         with tempfile.TemporaryDirectory() as tmp:
             found = compare(pathlib.Path(tmp) / "tune")
-        print(f"2. jarc tune quarter-car (default): {found['wall_s']:.0f} s wall; held-out mean "
-              f"{found['mean_ratio']:.2f}x and CVaR(0.9) {found['cvar_ratio']:.2f}x lower than "
-              "the paper's gains")  # fmt: skip
+        print(
+            f"2. jarc tune quarter-car (default): {found['wall_s']:.0f} s wall; held-out mean "
+            f"{found['mean_ratio']:.2f}x and CVaR(0.9) {found['cvar_ratio']:.2f}x lower than "
+            "the paper's gains"
+        )
         for name, met in found["targets"].items():
             print(f"   {'met' if met else 'NOT met'}: {name}")
 

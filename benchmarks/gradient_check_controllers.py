@@ -38,8 +38,10 @@ def check(controller: str, members: int, seed: int, horizon: float) -> dict:
 
 def print_report(controller: str, seed: int, members: int, horizon: float, report: dict):
     windows = report["windows"]
-    print(f"\n{controller}, seed {seed}, {members} members x {horizon:g} s: loss "
-          f"{report['loss']:.5f}, {report['seconds']:.0f} s")  # fmt: skip
+    print(
+        f"\n{controller}, seed {seed}, {members} members x {horizon:g} s: loss "
+        f"{report['loss']:.5f}, {report['seconds']:.0f} s"
+    )
     head = "| gain | pathwise | smoothed | " + " | ".join(f"slope w={w:g}" for w in windows)
     head += " | " + " | ".join(f"rel. err. w={w:g}" for w in windows) + " | choose |"
     print(head)
@@ -48,8 +50,10 @@ def print_report(controller: str, seed: int, members: int, horizon: float, repor
     for j, name in enumerate(report["names"]):
         slopes = " | ".join(f"{s:.4g}" for s in report["slopes"][j])
         errors = " | ".join(f"{e:.2g}" for e in report["relative_error"]["pathwise"][j])
-        print(f"| {name} | {report['pathwise'][j]:.4g} | {report['smoothed'][j]:.4g} | "
-              f"{slopes} | {errors} | {choice[j]} |")  # fmt: skip
+        print(
+            f"| {name} | {report['pathwise'][j]:.4g} | {report['smoothed'][j]:.4g} | "
+            f"{slopes} | {errors} | {choice[j]} |"
+        )
 
 
 def main():

@@ -53,8 +53,10 @@ def check_table(horizon, gamma, members, key):
     )
     choice = tuning.choose(report)
     print(f"\n{gamma} Gamma, {horizon:g} s, {members} members (loss {report['loss']:.4g}):")
-    print("| gain | pathwise | smoothed | slope w=0.05 | slope w=0.2 | err pathwise | "
-          "err smoothed | choice |")  # fmt: skip
+    print(
+        "| gain | pathwise | smoothed | slope w=0.05 | slope w=0.2 | err pathwise | "
+        "err smoothed | choice |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for j, name in enumerate(space.names):
         errors = {
@@ -103,10 +105,16 @@ def main():
     parser.add_argument("--validation-members", type=int, default=16)
     parser.add_argument("--heldout", type=int, default=32, help="held-out members")
     parser.add_argument("--heldout-horizon", type=float, default=30.0, help="s")
-    parser.add_argument("--no-certify", action="store_true",
-                        help="drop the rate budget on the paper's Exp. 2 S-curve")  # fmt: skip
-    parser.add_argument("--full-check", action="store_true",
-                        help="also check the estimators at 1 s (tamed and printed Gamma)")  # fmt: skip
+    parser.add_argument(
+        "--no-certify",
+        action="store_true",
+        help="drop the rate budget on the paper's Exp. 2 S-curve",
+    )
+    parser.add_argument(
+        "--full-check",
+        action="store_true",
+        help="also check the estimators at 1 s (tamed and printed Gamma)",
+    )
     args = parser.parse_args()
     start = time.perf_counter()
 
@@ -127,9 +135,11 @@ def main():
         )
         exp2_rate = float(np.nanmean(exp2_draws.metrics["transmissions_per_s"]))
         test = tuning.Certification(
-            scenario=scenario, uncertainty=plant_and_load, members=4,
+            scenario=scenario,
+            uncertainty=plant_and_load,
+            members=4,
             constraints=(tuning.Constraint("transmissions_per_s", exp2_rate),),
-        )  # fmt: skip
+        )
     objective = tuning.cylinder_objective(horizon=args.horizon, rate_limit=rate, certification=test)
     print(
         f"paper design on 32 training draws at {args.horizon:g} s: l2sq_mm2_s mean "
@@ -144,18 +154,29 @@ def main():
     for horizon, gamma in checks:
         check_table(horizon, gamma, 4, key=3)
     choice = check_table(args.horizon, "tamed", 4, key=3)
-    print(f"estimator per coordinate: {dict(zip(space.names, choice))} "
-          f"[{time.perf_counter() - section:.0f} s]")  # fmt: skip
+    print(
+        f"estimator per coordinate: {dict(zip(space.names, choice))} "
+        f"[{time.perf_counter() - section:.0f} s]"
+    )
 
     section = time.perf_counter()
     result = tuning.tune(
-        space, objective, scenario, uncertainty, paper, steps=args.steps, members=args.members,
-        validation_members=args.validation_members, key=0, estimator=choice, patience=args.steps,
+        space,
+        objective,
+        scenario,
+        uncertainty,
+        paper,
+        steps=args.steps,
+        members=args.members,
+        validation_members=args.validation_members,
+        key=0,
+        estimator=choice,
+        patience=args.steps,
         callback=lambda r: print(
             f"  step {r['step']:3d}  loss {r['loss']:.4f}  |g| {r['grad_norm']:.3g}  "
             f"val {r['val_loss'] if r['val_loss'] is None else round(r['val_loss'], 4)}"
         ),
-    )  # fmt: skip
+    )
     values = space.vector_to_values(result.z)
     print(
         f"tuned (best step {result.best_step} of {len(result.history)}, validation loss "

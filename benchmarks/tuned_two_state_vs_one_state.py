@@ -47,10 +47,18 @@ def tune_controller(controller, args, tune_key, uncertainty):
     space = tuning.quarter_car_space(controller)
     objective = tuning.quarter_car_objective(controller, horizon=args.horizon)
     result = tuning.tune(
-        space, objective, scenario, uncertainty, paper, steps=args.steps, members=args.members,
-        validation_members=args.validation_members, key=tune_key,
-        learning_rate=args.learning_rate, patience=args.patience,
-    )  # fmt: skip
+        space,
+        objective,
+        scenario,
+        uncertainty,
+        paper,
+        steps=args.steps,
+        members=args.members,
+        validation_members=args.validation_members,
+        key=tune_key,
+        learning_rate=args.learning_rate,
+        patience=args.patience,
+    )
     return space, paper, result
 
 
@@ -76,9 +84,12 @@ def sine_road(controller, designs, noise_keys):
     setup = quarter_car.QuarterCarSetup()
     figure = quarter_car.scenarios(setup)["fig7" if controller == "one-state" else "fig8"]
     scenario, _ = quarter_car.make_scenario(
-        figure.kind, setup, horizon=figure.horizon, sample_rate=figure.sample_rate,
+        figure.kind,
+        setup,
+        horizon=figure.horizon,
+        sample_rate=figure.sample_rate,
         road=figure.road,
-    )  # fmt: skip
+    )
     rollout = jax.jit(lambda gains, key: scenario.rollout(gains, key))
     out = {}
     for label, gains in designs.items():
@@ -120,10 +131,12 @@ def main():
     for controller in CONTROLLERS:
         space, paper, result = tune_controller(controller, args, tune_key, uncertainty)
         tuned = {n: float(tuning.get_gain(result.gains, n)) for n in space.names}
-        print(f"\n{controller}: {len(result.history)} steps in {result.wall_time:.0f} s, "
-              f"validation loss {result.start_val_loss:.4f} -> {result.best_val_loss:.4f} "
-              f"(best step {result.best_step}, {result.skipped} skipped, stopped by "
-              f"{result.stopped})")  # fmt: skip
+        print(
+            f"\n{controller}: {len(result.history)} steps in {result.wall_time:.0f} s, "
+            f"validation loss {result.start_val_loss:.4f} -> {result.best_val_loss:.4f} "
+            f"(best step {result.best_step}, {result.skipped} skipped, stopped by "
+            f"{result.stopped})"
+        )
         print("  grad norms: " + ", ".join(f"{r['grad_norm']:.2g}" for r in result.history))
         for name, value in tuned.items():
             paper_value = float(tuning.get_gain(paper, name))
@@ -139,27 +152,37 @@ def main():
             }
         print(f"  ({time.perf_counter() - start:.0f} s so far)", flush=True)
 
-    print(f"\nheld-out: {args.heldout} members x {args.heldout_horizon:g} s of the default "
-          f"uncertainty (force_error_std, N); sine road: fig7/fig8 run, F_a RMS above 30 Hz "
-          f"and in 70-150 Hz (N), key 0 and the mean of {args.noise_keys} sensor keys")  # fmt: skip
-    print("| design | val. loss | held-out std mean | p90 | max | failures | HF>30 Hz key 0 | "
-          "HF mean | 70-150 Hz key 0 | sine std key 0 | sine std mean |")  # fmt: skip
+    print(
+        f"\nheld-out: {args.heldout} members x {args.heldout_horizon:g} s of the default "
+        f"uncertainty (force_error_std, N); sine road: fig7/fig8 run, F_a RMS above 30 Hz "
+        f"and in 70-150 Hz (N), key 0 and the mean of {args.noise_keys} sensor keys"
+    )
+    print(
+        "| design | val. loss | held-out std mean | p90 | max | failures | HF>30 Hz key 0 | "
+        "HF mean | 70-150 Hz key 0 | sine std key 0 | sine std mean |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for (controller, label), r in rows.items():
-        print(f"| {controller} {label} | {r['val_loss']:.4f} | {r['std_mean']:.2f} | "
-              f"{r['std_p90']:.2f} | {r['std_max']:.1f} | {r['failures']} | {r['sine_hf_key0']:.2f} | "
-              f"{r['sine_hf_mean']:.2f} | {r['sine_band_key0']:.2f} | {r['sine_std_key0']:.2f} | "
-              f"{r['sine_std_mean']:.2f} |")  # fmt: skip
+        print(
+            f"| {controller} {label} | {r['val_loss']:.4f} | {r['std_mean']:.2f} | "
+            f"{r['std_p90']:.2f} | {r['std_max']:.1f} | {r['failures']} | {r['sine_hf_key0']:.2f} | "
+            f"{r['sine_hf_mean']:.2f} | {r['sine_band_key0']:.2f} | {r['sine_std_key0']:.2f} | "
+            f"{r['sine_std_mean']:.2f} |"
+        )
     one, two = rows[("one-state", "tuned")], rows[("two-state", "tuned")]
     smoother = (
         two["sine_hf_key0"] < one["sine_hf_key0"] and two["sine_hf_mean"] < one["sine_hf_mean"]
     )
     tracks = two["std_mean"] < one["std_mean"]
-    print(f"\ntuned two-state smoother above 30 Hz than tuned one-state: {smoother} "
-          f"({two['sine_hf_key0']:.2f} vs {one['sine_hf_key0']:.2f} N at key 0, "
-          f"{two['sine_hf_mean']:.2f} vs {one['sine_hf_mean']:.2f} N mean)")  # fmt: skip
-    print(f"tuned two-state tracks better (held-out std): {tracks} ({two['std_mean']:.2f} vs "
-          f"{one['std_mean']:.2f} N)")  # fmt: skip
+    print(
+        f"\ntuned two-state smoother above 30 Hz than tuned one-state: {smoother} "
+        f"({two['sine_hf_key0']:.2f} vs {one['sine_hf_key0']:.2f} N at key 0, "
+        f"{two['sine_hf_mean']:.2f} vs {one['sine_hf_mean']:.2f} N mean)"
+    )
+    print(
+        f"tuned two-state tracks better (held-out std): {tracks} ({two['std_mean']:.2f} vs "
+        f"{one['std_mean']:.2f} N)"
+    )
     print(f"both: {smoother and tracks}")
     print(f"\nwall {time.perf_counter() - start:.0f} s")
 

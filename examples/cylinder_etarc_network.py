@@ -22,17 +22,27 @@ setup = cylinder.CylinderSetup()
 plant, load = jarc.SingleRodCylinder.true_plant(), jarc.LoadForce()
 reference = cylinder.make_reference(2)
 controller = jarc.NetworkedController(
-    jarc.CylinderARC(trigger=jarc.AdjustableTrigger()), jarc.RateCap(max_rate=250.0),
+    jarc.CylinderARC(trigger=jarc.AdjustableTrigger()),
+    jarc.RateCap(max_rate=250.0),
     occupation_schedule=jarc.OccupationSchedule((0.0,), (80.0,)),
-)  # fmt: skip
+)
 rollout = jarc.simulate(
-    plant, controller, jarc.CylinderARCGains.exp2(), load, horizon=horizon,
-    key=jax.random.key(0), sensor=cylinder.make_sensor(setup), driver=cylinder.make_driver(),
-    reference=reference, y0=cylinder.initial_state(plant, reference, load),
+    plant,
+    controller,
+    jarc.CylinderARCGains.exp2(),
+    load,
+    horizon=horizon,
+    key=jax.random.key(0),
+    sensor=cylinder.make_sensor(setup),
+    driver=cylinder.make_driver(),
+    reference=reference,
+    y0=cylinder.initial_state(plant, reference, load),
     substeps=cylinder.substeps_for(setup.sample_period, setup.plant_step),
-)  # fmt: skip
+)
 metrics = jarc.cylinder_metrics(rollout, reference)
 for name in ("l1_mm_s", "l2sq_mm2_s", "max_mm", "mean_abs_mm", "max_abs_u_V"):
     print(f"{name:>20}: {float(metrics[name]):.4f}")
-print(f"{'transmissions/s':>20}: {float(metrics['transmissions_per_s']):.1f} "
-      f"(dropped {float(metrics['drop_fraction']):.1%})")  # fmt: skip
+print(
+    f"{'transmissions/s':>20}: {float(metrics['transmissions_per_s']):.1f} "
+    f"(dropped {float(metrics['drop_fraction']):.1%})"
+)

@@ -30,7 +30,9 @@ space = tuning.GainSpace.from_bounds({"sigma": (1e-3, 0.9), "m": (1e-3, 1.0)})
 
 def score(gains):
     """Mean transmissions/s and mean integral of z1^2 (mm^2 s) on 32 held-out members."""
-    run = jarc.montecarlo(heldout, cylinder.default_uncertainty(), gains, n=32, key=1, progress=False)
+    run = jarc.montecarlo(
+        heldout, cylinder.default_uncertainty(), gains, n=32, key=1, progress=False
+    )
     return run.summary["transmissions_per_s_mean"], run.summary["l2sq_mm2_s_mean"]
 
 
@@ -39,8 +41,19 @@ points = []
 print(f"{'weight':>7} {'sigma':>8} {'m (V)':>8} {'rate (1/s)':>11} {'int z1^2 (mm^2 s)':>18}")
 for weight in (0.0, 0.3, 3.0):
     objective = tuning.cylinder_objective(horizon=args.horizon, communication_weight=weight)
-    result = tuning.tune(space, objective, scenario, training, paper, steps=args.steps,
-                         members=4, pairs=4, estimator="smoothed", learning_rate=0.3, key=0)  # fmt: skip
+    result = tuning.tune(
+        space,
+        objective,
+        scenario,
+        training,
+        paper,
+        steps=args.steps,
+        members=4,
+        pairs=4,
+        estimator="smoothed",
+        learning_rate=0.3,
+        key=0,
+    )
     points.append(score(result.gains))
     sigma, m = (float(tuning.get_gain(result.gains, n)) for n in ("sigma", "m"))
     print(f"{weight:7.3g} {sigma:8.4g} {m:8.4g} {points[-1][0]:11.4g} {points[-1][1]:18.4g}")
@@ -49,5 +62,7 @@ print(f"{'paper':>7} {0.02:8.4g} {0.02:8.4g} {paper_xy[0]:11.4g} {paper_xy[1]:18
 front = tuning.pareto_front(points)
 reference = [1.1 * paper_xy[0], 1.1 * paper_xy[1]]
 print(f"non-dominated: {[(0.0, 0.3, 3.0)[i] for i in front]}")
-print(f"hypervolume against 1.1x the paper design: {tuning.hypervolume_2d(points, reference):.4g}"
-      " (mm^2 s x 1/s)")  # fmt: skip
+print(
+    f"hypervolume against 1.1x the paper design: {tuning.hypervolume_2d(points, reference):.4g}"
+    " (mm^2 s x 1/s)"
+)

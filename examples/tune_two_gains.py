@@ -22,10 +22,23 @@ args = parser.parse_args()
 scenario, paper = quarter_car.make_scenario("one-state", horizon=args.horizon)
 space = tuning.GainSpace.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6)})
 objective = tuning.quarter_car_objective(horizon=args.horizon)  # tracking + the paper's test
-result = tuning.tune(space, objective, scenario, quarter_car.default_uncertainty(), paper,
-                     steps=args.steps, members=8, learning_rate=0.2, key=0)  # fmt: skip
-print(f"validation loss {result.start_val_loss:.4g} -> {result.best_val_loss:.4g} "
-      f"(step {result.best_step} of {len(result.history)}, {result.wall_time:.0f} s)")  # fmt: skip
+result = tuning.tune(
+    space,
+    objective,
+    scenario,
+    quarter_car.default_uncertainty(),
+    paper,
+    steps=args.steps,
+    members=8,
+    learning_rate=0.2,
+    key=0,
+)
+print(
+    f"validation loss {result.start_val_loss:.4g} -> {result.best_val_loss:.4g} "
+    f"(step {result.best_step} of {len(result.history)}, {result.wall_time:.0f} s)"
+)
 for name in space.names:
-    print(f"{name}: {float(tuning.get_gain(paper, name)):.5g} -> "
-          f"{float(tuning.get_gain(result.gains, name)):.5g} {tuning.unit_of(name)}")  # fmt: skip
+    print(
+        f"{name}: {float(tuning.get_gain(paper, name)):.5g} -> "
+        f"{float(tuning.get_gain(result.gains, name)):.5g} {tuning.unit_of(name)}"
+    )

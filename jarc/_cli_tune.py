@@ -140,7 +140,7 @@ def check_common(args, space, names, held_sets=None) -> list:
                     f"--risk {args.risk}: the CVaR tail (1 - {alpha:g}) x {flag} {n} holds less "
                     f"than one member; give {flag} >= {math.ceil(1.0 / (1.0 - alpha) - 1e-9)} or a "
                     "lower level"
-                )  # fmt: skip
+                )
     return baselines
 
 
@@ -230,15 +230,35 @@ def _print_paired(paired: dict, unit: str = "N") -> None:
         if p["mean_difference"] is None:
             print(f"  {name}: no member shared")
             continue
-        tail = "no tail" if p["cvar_difference"] is None else (
-            f"{p['cvar_difference']:+.3g} {unit} [{p['cvar_ci_low']:+.3g}, {p['cvar_ci_high']:+.3g}]"
+        tail = (
+            "no tail"
+            if p["cvar_difference"] is None
+            else (
+                f"{p['cvar_difference']:+.3g} {unit} [{p['cvar_ci_low']:+.3g}, {p['cvar_ci_high']:+.3g}]"
+            )
         )
-        print(f"  {name}: mean {p['mean_difference']:+.3g} {unit} [{p['mean_ci_low']:+.3g}, "
-              f"{p['mean_ci_high']:+.3g}], CVaR0.9 {tail} ({p['pairs']} pairs)")  # fmt: skip
+        print(
+            f"  {name}: mean {p['mean_difference']:+.3g} {unit} [{p['mean_ci_low']:+.3g}, "
+            f"{p['mean_ci_high']:+.3g}], CVaR0.9 {tail} ({p['pairs']} pairs)"
+        )
 
 
-def _search(args, space, names, objective, scenario, uncertainty, paper_gains, baselines, *,
-            out, tune_key, per_evaluation=0, lead=True, processes=1):  # fmt: skip
+def _search(
+    args,
+    space,
+    names,
+    objective,
+    scenario,
+    uncertainty,
+    paper_gains,
+    baselines,
+    *,
+    out,
+    tune_key,
+    per_evaluation=0,
+    lead=True,
+    processes=1,
+):
     """The shared search of `jarc tune`: the screen on the validation set (`--screen`), the
     gradient run (`tuning.tune`, checkpointed in `out`/checkpoints), then each baseline search
     on the same validation set for the tuner's wall time (or `--baseline-evaluations`).
@@ -256,46 +276,76 @@ def _search(args, space, names, objective, scenario, uncertainty, paper_gains, b
         if bar is not None:
             val = "skip" if record["val_loss"] is None else f"{record['val_loss']:.4g}"
             skipped = sum(1 for r in [record] if r["skipped"])
-            bar.set_postfix(loss=f"{record['loss']:.4g}", grad=f"{record['grad_norm']:.3g}",
-                            val=val, skipped=progress.skipped + skipped)  # fmt: skip
+            bar.set_postfix(
+                loss=f"{record['loss']:.4g}",
+                grad=f"{record['grad_norm']:.3g}",
+                val=val,
+                skipped=progress.skipped + skipped,
+            )
             progress.skipped += skipped
             bar.update(1)
 
     progress.skipped = 0
     val_loss = tuning.validation_loss(
-        space, objective, scenario, uncertainty, paper_gains, key=tune_key,
+        space,
+        objective,
+        scenario,
+        uncertainty,
+        paper_gains,
+        key=tune_key,
         validation_members=args.validation_members,
-    )  # fmt: skip
+    )
     z0 = np.asarray(space.to_vector(paper_gains))
     members_per_evaluation = args.validation_members + per_evaluation
     start_gains, screen = paper_gains, None
     if args.screen:
         # a global look before the local descent: the best of the paper's gains and --screen
         # random candidates on the validation set is the gradient's start (own key stream)
-        screen = tuning.random_search(val_loss, space, candidates=args.screen + 1,
-                                      key=args.seed + 2, z0=z0, members=members_per_evaluation)  # fmt: skip
+        screen = tuning.random_search(
+            val_loss,
+            space,
+            candidates=args.screen + 1,
+            key=args.seed + 2,
+            z0=z0,
+            members=members_per_evaluation,
+        )
         start_gains = space.from_vector(screen.best_z, paper_gains)
         if lead:
-            print(f"screened {screen.evaluations} candidates in {screen.seconds:.1f} s: start at "
-                  + ", ".join(f"{n}={float(tuning.get_gain(start_gains, n)):.5g}" for n in names),
-                  flush=True)  # fmt: skip
+            print(
+                f"screened {screen.evaluations} candidates in {screen.seconds:.1f} s: start at "
+                + ", ".join(f"{n}={float(tuning.get_gain(start_gains, n)):.5g}" for n in names),
+                flush=True,
+            )
     try:
         result = tuning.tune(
-            space, objective, scenario, uncertainty, start_gains, steps=args.steps,
-            members=args.members, validation_members=args.validation_members, key=tune_key,
-            learning_rate=args.learning_rate, checkpoint_dir=out / "checkpoints",
+            space,
+            objective,
+            scenario,
+            uncertainty,
+            start_gains,
+            steps=args.steps,
+            members=args.members,
+            validation_members=args.validation_members,
+            key=tune_key,
+            learning_rate=args.learning_rate,
+            checkpoint_dir=out / "checkpoints",
             checkpoint_every=args.checkpoint_every,
-            resume=args.resume, callback=progress, estimator=args.estimator, pairs=args.pairs,
+            resume=args.resume,
+            callback=progress,
+            estimator=args.estimator,
+            pairs=args.pairs,
             patience=getattr(args, "patience", 10),
-        )  # fmt: skip
+        )
     finally:
         if bar is not None:
             bar.close()
     if lead and result.resumed_from is not None:
         print(f"resumed from the checkpoint of step {result.resumed_from}")
     if lead and result.estimator_report is not None:
-        print("estimator per gain (check_estimators): " + ", ".join(
-            f"{n}: {e}" for n, e in zip(names, result.estimator)))  # fmt: skip
+        print(
+            "estimator per gain (check_estimators): "
+            + ", ".join(f"{n}: {e}" for n, e in zip(names, result.estimator))
+        )
     validated = sum(r["val_loss"] is not None for r in result.history)
     # rollouts per member and step: one reverse pass for pathwise coordinates, 2 pairs + 1
     # forwards for smoothed ones
@@ -326,36 +376,64 @@ def _search(args, space, names, objective, scenario, uncertainty, paper_gains, b
             limit = f"{budget:.1f} s" if budget else f"{cap} evaluations"
             print(f"baseline {name}: {limit} on the validation set", flush=True)
         if name == "random":
-            search = tuning.random_search(val_loss, space, candidates=cap, key=args.seed + 1, z0=z0,
-                                          members=members_per_evaluation, max_seconds=budget)  # fmt: skip
+            search = tuning.random_search(
+                val_loss,
+                space,
+                candidates=cap,
+                key=args.seed + 1,
+                z0=z0,
+                members=members_per_evaluation,
+                max_seconds=budget,
+            )
         elif name == "cma":
-            search = tuning.cma_search(val_loss, space, z0, budget_evaluations=cap, seed=args.seed + 1,
-                                       members=members_per_evaluation, max_seconds=budget)  # fmt: skip
+            search = tuning.cma_search(
+                val_loss,
+                space,
+                z0,
+                budget_evaluations=cap,
+                seed=args.seed + 1,
+                members=members_per_evaluation,
+                max_seconds=budget,
+            )
         else:
             side = max(2, int(math.isqrt(cap))) if args.baseline_evaluations else 8
-            search = tuning.grid_search(val_loss, space, points_per_axis=side,
-                                        members=members_per_evaluation)  # fmt: skip
+            search = tuning.grid_search(
+                val_loss, space, points_per_axis=side, members=members_per_evaluation
+            )
         searches[name] = search
-        designs[name] = (space.from_vector(search.best_z, paper_gains), search.rollouts,
-                         search.seconds, search.evaluations)  # fmt: skip
+        designs[name] = (
+            space.from_vector(search.best_z, paper_gains),
+            search.rollouts,
+            search.seconds,
+            search.evaluations,
+        )
     return result, designs, searches, val_loss, tuning_rollouts, screen
 
 
 def _tuning_record(args, result, tuning_rollouts, screen, processes=1) -> dict:
     """`summary.json`'s `tuning` object (both systems)."""
     return {
-        "steps": args.steps, "members": args.members,
-        "validation_members": args.validation_members, "horizon_s": args.horizon,
-        "learning_rate": args.learning_rate, "seed": args.seed,
+        "steps": args.steps,
+        "members": args.members,
+        "validation_members": args.validation_members,
+        "horizon_s": args.horizon,
+        "learning_rate": args.learning_rate,
+        "seed": args.seed,
         "patience": getattr(args, "patience", 10),
-        "steps_taken": len(result.history), "best_step": result.best_step,
-        "start_val_loss": result.start_val_loss, "best_val_loss": result.best_val_loss,
-        "skipped": result.skipped, "stopped": result.stopped,
-        "resumed_from": result.resumed_from, "rollouts": tuning_rollouts,
-        "seconds": result.wall_time, "traces": result.traces, "processes": processes,
+        "steps_taken": len(result.history),
+        "best_step": result.best_step,
+        "start_val_loss": result.start_val_loss,
+        "best_val_loss": result.best_val_loss,
+        "skipped": result.skipped,
+        "stopped": result.stopped,
+        "resumed_from": result.resumed_from,
+        "rollouts": tuning_rollouts,
+        "seconds": result.wall_time,
+        "traces": result.traces,
+        "processes": processes,
         "screened": 0 if screen is None else screen.evaluations,
         "screen_seconds": 0.0 if screen is None else screen.seconds,
-    }  # fmt: skip
+    }
 
 
 def _paired(runs: dict, metric: str, seed: int, run_name: str = "heldout") -> dict:
@@ -369,9 +447,12 @@ def _paired(runs: dict, metric: str, seed: int, run_name: str = "heldout") -> di
         if label != "tuned":
             other = sets[run_name]
             paired[f"tuned - {label}"] = tuning.paired_difference(
-                tuned_run.metrics[metric], other.metrics[metric], tuned_run.ok, other.ok,
+                tuned_run.metrics[metric],
+                other.metrics[metric],
+                tuned_run.ok,
+                other.ok,
                 seed=seed,
-            )  # fmt: skip
+            )
     return paired
 
 
@@ -417,29 +498,56 @@ def tune_command(args) -> dict:
     # sets', disjoint by construction
     tune_key, heldout_key = jax.random.split(jax.random.key(args.seed))
     if lead:
-        print(f"tuning {', '.join(names)} of quarter-car {args.controller}: {args.steps} steps x "
-              f"{args.members} members x {args.horizon:g} s ({args.estimator} gradient), "
-              f"validation {args.validation_members}, risk {args.risk}, "
-              f"{len(jax.local_devices())} device(s) x {jax.process_count()} process(es)")  # fmt: skip
+        print(
+            f"tuning {', '.join(names)} of quarter-car {args.controller}: {args.steps} steps x "
+            f"{args.members} members x {args.horizon:g} s ({args.estimator} gradient), "
+            f"validation {args.validation_members}, risk {args.risk}, "
+            f"{len(jax.local_devices())} device(s) x {jax.process_count()} process(es)"
+        )
     result, designs, searches, val_loss, tuning_rollouts, screen = _search(
-        args, space, names, objective, scenario, uncertainty, paper_gains, baselines, out=out,
-        tune_key=tune_key, per_evaluation=per_evaluation, lead=lead, processes=processes,
-    )  # fmt: skip
+        args,
+        space,
+        names,
+        objective,
+        scenario,
+        uncertainty,
+        paper_gains,
+        baselines,
+        out=out,
+        tune_key=tune_key,
+        per_evaluation=per_evaluation,
+        lead=lead,
+        processes=processes,
+    )
 
     test_scenario, _ = quarter_car.make_scenario(kind, horizon=args.heldout_horizon)
     sets = {
         "heldout": (heldout_scenario, uncertainty, args.heldout, heldout_key),
-        "test": (test_scenario, tuning.quarter_car_test_uncertainty(), args.test_members,
-                 jax.random.fold_in(heldout_key, 1)),
-        "shifted": (heldout_scenario, tuning.quarter_car_shifted_uncertainty(), args.heldout,
-                    jax.random.fold_in(heldout_key, 2)),
-    }  # fmt: skip
+        "test": (
+            test_scenario,
+            tuning.quarter_car_test_uncertainty(),
+            args.test_members,
+            jax.random.fold_in(heldout_key, 1),
+        ),
+        "shifted": (
+            heldout_scenario,
+            tuning.quarter_car_shifted_uncertainty(),
+            args.heldout,
+            jax.random.fold_in(heldout_key, 2),
+        ),
+    }
     runs, summaries = {}, {}
     for label, (gains, rollouts, seconds, evaluations) in designs.items():
         start = time.perf_counter()
         runs[label] = {
             name: jarc.montecarlo(
-                s, u, gains, n=n, key=k, progress=False, chunk=chunks.get(name, chunks["heldout"]),
+                s,
+                u,
+                gains,
+                n=n,
+                key=k,
+                progress=False,
+                chunk=chunks.get(name, chunks["heldout"]),
                 out=None if processes == 1 else out / "heldout" / label / name,
             )
             for name, (s, u, n, k) in sets.items()
@@ -447,9 +555,14 @@ def tune_command(args) -> dict:
         spent = time.perf_counter() - start
         held = sum(n for _, _, n, _ in sets.values())
         summaries[label] = _design_summary(
-            gains, names, runs[label], seconds=seconds + spent, rollouts=rollouts + held,
-            val_loss=val_loss(space.to_vector(gains)), evaluations=evaluations,
-        )  # fmt: skip
+            gains,
+            names,
+            runs[label],
+            seconds=seconds + spent,
+            rollouts=rollouts + held,
+            val_loss=val_loss(space.to_vector(gains)),
+            evaluations=evaluations,
+        )
     paired = _paired(runs, "force_error_std", args.seed)
     payload = {
         "system": "quarter-car",
@@ -459,14 +572,17 @@ def tune_command(args) -> dict:
         "estimator": list(result.estimator),
         "uncertainty": uncertainty.to_json(),
         "tuning": _tuning_record(args, result, tuning_rollouts, screen, processes),
-        "heldout": {"members": args.heldout, "horizon_s": args.heldout_horizon,
-                    "test_members": args.test_members,
-                    "shifted": tuning.quarter_car_shifted_uncertainty().label},
+        "heldout": {
+            "members": args.heldout,
+            "horizon_s": args.heldout_horizon,
+            "test_members": args.test_members,
+            "shifted": tuning.quarter_car_shifted_uncertainty().label,
+        },
         "baseline": summaries["paper"],
         "tuned": summaries["tuned"],
         **{name: summaries[name] for name in baselines},
         "paired": paired,
-    }  # fmt: skip
+    }
     if not lead:
         return payload
     _print_table(
@@ -478,13 +594,16 @@ def tune_command(args) -> dict:
     _print_paired(paired)
     _write_common(out, result, space, paper_gains, payload, runs, searches, "force_error_std", "N")
     _write_before_after(out, args, result, paper_gains)
-    print(f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png, "
-          f"before_after.png and heldout_ecdf.png to {out}")  # fmt: skip
+    print(
+        f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png, "
+        f"before_after.png and heldout_ecdf.png to {out}"
+    )
     return payload
 
 
-def _write_common(out: pathlib.Path, result, space, paper_gains, payload, runs, searches,
-                  metric: str, unit: str) -> None:  # fmt: skip
+def _write_common(
+    out: pathlib.Path, result, space, paper_gains, payload, runs, searches, metric: str, unit: str
+) -> None:
     """The files both systems write: gains.json, history.jsonl, summary.json, samples.npz
     (`baseline/...` for the paper's design, `<design>/<set>/...` beyond the main held-out set),
     loss.png and heldout_ecdf.png (of `metric`, in `unit`)."""
@@ -500,10 +619,13 @@ def _write_common(out: pathlib.Path, result, space, paper_gains, payload, runs, 
     (out / "summary.json").write_text(json.dumps(_jsonable(payload), indent=2))
     np.savez(
         out / "samples.npz",
-        **{f"{label if label != 'paper' else 'baseline'}{'' if s == 'heldout' else '/' + s}/{k}": v
-           for label, sets in runs.items() for s, r in sets.items()
-           for k, v in r.samples().items()},
-    )  # fmt: skip
+        **{
+            f"{label if label != 'paper' else 'baseline'}{'' if s == 'heldout' else '/' + s}/{k}": v
+            for label, sets in runs.items()
+            for s, r in sets.items()
+            for k, v in r.samples().items()
+        },
+    )
     fig, _ = tuning.plot_loss(result.history, result.start_val_loss, searches)
     fig.savefig(out / "loss.png", dpi=110)
     _close(fig)

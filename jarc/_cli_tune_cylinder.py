@@ -55,8 +55,12 @@ def _set_prefixes(sets: dict, gamma: str) -> dict:
     """The summary key prefix of each of `heldout_sets`' sets: none for the Exp. 2 S-curve on
     `--network`, `unseen_`, `ratecap250_` and, for the other Gamma than `gamma`,
     `printed_gamma_` (tuning with the tamed one) or `tamed_gamma_`."""
-    fixed = {"heldout": "", "unseen": "unseen_", "ratecap250": "ratecap250_",
-             "other_gamma": f"{_gamma_label(_other_gamma(gamma))}_gamma_"}  # fmt: skip
+    fixed = {
+        "heldout": "",
+        "unseen": "unseen_",
+        "ratecap250": "ratecap250_",
+        "other_gamma": f"{_gamma_label(_other_gamma(gamma))}_gamma_",
+    }
     return {name: fixed[name] for name in sets}
 
 
@@ -247,8 +251,11 @@ def check_cylinder_args(args):
                 "transmissions/s whatever its gains): no communication to trade; use etarc, c1 "
                 "or c2"
             )
-        if isinstance(args.grid, bool) or not isinstance(args.grid, int) or args.grid < 0 or (
-            args.grid == 1
+        if (
+            isinstance(args.grid, bool)
+            or not isinstance(args.grid, int)
+            or args.grid < 0
+            or (args.grid == 1)
         ):
             raise ValueError(
                 f"--grid must be 0 (no grid) or an integer >= 2 (values per threshold), got "
@@ -261,8 +268,12 @@ def check_cylinder_args(args):
     if args.estimator is None:
         args.estimator = "auto"
     names = list(space.names)
-    baselines = check_common(args, space, names, held_sets=(
-        ("--heldout", args.heldout), ("--validation-members", args.validation_members)))  # fmt: skip
+    baselines = check_common(
+        args,
+        space,
+        names,
+        held_sets=(("--heldout", args.heldout), ("--validation-members", args.validation_members)),
+    )
     return space, names, baselines, network, rate_limit
 
 
@@ -322,17 +333,27 @@ def heldout_sets(args, network: str, key) -> dict:
     held = scenario_on(network)
     unseen = eqx.tree_at(lambda s: s.reference, held, jarc.ReferenceFamily(**UNSEEN_REFERENCE))
     unseen = dataclasses.replace(unseen, name=f"{held.name} unseen")
-    other = jnp.asarray(jarc.PAPER_GAMMA if _other_gamma(args.gamma) == "paper" else jarc.TAMED_GAMMA)
+    other = jnp.asarray(
+        jarc.PAPER_GAMMA if _other_gamma(args.gamma) == "paper" else jarc.TAMED_GAMMA
+    )
     same = lambda gains: gains  # noqa: E731
     sets = {
         "heldout": (held, args.heldout, key, same),
         "unseen": (unseen, args.heldout, jax.random.fold_in(key, 1), same),
     }
     if network != DROP_NETWORK:
-        sets["ratecap250"] = (scenario_on(DROP_NETWORK), args.heldout, jax.random.fold_in(key, 2),
-                              same)  # fmt: skip
-    sets["other_gamma"] = (held, args.heldout, jax.random.fold_in(key, 3),
-                           lambda gains: tuning.set_gain(gains, "Gamma", other))  # fmt: skip
+        sets["ratecap250"] = (
+            scenario_on(DROP_NETWORK),
+            args.heldout,
+            jax.random.fold_in(key, 2),
+            same,
+        )
+    sets["other_gamma"] = (
+        held,
+        args.heldout,
+        jax.random.fold_in(key, 3),
+        lambda gains: tuning.set_gain(gains, "Gamma", other),
+    )
     return sets
 
 
@@ -345,8 +366,16 @@ def _score(sets: dict, gains, *, chunk: int = 256, out=None) -> dict:
 
     plant_and_load = cylinder.default_uncertainty()
     return {
-        name: jarc.montecarlo(s, plant_and_load, gains_of(gains), n=n, key=k, progress=False,
-                              chunk=chunk, out=None if out is None else out / name)  # fmt: skip
+        name: jarc.montecarlo(
+            s,
+            plant_and_load,
+            gains_of(gains),
+            n=n,
+            key=k,
+            progress=False,
+            chunk=chunk,
+            out=None if out is None else out / name,
+        )
         for name, (s, n, k, gains_of) in sets.items()
     }
 
@@ -361,12 +390,18 @@ def _shared_means(scenario, uncertainty, gains, metrics, *, n, key, out, process
     import jarc
 
     run = jarc.montecarlo(
-        scenario, uncertainty, gains, n=n, key=key, progress=False,
+        scenario,
+        uncertainty,
+        gains,
+        n=n,
+        key=key,
+        progress=False,
         chunk=_heldout_chunk(n, processes, "--validation-members"),
         out=None if processes == 1 else out,
-    )  # fmt: skip
-    values = np.array([np.nanmean(run.metrics[m]) if jax.process_index() == 0 else 0.0
-                       for m in metrics])  # fmt: skip
+    )
+    values = np.array(
+        [np.nanmean(run.metrics[m]) if jax.process_index() == 0 else 0.0 for m in metrics]
+    )
     if processes > 1:
         from jax.experimental import multihost_utils
 
@@ -403,24 +438,46 @@ def tune_cylinder_command(args) -> dict:
     if args.relaxation is not None:
         relaxation = jarc.SigmoidRelaxation(args.relaxation, straight_through=True)
     scenario, paper_gains = tuning.cylinder_scenario(
-        args.trigger, network=network, horizon=args.horizon, gamma=args.gamma,
+        args.trigger,
+        network=network,
+        horizon=args.horizon,
+        gamma=args.gamma,
         relaxation=relaxation,
-    )  # fmt: skip
+    )
     uncertainty = tuning.cylinder_training_uncertainty(args.trigger, network)
     tune_key, heldout_key = jax.random.split(jax.random.key(args.seed))
     if args.pareto:
-        return _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key,
-                       heldout_key, network, out)  # fmt: skip
+        return _pareto(
+            args,
+            space,
+            names,
+            scenario,
+            uncertainty,
+            paper_gains,
+            tune_key,
+            heldout_key,
+            network,
+            out,
+        )
     measured_rate, drop_limit = None, args.drop_value
     probe = {"n": args.validation_members, "processes": processes}
     # the budgets: the paper design's own mean rate (and drop fraction) on training draws of
     # their own key
-    wanted = [m for m, limit in (("transmissions_per_s", rate_limit),
-                                 ("drop_fraction", drop_limit)) if limit == "paper"]  # fmt: skip
+    wanted = [
+        m
+        for m, limit in (("transmissions_per_s", rate_limit), ("drop_fraction", drop_limit))
+        if limit == "paper"
+    ]
     if wanted:
-        paper_means = _shared_means(scenario, uncertainty, paper_gains, wanted,
-                                    key=jax.random.fold_in(tune_key, 7),
-                                    out=out / "probes" / "training", **probe)  # fmt: skip
+        paper_means = _shared_means(
+            scenario,
+            uncertainty,
+            paper_gains,
+            wanted,
+            key=jax.random.fold_in(tune_key, 7),
+            out=out / "probes" / "training",
+            **probe,
+        )
         if rate_limit == "paper":
             measured_rate = rate_limit = paper_means["transmissions_per_s"]
         if drop_limit == "paper":
@@ -433,19 +490,29 @@ def tune_cylinder_command(args) -> dict:
         plant_and_load = cylinder.default_uncertainty()
         certified_rate = rate_limit
         if measured_rate is not None:
-            certified_rate = _shared_means(scenario, plant_and_load, paper_gains,
-                                           ["transmissions_per_s"],
-                                           key=jax.random.fold_in(tune_key, 8),
-                                           out=out / "probes" / "exp2",
-                                           **probe)["transmissions_per_s"]  # fmt: skip
+            certified_rate = _shared_means(
+                scenario,
+                plant_and_load,
+                paper_gains,
+                ["transmissions_per_s"],
+                key=jax.random.fold_in(tune_key, 8),
+                out=out / "probes" / "exp2",
+                **probe,
+            )["transmissions_per_s"]
         certification = tuning.Certification(
-            scenario=scenario, uncertainty=plant_and_load, members=args.certify,
+            scenario=scenario,
+            uncertainty=plant_and_load,
+            members=args.certify,
             constraints=(tuning.Constraint("transmissions_per_s", certified_rate),),
-        )  # fmt: skip
+        )
     objective = tuning.cylinder_objective(
-        horizon=args.horizon, communication_weight=args.rate_weight, rate_limit=rate_limit,
-        drop_limit=drop_limit, risk=args.risk, certification=certification,
-    )  # fmt: skip
+        horizon=args.horizon,
+        communication_weight=args.rate_weight,
+        rate_limit=rate_limit,
+        drop_limit=drop_limit,
+        risk=args.risk,
+        certification=certification,
+    )
     limit_text = "none" if rate_limit is None else f"{rate_limit:.4g}/s"
     if measured_rate is not None:
         limit_text += " (the paper design's mean on the training draws)"
@@ -454,17 +521,30 @@ def tune_cylinder_command(args) -> dict:
     if drop_limit is not None:
         limit_text += f", drop fraction limit {drop_limit:.4g}"
     if lead:
-        print(f"tuning {', '.join(names)} of cylinder {args.trigger} over {args.network} "
-              f"({args.gamma} Gamma): {args.steps} steps x {args.members} members x "
-              f"{args.horizon:g} s ({args.estimator} gradient), validation "
-              f"{args.validation_members}, risk {args.risk}, rate limit {limit_text}, rate "
-              f"weight {args.rate_weight:g}, {len(jax.local_devices())} device(s) x "
-              f"{processes} process(es)", flush=True)  # fmt: skip
+        print(
+            f"tuning {', '.join(names)} of cylinder {args.trigger} over {args.network} "
+            f"({args.gamma} Gamma): {args.steps} steps x {args.members} members x "
+            f"{args.horizon:g} s ({args.estimator} gradient), validation "
+            f"{args.validation_members}, risk {args.risk}, rate limit {limit_text}, rate "
+            f"weight {args.rate_weight:g}, {len(jax.local_devices())} device(s) x "
+            f"{processes} process(es)",
+            flush=True,
+        )
     result, designs, searches, val_loss, tuning_rollouts, screen = _search(
-        args, space, names, objective, scenario, uncertainty, paper_gains, baselines, out=out,
-        tune_key=tune_key, per_evaluation=0 if certification is None else certification.members,
-        lead=lead, processes=processes,
-    )  # fmt: skip
+        args,
+        space,
+        names,
+        objective,
+        scenario,
+        uncertainty,
+        paper_gains,
+        baselines,
+        out=out,
+        tune_key=tune_key,
+        per_evaluation=0 if certification is None else certification.members,
+        lead=lead,
+        processes=processes,
+    )
 
     sets = heldout_sets(args, network, heldout_key)
     prefixes = _set_prefixes(sets, args.gamma)
@@ -472,15 +552,22 @@ def tune_cylinder_command(args) -> dict:
     runs, summaries, heldout_seconds = {}, {}, 0.0
     for label, (gains, rollouts, seconds, evaluations) in designs.items():
         start = time.perf_counter()
-        runs[label] = _score(sets, gains, chunk=chunk,
-                             out=None if processes == 1 else out / "heldout" / label)  # fmt: skip
+        runs[label] = _score(
+            sets, gains, chunk=chunk, out=None if processes == 1 else out / "heldout" / label
+        )
         spent = time.perf_counter() - start
         heldout_seconds += spent
         held = sum(n for _, n, _, _ in sets.values())
         summaries[label] = _design_summary(
-            gains, names, runs[label], prefixes, seconds=seconds + spent, rollouts=rollouts + held,
-            val_loss=val_loss(space.to_vector(gains)), evaluations=evaluations,
-        )  # fmt: skip
+            gains,
+            names,
+            runs[label],
+            prefixes,
+            seconds=seconds + spent,
+            rollouts=rollouts + held,
+            val_loss=val_loss(space.to_vector(gains)),
+            evaluations=evaluations,
+        )
     if not lead:  # process 0 holds every member and writes the files
         return {"system": "cylinder", "process": jax.process_index()}
     paired = _paired(runs, "l2sq_mm2_s", args.seed)
@@ -489,31 +576,42 @@ def tune_cylinder_command(args) -> dict:
         "trigger": args.trigger,
         "network": args.network,
         "gamma": args.gamma,
-        "relaxation": None if relaxation is None else {
-            "temperature_V": args.relaxation, "straight_through": True,
+        "relaxation": None
+        if relaxation is None
+        else {
+            "temperature_V": args.relaxation,
+            "straight_through": True,
             "note": "training only; validation, the baselines and every held-out set run the "
-                    "hard trigger (a straight-through rollout is the hard one)",
+            "hard trigger (a straight-through rollout is the hard one)",
         },
         "tuned_gains": names,
         "risk": args.risk,
         "estimator": list(result.estimator),
         "objective": {
-            "rate_limit_per_s": rate_limit, "rate_limit_from_paper": measured_rate is not None,
-            "certified_rate_per_s": certified_rate, "drop_limit": drop_limit,
+            "rate_limit_per_s": rate_limit,
+            "rate_limit_from_paper": measured_rate is not None,
+            "certified_rate_per_s": certified_rate,
+            "drop_limit": drop_limit,
             "drop_limit_from_paper": args.drop_value == "paper",
             "certification_members": 0 if certification is None else certification.members,
-            "rate_weight": args.rate_weight, "rate_scale_per_s": tuning.RATE_SCALE,
+            "rate_weight": args.rate_weight,
+            "rate_scale_per_s": tuning.RATE_SCALE,
             "l2_scale_mm2_s": tuning.L2_SCALE_PER_S * args.horizon,
         },
         "uncertainty": uncertainty.to_json(),
         "tuning": _tuning_record(args, result, tuning_rollouts, screen, processes),
         "heldout": {
-            "members": args.heldout, "horizon_s": args.heldout_horizon,
-            "reference": "the Exp. 2 S-curve", "uncertainty": held_uncertainty.to_json(),
+            "members": args.heldout,
+            "horizon_s": args.heldout_horizon,
+            "reference": "the Exp. 2 S-curve",
+            "uncertainty": held_uncertainty.to_json(),
             "unseen_reference": UNSEEN_REFERENCE,
-            "sets": {name: {"prefix": prefixes[name], "members": n}
-                     for name, (_, n, _, _) in sets.items()},
-            "drop_network": DROP_NETWORK, "other_gamma": _other_gamma(args.gamma),
+            "sets": {
+                name: {"prefix": prefixes[name], "members": n}
+                for name, (_, n, _, _) in sets.items()
+            },
+            "drop_network": DROP_NETWORK,
+            "other_gamma": _other_gamma(args.gamma),
         },
         "baseline": summaries["paper"],
         "tuned": summaries["tuned"],
@@ -522,12 +620,13 @@ def tune_cylinder_command(args) -> dict:
         "paired_transmissions_per_s": _paired(runs, "transmissions_per_s", args.seed),
         "paired_unseen": _paired(runs, "l2sq_mm2_s", args.seed, "unseen"),
         "paired_other_gamma": _paired(runs, "l2sq_mm2_s", args.seed, "other_gamma"),
-    }  # fmt: skip
+    }
     if network != "ideal":
         payload["paired_drop_fraction"] = _paired(runs, "drop_fraction", args.seed)
     if "ratecap250" in sets:
-        payload["paired_ratecap250_drop_fraction"] = _paired(runs, "drop_fraction", args.seed,
-                                                             "ratecap250")  # fmt: skip
+        payload["paired_ratecap250_drop_fraction"] = _paired(
+            runs, "drop_fraction", args.seed, "ratecap250"
+        )
     payload["timing"] = {
         "tuner_s": designs["tuned"][2],
         **{f"{name}_s": designs[name][2] for name in baselines},
@@ -560,8 +659,10 @@ def tune_cylinder_command(args) -> dict:
     timing = payload["timing"]
     print("wall time: " + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in timing.items()))
     _write_common(out, result, space, paper_gains, payload, runs, searches, "l2sq_mm2_s", "mm^2 s")
-    print(f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png and "
-          f"heldout_ecdf.png to {out}")  # fmt: skip
+    print(
+        f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png and "
+        f"heldout_ecdf.png to {out}"
+    )
     return payload
 
 
@@ -581,8 +682,9 @@ def _beyond_intervals(paired: dict) -> bool:
     return all(p["mean_ci_high"] is not None and p["mean_ci_high"] < 0 for p in paired.values())
 
 
-def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, heldout_key,
-            network, out) -> dict:  # fmt: skip
+def _pareto(
+    args, space, names, scenario, uncertainty, paper_gains, tune_key, heldout_key, network, out
+) -> dict:
     """`--pareto W1,W2,...`: one tuning run per communication weight (no rate budget), in
     increasing order, each warm-started from its neighbour's gains (at `WARM_START_RATE` x
     `--learning-rate`, with the estimator per gain the first run chose); then the `--grid` x
@@ -624,12 +726,15 @@ def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, he
 
     def versus_paper(run) -> dict:
         paired = {
-            metric: tuning.paired_difference(run.metrics[metric], paper_run.metrics[metric],
-                                             run.ok, paper_run.ok, seed=args.seed)  # fmt: skip
+            metric: tuning.paired_difference(
+                run.metrics[metric], paper_run.metrics[metric], run.ok, paper_run.ok, seed=args.seed
+            )
             for metric in axes
         }
-        return {"paired_vs_paper": paired, "dominates_paper_beyond_intervals":
-                _beyond_intervals(paired)}  # fmt: skip
+        return {
+            "paired_vs_paper": paired,
+            "dominates_paper_beyond_intervals": _beyond_intervals(paired),
+        }
 
     points, start, tuning_seconds = [], paper_gains, 0.0
     estimator, learning_rate = args.estimator, args.learning_rate
@@ -638,13 +743,23 @@ def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, he
             horizon=args.horizon, communication_weight=weight, risk=args.risk
         )
         result = tuning.tune(
-            space, objective, scenario, uncertainty, start, steps=args.steps,
-            members=args.members, validation_members=args.validation_members, key=tune_key,
-            learning_rate=learning_rate, estimator=estimator, pairs=args.pairs,
+            space,
+            objective,
+            scenario,
+            uncertainty,
+            start,
+            steps=args.steps,
+            members=args.members,
+            validation_members=args.validation_members,
+            key=tune_key,
+            learning_rate=learning_rate,
+            estimator=estimator,
+            pairs=args.pairs,
             patience=args.patience,
             checkpoint_dir=out / "checkpoints" / f"weight-{weight:g}",
-            checkpoint_every=args.checkpoint_every, resume=args.resume,
-        )  # fmt: skip
+            checkpoint_every=args.checkpoint_every,
+            resume=args.resume,
+        )
         tuning_seconds += result.wall_time
         start = result.gains  # the next weight's warm start
         # the next weights: the same estimator per gain (checked once), and a fine adjustment
@@ -652,16 +767,23 @@ def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, he
         estimator, learning_rate = result.estimator, args.learning_rate * WARM_START_RATE
         run = run_on(heldout_scenario, result.gains)
         point = {
-            "weight": weight, **point_of(run, result.gains, names), **versus_paper(run),
-            "best_val_loss": result.best_val_loss, "start_val_loss": result.start_val_loss,
-            "best_step": result.best_step, "steps_taken": len(result.history),
+            "weight": weight,
+            **point_of(run, result.gains, names),
+            **versus_paper(run),
+            "best_val_loss": result.best_val_loss,
+            "start_val_loss": result.start_val_loss,
+            "best_step": result.best_step,
+            "steps_taken": len(result.history),
             "learning_rate": args.learning_rate * (WARM_START_RATE if points else 1.0),
             "seconds": result.wall_time,
-        }  # fmt: skip
+        }
         points.append(point)
-        print(f"weight {weight:g}: l2sq_mm2_s {point['l2sq_mm2_s_mean']:.4g}, "
-              f"transmissions_per_s {point['transmissions_per_s_mean']:.4g} "
-              f"({result.wall_time:.0f} s)", flush=True)  # fmt: skip
+        print(
+            f"weight {weight:g}: l2sq_mm2_s {point['l2sq_mm2_s_mean']:.4g}, "
+            f"transmissions_per_s {point['transmissions_per_s_mean']:.4g} "
+            f"({result.wall_time:.0f} s)",
+            flush=True,
+        )
 
     grid_start = time.perf_counter()
     thresholds = [n for n in names if n in ("sigma", "m")]
@@ -680,8 +802,9 @@ def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, he
     grid_seconds = time.perf_counter() - grid_start
     others = {}
     for trigger in (t for t in _COMPARED if t != args.trigger):
-        s, gains = tuning.cylinder_scenario(trigger, network=network,
-                                            horizon=args.heldout_horizon, gamma=args.gamma)  # fmt: skip
+        s, gains = tuning.cylinder_scenario(
+            trigger, network=network, horizon=args.heldout_horizon, gamma=args.gamma
+        )
         others[trigger] = point_of(run_on(s, gains), gains, tuning.cylinder_space(trigger).names)
 
     def coordinates(rows):
@@ -699,40 +822,70 @@ def _pareto(args, space, names, scenario, uncertainty, paper_gains, tune_key, he
     distinct = len({(f"{x:.6g}", f"{y:.6g}") for x, y in (coords[i] for i in front)})
     dominating = [i for i in front if points[i]["dominates_paper_beyond_intervals"]]
     payload = {
-        "system": "cylinder", "trigger": args.trigger, "network": args.network,
-        "gamma": args.gamma, "weights": args.pareto_weights,
-        "relaxation_temperature_V": args.relaxation, "estimator": args.estimator,
-        "steps": args.steps, "patience": args.patience, "learning_rate": args.learning_rate,
+        "system": "cylinder",
+        "trigger": args.trigger,
+        "network": args.network,
+        "gamma": args.gamma,
+        "weights": args.pareto_weights,
+        "relaxation_temperature_V": args.relaxation,
+        "estimator": args.estimator,
+        "steps": args.steps,
+        "patience": args.patience,
+        "learning_rate": args.learning_rate,
         "warm_start_rate": WARM_START_RATE,
-        "rate_scale_per_s": tuning.RATE_SCALE, "axes": list(axes),
-        "heldout": {"members": args.heldout, "horizon_s": args.heldout_horizon,
-                    "reference": "the Exp. 2 S-curve", "uncertainty": held.to_json()},
-        "baseline": paper, "points": points, "non_dominated": front,
+        "rate_scale_per_s": tuning.RATE_SCALE,
+        "axes": list(axes),
+        "heldout": {
+            "members": args.heldout,
+            "horizon_s": args.heldout_horizon,
+            "reference": "the Exp. 2 S-curve",
+            "uncertainty": held.to_json(),
+        },
+        "baseline": paper,
+        "points": points,
+        "non_dominated": front,
         "distinct_front_points": distinct,
         "dominating_the_paper": [i for i in front if tuning.dominates(coords[i], paper_xy)],
         "dominating_the_paper_beyond_intervals": dominating,
-        "grid": {"points_per_axis": args.grid, "gains": thresholds, "points": grid,
-                 "non_dominated": grid_front},
-        "hypervolume": {"reference": reference, "relative_to_paper": HYPERVOLUME_REFERENCE,
-                        "tuned": hv, "grid": grid_hv,
-                        "tuned_over_grid": None if not grid_hv else hv / grid_hv},
+        "grid": {
+            "points_per_axis": args.grid,
+            "gains": thresholds,
+            "points": grid,
+            "non_dominated": grid_front,
+        },
+        "hypervolume": {
+            "reference": reference,
+            "relative_to_paper": HYPERVOLUME_REFERENCE,
+            "tuned": hv,
+            "grid": grid_hv,
+            "tuned_over_grid": None if not grid_hv else hv / grid_hv,
+        },
         "compared": others,
-        "timing": {"tuning_s": tuning_seconds, "grid_s": grid_seconds,
-                   "total_s": time.perf_counter() - began},
-    }  # fmt: skip
+        "timing": {
+            "tuning_s": tuning_seconds,
+            "grid_s": grid_seconds,
+            "total_s": time.perf_counter() - began,
+        },
+    }
     (out / "pareto.json").write_text(json.dumps(_jsonable(payload), indent=2))
     _plot_front(out / "pareto.png", args, payload, coords, grid_coords, paper_xy, reference)
     print(f"paper design: transmissions_per_s {paper_xy[0]:.4g}, l2sq_mm2_s {paper_xy[1]:.4g}")
     for trigger, row in others.items():
-        print(f"{trigger} (paper design): transmissions_per_s "
-              f"{row['transmissions_per_s_mean']:.4g}, l2sq_mm2_s {row['l2sq_mm2_s_mean']:.4g}")  # fmt: skip
-    print(f"non-dominated: weights {[points[i]['weight'] for i in front]} ({distinct} distinct); "
-          f"dominating the paper's design beyond the paired intervals: "
-          f"{[points[i]['weight'] for i in dominating]}")  # fmt: skip
+        print(
+            f"{trigger} (paper design): transmissions_per_s "
+            f"{row['transmissions_per_s_mean']:.4g}, l2sq_mm2_s {row['l2sq_mm2_s_mean']:.4g}"
+        )
+    print(
+        f"non-dominated: weights {[points[i]['weight'] for i in front]} ({distinct} distinct); "
+        f"dominating the paper's design beyond the paired intervals: "
+        f"{[points[i]['weight'] for i in dominating]}"
+    )
     if grid:
-        print(f"hypervolume against {HYPERVOLUME_REFERENCE:g}x the paper design: tuned {hv:.4g}, "
-              f"{args.grid}x{args.grid} grid {grid_hv:.4g} (mm^2 s x 1/s)"
-              + (f", ratio {hv / grid_hv:.3g}" if grid_hv else ""))  # fmt: skip
+        print(
+            f"hypervolume against {HYPERVOLUME_REFERENCE:g}x the paper design: tuned {hv:.4g}, "
+            f"{args.grid}x{args.grid} grid {grid_hv:.4g} (mm^2 s x 1/s)"
+            + (f", ratio {hv / grid_hv:.3g}" if grid_hv else "")
+        )
     print("wall time: " + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in payload["timing"].items()))
     print(f"wrote pareto.json and pareto.png to {out}")
     return payload
@@ -755,8 +908,12 @@ def _plot_front(path, args, payload, coords, grid_coords, paper_xy, reference) -
         ax.annotate(f"{point['weight']:g}", (x, y), textcoords="offset points", xytext=(4, 4))
     ax.plot(*paper_xy, "s", color="C3", label=f"paper {args.trigger}")
     for (trigger, row), marker in zip(payload["compared"].items(), "^vD<"):
-        ax.plot(row["transmissions_per_s_mean"], row["l2sq_mm2_s_mean"], marker,
-                label=f"paper {trigger}")  # fmt: skip
+        ax.plot(
+            row["transmissions_per_s_mean"],
+            row["l2sq_mm2_s_mean"],
+            marker,
+            label=f"paper {trigger}",
+        )
     ax.plot(*reference, "x", color="k", label="hypervolume reference")
     ax.set_xscale("log")
     ax.set_yscale("log")

@@ -215,32 +215,53 @@ def _add_search_flags(parser, *, risk: str, screen: int, learning_rate: float, o
     the seed, the output and the checkpoints; the defaults that differ are arguments."""
     parser.add_argument("--members", type=int, default=8, help="training members per step")
     parser.add_argument("--validation-members", type=int, default=16, help="validation members")
-    parser.add_argument("--risk", default=risk,
-                        help="mean, cvar:ALPHA or blend:WEIGHT:ALPHA over the members")  # fmt: skip
-    parser.add_argument("--pairs", type=int, default=8,
-                        help="antithetic pairs (smoothed estimator)")  # fmt: skip
-    parser.add_argument("--screen", type=int, default=screen,
-                        help="random candidates screened on the validation set; the best (or "
-                        "the paper's design) starts the gradient (0: start at the paper's)")  # fmt: skip
-    parser.add_argument("--learning-rate", type=float, default=learning_rate,
-                        help="Adam rate on log gains (relative change per step)")  # fmt: skip
-    parser.add_argument("--baseline-evaluations", type=int, default=None,
-                        help="evaluations per baseline (default: the tuner's wall time instead)")  # fmt: skip
-    parser.add_argument("--seed", type=int, default=0,
-                        help="root key of training, validation, held-out")  # fmt: skip
+    parser.add_argument(
+        "--risk", default=risk, help="mean, cvar:ALPHA or blend:WEIGHT:ALPHA over the members"
+    )
+    parser.add_argument(
+        "--pairs", type=int, default=8, help="antithetic pairs (smoothed estimator)"
+    )
+    parser.add_argument(
+        "--screen",
+        type=int,
+        default=screen,
+        help="random candidates screened on the validation set; the best (or "
+        "the paper's design) starts the gradient (0: start at the paper's)",
+    )
+    parser.add_argument(
+        "--learning-rate",
+        type=float,
+        default=learning_rate,
+        help="Adam rate on log gains (relative change per step)",
+    )
+    parser.add_argument(
+        "--baseline-evaluations",
+        type=int,
+        default=None,
+        help="evaluations per baseline (default: the tuner's wall time instead)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="root key of training, validation, held-out"
+    )
     parser.add_argument("--out", default=out, help="output directory")
     parser.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
-    parser.add_argument("--checkpoint-every", type=int, default=5,
-                        help="steps between checkpoints")  # fmt: skip
+    parser.add_argument("--checkpoint-every", type=int, default=5, help="steps between checkpoints")
 
 
 def _add_runtime_flags(parser) -> None:
     """The flags of a batch command's runtime (`_start_runtime`): CPU devices, the
     `jax.distributed` coordinator, process count and number, and the progress bar."""
-    parser.add_argument("--devices", type=int, default=None,
-                        help="CPU devices to split each batch over (default: one per core)")  # fmt: skip
-    parser.add_argument("--coordinator", default=None,
-                        help="host:port of process 0 for a multi-process run (jax.distributed)")  # fmt: skip
+    parser.add_argument(
+        "--devices",
+        type=int,
+        default=None,
+        help="CPU devices to split each batch over (default: one per core)",
+    )
+    parser.add_argument(
+        "--coordinator",
+        default=None,
+        help="host:port of process 0 for a multi-process run (jax.distributed)",
+    )
     parser.add_argument("--num-processes", type=int, default=None, help="processes in the run")
     parser.add_argument("--process-id", type=int, default=None, help="this process's number")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -321,12 +342,22 @@ def montecarlo_command(args) -> dict:
         else:
             scenario, gains = cylinder.make_scenario(name, network=args.network, horizon=horizon)
         if jax.process_index() == 0:
-            print(f"{args.system} {name}: {n} members x {horizon:g} s, {uncertainty.label or 'custom'} uncertainty, "
-                  f"{len(jax.local_devices())} device(s) x {jax.process_count()} process(es)")  # fmt: skip
+            print(
+                f"{args.system} {name}: {n} members x {horizon:g} s, {uncertainty.label or 'custom'} uncertainty, "
+                f"{len(jax.local_devices())} device(s) x {jax.process_count()} process(es)"
+            )
         result = jarc.montecarlo(
-            scenario, uncertainty, gains, n=n, key=args.seed, chunk=args.chunk, block=args.block,
-            out=out / name, resume=args.resume, progress=not args.no_progress,
-        )  # fmt: skip
+            scenario,
+            uncertainty,
+            gains,
+            n=n,
+            key=args.seed,
+            chunk=args.chunk,
+            block=args.block,
+            out=out / name,
+            resume=args.resume,
+            progress=not args.no_progress,
+        )
         results[name] = result
         summaries[name] = {
             **result.summary,
@@ -358,9 +389,11 @@ def montecarlo_command(args) -> dict:
 def _print_montecarlo_table(name, result) -> None:
     s = result.summary
     bound = "upper bound" if s.get("failure_upper_bound_only") else "95% CI"
-    print(f"\n{name}: failures {s['failures']}/{s['n']} = {s['failure_fraction']:.4g} "
-          f"({bound} [{s['failure_ci_low']:.3g}, {s['failure_ci_high']:.3g}]), "
-          f"{result.seconds:.1f} s")  # fmt: skip
+    print(
+        f"\n{name}: failures {s['failures']}/{s['n']} = {s['failure_fraction']:.4g} "
+        f"({bound} [{s['failure_ci_low']:.3g}, {s['failure_ci_high']:.3g}]), "
+        f"{result.seconds:.1f} s"
+    )
     width = max(len(m) for m in result.metrics)
     print(f"{'metric':<{width}}  {'p50':>11} {'p90':>11} {'p99':>11} {'CVaR0.9':>11} {'max':>11}")
     for metric in result.metrics:
@@ -481,8 +514,11 @@ def build_parser() -> argparse.ArgumentParser:
         m.add_argument("--n", type=int, default=None, help=f"members (default {d['n']})")
         m.add_argument("--chunk", type=int, default=256, help="members per chunk file (>= 2)")
         m.add_argument("--block", type=int, default=128, help="members per device per call")
-        m.add_argument("--controller", default=None,
-                       help=f"comma-separated controllers (default {d['controller']})")  # fmt: skip
+        m.add_argument(
+            "--controller",
+            default=None,
+            help=f"comma-separated controllers (default {d['controller']})",
+        )
         m.add_argument("--horizon", type=float, default=None, help=f"s (default {d['horizon']:g})")
         m.add_argument("--uncertainty", default="default", help="default, nominal or FILE.json")
         m.add_argument("--seed", type=int, default=0, help="key of the draws and the noise")
@@ -490,83 +526,152 @@ def build_parser() -> argparse.ArgumentParser:
         m.add_argument("--out", default=f"out/montecarlo-{system}", help="output directory")
         _add_runtime_flags(m)
         if system == "cylinder":
-            m.add_argument("--network", default="ideal",
-                           help="ideal, ratecap:RATE (updates/s) or congestion")  # fmt: skip
+            m.add_argument(
+                "--network", default="ideal", help="ideal, ratecap:RATE (updates/s) or congestion"
+            )
         m.set_defaults(func=montecarlo_command)
     tune = sub.add_parser("tune", help="robust gradient tuning of controller gains")
     tune_sub = tune.add_subparsers(dest="system", required=True)
     t = tune_sub.add_parser("quarter-car", help="seed 1 quarter car: tune the ARC's gains")
-    t.add_argument("--controller", default="one-state",
-                   help="one-state, two-state or eps-adaptive")  # fmt: skip
-    t.add_argument("--gains", default=None,
-                   help="comma-separated gains to tune (default: the controller's space)")  # fmt: skip
+    t.add_argument("--controller", default="one-state", help="one-state, two-state or eps-adaptive")
+    t.add_argument(
+        "--gains",
+        default=None,
+        help="comma-separated gains to tune (default: the controller's space)",
+    )
     t.add_argument("--steps", type=int, default=40, help="optimiser steps")
     t.add_argument("--heldout", type=int, default=512, help="held-out members (random roads)")
-    t.add_argument("--test-members", type=int, default=32,
-                   help="held-out members of the paper's sine-road test")  # fmt: skip
+    t.add_argument(
+        "--test-members",
+        type=int,
+        default=32,
+        help="held-out members of the paper's sine-road test",
+    )
     t.add_argument("--horizon", type=float, default=1.0, help="training horizon, s")
     t.add_argument("--heldout-horizon", type=float, default=3.0, help="held-out horizon, s")
-    t.add_argument("--estimator", default=None,
-                   help="pathwise, smoothed or auto (default: pathwise for one-state, whose "
-                   "gradient check passes; auto for the others)")  # fmt: skip
-    t.add_argument("--baselines", default="random,cma",
-                   help="comma-separated searches on the same validation set: random, cma, "
-                   "grid (2 gains), or none")  # fmt: skip
+    t.add_argument(
+        "--estimator",
+        default=None,
+        help="pathwise, smoothed or auto (default: pathwise for one-state, whose "
+        "gradient check passes; auto for the others)",
+    )
+    t.add_argument(
+        "--baselines",
+        default="random,cma",
+        help="comma-separated searches on the same validation set: random, cma, "
+        "grid (2 gains), or none",
+    )
     _add_search_flags(t, risk="cvar:0.75", screen=32, learning_rate=0.2, out="out/tune")
     _add_runtime_flags(t)
     t.set_defaults(func=tune_command)
     c = tune_sub.add_parser(
         "cylinder", help="seed 2 cylinder: tune the ARC's gains and the trigger's thresholds"
     )
-    c.add_argument("--trigger", default="etarc",
-                   help="etarc (k1, K2, K3, sigma, m), c1 or c2 (k1, K2, K3, m), arc or rc "
-                   "(k1, K2, K3)")  # fmt: skip
-    c.add_argument("--network", default="ideal",
-                   help="ideal, ratecap:RATE (updates/s) or congestion, optionally @PERIOD (s, "
-                   "must be the controller's 0.001)")  # fmt: skip
+    c.add_argument(
+        "--trigger",
+        default="etarc",
+        help="etarc (k1, K2, K3, sigma, m), c1 or c2 (k1, K2, K3, m), arc or rc (k1, K2, K3)",
+    )
+    c.add_argument(
+        "--network",
+        default="ideal",
+        help="ideal, ratecap:RATE (updates/s) or congestion, optionally @PERIOD (s, "
+        "must be the controller's 0.001)",
+    )
     c.add_argument("--gamma", default="tamed", help="tamed (default) or paper (the printed Gamma)")
-    c.add_argument("--relaxation", type=float, default=None, metavar="T",
-                   help="experiment: train on a straight-through trigger of temperature T (V; "
-                   "hard forward, sigmoid backward), the estimator still per gain by "
-                   "check_estimators; every reported number from the hard trigger")  # fmt: skip
-    c.add_argument("--bounds", default=None,
-                   help="NAME=LOW:HIGH,... replacing the space's default bounds (gain units)")  # fmt: skip
-    c.add_argument("--rate-limit", default="paper",
-                   help="mean transmissions/s allowed (a constraint); paper (default: the paper "
-                   "design's mean rate on training draws) or none")  # fmt: skip
-    c.add_argument("--drop-limit", default="none",
-                   help="mean drop fraction allowed (a constraint, in (0, 1]) over a network that "
-                   "drops (ratecap:R, congestion); paper (the paper design's on training draws) "
-                   "or none (default)")  # fmt: skip
-    c.add_argument("--certify", type=int, default=4,
-                   help="Exp. 2 S-curve members per evaluation that must also meet the rate "
-                   "budget (the paper design's rate there under --rate-limit paper; 0: none)")  # fmt: skip
-    c.add_argument("--rate-weight", type=float, default=0.0,
-                   help="weight of transmissions_per_s / 150 in the loss (>= 0)")  # fmt: skip
-    c.add_argument("--pareto", default=None, metavar="W1,W2,...",
-                   help="the tracking-communication front instead of one run: one tuning per "
-                   "communication weight (no rate budget), warm-started from its neighbour; "
-                   "writes pareto.json and pareto.png")  # fmt: skip
-    c.add_argument("--grid", type=int, default=8,
-                   help="with --pareto: the (sigma, m) grid's values per threshold at the paper's "
-                   "k, scored beside the front (0: none)")  # fmt: skip
-    c.add_argument("--steps", type=int, default=None,
-                   help="optimiser steps per run (default 50, 80 per weight of --pareto; a run "
-                   "stops after --patience without a better validation)")  # fmt: skip
-    c.add_argument("--patience", type=int, default=None,
-                   help="validations without improvement before a run stops (default 10, 25 "
-                   "per weight of --pareto)")  # fmt: skip
-    c.add_argument("--heldout", type=int, default=256,
-                   help="held-out members of each held-out set (the Exp. 2 S-curve, the unseen "
-                   "sinusoid, the S-curve over RateCap(250), the other Gamma)")  # fmt: skip
+    c.add_argument(
+        "--relaxation",
+        type=float,
+        default=None,
+        metavar="T",
+        help="experiment: train on a straight-through trigger of temperature T (V; "
+        "hard forward, sigmoid backward), the estimator still per gain by "
+        "check_estimators; every reported number from the hard trigger",
+    )
+    c.add_argument(
+        "--bounds",
+        default=None,
+        help="NAME=LOW:HIGH,... replacing the space's default bounds (gain units)",
+    )
+    c.add_argument(
+        "--rate-limit",
+        default="paper",
+        help="mean transmissions/s allowed (a constraint); paper (default: the paper "
+        "design's mean rate on training draws) or none",
+    )
+    c.add_argument(
+        "--drop-limit",
+        default="none",
+        help="mean drop fraction allowed (a constraint, in (0, 1]) over a network that "
+        "drops (ratecap:R, congestion); paper (the paper design's on training draws) "
+        "or none (default)",
+    )
+    c.add_argument(
+        "--certify",
+        type=int,
+        default=4,
+        help="Exp. 2 S-curve members per evaluation that must also meet the rate "
+        "budget (the paper design's rate there under --rate-limit paper; 0: none)",
+    )
+    c.add_argument(
+        "--rate-weight",
+        type=float,
+        default=0.0,
+        help="weight of transmissions_per_s / 150 in the loss (>= 0)",
+    )
+    c.add_argument(
+        "--pareto",
+        default=None,
+        metavar="W1,W2,...",
+        help="the tracking-communication front instead of one run: one tuning per "
+        "communication weight (no rate budget), warm-started from its neighbour; "
+        "writes pareto.json and pareto.png",
+    )
+    c.add_argument(
+        "--grid",
+        type=int,
+        default=8,
+        help="with --pareto: the (sigma, m) grid's values per threshold at the paper's "
+        "k, scored beside the front (0: none)",
+    )
+    c.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="optimiser steps per run (default 50, 80 per weight of --pareto; a run "
+        "stops after --patience without a better validation)",
+    )
+    c.add_argument(
+        "--patience",
+        type=int,
+        default=None,
+        help="validations without improvement before a run stops (default 10, 25 "
+        "per weight of --pareto)",
+    )
+    c.add_argument(
+        "--heldout",
+        type=int,
+        default=256,
+        help="held-out members of each held-out set (the Exp. 2 S-curve, the unseen "
+        "sinusoid, the S-curve over RateCap(250), the other Gamma)",
+    )
     c.add_argument("--horizon", type=float, default=2.0, help="training horizon, s")
-    c.add_argument("--heldout-horizon", type=float, default=30.0,
-                   help="held-out horizon, s (default: the full Exp. 2 S-curve)")  # fmt: skip
-    c.add_argument("--estimator", default=None,
-                   help="pathwise, smoothed or auto (default auto: check_estimators per gain)")  # fmt: skip
-    c.add_argument("--baselines", default="random,cma",
-                   help="comma-separated searches on the same validation set: random, cma, "
-                   "or none")  # fmt: skip
+    c.add_argument(
+        "--heldout-horizon",
+        type=float,
+        default=30.0,
+        help="held-out horizon, s (default: the full Exp. 2 S-curve)",
+    )
+    c.add_argument(
+        "--estimator",
+        default=None,
+        help="pathwise, smoothed or auto (default auto: check_estimators per gain)",
+    )
+    c.add_argument(
+        "--baselines",
+        default="random,cma",
+        help="comma-separated searches on the same validation set: random, cma, or none",
+    )
     _add_search_flags(c, risk="mean", screen=16, learning_rate=0.3, out="out/tune-cylinder")
     _add_runtime_flags(c)
     c.set_defaults(func=tune_cylinder_command)

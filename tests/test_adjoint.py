@@ -164,8 +164,12 @@ def test_rk4_adjoint_under_vmap(batched):
         "y0": jnp.array([[0.4, -0.2], [0.8, 0.1], [-0.3, 0.5]]),
         "u": jnp.array([[0.8], [-0.4], [1.7]]),
     }
-    shared = {"params": jnp.asarray(4.0), "t0": jnp.asarray(0.37), "y0": members["y0"][0],
-              "u": members["u"][0]}  # fmt: skip
+    shared = {
+        "params": jnp.asarray(4.0),
+        "t0": jnp.asarray(0.37),
+        "y0": members["y0"][0],
+        "u": members["u"][0],
+    }
     names = ("params", "t0", "y0", "u")
     on = set(names) if batched == "all" else set(batched.split())
     operands = [members[k] if k in on else shared[k] for k in names]
@@ -318,8 +322,17 @@ def test_plant_without_hand_written_vjp_takes_the_discrete_adjoint():
     y0s = plant.equilibrium()[None, :] + jnp.array([[0.0] * 6, [1e-3, 0.0, 2e-3, 0.0, 50.0, 0.0]])
 
     def cost_y0(y0, adjoint):
-        r = jarc.simulate(plant, ctrl, gains, jarc.SineRoad(), horizon=0.02, key=KEY,
-                          sensor=sensor, y0=y0, adjoint=adjoint)  # fmt: skip
+        r = jarc.simulate(
+            plant,
+            ctrl,
+            gains,
+            jarc.SineRoad(),
+            horizon=0.02,
+            key=KEY,
+            sensor=sensor,
+            y0=y0,
+            adjoint=adjoint,
+        )
         return jnp.mean(r.force_error**2)
 
     batched = jax.jit(jax.vmap(jax.grad(lambda y: cost_y0(y, "auto"))))(y0s)

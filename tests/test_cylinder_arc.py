@@ -188,16 +188,19 @@ def test_valve_branch_resolution():
 
 
 def _demand(adaptive_flow, robust_flow, z3, g_plus=2e-4, g_minus=2e-4):
-    return ValveDemand(*(jnp.asarray(v, dtype=float) for v in (adaptive_flow, robust_flow, z3,
-                                                              g_plus, g_minus)))  # fmt: skip
+    return ValveDemand(
+        *(jnp.asarray(v, dtype=float) for v in (adaptive_flow, robust_flow, z3, g_plus, g_minus))
+    )
 
 
 def _state(sent, epsilon, xi=1.86, count=3):
     return TriggerState(
-        sent_command=jnp.asarray(sent), held_command=jnp.asarray(sent),
-        epsilon=jnp.asarray(epsilon), xi=jnp.asarray(xi),
+        sent_command=jnp.asarray(sent),
+        held_command=jnp.asarray(sent),
+        epsilon=jnp.asarray(epsilon),
+        xi=jnp.asarray(xi),
         num_transmissions=jnp.asarray(count, dtype=jnp.int32),
-    )  # fmt: skip
+    )
 
 
 def test_nussbaum_value_at_the_papers_xi0():
@@ -265,8 +268,12 @@ def test_absolute_threshold_triggers_c1_c2():
 def test_first_sample_always_transmits():
     """t_0 = 0 is an event even when mu equals the (zero) held command; later it is not."""
     rest = _demand(0.0, 0.0, 0.0)  # mu = 0 V exactly
-    for trigger in (TimeTrigger(), AbsoluteThresholdTrigger.c1(), AbsoluteThresholdTrigger.c2(),
-                    AdjustableTrigger()):  # fmt: skip
+    for trigger in (
+        TimeTrigger(),
+        AbsoluteThresholdTrigger.c1(),
+        AbsoluteThresholdTrigger.c2(),
+        AdjustableTrigger(),
+    ):
         state = trigger.init(GAINS)
         assert int(state.num_transmissions) == 0 and float(state.sent_command) == 0.0
         decision, state = trigger.decide(GAINS, state, rest, 50.0, 1e-3)
@@ -388,10 +395,11 @@ def test_relaxed_count_has_a_gradient_in_sigma_and_m(straight_through):
         assert np.isfinite(float(g)) and float(g) < 0.0  # larger thresholds, fewer events
     hard = eqx.tree_at(lambda c: c.relaxation, trigger, None)
     hard_grads = jax.grad(
-        lambda s, m: _run_trigger(hard, eqx.tree_at(lambda g: (g.sigma, g.m), GAINS, (s, m)),
-                                  demands, occupation)[0].transmit_weight.sum(),
+        lambda s, m: _run_trigger(
+            hard, eqx.tree_at(lambda g: (g.sigma, g.m), GAINS, (s, m)), demands, occupation
+        )[0].transmit_weight.sum(),
         argnums=(0, 1),
-    )(0.02, 0.02)  # fmt: skip
+    )(0.02, 0.02)
     assert all(float(g) == 0.0 for g in hard_grads)  # what the relaxation is for
     if not straight_through:  # the soft count is smooth here: central differences agree
         f = jax.jit(count)
@@ -408,8 +416,9 @@ def test_relaxation_swaps_into_a_built_controller():
     soft transmission count then has a nonzero gradient with respect to sigma and m."""
     plant, ref = SingleRodCylinder(), SCurveReference.exp2()
     base = CylinderARC(trigger=AdjustableTrigger())
-    ctrl = eqx.tree_at(lambda c: c.trigger.relaxation, base, SigmoidRelaxation(5e-3),
-                       is_leaf=lambda x: x is None)  # fmt: skip
+    ctrl = eqx.tree_at(
+        lambda c: c.trigger.relaxation, base, SigmoidRelaxation(5e-3), is_leaf=lambda x: x is None
+    )
     y0 = plant.equilibrium_state(ref(0.0)[0])
 
     def count(sigma, m):

@@ -21,9 +21,22 @@ from jarc import (  # noqa: E402
 
 # --- the sheet's numbers, written out independently of the plant code ----------------------
 SHEET = dict(
-    D=0.040, d=0.025, Ps=4.0e6, Pr=0.0, M=70.0, Bf=50.0, Af=98.0, beta=1e9,
-    V01=4.14e-4, V02=2.91e-4, kqv=2.7e-8, D1=0.0, D2=0.0, ripple=0.0, ripple_hz=1.0,
-)  # fmt: skip
+    D=0.040,
+    d=0.025,
+    Ps=4.0e6,
+    Pr=0.0,
+    M=70.0,
+    Bf=50.0,
+    Af=98.0,
+    beta=1e9,
+    V01=4.14e-4,
+    V02=2.91e-4,
+    kqv=2.7e-8,
+    D1=0.0,
+    D2=0.0,
+    ripple=0.0,
+    ripple_hz=1.0,
+)
 TRUE = dict(SHEET, M=75.0, Bf=150.0, Af=60.0, beta=8e8, D1=3e-8, D2=3e-8, ripple=0.1)
 
 

@@ -54,7 +54,9 @@ def _check_tune_two_gains(out: str) -> None:
 
 
 def _check_pareto_two_thresholds(out: str) -> None:
-    rows = re.findall(rf"^\s+([\d.]+)\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}$", out, flags=re.M)
+    rows = re.findall(
+        rf"^\s+([\d.]+)\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}\s+{NUMBER}$", out, flags=re.M
+    )
     assert [float(r[0]) for r in rows] == [0.0, 0.3, 3.0], out
     points = [(float(r[3]), float(r[4])) for r in rows]
     front = re.search(r"non-dominated: \[([^\]]*)\]", out)

@@ -110,9 +110,17 @@ def test_resume_with_another_specification_names_what_differs(qc_case, tmp_path)
     other = jarc.Uncertainty({"plant.sprung_mass": jarc.RelativeUniform(0.1)})
     with pytest.raises(ValueError, match="uncertainty"):
         jarc.montecarlo(
-            scenario, other, gains, n=4, chunk=2, block=2, key=7, out=tmp_path, resume=True,
+            scenario,
+            other,
+            gains,
+            n=4,
+            chunk=2,
+            block=2,
+            key=7,
+            out=tmp_path,
+            resume=True,
             progress=False,
-        )  # fmt: skip
+        )
 
 
 def test_a_diverging_member_is_a_failure_with_its_draw_and_no_metrics(qc_case):
@@ -178,7 +186,10 @@ def test_uncertainty_json_round_trip_and_fingerprint(tmp_path):
         path = tmp_path / "u.json"
         path.write_text(json.dumps(u.to_json()))
         assert jarc.Uncertainty.from_json(str(path)).fingerprint() == u.fingerprint()
-    assert quarter_car.default_uncertainty().fingerprint() != cylinder.default_uncertainty().fingerprint()
+    assert (
+        quarter_car.default_uncertainty().fingerprint()
+        != cylinder.default_uncertainty().fingerprint()
+    )
 
 
 def test_seed2_default_draws_stay_inside_the_arc_bounds():
@@ -233,8 +244,11 @@ def test_the_same_members_on_one_and_two_devices():
     for devices in (1, 2):
         run = subprocess.run(
             [sys.executable, "-c", _DEVICES, str(devices)],
-            capture_output=True, text=True, timeout=600, check=True,
-        )  # fmt: skip
+            capture_output=True,
+            text=True,
+            timeout=600,
+            check=True,
+        )
         out[devices] = json.loads(run.stdout.strip().splitlines()[-1])
     assert out[1]["devices"] == 1 and out[2]["devices"] == 2
     for name in ("std", "travel"):
@@ -294,8 +308,22 @@ def _cli(*args, timeout=600):
 def test_two_processes_on_jax_distributed_merge_to_the_single_process_run(tmp_path):
     """`jax.distributed` on localhost: process p of 2 takes the chunks c with c % 2 = p and
     process 0 merges them; the merged samples equal one process's run bit for bit."""
-    common = ["cylinder", "--n", "6", "--chunk", "2", "--block", "2", "--horizon", "0.2",
-              "--controller", "etarc", "--devices", "1", "--no-progress"]  # fmt: skip
+    common = [
+        "cylinder",
+        "--n",
+        "6",
+        "--chunk",
+        "2",
+        "--block",
+        "2",
+        "--horizon",
+        "0.2",
+        "--controller",
+        "etarc",
+        "--devices",
+        "1",
+        "--no-progress",
+    ]
     port = _free_port()
     procs = [
         subprocess.Popen(
@@ -313,7 +341,7 @@ def test_two_processes_on_jax_distributed_merge_to_the_single_process_run(tmp_pa
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
-        )  # fmt: skip
+        )
         for i in (0, 1)
     ]
     subprocess.run(_cli(*common, "--out", str(tmp_path / "single")), check=True, timeout=600)
@@ -331,10 +359,27 @@ def test_two_processes_on_jax_distributed_merge_to_the_single_process_run(tmp_pa
 
 def test_cli_writes_the_table_summary_samples_and_figures(tmp_path):
     run = subprocess.run(
-        _cli("cylinder", "--n", "4", "--chunk", "2", "--block", "2", "--horizon", "0.2",
-             "--controller", "rc,etarc", "--out", str(tmp_path), "--no-progress"),
-        capture_output=True, text=True, timeout=600, check=True,
-    )  # fmt: skip
+        _cli(
+            "cylinder",
+            "--n",
+            "4",
+            "--chunk",
+            "2",
+            "--block",
+            "2",
+            "--horizon",
+            "0.2",
+            "--controller",
+            "rc,etarc",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ),
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=True,
+    )
     assert "failures 0/4" in run.stdout and "upper bound" in run.stdout
     assert "CVaR0.9" in run.stdout and "l2sq_mm2_s" in run.stdout
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -362,8 +407,10 @@ def test_cli_writes_the_table_summary_samples_and_figures(tmp_path):
 def test_cli_bad_input_is_a_clear_error(tmp_path, args, message):
     run = subprocess.run(
         _cli("cylinder", "--horizon", "0.2", "--out", str(tmp_path), "--no-progress", *args),
-        capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 2, run.stderr
     assert message in run.stderr
 

@@ -17,10 +17,17 @@ def _rollout(network, trigger=None, ack=False, horizon=0.4, key=0):
     ref, load = make_reference(2), LoadForce()
     ctrl = NetworkedController(jarc.CylinderARC(trigger=trigger), network, ack=ack)
     return jarc.simulate(
-        plant, ctrl, jarc.CylinderARCGains.exp2("tamed"), load, horizon=horizon,
-        key=jax.random.key(key), sensor=jarc.SensorChain.ideal((0, 1, 2, 3)),
-        driver=make_driver(), reference=ref, y0=initial_state(plant, ref, load),
-    )  # fmt: skip
+        plant,
+        ctrl,
+        jarc.CylinderARCGains.exp2("tamed"),
+        load,
+        horizon=horizon,
+        key=jax.random.key(key),
+        sensor=jarc.SensorChain.ideal((0, 1, 2, 3)),
+        driver=make_driver(),
+        reference=ref,
+        y0=initial_state(plant, ref, load),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -45,8 +52,11 @@ def test_held_value_is_the_last_delivered(lossy):
 
 
 def test_drops_are_counted(lossy):
-    sig = {k: np.asarray(v).astype(bool) for k, v in lossy.signals.items()
-           if k in ("transmit", "delivered", "dropped")}  # fmt: skip
+    sig = {
+        k: np.asarray(v).astype(bool)
+        for k, v in lossy.signals.items()
+        if k in ("transmit", "delivered", "dropped")
+    }
     np.testing.assert_array_equal(sig["dropped"], sig["transmit"] & ~sig["delivered"])
     s = network_summary(lossy.signals["transmit"], lossy.signals["delivered"], 1e-3)
     assert int(s["drops"]) == int(sig["dropped"].sum()) > 0
@@ -66,10 +76,14 @@ def test_ack_changes_the_trigger_reference():
         state = ctrl.init(gains, y, ref)
         # controller believes it sent 1 V, the actuator holds -1 V (a dropped packet)
         state = eqx.tree_at(
-            lambda s: (s.inner.trigger.sent_command, s.inner.trigger.num_transmissions,
-                       s.actuator_command),
-            state, (jnp.asarray(1.0), jnp.asarray(3, dtype=jnp.int32), jnp.asarray(-1.0)),
-        )  # fmt: skip
+            lambda s: (
+                s.inner.trigger.sent_command,
+                s.inner.trigger.num_transmissions,
+                s.actuator_command,
+            ),
+            state,
+            (jnp.asarray(1.0), jnp.asarray(3, dtype=jnp.int32), jnp.asarray(-1.0)),
+        )
         _, _, sig = ctrl.step(gains, state, y, ref, jax.random.key(0))
         outs[ack] = sig
     mu = float(outs[False]["mu"])
@@ -145,20 +159,36 @@ def test_bad_input_names_field_value_and_unit():
     _raises(bad_hat.validate, "theta_hat0", "3000000000", "Pa")
     et = jarc.CylinderARC(trigger=jarc.AdjustableTrigger())
     for sigma in (0.0, 1.0, 1.5):
-        _raises(lambda: et.validate(eqx.tree_at(lambda x: x.sigma, g, sigma)), "sigma",
-                repr(sigma), "dimensionless")  # fmt: skip
+        _raises(
+            lambda: et.validate(eqx.tree_at(lambda x: x.sigma, g, sigma)),
+            "sigma",
+            repr(sigma),
+            "dimensionless",
+        )
     _raises(lambda: eqx.tree_at(lambda x: x.m, g, 0.0).validate(), "m", "0", "V")
     _raises(lambda: eqx.tree_at(lambda x: x.m, g, -0.1).validate(), "m", "-0.1", "V")
     bad_gamma = eqx.tree_at(lambda x: x.Gamma, g, g.Gamma.at[2].set(-1e-3))
     _raises(bad_gamma.validate, "Gamma", "-1.e-03", "theta/(s tau)")
     plant = jarc.SingleRodCylinder.true_plant()
     _raises(lambda: plant.check_state(jnp.array([0.3, 0.0, 1e6, 1e6])), "position", "0.3", "m")
-    _raises(lambda: plant.check_state(jnp.array([0.0, 0.0, 4.5e6, 1e6])),
-            "chamber_1_pressure", "4500000", "Pa")  # fmt: skip
-    _raises(lambda: plant.check_state(jnp.array([0.0, 0.0, 1e6, -1.0])),
-            "chamber_2_pressure", "-1.0", "Pa")  # fmt: skip
+    _raises(
+        lambda: plant.check_state(jnp.array([0.0, 0.0, 4.5e6, 1e6])),
+        "chamber_1_pressure",
+        "4500000",
+        "Pa",
+    )
+    _raises(
+        lambda: plant.check_state(jnp.array([0.0, 0.0, 1e6, -1.0])),
+        "chamber_2_pressure",
+        "-1.0",
+        "Pa",
+    )
     plant.check_state(plant.equilibrium_state(0.1))  # a good state passes
-    _raises(lambda: NetworkedController(ctrl, jarc.RateCap(sample_period=1e-4)),
-            "sample_period", "0.0001", "s")  # fmt: skip
+    _raises(
+        lambda: NetworkedController(ctrl, jarc.RateCap(sample_period=1e-4)),
+        "sample_period",
+        "0.0001",
+        "s",
+    )
     _raises(lambda: CylinderSetup(rate_cap=0.0), "rate_cap", "updates/s")
     _raises(lambda: CylinderSetup(exp2_occupation=150.0), "exp2_occupation", "150", "%")

@@ -15,7 +15,9 @@ import pytest
 from jarc.studies import quarter_car
 
 
-SETUP = quarter_car.QuarterCarSetup().shortened(0.5)  # Figs. 7-10: 0.75 s; Figs. 12-15: 1.5 s, switch 0.5 s
+SETUP = quarter_car.QuarterCarSetup().shortened(
+    0.5
+)  # Figs. 7-10: 0.75 s; Figs. 12-15: 1.5 s, switch 0.5 s
 
 
 @pytest.fixture(scope="module")

@@ -11,22 +11,30 @@ from jarc.studies import quarter_car
 
 def test_sweep_rate_without_whole_samples_raises():
     with pytest.raises(ValueError, match="whole number of sample periods"):
-        quarter_car.sampling_study(quarter_car.QuarterCarSetup(), sample_rates=(400.0, 333.3), horizon=1.0)
+        quarter_car.sampling_study(
+            quarter_car.QuarterCarSetup(), sample_rates=(400.0, 333.3), horizon=1.0
+        )
 
 
 def test_sweep_rate_below_indicator_band_raises():
     designs = quarter_car.candidate_designs(4, jax.random.key(0))
     with pytest.raises(ValueError, match="Nyquist"):
         quarter_car.evaluate_designs(
-            "one_state", 250.0, designs, quarter_car.QuarterCarSetup(), horizon=1.0, settle=0.5,
+            "one_state",
+            250.0,
+            designs,
+            quarter_car.QuarterCarSetup(),
+            horizon=1.0,
+            settle=0.5,
             key=jax.random.key(0),
-        )  # fmt: skip
+        )
 
 
 def test_with_design_names_each_controllers_fields():
     setup = quarter_car.QuarterCarSetup()
     gains = {
-        k: quarter_car.make_controller(k, setup, 2000.0).default_gains() for k in quarter_car.CONTROLLER_KINDS
+        k: quarter_car.make_controller(k, setup, 2000.0).default_gains()
+        for k in quarter_car.CONTROLLER_KINDS
     }
     one = quarter_car.with_design(gains["one_state"], p1=100.0, eps=2e4, filter_frequency=20.0)
     assert (float(one.p1), float(one.eps11), float(one.eps12)) == (100.0, 2e4, 2e4)
@@ -51,9 +59,14 @@ def test_evaluate_designs_validates_every_candidate():
     designs = dict(designs, p1=designs["p1"].at[2].set(-1.0))
     with pytest.raises(ValueError, match="ARCGains.p1 must be > 0"):
         quarter_car.evaluate_designs(
-            "one_state", 1000.0, designs, quarter_car.QuarterCarSetup(), horizon=0.3, settle=0.15,
+            "one_state",
+            1000.0,
+            designs,
+            quarter_car.QuarterCarSetup(),
+            horizon=0.3,
+            settle=0.15,
             key=jax.random.key(0),
-        )  # fmt: skip
+        )
 
 
 def test_candidate_designs_include_paper_design_and_ranges():
@@ -74,9 +87,15 @@ def _brute_force(std, ind, ok, limit):
 def test_select_best_matches_brute_force_on_a_simulated_batch():
     designs = quarter_car.candidate_designs(8, jax.random.key(1))
     std, ind, ok = quarter_car.evaluate_designs(
-        "one_state", 1000.0, designs, quarter_car.QuarterCarSetup(), horizon=0.3, settle=0.15,
-        key=jax.random.key(2), chunk=4,
-    )  # fmt: skip
+        "one_state",
+        1000.0,
+        designs,
+        quarter_car.QuarterCarSetup(),
+        horizon=0.3,
+        settle=0.15,
+        key=jax.random.key(2),
+        chunk=4,
+    )
     assert std.shape == ind.shape == ok.shape == (8,)
     for limit in (np.median(ind), np.max(ind) + 1.0, np.min(ind)):
         assert quarter_car.select_best(std, ind, ok, limit) == _brute_force(std, ind, ok, limit)

@@ -75,7 +75,7 @@ def test_readme_lists_exactly_the_tuning_api():
     text = README.read_text()
     body = text.split("### The `tuning` API\n", 1)[1].split("\n## ", 1)[0]
     listed = set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)`", body)) - {"tuning"}
-    assert listed == set(tuning.__all__), (listed ^ set(tuning.__all__))
+    assert listed == set(tuning.__all__), listed ^ set(tuning.__all__)
 
 
 def test_nothing_outside_the_package_imports_a_private_module():

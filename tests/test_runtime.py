@@ -278,7 +278,7 @@ def test_batch_map_over_two_processes_gives_each_a_share_or_runs_unsplit():
             text=True,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
-        )  # fmt: skip
+        )
         for i in (0, 1)
     ]
     try:

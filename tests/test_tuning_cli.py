@@ -27,7 +27,13 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 def problem():
     scenario, gains = quarter_car.make_scenario("one_state", horizon=HORIZON)
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 600.0), "eps11": (1e3, 1e6)})
-    return space, tuning.Objective(constraints=()), scenario, quarter_car.default_uncertainty(), gains
+    return (
+        space,
+        tuning.Objective(constraints=()),
+        scenario,
+        quarter_car.default_uncertainty(),
+        gains,
+    )
 
 
 def _tune(problem, **kwargs):
@@ -99,17 +105,35 @@ def test_resuming_a_different_problem_is_refused(problem, tmp_path):
     with pytest.raises(ValueError, match=r"objective.risk \('mean' .*'cvar:0.5' now\)"):
         other = tuning.Objective(risk="cvar:0.5", constraints=())
         tuning.tune(
-            space, other, scenario, uncertainty, gains, steps=1, members=2,
-            validation_members=2, learning_rate=0.2, key=3, checkpoint_dir=tmp_path, resume=True,
-        )  # fmt: skip
+            space,
+            other,
+            scenario,
+            uncertainty,
+            gains,
+            steps=1,
+            members=2,
+            validation_members=2,
+            learning_rate=0.2,
+            key=3,
+            checkpoint_dir=tmp_path,
+            resume=True,
+        )
     longer, _ = quarter_car.make_scenario("one_state", horizon=2 * HORIZON)
     with pytest.raises(ValueError, match=r"different tuning problem: scenario \("):
-        _tune((space, objective, longer, uncertainty, gains), steps=1, checkpoint_dir=tmp_path,
-              resume=True)  # fmt: skip
+        _tune(
+            (space, objective, longer, uncertainty, gains),
+            steps=1,
+            checkpoint_dir=tmp_path,
+            resume=True,
+        )
     with pytest.raises(ValueError, match=r"uncertainty \("):
         nominal = type(uncertainty).nominal()
-        _tune((space, objective, scenario, nominal, gains), steps=1, checkpoint_dir=tmp_path,
-              resume=True)  # fmt: skip
+        _tune(
+            (space, objective, scenario, nominal, gains),
+            steps=1,
+            checkpoint_dir=tmp_path,
+            resume=True,
+        )
     with pytest.raises(ValueError, match=r"key \("):
         _tune(problem, steps=1, key=4, checkpoint_dir=tmp_path, resume=True)
     with pytest.raises(ValueError, match="resume=True needs a checkpoint_dir"):
@@ -121,10 +145,30 @@ def test_resuming_a_different_problem_is_refused(problem, tmp_path):
 
 # -- jarc tune quarter-car ---------------------------------------------------------------
 
-TINY = ["--steps", "2", "--members", "2", "--validation-members", "2", "--heldout", "4",
-        "--test-members", "2", "--horizon", "0.2", "--heldout-horizon", "0.2",
-        "--baselines", "random", "--baseline-evaluations", "2", "--risk", "mean",
-        "--screen", "2"]  # fmt: skip
+TINY = [
+    "--steps",
+    "2",
+    "--members",
+    "2",
+    "--validation-members",
+    "2",
+    "--heldout",
+    "4",
+    "--test-members",
+    "2",
+    "--horizon",
+    "0.2",
+    "--heldout-horizon",
+    "0.2",
+    "--baselines",
+    "random",
+    "--baseline-evaluations",
+    "2",
+    "--risk",
+    "mean",
+    "--screen",
+    "2",
+]
 
 
 def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
@@ -142,9 +186,17 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
     assert sorted(p.name for p in (out / "checkpoints").glob("*.json")) == ["step-000002.json"]
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["baseline"]) == set(summary["tuned"]) == set(summary["random"])
-    for key in ("force_error_std_mean", "force_error_std_cvar90", "failure_fraction",
-                "constraint_satisfaction", "test_pass_fraction", "shifted_force_error_std_mean",
-                "validation_loss", "rollouts", "seconds"):  # fmt: skip
+    for key in (
+        "force_error_std_mean",
+        "force_error_std_cvar90",
+        "failure_fraction",
+        "constraint_satisfaction",
+        "test_pass_fraction",
+        "shifted_force_error_std_mean",
+        "validation_loss",
+        "rollouts",
+        "seconds",
+    ):
         assert key in summary["tuned"], key
     assert summary["baseline"]["gains"] == {"p1": 140.0, "eps11": 15000.0, "eps12": 15000.0}
     held = 4 + 2 + 4  # random roads, the sine-road test, the shifted set
@@ -165,8 +217,9 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
     assert samples["baseline/metric/force_error_std"].shape == (4,)
     assert samples["tuned/metric/force_error_std"].shape == (4,)
     # the same held-out members: the same draws for both
-    np.testing.assert_array_equal(samples["baseline/draw/plant.sprung_mass"],
-                                  samples["tuned/draw/plant.sprung_mass"])  # fmt: skip
+    np.testing.assert_array_equal(
+        samples["baseline/draw/plant.sprung_mass"], samples["tuned/draw/plant.sprung_mass"]
+    )
     _, paper = quarter_car.make_scenario("one_state", horizon=0.2)
     space = tuning.GainSpace.default_one_state()
     loaded = tuning.load_gains(out / "gains.json", like=paper)
@@ -189,11 +242,15 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
         (["--test-members", "0"], r"--test-members must be an integer >= 1"),
         (["--baseline-evaluations", "0"], r"--baseline-evaluations must be an integer >= 1"),
         (["--screen", "-1"], r"--screen must be an integer >= 0, got -1 candidates"),
-        (["--num-processes", "2", "--heldout", "2"],
-         r"--heldout 2 members cannot give each of --num-processes 2 processes a chunk of at "
-         r"least 2 members; give --heldout >= 3"),
-        (["--num-processes", "3", "--heldout", "8", "--test-members", "4"],
-         r"--test-members 4 members cannot give each of --num-processes 3 .* >= 5"),
+        (
+            ["--num-processes", "2", "--heldout", "2"],
+            r"--heldout 2 members cannot give each of --num-processes 2 processes a chunk of at "
+            r"least 2 members; give --heldout >= 3",
+        ),
+        (
+            ["--num-processes", "3", "--heldout", "8", "--test-members", "4"],
+            r"--test-members 4 members cannot give each of --num-processes 3 .* >= 5",
+        ),
         (["--steps", "0"], r"--steps must be an integer >= 1, got 0"),
         (["--members", "-1"], r"--members must be an integer >= 1, got -1"),
         (["--validation-members", "0"], r"--validation-members must be an integer >= 1"),
@@ -221,8 +278,11 @@ def _summary_numbers(path) -> dict:
 
     def strip(tree):
         if isinstance(tree, dict):
-            return {k: strip(v) for k, v in tree.items()
-                    if not k.endswith("seconds") and k != "resumed_from"}  # fmt: skip
+            return {
+                k: strip(v)
+                for k, v in tree.items()
+                if not k.endswith("seconds") and k != "resumed_from"
+            }
         if isinstance(tree, list):
             return [strip(v) for v in tree]
         return tree
@@ -237,17 +297,42 @@ def test_a_run_killed_by_sigkill_resumes_to_the_same_files(tmp_path):
     import signal
     import time
 
-    args = ["--steps", "60", "--members", "2", "--validation-members", "2", "--heldout", "4",
-            "--test-members", "2", "--horizon", "0.1", "--heldout-horizon", "0.1",
-            "--baselines", "random", "--baseline-evaluations", "2", "--risk", "mean",
-            "--checkpoint-every", "2", "--no-progress", "--seed", "3"]  # fmt: skip
+    args = [
+        "--steps",
+        "60",
+        "--members",
+        "2",
+        "--validation-members",
+        "2",
+        "--heldout",
+        "4",
+        "--test-members",
+        "2",
+        "--horizon",
+        "0.1",
+        "--heldout-horizon",
+        "0.1",
+        "--baselines",
+        "random",
+        "--baseline-evaluations",
+        "2",
+        "--risk",
+        "mean",
+        "--checkpoint-every",
+        "2",
+        "--no-progress",
+        "--seed",
+        "3",
+    ]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     command = [sys.executable, "-m", "jarc", "tune", "quarter-car", *args]
     whole, cut = tmp_path / "whole", tmp_path / "cut"
-    subprocess.run([*command, "--out", str(whole)], env=env, check=True, capture_output=True,
-                   timeout=900)  # fmt: skip
-    victim = subprocess.Popen([*command, "--out", str(cut)], env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)  # fmt: skip
+    subprocess.run(
+        [*command, "--out", str(whole)], env=env, check=True, capture_output=True, timeout=900
+    )
+    victim = subprocess.Popen(
+        [*command, "--out", str(cut)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     deadline = time.monotonic() + 600
     try:
         while not list((cut / "checkpoints").glob("step-*.json")):
@@ -261,8 +346,13 @@ def test_a_run_killed_by_sigkill_resumes_to_the_same_files(tmp_path):
     saved = sorted(p.name for p in (cut / "checkpoints").glob("step-*.json"))
     assert saved and saved[-1] != "step-000060.json", saved  # killed mid-tuning
     assert not (cut / "gains.json").exists()
-    resumed = subprocess.run([*command, "--out", str(cut), "--resume"], env=env,
-                             capture_output=True, text=True, timeout=900)  # fmt: skip
+    resumed = subprocess.run(
+        [*command, "--out", str(cut), "--resume"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert resumed.returncode == 0, resumed.stderr
     assert "resumed from the checkpoint of step" in resumed.stdout
     assert (cut / "gains.json").read_bytes() == (whole / "gains.json").read_bytes()

@@ -19,10 +19,15 @@ CONTROLLERS = ("two-state", "eps-adaptive")
 # EpsilonAdaptationGains (the adaptation's inner eps11/eps12 are driven by it, so left out).
 NAMES = {
     "two-state": (
-        "one_state.p1", "one_state.eps11", "one_state.eps12", "p2", "delta", "eps2",
+        "one_state.p1",
+        "one_state.eps11",
+        "one_state.eps12",
+        "p2",
+        "delta",
+        "eps2",
     ),
     "eps-adaptive": ("inner.p1", "eta1", "eta2", "force_offset", "eps0"),
-}  # fmt: skip
+}
 
 
 def _problem(controller, **objective_options):
@@ -76,9 +81,17 @@ def test_cancellation_has_the_one_state_space_and_unknown_controllers_raise():
 def test_short_tune_is_finite_and_keeps_the_best_validation_point(controller):
     scenario, gains, space, objective = _problem(controller, test_members=2)
     result = tuning.tune(
-        space, objective, scenario, quarter_car.default_uncertainty(), gains, steps=3, members=2,
-        validation_members=2, learning_rate=0.2, key=3,
-    )  # fmt: skip
+        space,
+        objective,
+        scenario,
+        quarter_car.default_uncertainty(),
+        gains,
+        steps=3,
+        members=2,
+        validation_members=2,
+        learning_rate=0.2,
+        key=3,
+    )
     print(controller, result.history, result.start_val_loss, result.best_val_loss)
     assert len(result.history) == 3 and result.skipped == 0 and result.traces == 1
     for record in result.history:

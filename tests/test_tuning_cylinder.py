@@ -180,9 +180,18 @@ def test_a_short_tune_is_finite_and_records_the_estimator_choice(problem):
     # a hybrid step: K2 by the pathwise gradient, the others smoothed
     choice = ("smoothed", "pathwise", "smoothed", "smoothed", "smoothed")
     result = tuning.tune(
-        space, objective, scenario, uncertainty, gains, steps=2, members=2,
-        validation_members=2, key=1, estimator=choice, pairs=2,
-    )  # fmt: skip
+        space,
+        objective,
+        scenario,
+        uncertainty,
+        gains,
+        steps=2,
+        members=2,
+        validation_members=2,
+        key=1,
+        estimator=choice,
+        pairs=2,
+    )
     assert result.estimator == choice
     assert len(result.history) == 2 and result.skipped == 0
     for record in result.history:

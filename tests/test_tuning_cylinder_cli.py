@@ -15,10 +15,31 @@ from jarc.cli import main
 
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-TINY = ["--steps", "2", "--members", "2", "--validation-members", "2", "--heldout", "4",
-        "--horizon", "0.1", "--heldout-horizon", "0.2", "--baselines", "random",
-        "--baseline-evaluations", "2", "--screen", "2", "--pairs", "2",
-        "--estimator", "smoothed", "--no-progress"]  # fmt: skip
+TINY = [
+    "--steps",
+    "2",
+    "--members",
+    "2",
+    "--validation-members",
+    "2",
+    "--heldout",
+    "4",
+    "--horizon",
+    "0.1",
+    "--heldout-horizon",
+    "0.2",
+    "--baselines",
+    "random",
+    "--baseline-evaluations",
+    "2",
+    "--screen",
+    "2",
+    "--pairs",
+    "2",
+    "--estimator",
+    "smoothed",
+    "--no-progress",
+]
 METRICS = ("l1_mm_s", "l2sq_mm2_s", "max_mm", "transmissions_per_s", "drop_fraction")
 
 
@@ -44,8 +65,13 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
         assert f"{prefix}failure_fraction" in summary["tuned"]
     for key in ("rollouts", "seconds", "validation_loss", "gains"):
         assert key in summary["tuned"], key
-    assert summary["baseline"]["gains"] == {"k1": 60.0, "K2": 60.0, "K3": 60.0, "sigma": 0.02,
-                                            "m": 0.02}  # fmt: skip
+    assert summary["baseline"]["gains"] == {
+        "k1": 60.0,
+        "K2": 60.0,
+        "K3": 60.0,
+        "sigma": 0.02,
+        "m": 0.02,
+    }
     # the Exp. 2 S-curve, the unseen sinusoid, the S-curve over RateCap(250), the printed Gamma
     held = 4 * 4
     assert summary["baseline"]["rollouts"] == held
@@ -78,8 +104,9 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
     samples = np.load(out / "samples.npz")
     assert samples["baseline/metric/l2sq_mm2_s"].shape == (4,)
     assert samples["tuned/unseen/metric/l2sq_mm2_s"].shape == (4,)
-    np.testing.assert_array_equal(samples["baseline/draw/plant.mass"],
-                                  samples["tuned/draw/plant.mass"])  # fmt: skip
+    np.testing.assert_array_equal(
+        samples["baseline/draw/plant.mass"], samples["tuned/draw/plant.mass"]
+    )
     _, paper = tuning.cylinder_scenario("etarc", horizon=0.1)
     # the printed-Gamma set is the paper's design as printed: seed 2's own gains with the
     # printed Gamma on the same members (the set's key is the held-out key's stream 3)
@@ -91,12 +118,20 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
     jax.config.update("jax_enable_x64", True)
     scenario, printed = tuning.cylinder_scenario("etarc", horizon=0.2, gamma="paper")
     heldout_key = jax.random.split(jax.random.key(0))[1]
-    direct = jarc.montecarlo(scenario, cylinder.default_uncertainty(), printed, n=4,
-                             key=jax.random.fold_in(heldout_key, 3), progress=False)  # fmt: skip
-    np.testing.assert_allclose(samples["baseline/other_gamma/metric/l2sq_mm2_s"],
-                               direct.metrics["l2sq_mm2_s"], rtol=1e-12)  # fmt: skip
-    assert not np.allclose(samples["baseline/other_gamma/metric/l2sq_mm2_s"],
-                           samples["baseline/metric/l2sq_mm2_s"])  # fmt: skip
+    direct = jarc.montecarlo(
+        scenario,
+        cylinder.default_uncertainty(),
+        printed,
+        n=4,
+        key=jax.random.fold_in(heldout_key, 3),
+        progress=False,
+    )
+    np.testing.assert_allclose(
+        samples["baseline/other_gamma/metric/l2sq_mm2_s"], direct.metrics["l2sq_mm2_s"], rtol=1e-12
+    )
+    assert not np.allclose(
+        samples["baseline/other_gamma/metric/l2sq_mm2_s"], samples["baseline/metric/l2sq_mm2_s"]
+    )
     loaded = tuning.load_gains(out / "gains.json", like=paper)
     for name in tuning.cylinder_space("etarc").names:
         assert float(tuning.get_gain(loaded, name)) == summary["tuned"]["gains"][name]
@@ -109,8 +144,20 @@ def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path):
     tiny = list(TINY)
     tiny[tiny.index("--baselines") + 1] = "none"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}  # a fresh process: its own CPU devices
-    command = [sys.executable, "-m", "jarc.cli", "tune", "cylinder", *tiny, "--network",
-               "ratecap:250@0.001", "--rate-limit", "none", "--out", str(out)]  # fmt: skip
+    command = [
+        sys.executable,
+        "-m",
+        "jarc.cli",
+        "tune",
+        "cylinder",
+        *tiny,
+        "--network",
+        "ratecap:250@0.001",
+        "--rate-limit",
+        "none",
+        "--out",
+        str(out),
+    ]
     done = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     summary = json.loads((out / "summary.json").read_text())
@@ -175,10 +222,14 @@ def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path):
         (["--pareto", "0,1", "--num-processes", "2"], r"--pareto runs in one process"),
         (["--num-processes", "2"], r"--validation-members 2 members cannot give each of"),
         (["--drop-limit", "0.05"], r"--drop-limit 0.05: the ideal network drops no packet"),
-        (["--network", "ratecap:250", "--drop-limit", "1.5"],
-         r"--drop-limit must be a fraction of the sent packets in \(0, 1\], got 1.5"),
-        (["--network", "ratecap:250", "--drop-limit", "lots"],
-         r"--drop-limit must be a fraction .*paper or none, got 'lots'"),
+        (
+            ["--network", "ratecap:250", "--drop-limit", "1.5"],
+            r"--drop-limit must be a fraction of the sent packets in \(0, 1\], got 1.5",
+        ),
+        (
+            ["--network", "ratecap:250", "--drop-limit", "lots"],
+            r"--drop-limit must be a fraction .*paper or none, got 'lots'",
+        ),
         (["--trigger", "rc", "--relaxation", "0.005"], r"--relaxation: the time-triggered rc has"),
         (["--pareto", "0,1", "--grid", "1"], r"--grid must be 0 \(no grid\) or an integer >= 2"),
     ],
@@ -194,12 +245,35 @@ def test_jarc_tune_cylinder_bad_input_is_exit_2_before_any_work(tmp_path, capsys
 
 def test_jarc_tune_cylinder_pareto_writes_the_front(tmp_path):
     out = tmp_path / "front"
-    args = ["--pareto", "1,0,3", "--steps", "1", "--members", "2", "--validation-members", "2",
-            "--heldout", "4", "--horizon", "0.1", "--heldout-horizon", "0.2", "--pairs", "2",
-            "--screen", "0", "--grid", "2", "--no-progress",
-            # the straight-through experiment: pathwise through the relaxed trigger in training,
-            # every scored design on the hard one
-            "--relaxation", "0.005", "--estimator", "pathwise"]  # fmt: skip
+    args = [
+        "--pareto",
+        "1,0,3",
+        "--steps",
+        "1",
+        "--members",
+        "2",
+        "--validation-members",
+        "2",
+        "--heldout",
+        "4",
+        "--horizon",
+        "0.1",
+        "--heldout-horizon",
+        "0.2",
+        "--pairs",
+        "2",
+        "--screen",
+        "0",
+        "--grid",
+        "2",
+        "--no-progress",
+        # the straight-through experiment: pathwise through the relaxed trigger in training,
+        # every scored design on the hard one
+        "--relaxation",
+        "0.005",
+        "--estimator",
+        "pathwise",
+    ]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}  # a fresh process: its own CPU devices
     command = [sys.executable, "-m", "jarc.cli", "tune", "cylinder", *args, "--out", str(out)]
     done = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True)

@@ -16,10 +16,30 @@ import pytest
 
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-TINY = ["quarter-car", "--steps", "3", "--members", "4", "--validation-members", "4",
-        "--heldout", "4", "--test-members", "4", "--horizon", "0.05", "--heldout-horizon",
-        "0.05", "--baselines", "random", "--baseline-evaluations", "2", "--devices", "1",
-        "--no-progress"]  # fmt: skip
+TINY = [
+    "quarter-car",
+    "--steps",
+    "3",
+    "--members",
+    "4",
+    "--validation-members",
+    "4",
+    "--heldout",
+    "4",
+    "--test-members",
+    "4",
+    "--horizon",
+    "0.05",
+    "--heldout-horizon",
+    "0.05",
+    "--baselines",
+    "random",
+    "--baseline-evaluations",
+    "2",
+    "--devices",
+    "1",
+    "--no-progress",
+]
 TIMEOUT = 600  # s, for all the runs: a hung collective fails the test instead of hanging it
 #: summary.json's wall times and process counts differ between the runs by nature
 _RUN_ONLY = {"seconds", "screen_seconds", "processes"}
@@ -33,11 +53,34 @@ def _free_port() -> int:
 
 #: seed 2's cylinder: every default probe and held-out set (the rate budget from the paper
 #: design, its Exp. 2 certification, RateCap(250), the printed Gamma), tiny
-TINY_CYLINDER = ["cylinder", "--steps", "2", "--members", "4", "--validation-members", "4",
-                 "--heldout", "4", "--horizon", "0.05", "--heldout-horizon", "0.05",
-                 "--baselines", "random", "--baseline-evaluations", "2", "--screen", "2",
-                 "--pairs", "2", "--estimator", "smoothed", "--devices", "1",
-                 "--no-progress"]  # fmt: skip
+TINY_CYLINDER = [
+    "cylinder",
+    "--steps",
+    "2",
+    "--members",
+    "4",
+    "--validation-members",
+    "4",
+    "--heldout",
+    "4",
+    "--horizon",
+    "0.05",
+    "--heldout-horizon",
+    "0.05",
+    "--baselines",
+    "random",
+    "--baseline-evaluations",
+    "2",
+    "--screen",
+    "2",
+    "--pairs",
+    "2",
+    "--estimator",
+    "smoothed",
+    "--devices",
+    "1",
+    "--no-progress",
+]
 
 
 def _jarc_tune(*args, tiny=TINY) -> list:
@@ -72,12 +115,26 @@ def _two_processes(out, deadline: float, *args, status: int = 0, tiny=TINY) -> l
     try:
         for i, log in enumerate(logs):
             with open(log, "w") as f:
-                procs.append(subprocess.Popen(
-                    _jarc_tune("--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
-                               "--process-id", str(i), "--out", str(out), *args, tiny=tiny),
-                    cwd=out.parent, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=f,
-                    stderr=subprocess.STDOUT,
-                ))  # fmt: skip
+                procs.append(
+                    subprocess.Popen(
+                        _jarc_tune(
+                            "--coordinator",
+                            f"127.0.0.1:{port}",
+                            "--num-processes",
+                            "2",
+                            "--process-id",
+                            str(i),
+                            "--out",
+                            str(out),
+                            *args,
+                            tiny=tiny,
+                        ),
+                        cwd=out.parent,
+                        env={**os.environ, "PYTHONPATH": str(ROOT)},
+                        stdout=f,
+                        stderr=subprocess.STDOUT,
+                    )
+                )
         while time.monotonic() < deadline:
             codes = [proc.poll() for proc in procs]
             if all(c is not None for c in codes) or any(c not in (None, status) for c in codes):
@@ -98,10 +155,13 @@ def _two_processes(out, deadline: float, *args, status: int = 0, tiny=TINY) -> l
 def test_two_processes_tune_to_the_gains_of_one(tmp_path):
     deadline = time.monotonic() + TIMEOUT
     single = subprocess.Popen(
-        _jarc_tune("--out", str(tmp_path / "single")), cwd=tmp_path,
-        env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
+        _jarc_tune("--out", str(tmp_path / "single")),
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
         outputs = _two_processes(tmp_path / "multi", deadline)
         single_output = single.communicate(timeout=max(deadline - time.monotonic(), 1))[0]
@@ -131,8 +191,10 @@ def test_two_processes_tune_to_the_gains_of_one(tmp_path):
     numbers = [_numbers({k: s[k] for k in parts}) for s in summaries]
     summary_difference = _relative_differences(*numbers)
     assert max(summary_difference.values(), default=0.0) <= 1e-12, summary_difference
-    print(f"2 processes against 1: gains differ by {gains_difference or 'nothing'}, the "
-          f"summary's numbers by {summary_difference or 'nothing'} (relative)")  # fmt: skip
+    print(
+        f"2 processes against 1: gains differ by {gains_difference or 'nothing'}, the "
+        f"summary's numbers by {summary_difference or 'nothing'} (relative)"
+    )
     # the held-out members are computed alike in both: the paper's gains' column bit for bit
     with np.load(multi / "samples.npz") as a, np.load(one / "samples.npz") as b:
         assert sorted(a.files) == sorted(b.files)
@@ -150,8 +212,9 @@ def test_two_processes_tune_to_the_gains_of_one(tmp_path):
     assert (multi / "gains.json").read_text() == before
     assert json.loads((multi / "summary.json").read_text())["tuning"]["resumed_from"] == 3
     # a checkpoint of another problem: bad input in both processes, not a hang
-    outputs = _two_processes(multi, time.monotonic() + TIMEOUT, "--resume", "--learning-rate",
-                             "0.1", status=2)  # fmt: skip
+    outputs = _two_processes(
+        multi, time.monotonic() + TIMEOUT, "--resume", "--learning-rate", "0.1", status=2
+    )
     assert "holds a checkpoint of a different tuning problem" in outputs[0]
     assert "process 0 could not resume from its checkpoint directory" in outputs[1]
 
@@ -161,10 +224,13 @@ def test_two_processes_tune_the_cylinder_like_one(tmp_path):
     deadline = time.monotonic() + TIMEOUT
     one, multi = tmp_path / "single", tmp_path / "multi"
     single = subprocess.run(
-        _jarc_tune("--out", str(one), tiny=TINY_CYLINDER), cwd=tmp_path,
-        env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True,
+        _jarc_tune("--out", str(one), tiny=TINY_CYLINDER),
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        capture_output=True,
+        text=True,
         timeout=TIMEOUT,
-    )  # fmt: skip
+    )
     assert single.returncode == 0, single.stdout + single.stderr
     outputs = _two_processes(multi, deadline, tiny=TINY_CYLINDER)
     assert "1 device(s) x 2 process(es)" in outputs[0] and "wrote gains.json" in outputs[0]
@@ -177,8 +243,14 @@ def test_two_processes_tune_the_cylinder_like_one(tmp_path):
     assert summaries[0]["tuning"]["processes"] == 2
     # the budgets measured from the paper design's members are the same in both runs
     assert summaries[0]["objective"] == summaries[1]["objective"]
-    parts = ("baseline", "tuned", "random", "paired", "paired_ratecap250_drop_fraction",
-             "paired_other_gamma")  # fmt: skip
+    parts = (
+        "baseline",
+        "tuned",
+        "random",
+        "paired",
+        "paired_ratecap250_drop_fraction",
+        "paired_other_gamma",
+    )
     numbers = [_numbers({k: s[k] for k in parts}) for s in summaries]
     summary_difference = _relative_differences(*numbers)
     assert max(summary_difference.values(), default=0.0) <= 1e-12, summary_difference

@@ -27,7 +27,9 @@ def quadratic_loss(z, key, members):
 def qc_case():
     scenario, gains = quarter_car.make_scenario("one_state", horizon=HORIZON)
     space = tuning.GainSpace.default_one_state()
-    loss = tuning.make_loss(space, tuning.Objective(), scenario, quarter_car.default_uncertainty(), gains)
+    loss = tuning.make_loss(
+        space, tuning.Objective(), scenario, quarter_car.default_uncertainty(), gains
+    )
     return space, loss, space.to_vector(gains)
 
 

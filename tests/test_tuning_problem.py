@@ -100,10 +100,20 @@ def test_validation_loss_is_the_one_tune_selects_by(setup):
     scenario, gains, uncertainty = setup
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6)})
     objective = tuning.quarter_car_objective(horizon=HORIZON, test_members=2)
-    result = tuning.tune(space, objective, scenario, uncertainty, gains, steps=1, members=2,
-                         validation_members=3, key=5)  # fmt: skip
-    val_loss = tuning.validation_loss(space, objective, scenario, uncertainty, gains, key=5,
-                                      validation_members=3)  # fmt: skip
+    result = tuning.tune(
+        space,
+        objective,
+        scenario,
+        uncertainty,
+        gains,
+        steps=1,
+        members=2,
+        validation_members=3,
+        key=5,
+    )
+    val_loss = tuning.validation_loss(
+        space, objective, scenario, uncertainty, gains, key=5, validation_members=3
+    )
     assert val_loss(space.to_vector(gains)) == result.start_val_loss
     assert val_loss(result.z) == result.history[0]["val_loss"]
 
@@ -114,12 +124,14 @@ def test_smoothed_and_hybrid_estimators_in_the_loop(setup):
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6)})
     objective = tuning.Objective(constraints=())
     common = dict(steps=3, members=2, validation_members=2, learning_rate=0.2, key=2, pairs=2)
-    smoothed = tuning.tune(space, objective, scenario, uncertainty, gains, estimator="smoothed",
-                           **common)  # fmt: skip
+    smoothed = tuning.tune(
+        space, objective, scenario, uncertainty, gains, estimator="smoothed", **common
+    )
     assert smoothed.estimator == ("smoothed", "smoothed") and smoothed.traces == 1
     assert smoothed.best_val_loss < smoothed.start_val_loss
-    mixed = tuning.tune(space, objective, scenario, uncertainty, gains,
-                        estimator=("pathwise", "smoothed"), **common)  # fmt: skip
+    mixed = tuning.tune(
+        space, objective, scenario, uncertainty, gains, estimator=("pathwise", "smoothed"), **common
+    )
     assert mixed.estimator == ("pathwise", "smoothed")
     # step t's members are those of fold_in(train_key, t), train_key = split(key)[0]: the
     # loop's first pathwise step is loss_and_grad on them
@@ -161,8 +173,9 @@ def test_tune_compiles_its_step_once_on_two_devices(tmp_path):
         "print(len(jax.devices()), result.traces)\n"
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env,
-                          timeout=600)  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=600
+    )
     assert done.returncode == 0, done.stderr
     assert done.stdout.split()[-2:] == ["2", "1"], done.stdout
 
@@ -176,8 +189,9 @@ def test_searches_stop_when_their_wall_time_is_spent():
 
     found = tuning.random_search(slow, space, candidates=1000, key=0, max_seconds=0.3)
     assert 3 <= found.evaluations <= 10 and found.seconds < 1.0
-    cma = tuning.cma_search(slow, space, np.array([5.0, 9.6]), budget_evaluations=1000, seed=1,
-                            max_seconds=0.3)  # fmt: skip
+    cma = tuning.cma_search(
+        slow, space, np.array([5.0, 9.6]), budget_evaluations=1000, seed=1, max_seconds=0.3
+    )
     assert 3 <= cma.evaluations <= 10
     assert tuning.random_search(slow, space, candidates=2, key=0, max_seconds=100).evaluations == 2
     with pytest.raises(ValueError, match="max_seconds must be None or a finite number > 0"):

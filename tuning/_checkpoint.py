@@ -62,12 +62,16 @@ def problem_fingerprint(
     optimiser."""
     constraints = [[c.metric, c.limit, c.risk, c.weight] for c in objective.constraints]
     test = objective.certification
-    certification = None if test is None else {
-        "scenario": tree_fingerprint(test.scenario),
-        "uncertainty": test.uncertainty.fingerprint(),
-        "members": test.members,
-        "constraints": [[c.metric, c.limit, c.risk, c.weight] for c in test.constraints],
-    }  # fmt: skip
+    certification = (
+        None
+        if test is None
+        else {
+            "scenario": tree_fingerprint(test.scenario),
+            "uncertainty": test.uncertainty.fingerprint(),
+            "members": test.members,
+            "constraints": [[c.metric, c.limit, c.risk, c.weight] for c in test.constraints],
+        }
+    )
     return {
         "space.names": list(space.names),
         "space.lows": list(space.lows),

@@ -173,19 +173,32 @@ def tune(
     report = None
     if isinstance(estimator, str) and estimator == "auto":
         report = check_estimators(
-            loss, space.to_vector(base_gains), validation_key, validation_indices,
-            pairs=pairs, sigma=sigma, smoothing_key=jax.random.fold_in(validation_key, 1),
+            loss,
+            space.to_vector(base_gains),
+            validation_key,
+            validation_indices,
+            pairs=pairs,
+            sigma=sigma,
+            smoothing_key=jax.random.fold_in(validation_key, 1),
             names=space.names,
-        )  # fmt: skip
+        )
         choice = choose(report)
     else:
         choice = _estimator_choice(estimator, space)
     fingerprint = problem_fingerprint(
-        space, objective, scenario, uncertainty, base_gains, key=key, steps=steps,
-        members=members, validation_members=validation_members,
+        space,
+        objective,
+        scenario,
+        uncertainty,
+        base_gains,
+        key=key,
+        steps=steps,
+        members=members,
+        validation_members=validation_members,
         optimizer=f"default(learning_rate={learning_rate!r})" if optimizer is None else "custom",
-        patience=patience, max_skipped=max_skipped,
-    )  # fmt: skip
+        patience=patience,
+        max_skipped=max_skipped,
+    )
     if "smoothed" in choice:
         fingerprint = {**fingerprint, "estimator": list(choice), "pairs": pairs, "sigma": sigma}
     else:

@@ -36,8 +36,14 @@ def paired_difference(
     both = np.asarray(ok_a, dtype=bool) & np.asarray(ok_b, dtype=bool)
     a, b = a[both], b[both]
     out = {"pairs": int(both.sum()), "confidence": confidence, "resamples": resamples}
-    names = ("mean_difference", "mean_ci_low", "mean_ci_high", "cvar_difference", "cvar_ci_low",
-             "cvar_ci_high")  # fmt: skip
+    names = (
+        "mean_difference",
+        "mean_ci_low",
+        "mean_ci_high",
+        "cvar_difference",
+        "cvar_ci_low",
+        "cvar_ci_high",
+    )
     if len(a) == 0:
         return {**out, **dict.fromkeys(names)}
     rng = np.random.default_rng(seed)
@@ -83,8 +89,11 @@ def plot_loss(history: list, start_val_loss: float, searches: dict | None = None
     if searches:
         twin = ax.twiny()
         for name, search in searches.items():
-            best = [(h["evaluation"], h["best_loss"]) for h in search.history
-                    if math.isfinite(h["best_loss"])]  # fmt: skip
+            best = [
+                (h["evaluation"], h["best_loss"])
+                for h in search.history
+                if math.isfinite(h["best_loss"])
+            ]
             if best:
                 twin.step(*zip(*best), where="post", ls="--", label=f"{name}: best validation")
         twin.set_xlabel("baseline evaluation")
@@ -101,8 +110,9 @@ def plot_before_after(rollouts: dict, title: str):
     `(fig, axes)`."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(rollouts), 1, figsize=(8, 2.8 * len(rollouts)), squeeze=False,
-                             constrained_layout=True)  # fmt: skip
+    fig, axes = plt.subplots(
+        len(rollouts), 1, figsize=(8, 2.8 * len(rollouts)), squeeze=False, constrained_layout=True
+    )
     for ax, (panel, runs) in zip(axes[:, 0], rollouts.items()):
         for design, rollout in runs.items():
             error = np.asarray(rollout.force_error)

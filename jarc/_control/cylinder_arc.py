@@ -533,9 +533,16 @@ class CylinderARC(AbstractController):
             g_minus=g_minus,
         )
         return _ARCTerms(
-            z1=z1, z2=z2, load_force=x3, alpha2a=alpha2a, alpha2s=alpha2s,
-            derivatives=derivs, phi2=phi2, phi3=phi3, demand=demand,
-        )  # fmt: skip
+            z1=z1,
+            z2=z2,
+            load_force=x3,
+            alpha2a=alpha2a,
+            alpha2s=alpha2s,
+            derivatives=derivs,
+            phi2=phi2,
+            phi3=phi3,
+            demand=demand,
+        )
 
     def _robust_gain(self, gains: CylinderARCGains, phi3, derivs):
         """The gain of $\\alpha_{3s} = -k z_3/(g\\theta_{5\\min})$: $K_3$ (pragmatic, Sec. IV-A)
@@ -608,9 +615,13 @@ class CylinderARC(AbstractController):
         th = state.theta_hat
         terms = self._arc_terms(gains, th, measurement, reference)
         decision, trigger_state = self.trigger.decide(
-            gains, state.trigger, terms.demand, occupation, self.sample_period,
+            gains,
+            state.trigger,
+            terms.demand,
+            occupation,
+            self.sample_period,
             acknowledged=actuator_command,
-        )  # fmt: skip
+        )
         transmit = decision.transmit
         index = state.sample_index
         new_state = CylinderARCState(

@@ -343,8 +343,9 @@ def _threshold_decision(
     mu, g, sigma_j, m_j = law(epsilon)
     margin = jnp.abs(error) - threshold  # V; the hard decision is margin > 0
     previous = state.held_command if acknowledged is None else compared
-    weight, sent, held = _hold(relaxation, transmit, first, margin, mu, state.sent_command,
-                               previous)  # fmt: skip
+    weight, sent, held = _hold(
+        relaxation, transmit, first, margin, mu, state.sent_command, previous
+    )
     decision = TriggerDecision(
         transmit=transmit,
         transmit_weight=weight,
@@ -402,9 +403,16 @@ class AbsoluteThresholdTrigger(AbstractTrigger):
         else:
             latched = fresh = jnp.asarray(gains.static_epsilon, dtype=float)
         decision, sent, held = _threshold_decision(
-            gains, state, demand, acknowledged, self.relaxation,
-            nussbaum_gain=-jnp.ones(()), sigma=0.0, latched=latched, fresh=fresh,
-        )  # fmt: skip
+            gains,
+            state,
+            demand,
+            acknowledged,
+            self.relaxation,
+            nussbaum_gain=-jnp.ones(()),
+            sigma=0.0,
+            latched=latched,
+            fresh=fresh,
+        )
         new_state = TriggerState(
             sent_command=sent,
             held_command=held,
@@ -440,10 +448,16 @@ class AdjustableTrigger(AbstractTrigger):
 
     def decide(self, gains, state, demand, occupation, sample_period, acknowledged=None):
         decision, sent, held = _threshold_decision(
-            gains, state, demand, acknowledged, self.relaxation,
-            nussbaum_gain=nussbaum(state.xi), sigma=gains.sigma, latched=state.epsilon,
+            gains,
+            state,
+            demand,
+            acknowledged,
+            self.relaxation,
+            nussbaum_gain=nussbaum(state.xi),
+            sigma=gains.sigma,
+            latched=state.epsilon,
             fresh=epsilon_from_occupation(occupation),
-        )  # fmt: skip
+        )
         new_state = TriggerState(
             sent_command=sent,
             held_command=held,

@@ -161,9 +161,13 @@ def plot_phase_metrics(c1_rows: dict, c2_rows: dict):
     """Fig. 5 style: per-phase L1, sqrt(int z1^2), max and transmissions of C1 and C2."""
     import matplotlib.pyplot as plt
 
-    keys = [("l1_mm_s", "||z1||_1 [mm s]"), ("l2_mm_s05", "sqrt(int z1^2) [mm s^0.5]"),
-            ("max_mm", "max|z1| [mm]"), ("transmissions", "transmissions"),
-            ("drops", "dropped packets")]  # fmt: skip
+    keys = [
+        ("l1_mm_s", "||z1||_1 [mm s]"),
+        ("l2_mm_s05", "sqrt(int z1^2) [mm s^0.5]"),
+        ("max_mm", "max|z1| [mm]"),
+        ("transmissions", "transmissions"),
+        ("drops", "dropped packets"),
+    ]
     fig, axes = plt.subplots(1, len(keys), figsize=(15, 3.6), constrained_layout=True)
     phases = list(c1_rows)
     x = np.arange(len(phases))
@@ -203,8 +207,14 @@ def plot_control_inputs(rollouts: dict):
     """Fig. 8 style: the applied (held) valve command of each rollout, V."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(rollouts), 1, figsize=(10, 2.2 * len(rollouts)), sharex=True,
-                             constrained_layout=True, squeeze=False)  # fmt: skip
+    fig, axes = plt.subplots(
+        len(rollouts),
+        1,
+        figsize=(10, 2.2 * len(rollouts)),
+        sharex=True,
+        constrained_layout=True,
+        squeeze=False,
+    )
     for ax, (name, r) in zip(axes[:, 0], rollouts.items()):
         ax.plot(np.asarray(r.ts), np.asarray(r.commands[:, 0]), lw=0.6)
         ax.set_ylabel(f"{name}\nu [V]")
@@ -245,8 +255,9 @@ def plot_theta(rollouts: dict, gains: CylinderARCGains):
     fig, axes = plt.subplots(4, 2, figsize=(11, 9), sharex=True, constrained_layout=True)
     for i, ax in enumerate(axes.flat[:7]):
         for name, r in rollouts.items():
-            ax.plot(np.asarray(r.ts), np.asarray(r.signals[f"theta_hat_{i + 1}"]), lw=0.8,
-                    label=name)  # fmt: skip
+            ax.plot(
+                np.asarray(r.ts), np.asarray(r.signals[f"theta_hat_{i + 1}"]), lw=0.8, label=name
+            )
         ax.axhline(float(gains.theta_min[i]), color="k", ls=":", lw=0.6)
         ax.axhline(float(gains.theta_max[i]), color="k", ls=":", lw=0.6)
         ax.set_ylabel(f"theta_{i + 1} [{units[i]}]", fontsize=8)
@@ -281,11 +292,12 @@ def plot_inter_event_histogram(coarse, fine):
 
 def _table_lines(table: dict, title: str):
     lines = [
-        title, "",
+        title,
+        "",
         "| case | jarc L1 (mm s) | paper L1 | jarc int z1^2 (mm^2 s) | jarc sqrt (mm s^0.5) | "
         "paper 'L2' | jarc max (mm) | paper max | jarc sends/s | drop % | u RMS (V) | sat % |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]  # fmt: skip
+    ]
     for key, row in table.items():
         p = PAPER_TABLE1[key]
         lines.append(
@@ -298,8 +310,21 @@ def _table_lines(table: dict, title: str):
     return lines + [""]
 
 
-def _write_report(out, setup, table, table_other, sensitivity, exp1, zeno, claims,
-                  claims_other, extras, timings, figures, quick):  # fmt: skip
+def _write_report(
+    out,
+    setup,
+    table,
+    table_other,
+    sensitivity,
+    exp1,
+    zeno,
+    claims,
+    claims_other,
+    extras,
+    timings,
+    figures,
+    quick,
+):
     g, o = setup.gamma, _other(setup.gamma)
     lines = [
         "# jarc reproduction of seed 2 (Chen et al., event-triggered ARC, IEEE TSMC 2025)",
@@ -324,19 +349,26 @@ def _write_report(out, setup, table, table_other, sensitivity, exp1, zeno, claim
     lines += _table_lines(table, f"## Table I, {g} Gamma, f_cap = {setup.rate_cap:g} Hz")
     lines += _table_lines(table_other, f"## Table I, {o} Gamma (same network draws)")
     lines += [
-        "## f_cap sensitivity (limited-bandwidth rows)", "",
+        "## f_cap sensitivity (limited-bandwidth rows)",
+        "",
         "| f_cap (Hz) | case | Gamma | L1 (mm s) | int z1^2 (mm^2 s) | max (mm) | sends/s | "
-        "drop % |", "|---|---|---|---|---|---|---|---|",
-    ]  # fmt: skip
+        "drop % |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for row in sensitivity:
         lines.append(
             f"| {row['rate_cap']:g} | {row['case']} | {row['gamma']} | {row['l1_mm_s']:.4g} | "
             f"{row['l2sq_mm2_s']:.4g} | {row['max_mm']:.4g} | "
             f"{row['transmissions_per_s']:.1f} | {100 * row['drop_fraction']:.1f} |"
         )
-    lines += ["", "## Exp. 1 (C1 vs C2, CongestionDropout)", "",
-              "| gamma | controller | phase | L1 (mm s) | int z1^2 (mm^2 s) | max (mm) | "
-              "transmissions | drops | sends/s |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines += [
+        "",
+        "## Exp. 1 (C1 vs C2, CongestionDropout)",
+        "",
+        "| gamma | controller | phase | L1 (mm s) | int z1^2 (mm^2 s) | max (mm) | "
+        "transmissions | drops | sends/s |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for gamma, rows in exp1.items():
         for ctrl, phases in rows.items():
             for phase, m in phases.items():
@@ -345,9 +377,14 @@ def _write_report(out, setup, table, table_other, sensitivity, exp1, zeno, claim
                     f"{m['max_mm']:.4g} | {m['transmissions']:.0f} | {m['drops']:.0f} | "
                     f"{m['transmissions_per_s']:.1f} |"
                 )
-    lines += ["", "## Zeno statistics (ET-ARC, unlimited network)", "",
-              "| check period | horizon (s) | min inter-event (ms) | 1st pct (ms) | mean (ms) | "
-              "sends/s |", "|---|---|---|---|---|---|"]  # fmt: skip
+    lines += [
+        "",
+        "## Zeno statistics (ET-ARC, unlimited network)",
+        "",
+        "| check period | horizon (s) | min inter-event (ms) | 1st pct (ms) | mean (ms) | "
+        "sends/s |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, z in zeno.items():
         lines.append(
             f"| {name} | {z['duration_s']:.3g} | {1e3 * z['inter_event_min_s']:.4g} | "
@@ -356,8 +393,13 @@ def _write_report(out, setup, table, table_other, sensitivity, exp1, zeno, claim
         )
     lines += ["", "## Other observations", ""]
     lines += [f"- {k}: {format_value(v)}" for k, v in extras.items()]
-    lines += ["", "## Assumptions this run depends on", "", "| item | value | source |",
-              "|---|---|---|"]  # fmt: skip
+    lines += [
+        "",
+        "## Assumptions this run depends on",
+        "",
+        "| item | value | source |",
+        "|---|---|---|",
+    ]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in ASSUMPTIONS]
     write_report(out / "report.md", lines, timings, figures)
 
@@ -399,8 +441,11 @@ def reproduce(
         start = time.perf_counter()
         gammas = (g,) if kind == "rc" else (g, o)
         batch = jax.block_until_ready(exp2_batch(kind, setup, caps, gammas, keys=[key]))
-        exp2[kind] = {(cap, gam): member(batch, i * len(gammas) + j)
-                      for i, cap in enumerate(caps) for j, gam in enumerate(gammas)}  # fmt: skip
+        exp2[kind] = {
+            (cap, gam): member(batch, i * len(gammas) + j)
+            for i, cap in enumerate(caps)
+            for j, gam in enumerate(gammas)
+        }
         tick(f"exp2 {kind} ({len(caps) * len(gammas)} rollouts, vmap)", start)
 
     start = time.perf_counter()
@@ -411,25 +456,30 @@ def reproduce(
 
     def table_for(gam):
         return {
-            "inf_rc": row("rc", UNLIMITED_RATE, gam), "inf_arc": row("arc", UNLIMITED_RATE, gam),
-            "lim_rc": row("rc", setup.rate_cap, gam), "lim_arc": row("arc", setup.rate_cap, gam),
+            "inf_rc": row("rc", UNLIMITED_RATE, gam),
+            "inf_arc": row("arc", UNLIMITED_RATE, gam),
+            "lim_rc": row("rc", setup.rate_cap, gam),
+            "lim_arc": row("arc", setup.rate_cap, gam),
             "lim_etarc": row("etarc", setup.rate_cap, gam),
-        }  # fmt: skip
+        }
 
     table, table_other = table_for(g), table_for(o)
     sensitivity = []
     for cap in caps[1:]:
         for kind in ("rc", "arc", "etarc"):
             for gam in (g,) if kind == "rc" else (g, o):
-                sensitivity.append({"rate_cap": cap, "case": kind, "gamma": gam,
-                                    **row(kind, cap, gam)})  # fmt: skip
+                sensitivity.append(
+                    {"rate_cap": cap, "case": kind, "gamma": gam, **row(kind, cap, gam)}
+                )
     etarc_inf = row("etarc", UNLIMITED_RATE, g)
     tick("exp2 metrics", start)
 
     # --- Exp. 1 ---
     exp1_rollouts, exp1 = {}, {g: {}, o: {}}
-    phases = {"idle": (0.0, setup.exp1_switch_time),
-              "congested": (setup.exp1_switch_time, setup.horizon)}  # fmt: skip
+    phases = {
+        "idle": (0.0, setup.exp1_switch_time),
+        "congested": (setup.exp1_switch_time, setup.horizon),
+    }
     for kind in ("c1", "c2"):
         start = time.perf_counter()
         batch = jax.block_until_ready(exp1_batch(kind, setup, (g, o), keys=[key]))
@@ -442,18 +492,29 @@ def reproduce(
 
     # --- Zeno: ET-ARC with a 0.1 ms trigger check ---
     start = time.perf_counter()
-    fine = member(jax.block_until_ready(exp2_batch(
-        "etarc", setup, [UNLIMITED_RATE], (g,), keys=[key], horizon=setup.zeno_horizon,
-        sample_period=setup.zeno_sample_period,
-    )), 0)  # fmt: skip
+    fine = member(
+        jax.block_until_ready(
+            exp2_batch(
+                "etarc",
+                setup,
+                [UNLIMITED_RATE],
+                (g,),
+                keys=[key],
+                horizon=setup.zeno_horizon,
+                sample_period=setup.zeno_sample_period,
+            )
+        ),
+        0,
+    )
     coarse = exp2["etarc"][(UNLIMITED_RATE, g)]
     zeno_horizon = setup.zeno_horizon
     zeno = {
         f"{1e3 * setup.sample_period:g} ms": metrics_dict(coarse, ref2, 0.0, zeno_horizon),
         f"{1e3 * setup.zeno_sample_period:g} ms": metrics_dict(fine, ref2),
     }
-    tick(f"zeno run (ET-ARC, {1e3 * setup.zeno_sample_period:g} ms check, {zeno_horizon:g} s)",
-         start)  # fmt: skip
+    tick(
+        f"zeno run (ET-ARC, {1e3 * setup.zeno_sample_period:g} ms check, {zeno_horizon:g} s)", start
+    )
 
     # --- claims ---
     start = time.perf_counter()
@@ -465,46 +526,60 @@ def reproduce(
             "unlimited_arc_best_overall": claim_unlimited_arc_best(tab),
             "etarc_rate_below_cap": claim_etarc_below_cap(tab, setup.rate_cap),
             "exp1_congested_c1_fewer_and_better": claim_exp1_congested(
-                ex1["c1"]["congested"], ex1["c2"]["congested"]),
+                ex1["c1"]["congested"], ex1["c2"]["congested"]
+            ),
             "exp1_idle_c1_better": claim_exp1_idle(ex1["c1"]["idle"], ex1["c2"]["idle"]),
-        }  # fmt: skip
+        }
 
     claims = claims_for(table, exp1[g])
     zlist = list(zeno.values())
-    claims["no_zeno"] = claim_no_zeno(zlist[0], zlist[1], setup.sample_period,
-                                      setup.zeno_sample_period)  # fmt: skip
+    claims["no_zeno"] = claim_no_zeno(
+        zlist[0], zlist[1], setup.sample_period, setup.zeno_sample_period
+    )
     claims_other = claims_for(table_other, exp1[o])
     gains2 = gains_for(2, g)
     extras = {
         f"theta_hat bound fraction, lim ARC ({g})": theta_bound_fraction(
-            exp2["arc"][(setup.rate_cap, g)], gains2),
+            exp2["arc"][(setup.rate_cap, g)], gains2
+        ),
         f"theta_hat bound fraction, lim ARC ({o})": theta_bound_fraction(
-            exp2["arc"][(setup.rate_cap, o)], gains2),
+            exp2["arc"][(setup.rate_cap, o)], gains2
+        ),
         f"theta_hat bound fraction, lim ET-ARC ({g})": theta_bound_fraction(
-            exp2["etarc"][(setup.rate_cap, g)], gains2),
-        "ET-ARC unlimited bandwidth (not in Table I)": {k: etarc_inf[k] for k in
-                                                        DECIDING_METRICS + ("transmissions_per_s",)},
-        "xi range lim ET-ARC": [float(np.min(np.asarray(
-            exp2["etarc"][(setup.rate_cap, g)].signals["xi"]))), float(np.max(np.asarray(
-                exp2["etarc"][(setup.rate_cap, g)].signals["xi"])))],
+            exp2["etarc"][(setup.rate_cap, g)], gains2
+        ),
+        "ET-ARC unlimited bandwidth (not in Table I)": {
+            k: etarc_inf[k] for k in DECIDING_METRICS + ("transmissions_per_s",)
+        },
+        "xi range lim ET-ARC": [
+            float(np.min(np.asarray(exp2["etarc"][(setup.rate_cap, g)].signals["xi"]))),
+            float(np.max(np.asarray(exp2["etarc"][(setup.rate_cap, g)].signals["xi"]))),
+        ],
         "all rollouts ok": all(bool(r.ok) for d in exp2.values() for r in d.values())
-        and all(bool(r.ok) for r in exp1_rollouts.values()) and bool(fine.ok),
-    }  # fmt: skip
+        and all(bool(r.ok) for r in exp1_rollouts.values())
+        and bool(fine.ok),
+    }
     tick("claims", start)
 
     # --- figures ---
     start = time.perf_counter()
     c1, c2 = exp1_rollouts[("c1", g)], exp1_rollouts[("c2", g)]
-    fig, _ = plot_tracking_errors({"C1": c1, "C2": c2}, ref1,
-                                  f"Fig. 4: Exp. 1 tracking, {g} Gamma",
-                                  switch_time=setup.exp1_switch_time)  # fmt: skip
+    fig, _ = plot_tracking_errors(
+        {"C1": c1, "C2": c2},
+        ref1,
+        f"Fig. 4: Exp. 1 tracking, {g} Gamma",
+        switch_time=setup.exp1_switch_time,
+    )
     _save(fig, out / "fig04_exp1_tracking.png")
     fig, _ = plot_phase_metrics(
         {p: exp1[g]["c1"][p] for p in phases}, {p: exp1[g]["c2"][p] for p in phases}
     )
     _save(fig, out / "fig05_exp1_phases.png")
-    lim = {"RC": exp2["rc"][(setup.rate_cap, g)], "ARC": exp2["arc"][(setup.rate_cap, g)],
-           "ET-ARC": exp2["etarc"][(setup.rate_cap, g)]}  # fmt: skip
+    lim = {
+        "RC": exp2["rc"][(setup.rate_cap, g)],
+        "ARC": exp2["arc"][(setup.rate_cap, g)],
+        "ET-ARC": exp2["etarc"][(setup.rate_cap, g)],
+    }
     both = {
         "inf RC": exp2["rc"][(UNLIMITED_RATE, g)],
         "inf ARC": exp2["arc"][(UNLIMITED_RATE, g)],
@@ -518,8 +593,9 @@ def reproduce(
     _save(fig, out / "fig08_exp2_control_inputs.png")
     fig, _ = plot_etarc_signals(lim["ET-ARC"])
     _save(fig, out / "fig09_etarc_signals.png")
-    fig, _ = plot_theta({"lim ARC": lim["ARC"], "lim ET-ARC": lim["ET-ARC"],
-                         "inf ARC": both["inf ARC"]}, gains2)  # fmt: skip
+    fig, _ = plot_theta(
+        {"lim ARC": lim["ARC"], "lim ET-ARC": lim["ET-ARC"], "inf ARC": both["inf ARC"]}, gains2
+    )
     _save(fig, out / "fig10_theta_hat.png")
     fig, _ = plot_inter_event_histogram(coarse, fine)
     _save(fig, out / "inter_event_times.png")
@@ -546,7 +622,7 @@ def reproduce(
             "rate_cap_Hz": setup.rate_cap,
             "rows": table,
             "paper": PAPER_TABLE1,
-        },  # fmt: skip
+        },
         "table1_other_gamma": {"gamma": o, "rows": table_other},
         "rate_cap_sensitivity": sensitivity,
         "exp1": exp1,
@@ -554,8 +630,21 @@ def reproduce(
         "extras": extras,
         "timings_s": timings,
     }
-    _write_report(out, setup, table, table_other, sensitivity, exp1, zeno, claims,
-                  claims_other, extras, timings, figures, quick)  # fmt: skip
+    _write_report(
+        out,
+        setup,
+        table,
+        table_other,
+        sensitivity,
+        exp1,
+        zeno,
+        claims,
+        claims_other,
+        extras,
+        timings,
+        figures,
+        quick,
+    )
     (out / "metrics.json").write_text(json.dumps(jsonable(payload), indent=2))
     if verbose:
         for name, c in claims.items():

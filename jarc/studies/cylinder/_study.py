@@ -125,8 +125,9 @@ class CylinderSetup:
         check_positive("CylinderSetup.sample_period", self.sample_period, "s")
         check_positive("CylinderSetup.plant_step", self.plant_step, "s")
         check_positive("CylinderSetup.rate_cap", self.rate_cap, "updates/s")
-        check_positive("CylinderSetup.rate_cap_sensitivity", list(self.rate_cap_sensitivity),
-                       "updates/s")  # fmt: skip
+        check_positive(
+            "CylinderSetup.rate_cap_sensitivity", list(self.rate_cap_sensitivity), "updates/s"
+        )
         check_in_range("CylinderSetup.exp2_occupation", self.exp2_occupation, 0.0, 100.0, "%")
         check_in_range("CylinderSetup.exp1_levels", list(self.exp1_levels), 0.0, 100.0, "%")
         check_nonnegative("CylinderSetup.noise_std", list(self.noise_std), "(m, m/s, Pa, Pa)")
@@ -134,9 +135,11 @@ class CylinderSetup:
     def shortened(self, horizon: float) -> "CylinderSetup":
         """The same setup over `horizon` s, the Exp. 1 congestion starting at half of it."""
         return dataclasses.replace(
-            self, horizon=horizon, exp1_switch_time=horizon / 2.0,
+            self,
+            horizon=horizon,
+            exp1_switch_time=horizon / 2.0,
             zeno_horizon=min(self.zeno_horizon, horizon),
-        )  # fmt: skip
+        )
 
 
 # --- scenario builders -----------------------------------------------------------------------
@@ -163,9 +166,14 @@ def make_sensor(setup: CylinderSetup) -> SensorChain:
     if not setup.sensor_noise:
         return SensorChain.ideal((0, 1, 2, 3), names)
     return SensorChain(
-        channels=(0, 1, 2, 3), names=names, noise_std=jnp.asarray(setup.noise_std),
-        full_scale=jnp.full(4, jnp.inf), lag=False, noise=True, quantize=False,
-    )  # fmt: skip
+        channels=(0, 1, 2, 3),
+        names=names,
+        noise_std=jnp.asarray(setup.noise_std),
+        full_scale=jnp.full(4, jnp.inf),
+        lag=False,
+        noise=True,
+        quantize=False,
+    )
 
 
 def make_driver() -> CurrentDriver:
@@ -206,15 +214,17 @@ _TRIGGERS = {
 }
 
 
-def make_controller(kind: str, setup: CylinderSetup, network, *, sample_period=None,
-                    occupation=None) -> NetworkedController:  # fmt: skip
+def make_controller(
+    kind: str, setup: CylinderSetup, network, *, sample_period=None, occupation=None
+) -> NetworkedController:
     """`kind` in `"rc"`, `"arc"` (time-triggered, Yao 2000), `"etarc"`, `"c1"`, `"c2"`,
     wrapped with `network` (whose `sample_period` must match)."""
     if kind not in _TRIGGERS:
         raise ValueError(f"kind must be one of {tuple(_TRIGGERS)}, got {kind!r}")
     sample_period = setup.sample_period if sample_period is None else sample_period
-    inner = CylinderARC(sample_period=sample_period, adaptation=(kind != "rc"),
-                        trigger=_TRIGGERS[kind])  # fmt: skip
+    inner = CylinderARC(
+        sample_period=sample_period, adaptation=(kind != "rc"), trigger=_TRIGGERS[kind]
+    )
     schedule = None if occupation is None else OccupationSchedule((0.0,), (float(occupation),))
     return NetworkedController(inner, network, occupation_schedule=schedule, ack=setup.ack)
 
@@ -222,19 +232,45 @@ def make_controller(kind: str, setup: CylinderSetup, network, *, sample_period=N
 def _validate(plant, controller, gains, load, reference, setup, y0):
     """`jarc.validate` on the concrete inputs, once, before the batch is traced (inside it the
     leaves are tracers and `simulate` skips the checks)."""
-    validate(plant, controller, gains, load, sensor=make_sensor(setup), driver=make_driver(),
-             reference=reference, y0=y0)  # fmt: skip
+    validate(
+        plant,
+        controller,
+        gains,
+        load,
+        sensor=make_sensor(setup),
+        driver=make_driver(),
+        reference=reference,
+        y0=y0,
+    )
 
 
 def _simulate(plant, controller, gains, load, reference, setup, key, horizon, substeps, y0):
     return simulate(
-        plant, controller, gains, load, horizon=horizon, key=key, sensor=make_sensor(setup),
-        driver=make_driver(), reference=reference, y0=y0, substeps=substeps, validate=False,
-    )  # fmt: skip
+        plant,
+        controller,
+        gains,
+        load,
+        horizon=horizon,
+        key=key,
+        sensor=make_sensor(setup),
+        driver=make_driver(),
+        reference=reference,
+        y0=y0,
+        substeps=substeps,
+        validate=False,
+    )
 
 
-def exp2_batch(kind: str, setup: CylinderSetup, rate_caps, gammas=("tamed",), keys=None,
-               horizon=None, sample_period=None, occupation=None) -> Rollout:  # fmt: skip
+def exp2_batch(
+    kind: str,
+    setup: CylinderSetup,
+    rate_caps,
+    gammas=("tamed",),
+    keys=None,
+    horizon=None,
+    sample_period=None,
+    occupation=None,
+) -> Rollout:
     """Exp. 2 rollouts of controller `kind` under `RateCap(max_rate)` for every combination
     of `rate_caps` (updates/s; `UNLIMITED_RATE` for the infinite-bandwidth rows), `gammas`
     and `keys`, one `jarc.batch_map` over the flattened grid (shape `(len(rate_caps) *
@@ -244,10 +280,16 @@ def exp2_batch(kind: str, setup: CylinderSetup, rate_caps, gammas=("tamed",), ke
     keys = [jax.random.key(s) for s in setup.seeds[:1]] if keys is None else keys
     occupation = setup.exp2_occupation if occupation is None else occupation
     plant, reference, load = make_plant(setup), make_reference(2), LoadForce()
-    network = RateCap(sample_period=sample_period, max_rate=setup.rate_cap,
-                      mode=setup.rate_cap_mode)  # fmt: skip
-    controller = make_controller(kind, setup, network, sample_period=sample_period,
-                                 occupation=occupation if kind == "etarc" else None)  # fmt: skip
+    network = RateCap(
+        sample_period=sample_period, max_rate=setup.rate_cap, mode=setup.rate_cap_mode
+    )
+    controller = make_controller(
+        kind,
+        setup,
+        network,
+        sample_period=sample_period,
+        occupation=occupation if kind == "etarc" else None,
+    )
     gains0 = gains_for(2, setup.gamma)
     y0 = initial_state(plant, reference, load)
     _validate(plant, controller, gains0, load, reference, setup, y0)
@@ -268,15 +310,17 @@ def exp2_batch(kind: str, setup: CylinderSetup, rate_caps, gammas=("tamed",), ke
     return jax.jit(functools.partial(batch_map, one, gains0))((caps, gam, ks))
 
 
-def exp1_batch(kind: str, setup: CylinderSetup, gammas=("tamed",), keys=None,
-               horizon=None) -> Rollout:  # fmt: skip
+def exp1_batch(
+    kind: str, setup: CylinderSetup, gammas=("tamed",), keys=None, horizon=None
+) -> Rollout:
     """Exp. 1 rollouts of `kind` (`"c1"` or `"c2"`) over `CongestionDropout` with the
     idle/congested schedule, batched over `gammas` x `keys`."""
     horizon = setup.horizon if horizon is None else horizon
     keys = [jax.random.key(s) for s in setup.seeds[:1]] if keys is None else keys
     plant, reference, load = make_plant(setup), make_reference(1), LoadForce()
-    schedule = OccupationSchedule((0.0, float(setup.exp1_switch_time)),
-                                  tuple(float(v) for v in setup.exp1_levels))  # fmt: skip
+    schedule = OccupationSchedule(
+        (0.0, float(setup.exp1_switch_time)), tuple(float(v) for v in setup.exp1_levels)
+    )
     network = CongestionDropout(sample_period=setup.sample_period, occupation_schedule=schedule)
     controller = make_controller(kind, setup, network)
     gains0 = gains_for(1, setup.gamma)
@@ -291,8 +335,9 @@ def exp1_batch(kind: str, setup: CylinderSetup, gammas=("tamed",), keys=None,
     def one(shared_gains, member):
         gamma, key = member
         gains = eqx.tree_at(lambda g: g.Gamma, shared_gains, gamma)
-        return _simulate(plant, controller, gains, load, reference, setup, key, horizon,
-                         substeps, y0)  # fmt: skip
+        return _simulate(
+            plant, controller, gains, load, reference, setup, key, horizon, substeps, y0
+        )
 
     return jax.jit(functools.partial(batch_map, one, gains0))((gam, ks))
 
@@ -334,45 +379,62 @@ def better(a: dict, b: dict, metrics=DECIDING_METRICS) -> bool:
 
 
 def _pick(row: dict):
-    keys = ("l1_mm_s", "l2sq_mm2_s", "l2_mm_s05", "max_mm", "transmissions_per_s",
-            "drop_fraction")  # fmt: skip
+    keys = ("l1_mm_s", "l2sq_mm2_s", "l2_mm_s05", "max_mm", "transmissions_per_s", "drop_fraction")
     return {k: row[k] for k in keys if k in row}
 
 
 def claim_unlimited_arc_beats_rc(table: dict):
     """Table I, infinite bandwidth: ARC < RC on L1, $\\int z_1^2$ and max."""
-    paper = {"inf_rc": PAPER_TABLE1["inf_rc"], "inf_arc": PAPER_TABLE1["inf_arc"],
-             "ratio_rc_over_arc": {"l1": 1.59, "l2_printed": 2.20, "max": 1.04}}  # fmt: skip
+    paper = {
+        "inf_rc": PAPER_TABLE1["inf_rc"],
+        "inf_arc": PAPER_TABLE1["inf_arc"],
+        "ratio_rc_over_arc": {"l1": 1.59, "l2_printed": 2.20, "max": 1.04},
+    }
     a, r = table["inf_arc"], table["inf_rc"]
-    measured = {"inf_rc": _pick(r), "inf_arc": _pick(a),
-                "ratio_rc_over_arc": {m: r[m] / a[m] for m in DECIDING_METRICS}}  # fmt: skip
+    measured = {
+        "inf_rc": _pick(r),
+        "inf_arc": _pick(a),
+        "ratio_rc_over_arc": {m: r[m] / a[m] for m in DECIDING_METRICS},
+    }
     return _claim(better(a, r), measured, paper)
 
 
 def claim_limited_order(table: dict):
     """Table I, limited bandwidth: ET-ARC better than ARC and RC, and ARC better than RC."""
     e, a, r = table["lim_etarc"], table["lim_arc"], table["lim_rc"]
-    parts = {"etarc_beats_arc": better(e, a), "etarc_beats_rc": better(e, r),
-             "arc_beats_rc": better(a, r)}  # fmt: skip
+    parts = {
+        "etarc_beats_arc": better(e, a),
+        "etarc_beats_rc": better(e, r),
+        "arc_beats_rc": better(a, r),
+    }
     paper = {k: PAPER_TABLE1[k] for k in ("lim_rc", "lim_arc", "lim_etarc")}
     paper["ratio_arc_over_etarc"] = {"l1": 1.48, "l2_printed": 1.59, "max": 1.15}
-    measured = {**parts, **{k: _pick(table[k]) for k in ("lim_rc", "lim_arc", "lim_etarc")},
-                "ratio_arc_over_etarc": {m: a[m] / e[m] for m in DECIDING_METRICS}}  # fmt: skip
+    measured = {
+        **parts,
+        **{k: _pick(table[k]) for k in ("lim_rc", "lim_arc", "lim_etarc")},
+        "ratio_arc_over_etarc": {m: a[m] / e[m] for m in DECIDING_METRICS},
+    }
     return _claim(all(parts.values()), measured, paper)
 
 
 def claim_limited_etarc_beats_arc(table: dict):
     """Limited bandwidth: ET-ARC better than ARC (one part of `claim_limited_order`)."""
     e, a = table["lim_etarc"], table["lim_arc"]
-    return _claim(better(e, a), {"lim_etarc": _pick(e), "lim_arc": _pick(a)},
-                  {k: PAPER_TABLE1[k] for k in ("lim_arc", "lim_etarc")})  # fmt: skip
+    return _claim(
+        better(e, a),
+        {"lim_etarc": _pick(e), "lim_arc": _pick(a)},
+        {k: PAPER_TABLE1[k] for k in ("lim_arc", "lim_etarc")},
+    )
 
 
 def claim_limited_arc_beats_rc(table: dict):
     """Limited bandwidth: ARC better than RC."""
     a, r = table["lim_arc"], table["lim_rc"]
-    return _claim(better(a, r), {"lim_arc": _pick(a), "lim_rc": _pick(r)},
-                  {k: PAPER_TABLE1[k] for k in ("lim_rc", "lim_arc")})  # fmt: skip
+    return _claim(
+        better(a, r),
+        {"lim_arc": _pick(a), "lim_rc": _pick(r)},
+        {k: PAPER_TABLE1[k] for k in ("lim_rc", "lim_arc")},
+    )
 
 
 def claim_unlimited_arc_best(table: dict):
@@ -380,11 +442,17 @@ def claim_unlimited_arc_best(table: dict):
     best = table["inf_arc"]
     others = {k: v for k, v in table.items() if k != "inf_arc"}
     parts = {k: better(best, v) for k, v in others.items()}
-    measured = {"beats": parts, **{k: _pick(v) for k, v in table.items()},
-                "degradation_lim_over_inf_arc": {m: table["lim_arc"][m] / best[m]
-                                                 for m in DECIDING_METRICS}}  # fmt: skip
-    paper = {"table1": PAPER_TABLE1,
-             "degradation_lim_over_inf_arc": {"l1": 2.0, "l2_printed": 3.9, "max": 1.3}}  # fmt: skip
+    measured = {
+        "beats": parts,
+        **{k: _pick(v) for k, v in table.items()},
+        "degradation_lim_over_inf_arc": {
+            m: table["lim_arc"][m] / best[m] for m in DECIDING_METRICS
+        },
+    }
+    paper = {
+        "table1": PAPER_TABLE1,
+        "degradation_lim_over_inf_arc": {"l1": 2.0, "l2_printed": 3.9, "max": 1.3},
+    }
     return _claim(all(parts.values()), measured, paper)
 
 
@@ -393,11 +461,18 @@ def claim_etarc_below_cap(table: dict, rate_cap: float):
     e = table["lim_etarc"]["transmissions_per_s"]
     a = table["lim_arc"]["transmissions_per_s"]
     r = table["lim_rc"]["transmissions_per_s"]
-    measured = {"rate_cap_Hz": rate_cap, "etarc_per_s": e, "arc_per_s": a, "rc_per_s": r,
-                "etarc_drop_fraction": table["lim_etarc"]["drop_fraction"],
-                "arc_drop_fraction": table["lim_arc"]["drop_fraction"]}  # fmt: skip
-    paper = {"statement": "ET-ARC average triggers per second below the cap; ARC and RC "
-             "above it, losing data stochastically (Fig. 7, no numbers)"}  # fmt: skip
+    measured = {
+        "rate_cap_Hz": rate_cap,
+        "etarc_per_s": e,
+        "arc_per_s": a,
+        "rc_per_s": r,
+        "etarc_drop_fraction": table["lim_etarc"]["drop_fraction"],
+        "arc_drop_fraction": table["lim_arc"]["drop_fraction"],
+    }
+    paper = {
+        "statement": "ET-ARC average triggers per second below the cap; ARC and RC "
+        "above it, losing data stochastically (Fig. 7, no numbers)"
+    }
     return _claim(e < rate_cap < min(a, r), measured, paper)
 
 
@@ -410,10 +485,11 @@ def claim_exp1_congested(c1: dict, c2: dict):
     """Exp. 1, congested phase: C1 transmits less than C2 and tracks better (all 3 metrics),
     with the control still reaching the valve: the claim is about tracking under congestion, so
     it does not hold when either run's drop fraction exceeds `BLACKOUT_DROP_FRACTION`."""
-    parts = {"c1_transmits_less": c1["transmissions"] < c2["transmissions"],
-             "c1_tracks_better": better(c1, c2),
-             "no_blackout": max(c1["drop_fraction"], c2["drop_fraction"])
-             <= BLACKOUT_DROP_FRACTION}  # fmt: skip
+    parts = {
+        "c1_transmits_less": c1["transmissions"] < c2["transmissions"],
+        "c1_tracks_better": better(c1, c2),
+        "no_blackout": max(c1["drop_fraction"], c2["drop_fraction"]) <= BLACKOUT_DROP_FRACTION,
+    }
     measured = {
         **parts,
         "c1": _pick(c1) | {"transmissions": c1["transmissions"], "drops": c1["drops"]},
@@ -440,8 +516,7 @@ def claim_no_zeno(coarse: dict, fine: dict, coarse_period: float, fine_period: f
     """Theorem 1 (no Zeno behaviour), checked with a discrete trigger: the minimum
     inter-event time exceeds the check period both at `coarse_period` (1 ms) and at
     `fine_period` (0.1 ms), i.e. the trigger never fires on two consecutive checks."""
-    keys = ("inter_event_min_s", "inter_event_p1_s", "inter_event_mean_s",
-            "transmissions_per_s")  # fmt: skip
+    keys = ("inter_event_min_s", "inter_event_p1_s", "inter_event_mean_s", "transmissions_per_s")
     measured = {
         "check_1ms": {"check_period_s": coarse_period, **{k: coarse[k] for k in keys}},
         "check_0p1ms": {"check_period_s": fine_period, **{k: fine[k] for k in keys}},
@@ -500,8 +575,9 @@ def make_network(spec: str, sample_period: float):
         return RateCap(sample_period=sample_period, max_rate=rate)
     if spec == "congestion":
         setup = CylinderSetup()
-        schedule = OccupationSchedule((0.0, float(setup.exp1_switch_time)),
-                                      tuple(float(v) for v in setup.exp1_levels))  # fmt: skip
+        schedule = OccupationSchedule(
+            (0.0, float(setup.exp1_switch_time)), tuple(float(v) for v in setup.exp1_levels)
+        )
         return CongestionDropout(sample_period=sample_period, occupation_schedule=schedule)
     raise ValueError(f"network must be 'ideal', 'ratecap:RATE' or 'congestion', got {spec!r}")
 

@@ -126,9 +126,16 @@ def calibration_table(setup: QuarterCarSetup, key, horizon: float = 1.0, settle:
         sensor = eqx.tree_at(lambda s: s.noise_std, sensor0, sensor0.noise_std * p["noise_scale"])
         road = SineRoad(amplitude=p["road_amplitude"], frequency=setup.road_frequency)
         r = simulate(
-            plant, controller, gains, road, horizon=horizon, key=key, sensor=sensor,
-            substeps=substeps, validate=False,
-        )  # fmt: skip
+            plant,
+            controller,
+            gains,
+            road,
+            horizon=horizon,
+            key=key,
+            sensor=sensor,
+            substeps=substeps,
+            validate=False,
+        )
         ind = instability_indicator(r)
         after = r.ts >= settle
         return {
@@ -151,10 +158,18 @@ def calibration_table(setup: QuarterCarSetup, key, horizon: float = 1.0, settle:
 
 #: Every calibration choice next to the paper's value (the report's table).
 CALIBRATION_CHOICES = (
-    ("road amplitude, Figs. 7-9, 16, Fig. 12 after 1 s", "0.1 m ('0.1sin(10πt)')", "0.01 m",
-     "literal needs ~10 kN > A_pP_s = 7.6 kN; 0.01 m gives ~1.1 kN of F_d"),
-    ("large road amplitude, Figs. 10, 12 (0-1 s)", "not given ('more intense')", "0.03 m",
-     "3x Fig. 7 (top of the sheet's 2-3x); chosen before the claims were checked"),
+    (
+        "road amplitude, Figs. 7-9, 16, Fig. 12 after 1 s",
+        "0.1 m ('0.1sin(10πt)')",
+        "0.01 m",
+        "literal needs ~10 kN > A_pP_s = 7.6 kN; 0.01 m gives ~1.1 kN of F_d",
+    ),
+    (
+        "large road amplitude, Figs. 10, 12 (0-1 s)",
+        "not given ('more intense')",
+        "0.03 m",
+        "3x Fig. 7 (top of the sheet's 2-3x); chosen before the claims were checked",
+    ),
     ("road frequency", "5 Hz", "5 Hz", "paper"),
     ("controller k1, k3", "1.05 k1, 0.95 k3", "1.05 k1, 0.95 k3", "paper"),
     ("sensor noise", "'level of our experiment'", "sheet: 2 N, 1e-4 m, 2e-3 m/s (x1)", "sheet s.7"),
@@ -162,16 +177,33 @@ CALIBRATION_CHOICES = (
     ("valve time constant", "0.0046 s", "0.0046 s", "paper"),
     ("bulk modulus", "4.4e7 Pa", "4.4e7 Pa", "paper (4.4e8 as sensitivity row)"),
     ("eps, p1", "15000 N^2/s, 140 1/s", "15000, 140", "paper"),
-    ("'unstable'", "not defined", "Ind (measured e1) > 20 N after 0.1 s", "2x the 10 N design error"),
-    ("high-frequency content", "not defined", "RMS of F_a above 30 Hz (4-pole HP), t >= settle",
-     "also 70-150 Hz band reported"),
-    ("Fig. 16 Ind < 2.5 N", "statistic not given", "time-mean of online Ind, t >= 0.5 s",
-     "max is noise-dominated (~2.5 N on a quiet run)"),
+    (
+        "'unstable'",
+        "not defined",
+        "Ind (measured e1) > 20 N after 0.1 s",
+        "2x the 10 N design error",
+    ),
+    (
+        "high-frequency content",
+        "not defined",
+        "RMS of F_a above 30 Hz (4-pole HP), t >= settle",
+        "also 70-150 Hz band reported",
+    ),
+    (
+        "Fig. 16 Ind < 2.5 N",
+        "statistic not given",
+        "time-mean of online Ind, t >= 0.5 s",
+        "max is noise-dominated (~2.5 N on a quiet run)",
+    ),
     ("Fig. 16 horizon", "not given", "1.0 s (stats over 0.5-1.0 s)", "fits the 5 min budget"),
     ("Fig. 16 sweep", "not given", "400-4000 Hz, 8 rates", "Ind band needs f_s > 300 Hz"),
-    ("Fig. 16 search", "'a number of controllers'", "64 log-uniform designs (p1, eps; p2, delta)",
-     "same draw at every rate"),
-)  # fmt: skip
+    (
+        "Fig. 16 search",
+        "'a number of controllers'",
+        "64 log-uniform designs (p1, eps; p2, delta)",
+        "same draw at every rate",
+    ),
+)
 
 
 # --- figures ---------------------------------------------------------------------------------
@@ -192,9 +224,11 @@ def _plot_lyapunov(out: pathlib.Path):
     close = {"e1_range": (-40.0, 40.0), "z2_range": (-0.02, 0.02)}
     plot_lyapunov_rate(ARCGains(), ax=axes[1], title="Fig. 5: 10 N (eps = 15000)", **close)
     plot_lyapunov_rate(
-        ARCGains(eps11=60000.0, eps12=60000.0), ax=axes[2], title="Fig. 6: 20 N (eps = 60000)",
+        ARCGains(eps11=60000.0, eps12=60000.0),
+        ax=axes[2],
+        title="Fig. 6: 20 N (eps = 60000)",
         **close,
-    )  # fmt: skip
+    )
     _save(fig, out / "fig04_06_lyapunov.png")
     return "fig04_06_lyapunov.png"
 
@@ -256,9 +290,17 @@ def _write_report(out, setup, metrics, claims, calibration, study, timings, figu
         )
     lines += ["", "## Figures", "", "| figure | paper states | jarc measured |", "|---|---|---|"]
     for name, m in metrics.items():
-        keys = ("force_error_std", "force_error_std_final", "high_frequency_rms",
-                "band_70_150_rms", "indicator_max", "instability_onset", "epsilon_max",
-                "epsilon_final", "max_current_mA")  # fmt: skip
+        keys = (
+            "force_error_std",
+            "force_error_std_final",
+            "high_frequency_rms",
+            "band_70_150_rms",
+            "indicator_max",
+            "instability_onset",
+            "epsilon_max",
+            "epsilon_final",
+            "max_current_mA",
+        )
         shown = {k: m[k] for k in keys if k in m}
         lines.append(f"| {name} | {_FIGURE_TEXT.get(name, '')} | {format_value(shown)} |")
     lines += [
@@ -344,9 +386,13 @@ def reproduce(
     start = time.perf_counter()
     if quick:
         study = sampling_study(
-            setup, sample_rates=(400.0, 1000.0, 2000.0), num_candidates=8, horizon=0.25,
-            settle=0.125, key=key,
-        )  # fmt: skip
+            setup,
+            sample_rates=(400.0, 1000.0, 2000.0),
+            num_candidates=8,
+            horizon=0.25,
+            settle=0.125,
+            key=key,
+        )
     else:
         study = sampling_study(setup, sample_rates=DEFAULT_SAMPLE_RATES, num_candidates=64, key=key)
     tick("sampling study (Fig. 16)", start)
@@ -359,11 +405,16 @@ def reproduce(
         "epsilon_adaptation": claim_epsilon_adaptation(setup, key, metrics),
         "sampling_frequency_order": claim_sampling_order(study),
     }
-    titles = {"fig7": "Fig. 7: one-state ARC", "fig8": "Fig. 8: two-state ARC",
-              "fig9": "Fig. 9: one-state + cancellation", "fig10": "Fig. 10: large road, cancellation",
-              "fig10_no_cancellation": "Fig. 10 (companion): large road, no cancellation",
-              "fig12": "Fig. 12: eps adaptation", "fig12_no_adaptation": "constant eps = 15000",
-              "fig15": "Fig. 15: constant eps = 60000"}  # fmt: skip
+    titles = {
+        "fig7": "Fig. 7: one-state ARC",
+        "fig8": "Fig. 8: two-state ARC",
+        "fig9": "Fig. 9: one-state + cancellation",
+        "fig10": "Fig. 10: large road, cancellation",
+        "fig10_no_cancellation": "Fig. 10 (companion): large road, no cancellation",
+        "fig12": "Fig. 12: eps adaptation",
+        "fig12_no_adaptation": "constant eps = 15000",
+        "fig15": "Fig. 15: constant eps = 60000",
+    }
     for name, rollout in rollouts.items():
         fig, _ = plot_force_tracking(rollout, title=titles.get(name, name))
         _save(fig, out / f"{name}.png")

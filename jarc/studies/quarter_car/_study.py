@@ -258,13 +258,9 @@ def scenarios(setup: QuarterCarSetup = QuarterCarSetup()) -> dict[str, FigureRun
         FigureRun("fig8", "two_state", fs, base, h, None, "two-state ARC, base road"),
         FigureRun("fig9", "cancellation", fs, base, h, e, "one-state + cancellation"),
         FigureRun("fig10", "cancellation", fs, large, h, e, "cancellation, large road"),
-        FigureRun(
-            "fig10_no_cancellation", "one_state", fs, large, h, e, "one-state, large road"
-        ),
+        FigureRun("fig10_no_cancellation", "one_state", fs, large, h, e, "one-state, large road"),
         FigureRun("fig12", "epsilon_adaptation", fa, switched, ha, None, "eps adaptation"),
-        FigureRun(
-            "fig12_no_adaptation", "one_state", fa, switched, ha, e, "constant eps = 15000"
-        ),
+        FigureRun("fig12_no_adaptation", "one_state", fa, switched, ha, e, "constant eps = 15000"),
         FigureRun(
             "fig15", "one_state", fa, switched, ha, setup.eps_conservative, "constant eps = 60000"
         ),
@@ -277,9 +273,12 @@ def run_scenario(scenario: FigureRun, setup: QuarterCarSetup, key) -> Rollout:
     once per call, with the figure's constant $\varepsilon$."""
     num_samples(scenario.horizon, scenario.sample_rate)
     base, _ = make_scenario(
-        scenario.kind, setup, horizon=scenario.horizon, sample_rate=scenario.sample_rate,
+        scenario.kind,
+        setup,
+        horizon=scenario.horizon,
+        sample_rate=scenario.sample_rate,
         road=scenario.road,
-    )  # fmt: skip
+    )
     gains = with_design(
         base.controller.default_gains(), eps=scenario.eps, filter_frequency=setup.filter_frequency
     )
@@ -424,7 +423,9 @@ def claim_cancellation_smoother(setup=QuarterCarSetup(), key=None, metrics=None,
     return _claim(holds, measured, paper)
 
 
-def claim_large_input_instability(setup=QuarterCarSetup(), key=None, metrics=None, window=(0.1, 0.5)):
+def claim_large_input_instability(
+    setup=QuarterCarSetup(), key=None, metrics=None, window=(0.1, 0.5)
+):
     """Fig. 10: under the large road, the one-state ARC becomes unstable (Ind > threshold) at a
     time inside `window` s (paper: about 0.25 s) while the cancellation design never does."""
     paper = {"onset_one_state_s": 0.25, "cancellation": "stable"}

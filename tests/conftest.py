@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 
 # The two quick seed reproductions are the longest tests (70-100 s each on 2 cores). Collected
 # last (alphabetically), one of them could end alone on one worker of `-n 2`: they start first.
-_LONGEST = ("test_seed1_study.py", "test_seed2_claims.py")
+_LONGEST = ("test_quarter_car_study.py", "test_cylinder_claims.py")
 
 
 def pytest_collection_modifyitems(items):

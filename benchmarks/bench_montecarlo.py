@@ -53,7 +53,7 @@ if args["mode"] == "montecarlo":
     value = float(np.nanmean(r.metrics["force_error_std"]))
     failures = int((~r.ok).sum())
 else:  # one batch_map call over the same members, the same member function
-    member = jarc.montecarlo_member(scenario, u, 0)
+    member = jarc.extend.montecarlo_member(scenario, u, 0)
     run = jax.jit(lambda g, idx: jarc.batch_map(member, g, idx)[1])
     out = run(gains, jnp.arange(args["n"]))
     std = np.asarray(out["force_error_std"])

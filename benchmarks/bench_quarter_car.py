@@ -494,7 +494,7 @@ def main(quick: bool):
     )
 
     class QuarterCarWithoutVJP(jarc.QuarterCar):
-        vector_field_vjp = jarc.AbstractPlant.vector_field_vjp
+        vector_field_vjp = jarc.extend.AbstractPlant.vector_field_vjp
 
     user_plant = QuarterCarWithoutVJP()
     keys = jax.random.split(jax.random.PRNGKey(0), nb)

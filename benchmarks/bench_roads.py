@@ -49,7 +49,7 @@ import jarc  # noqa: E402
 
 
 SPEED = 20.0  # m/s
-ROUGHNESS = jarc.ISO8608_CLASSES["C"]  # m^3
+ROUGHNESS = jarc.signals.ISO8608_CLASSES["C"]  # m^3
 
 
 def build(horizon):
@@ -57,7 +57,7 @@ def build(horizon):
     controller = jarc.OneStateARC.from_plant(plant)
     gains = controller.default_gains()
     sample_period = controller.sample_period
-    n = jarc.num_samples(horizon, 1.0 / sample_period)
+    n = jarc.extend.num_samples(horizon, 1.0 / sample_period)
     ts = jnp.arange(n) * sample_period
 
     def sine(key):  # a phase per member, so that the road is batched like the random ones
@@ -67,7 +67,7 @@ def build(horizon):
         return jarc.ISO8608Road.from_class("C", speed=SPEED, key=key)
 
     def spectral(key):
-        return jarc.iso8608_road(
+        return jarc.signals.iso8608_road(
             key, roughness=ROUGHNESS, speed=SPEED, horizon=horizon, sample_period=sample_period
         )
 

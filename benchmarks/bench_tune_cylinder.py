@@ -78,10 +78,11 @@ def _interval(p: dict) -> str:
 
 def default_targets(summary: dict, wall: float, unit: float) -> list:
     paper, tuned = summary["baseline"], summary["tuned"]
-    l2 = summary["paired"]["tuned - paper"]
-    rate = summary["paired_transmissions_per_s"]["tuned - paper"]
-    unseen = summary["paired_unseen"]["tuned - paper"]
-    drop = summary.get("paired_ratecap250_drop_fraction", {}).get("tuned - paper")
+    paired = summary["paired"]
+    l2 = paired["heldout"]["l2sq_mm2_s"]["tuned - paper"]
+    rate = paired["heldout"]["transmissions_per_s"]["tuned - paper"]
+    unseen = paired["unseen"]["l2sq_mm2_s"]["tuned - paper"]
+    drop = paired.get("ratecap250", {}).get("drop_fraction", {}).get("tuned - paper")
     timing = summary["timing"]
     search = sum(v for k, v in timing.items() if k not in ("heldout_s", "total_s"))
     rows = [

@@ -6,7 +6,7 @@ Usage: `.venv/bin/python benchmarks/bench_tuning.py [--quick] [--compare]`.
    cores, compilation included; the step compiled once): `tuning.tune` on
    `tuning.quarter_car_objective` (one-state ARC, p1, eps11, eps12, the default uncertainty,
    the sine-road test's 4 members inside every loss), against a reference measured in the same
-   run: one forward Monte Carlo evaluation of the same 64 members (`jarc.montecarlo_member`
+   run: one forward Monte Carlo evaluation of the same 64 members (`jarc.extend.montecarlo_member`
    through `jarc.batch_map`, compiled), so the ratio says what a step costs in forward batches.
 2. **`--compare`**: the default `jarc tune quarter-car` (40 steps x 8 members x 1 s, random
    search and CMA-ES at the tuner's wall time on the same validation set, 512 held-out members
@@ -47,7 +47,7 @@ def loop_speed(steps: int, members: int) -> dict:
     objective = tuning.quarter_car_objective(horizon=1.0)
     space = tuning.quarter_car_space()
 
-    member = jarc.montecarlo_member(scenario, uncertainty, jax.random.key(7))
+    member = jarc.extend.montecarlo_member(scenario, uncertainty, jax.random.key(7))
     forward = jax.jit(lambda g, i: jarc.batch_map(member, g, i)[1]["force_error_std"])
     indices = jnp.arange(members)
     start = time.perf_counter()
@@ -63,11 +63,7 @@ def loop_speed(steps: int, members: int) -> dict:
     stamps = []
     start = time.perf_counter()
     result = tuning.tune(
-        space,
-        objective,
-        scenario,
-        uncertainty,
-        gains,
+        tuning.Problem(space, objective, scenario, uncertainty, gains),
         steps=steps,
         members=members,
         validation_members=16,
@@ -108,10 +104,10 @@ def compare(out: pathlib.Path) -> dict:
     targets = {
         "mean >= 2x lower": mean_ratio >= 2.0,
         "CVaR(0.9) >= 2x lower": cvar_ratio >= 2.0,
-        "every member within the saturation limit": tuned["constraint_satisfaction"] == 1.0,
+        "every member within the saturation limit": tuned["within_limits"] == 1.0,
         "no member failed": tuned["failures"] == 0,
     }
-    for name, paired in summary["paired"].items():
+    for name, paired in summary["paired"]["heldout"]["force_error_std"].items():
         if name != "tuned - paper" and paired["cvar_ci_low"] is not None:
             targets[f"CVaR no worse than {name.split(' - ')[1]} (interval)"] = (
                 paired["cvar_ci_low"] <= 0.0

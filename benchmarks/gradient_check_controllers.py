@@ -27,7 +27,9 @@ def check(controller: str, members: int, seed: int, horizon: float) -> dict:
     scenario, gains = quarter_car.make_scenario(controller, horizon=horizon)
     space = tuning.quarter_car_space(controller)
     objective = tuning.quarter_car_objective(controller, horizon=horizon)
-    loss = tuning.make_loss(space, objective, scenario, quarter_car.default_uncertainty(), gains)
+    loss = tuning.make_loss(
+        tuning.Problem(space, objective, scenario, quarter_car.default_uncertainty(), gains)
+    )
     start = time.perf_counter()
     report = tuning.check_estimators(
         loss, space.to_vector(gains), seed, members, names=space.names, smoothing_key=seed

@@ -46,7 +46,7 @@ def check_table(horizon, gamma, members, key):
     space = tuning.cylinder_space("etarc")
     objective = tuning.cylinder_objective(horizon=horizon)
     loss = tuning.make_loss(
-        space, objective, scenario, tuning.cylinder_training_uncertainty(), gains
+        tuning.Problem(space, objective, scenario, tuning.cylinder_training_uncertainty(), gains)
     )
     report = tuning.check_estimators(
         loss, space.to_vector(gains), jax.random.key(key), members, names=space.names
@@ -161,16 +161,12 @@ def main():
 
     section = time.perf_counter()
     result = tuning.tune(
-        space,
-        objective,
-        scenario,
-        uncertainty,
-        paper,
+        tuning.Problem(space, objective, scenario, uncertainty, paper),
         steps=args.steps,
         members=args.members,
         validation_members=args.validation_members,
         key=0,
-        estimator=choice,
+        estimator=tuning.PerCoordinate(choice),
         patience=args.steps,
         callback=lambda r: print(
             f"  step {r['step']:3d}  loss {r['loss']:.4f}  |g| {r['grad_norm']:.3g}  "

@@ -47,11 +47,7 @@ def tune_controller(controller, args, tune_key, uncertainty):
     space = tuning.quarter_car_space(controller)
     objective = tuning.quarter_car_objective(controller, horizon=args.horizon)
     result = tuning.tune(
-        space,
-        objective,
-        scenario,
-        uncertainty,
-        paper,
+        tuning.Problem(space, objective, scenario, uncertainty, paper),
         steps=args.steps,
         members=args.members,
         validation_members=args.validation_members,

@@ -19,12 +19,12 @@ parser.add_argument("--horizon", type=float, default=2.0, help="simulated time (
 horizon = parser.parse_args().horizon
 
 setup = cylinder.CylinderSetup()
-plant, load = jarc.SingleRodCylinder.true_plant(), jarc.LoadForce()
+plant, load = jarc.SingleRodCylinder.true_plant(), jarc.signals.LoadForce()
 reference = cylinder.make_reference(2)
 controller = jarc.NetworkedController(
     jarc.CylinderARC(trigger=jarc.AdjustableTrigger()),
     jarc.RateCap(max_rate=250.0),
-    occupation_schedule=jarc.OccupationSchedule((0.0,), (80.0,)),
+    occupation_schedule=jarc.signals.OccupationSchedule((0.0,), (80.0,)),
 )
 rollout = jarc.simulate(
     plant,

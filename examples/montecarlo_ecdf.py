@@ -38,7 +38,7 @@ def main(argv=None):
     for q in ("p50", "p90", "cvar90", "max"):
         value = s[f"force_error_std_{q}"]
         print(f"force_error_std {q}: " + ("-" if value is None else f"{value:.4g} N"))
-    fig, _ = jarc.plot_ecdf(
+    fig, _ = jarc.plots.plot_ecdf(
         {"one-state ARC": {"ok": result.ok, **result.metrics}}, "force_error_std"
     )
     pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)

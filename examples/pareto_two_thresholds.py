@@ -42,15 +42,10 @@ print(f"{'weight':>7} {'sigma':>8} {'m (V)':>8} {'rate (1/s)':>11} {'int z1^2 (m
 for weight in (0.0, 0.3, 3.0):
     objective = tuning.cylinder_objective(horizon=args.horizon, communication_weight=weight)
     result = tuning.tune(
-        space,
-        objective,
-        scenario,
-        training,
-        paper,
+        tuning.Problem(space, objective, scenario, training, paper),
         steps=args.steps,
         members=4,
-        pairs=4,
-        estimator="smoothed",
+        estimator=tuning.Smoothed(pairs=4),
         learning_rate=0.3,
         key=0,
     )

@@ -23,11 +23,7 @@ scenario, paper = quarter_car.make_scenario("one-state", horizon=args.horizon)
 space = tuning.GainSpace.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6)})
 objective = tuning.quarter_car_objective(horizon=args.horizon)  # tracking + the paper's test
 result = tuning.tune(
-    space,
-    objective,
-    scenario,
-    quarter_car.default_uncertainty(),
-    paper,
+    tuning.Problem(space, objective, scenario, quarter_car.default_uncertainty(), paper),
     steps=args.steps,
     members=8,
     learning_rate=0.2,

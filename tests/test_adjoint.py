@@ -24,7 +24,9 @@ def test_quarter_car_vjp_matches_autodiff():
     cases = {"random": 0, "spool zero": 0, "drop <= 0": 0}
     worst = dict.fromkeys(cases, 0.0)
     hand_vjp = jax.jit(lambda y, u, v: plant.vector_field_vjp(0.0, y, u, v))
-    auto_vjp = jax.jit(lambda y, u, v: jarc.AbstractPlant.vector_field_vjp(plant, 0.0, y, u, v))
+    auto_vjp = jax.jit(
+        lambda y, u, v: jarc.extend.AbstractPlant.vector_field_vjp(plant, 0.0, y, u, v)
+    )
     for trial in range(60):
         y = rng.normal(size=6) * scale
         kind = ("random", "spool zero", "drop <= 0")[trial % 3]
@@ -42,7 +44,7 @@ def test_quarter_car_vjp_matches_autodiff():
     assert max(worst.values()) <= 1e-13
 
 
-class _Duffing(jarc.AbstractPlant):
+class _Duffing(jarc.extend.AbstractPlant):
     """A forced Duffing oscillator with a hand-written VJP, to test the adjoint apart from the
     quarter car: x'' = -c x' - k x - a x^3 + b u cos(w t)."""
 
@@ -101,12 +103,12 @@ def test_rk4_adjoint_equals_autodiff_of_the_same_scheme(substeps):
     weights = jnp.array([1.3, -0.7])
 
     def adjoint_cost(p, y0, u):
-        y1 = jarc.rk4_adjoint_integrate(vf, vjp, dt, substeps, p, t0, y0, u)
+        y1 = jarc.extend.rk4_adjoint_integrate(vf, vjp, dt, substeps, p, t0, y0, u)
         return jnp.sum(weights * y1**2)
 
     def autodiff_cost(p, y0, u):
         term = diffrax.ODETerm(lambda t, y, a: p.vector_field(t, y, a))
-        y1 = jarc.integrate_fixed(jarc.FusedRK4(), term, t0, dt, y0, u, substeps)
+        y1 = jarc.extend.integrate_fixed(jarc.extend.FusedRK4(), term, t0, dt, y0, u, substeps)
         return jnp.sum(weights * y1**2)
 
     args = (plant, y0, u)
@@ -139,14 +141,16 @@ def _duffing_costs(substeps=3, dt=0.013):
     def adjoint_cost(k, t0, y0, u):
         params = _Duffing(stiffness=k, cubic=jnp.asarray(1.5))
         vf, vjp = _duffing_parts(params)
-        y1 = jarc.rk4_adjoint_integrate(vf, vjp, dt, substeps, params, t0, y0, u)
+        y1 = jarc.extend.rk4_adjoint_integrate(vf, vjp, dt, substeps, params, t0, y0, u)
         return jnp.sum(weights * y1**2)
 
     def autodiff_cost(k, t0, y0, u):
         p = _Duffing(stiffness=k, cubic=jnp.asarray(1.5))
         term = diffrax.ODETerm(lambda t, y, a: p.vector_field(t, y, a))
         return jnp.sum(
-            weights * jarc.integrate_fixed(jarc.FusedRK4(), term, t0, dt, y0, u, substeps) ** 2
+            weights
+            * jarc.extend.integrate_fixed(jarc.extend.FusedRK4(), term, t0, dt, y0, u, substeps)
+            ** 2
         )
 
     return adjoint_cost, autodiff_cost
@@ -294,7 +298,7 @@ def test_adjoint_choice_and_errors():
 class _QuarterCarWithoutVJP(jarc.QuarterCar):
     """A user plant as one would import it: the vector field only, no written-out VJP."""
 
-    vector_field_vjp = jarc.AbstractPlant.vector_field_vjp
+    vector_field_vjp = jarc.extend.AbstractPlant.vector_field_vjp
 
 
 def test_plant_without_hand_written_vjp_takes_the_discrete_adjoint():
@@ -371,7 +375,7 @@ def test_cylinder_vjp_matches_autodiff(valve_lag):
     )
     assert jarc.SingleRodCylinder.has_hand_written_vjp()
     hand = jax.jit(lambda t, y, u, v: plant.vector_field_vjp(t, y, u, v))
-    auto = jax.jit(lambda t, y, u, v: jarc.AbstractPlant.vector_field_vjp(plant, t, y, u, v))
+    auto = jax.jit(lambda t, y, u, v: jarc.extend.AbstractPlant.vector_field_vjp(plant, t, y, u, v))
     ps, pr = float(plant.supply_pressure), float(plant.return_pressure)
     rng = np.random.default_rng(2)
     worst = 0.0
@@ -399,7 +403,7 @@ def test_cylinder_rollout_discrete_adjoint_equals_autodiff():
     from jarc.studies.cylinder import initial_state, make_driver, make_reference
 
     plant = jarc.SingleRodCylinder.true_plant()
-    reference, load = make_reference(2), jarc.LoadForce()
+    reference, load = make_reference(2), jarc.signals.LoadForce()
     ctrl = jarc.CylinderARC()
     gains = jarc.CylinderARCGains.exp2("tamed")
     y0 = initial_state(plant, reference, load)

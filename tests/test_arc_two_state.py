@@ -51,7 +51,7 @@ def test_state_is_an_explicit_module(plant):
     y = jnp.array([0.0, 0.0, 0.0, 0.0, 10.0])
     state = ctrl.init(g, y, None)
     _, new_state, _ = ctrl.step(g, state, y, None, jax.random.key(0))
-    assert type(state) is type(new_state) is jarc.TwoStateARCState
+    assert type(state) is type(new_state) is jarc.extend.TwoStateARCState
     assert float(state.spool) == 0.0 and state.filter.shape == (2,)
     # the estimate follows the commanded current through the ZOH of Eq. (4.2)
     assert float(new_state.spool) != 0.0

@@ -29,17 +29,17 @@ def test_states_are_explicit_modules(one):
     y = jnp.array([0.0, 0.0, 0.0, 0.0, 10.0])
     key = jax.random.key(0)
     for ctrl, state_type in [
-        (one, jarc.OneStateARCState),
-        (jarc.ValveCancellation(one), jarc.ValveCancellationState),
-        (jarc.EpsilonAdaptation(one), jarc.EpsilonAdaptationState),
+        (one, jarc.extend.OneStateARCState),
+        (jarc.ValveCancellation(one), jarc.extend.ValveCancellationState),
+        (jarc.EpsilonAdaptation(one), jarc.extend.EpsilonAdaptationState),
     ]:
         g = ctrl.default_gains()
         state = ctrl.init(g, y, None)
         _, new_state, _ = ctrl.step(g, state, y, None, key)
         for s in (state, new_state):
             assert type(s) is state_type
-            if state_type is not jarc.OneStateARCState:
-                assert type(s.inner) is jarc.OneStateARCState
+            if state_type is not jarc.extend.OneStateARCState:
+                assert type(s.inner) is jarc.extend.OneStateARCState
         assert jax.tree_util.tree_structure(new_state) == jax.tree_util.tree_structure(state)
 
 
@@ -89,7 +89,7 @@ def adapted(plant, one):
 def test_online_indicator_equals_offline(adapted):
     _, r = adapted
     online = np.asarray(r.signals["indicator"])
-    offline = np.asarray(jarc.instability_indicator(r))
+    offline = np.asarray(jarc.metrics.instability_indicator(r))
     np.testing.assert_allclose(online[20:], offline[20:], rtol=1e-9, atol=1e-9)
 
 

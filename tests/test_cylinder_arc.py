@@ -11,30 +11,32 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from jarc import (  # noqa: E402
-    TAMED_GAMMA,
     AbsoluteThresholdTrigger,
     AdjustableTrigger,
     CylinderARC,
     CylinderARCGains,
     SCurveReference,
-    SigmoidRelaxation,
     SingleRodCylinder,
     TimeTrigger,
-    TriggerState,
-    ValveDemand,
+)
+from jarc._control.cylinder_arc import (  # noqa: E402
     alpha2,
     alpha2_derivatives,
     alpha2_parts,
+    project_rate,
+    projected_update,
+    valve_gain_branches,
+)
+from jarc._control.triggers import (  # noqa: E402
     epsilon_from_occupation,
     event_triggered,
     nussbaum,
-    project_rate,
-    projected_update,
     resolve_valve_branch,
-    smooth_sign,
     trigger_thresholds,
-    valve_gain_branches,
 )
+from jarc._plants.cylinder import smooth_sign  # noqa: E402
+from jarc.control import TAMED_GAMMA, SigmoidRelaxation  # noqa: E402
+from jarc.extend import TriggerState, ValveDemand  # noqa: E402
 
 
 GAINS = CylinderARCGains.exp2()
@@ -555,7 +557,7 @@ def test_bad_inputs():
     for p in (-1.0, 150.0):
         with pytest.raises(ValueError, match=r"occupation must lie in \[0.0, 100.0\] %"):
             ctrl.step(GAINS, state, y, ref, None, occupation=p)
-    with pytest.raises(TypeError, match="trigger must be a jarc.AbstractTrigger"):
+    with pytest.raises(TypeError, match="trigger must be a jarc.extend.AbstractTrigger"):
         CylinderARC(trigger="etarc")
     with pytest.raises(ValueError, match="gamma must be"):
         CylinderARCGains.exp2(gamma="wild")

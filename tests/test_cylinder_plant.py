@@ -11,12 +11,9 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import scipy.integrate  # noqa: E402
 
-from jarc import (  # noqa: E402
-    LoadForce,
-    SingleRodCylinder,
-    smooth_sign,
-    smooth_sign_derivative,
-)
+from jarc import SingleRodCylinder  # noqa: E402
+from jarc._plants.cylinder import smooth_sign, smooth_sign_derivative  # noqa: E402
+from jarc.signals import LoadForce  # noqa: E402
 
 
 # --- the sheet's numbers, written out independently of the plant code ----------------------

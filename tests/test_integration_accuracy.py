@@ -38,7 +38,7 @@ SUBSTEPS = 10  # RK4 steps per 0.5 ms sample (h = 50 us), the engine's default
 TARGET = 1e-6
 
 
-class ReplayController(jarc.AbstractController):
+class ReplayController(jarc.extend.AbstractController):
     """Open-loop 'controller' that outputs the command sequence passed as `reference`."""
 
     sample_period: float = eqx.field(static=True)
@@ -228,7 +228,7 @@ def test_fused_rk4_through_diffeqsolve_equals_engine(setup):
     def one_interval(y0, u):
         sol = diffrax.diffeqsolve(
             term,
-            jarc.FusedRK4(),
+            jarc.extend.FusedRK4(),
             0.0,
             sample_period,
             dt0=sample_period / SUBSTEPS,
@@ -272,7 +272,9 @@ def test_fused_rk4_is_fourth_order():
     scale = np.maximum(np.abs(ref), 1e-300)
     errors = []
     for n in (50, 100, 200, 400):
-        y = solve(jarc.FusedRK4(), dt0=t1 / n, stepsize_controller=diffrax.ConstantStepSize())
+        y = solve(
+            jarc.extend.FusedRK4(), dt0=t1 / n, stepsize_controller=diffrax.ConstantStepSize()
+        )
         errors.append(np.max(np.abs(y - ref) / scale))
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
     print(f"\nRK4 errors (n = 50, 100, 200, 400 steps over 50 ms): {errors}, ratios {ratios}")

@@ -42,7 +42,7 @@ def _random_spd(n, seed):
 )
 def test_lqr_gain_matches_control_and_scipy(q, r):
     a, b = _passive_a_b()
-    k, p = jarc.lqr_gain(jnp.asarray(a), jnp.asarray(b), jnp.asarray(q), jnp.asarray(r))
+    k, p = jarc.control.lqr_gain(jnp.asarray(a), jnp.asarray(b), jnp.asarray(q), jnp.asarray(r))
     k, p = np.asarray(k), np.asarray(p)
     k_ctrl, p_ctrl, _ = control.lqr(a, b, q, r)
     p_are = scipy.linalg.solve_continuous_are(a, b, q, r)
@@ -56,7 +56,7 @@ def test_lqr_gain_matches_control_and_scipy(q, r):
 # --- roads ------------------------------------------------------------------------------------
 
 
-G0_C = jarc.ISO8608_CLASSES["C"]  # m^3 at n0 = 0.1 cycles/m
+G0_C = jarc.signals.ISO8608_CLASSES["C"]  # m^3 at n0 = 0.1 cycles/m
 
 
 def _band_average_class(lo, hi, g0=G0_C, n0=0.1):
@@ -103,7 +103,10 @@ def test_iso8608_keys():
         (jarc.SineRoad(), np.linspace(0.0, 1.0, 97)),
         (jarc.SineRoad(amplitude=0.03, frequency=2.3, phase=0.7), np.linspace(0.0, 1.0, 97)),
         # inside the bump and on the flat road either side (edges excluded: acceleration jumps)
-        (jarc.BumpRoad(), np.concatenate([np.linspace(0.505, 0.595, 37), [0.2, 0.45, 0.7]])),
+        (
+            jarc.signals.BumpRoad(),
+            np.concatenate([np.linspace(0.505, 0.595, 37), [0.2, 0.45, 0.7]]),
+        ),
         (jarc.ISO8608Road.from_class("C", key=jax.random.key(0)), np.linspace(0.0, 1.0, 53)),
     ],
 )
@@ -122,12 +125,12 @@ def test_road_velocity_is_derivative_of_displacement(road, t):
 
 @pytest.mark.parametrize("order", [1, 2, 3])
 def test_sos_filter_equals_scipy_sosfilt(order):
-    sos = jarc.design_bandpass(70.0, 150.0, 1000.0, order=order)
+    sos = jarc.control.design_bandpass(70.0, 150.0, 1000.0, order=order)
     np.testing.assert_allclose(
         sos, scipy.signal.butter(order, [70, 150], "bandpass", fs=1000, output="sos")
     )
     x = np.random.default_rng(order).normal(size=2000)
-    y = np.asarray(jarc.sos_filter(jnp.asarray(sos), jnp.asarray(x)))
+    y = np.asarray(jarc.control.sos_filter(jnp.asarray(sos), jnp.asarray(x)))
     np.testing.assert_allclose(y, scipy.signal.sosfilt(sos, x), rtol=1e-10, atol=1e-12)
 
 
@@ -142,7 +145,7 @@ def test_sos_filter_equals_scipy_sosfilt(order):
 )
 def test_design_bandpass_rejects_bad_bands(low, high, fs, words):
     with pytest.raises(ValueError) as err:
-        jarc.design_bandpass(low, high, fs)
+        jarc.control.design_bandpass(low, high, fs)
     for w in words:
         assert w in str(err.value), str(err.value)
 
@@ -150,7 +153,7 @@ def test_design_bandpass_rejects_bad_bands(low, high, fs, words):
 @pytest.mark.parametrize("window", [2, 5, 20])
 def test_rolling_std_equals_numpy_population_std(window):
     x = np.random.default_rng(window).normal(size=300) * 3.0 + 1.0
-    got = np.asarray(jarc.rolling_std(jnp.asarray(x), window))
+    got = np.asarray(jarc.control.rolling_std(jnp.asarray(x), window))
     want = np.array([np.std(x[max(0, k - window + 1) : k + 1]) for k in range(len(x))])
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12)
 
@@ -166,7 +169,7 @@ def test_desired_force_filter_is_zoh_of_second_order_low_pass(corner, damping, s
     ad_ref, bd_ref, *_ = scipy.signal.cont2discrete(
         (a, b, np.eye(2), np.zeros((2, 1))), sample_period, method="zoh"
     )
-    filt = jarc.DesiredForceFilter(sample_period)
+    filt = jarc.control.DesiredForceFilter(sample_period)
     ad, bd = filt.matrices(corner, damping)
     np.testing.assert_allclose(np.asarray(ad), ad_ref, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(np.asarray(bd), bd_ref, rtol=1e-12, atol=1e-14)

@@ -29,7 +29,7 @@ def _wilson_by_quadratic(k, n, z):
 
 @pytest.mark.parametrize("k, n", [(3, 20), (1, 7), (17, 50), (999, 1000), (50, 100)])
 def test_wilson_interval_matches_the_textbook_formula_and_scipy(k, n):
-    low, high = jarc.wilson_interval(k, n)
+    low, high = jarc.stats.wilson_interval(k, n)
     assert (low, high) == pytest.approx(_wilson_by_quadratic(k, n, Z95), rel=1e-12, abs=1e-15)
     reference = scipy.stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
     assert (low, high) == pytest.approx((reference.low, reference.high), rel=1e-9, abs=1e-12)
@@ -37,19 +37,19 @@ def test_wilson_interval_matches_the_textbook_formula_and_scipy(k, n):
 
 def test_wilson_interval_other_confidence_matches_scipy():
     z99 = scipy.stats.norm.ppf(0.995)
-    low, high = jarc.wilson_interval(4, 40, confidence=0.99)
+    low, high = jarc.stats.wilson_interval(4, 40, confidence=0.99)
     assert (low, high) == pytest.approx(_wilson_by_quadratic(4, 40, z99), rel=1e-12)
     reference = scipy.stats.binomtest(4, 40).proportion_ci(confidence_level=0.99, method="wilson")
     assert (low, high) == pytest.approx((reference.low, reference.high), rel=1e-9)
 
 
 def test_wilson_interval_zero_failures_is_an_upper_bound():
-    low, high = jarc.wilson_interval(0, 10)
+    low, high = jarc.stats.wilson_interval(0, 10)
     assert low == 0.0
     # z^2 / (n + z^2): 0.2775 for n = 10 at 95 %
     assert high == pytest.approx(Z95**2 / (10 + Z95**2), rel=1e-12)
     assert round(high, 4) == 0.2775
-    low, high = jarc.wilson_interval(10, 10)
+    low, high = jarc.stats.wilson_interval(10, 10)
     assert high == 1.0 and low == pytest.approx(1 - 0.2775, abs=1e-4)
 
 
@@ -68,7 +68,7 @@ def test_wilson_interval_zero_failures_is_an_upper_bound():
 )
 def test_wilson_interval_bad_input(kwargs, field):
     with pytest.raises(ValueError, match=rf"^{field} must .* got .* (members|\(probability\))"):
-        jarc.wilson_interval(**kwargs)
+        jarc.stats.wilson_interval(**kwargs)
 
 
 def _cvar_by_minimisation(x, alpha):
@@ -79,31 +79,31 @@ def _cvar_by_minimisation(x, alpha):
 
 def test_cvar_hand_computations():
     x = np.array([7.0, 2.0, 10.0, 4.0, 1.0, 9.0, 3.0, 8.0, 5.0, 6.0])  # 1..10, shuffled
-    assert jarc.cvar(x, 0.8) == pytest.approx((10 + 9) / 2)  # a tail of two members
-    assert jarc.cvar(x, 0.75) == pytest.approx((10 + 9 + 0.5 * 8) / 2.5)  # 2.5 members
-    assert jarc.cvar(x, 0.9) == 10.0  # (1 - 0.9) * 10 is one member despite round-off
-    assert jarc.cvar(x, 0.5) == pytest.approx(8.0)
-    assert jarc.cvar(x, 0.01) == pytest.approx((54 + 0.9 * 1) / 9.9)  # 9.9 members
+    assert jarc.stats.cvar(x, 0.8) == pytest.approx((10 + 9) / 2)  # a tail of two members
+    assert jarc.stats.cvar(x, 0.75) == pytest.approx((10 + 9 + 0.5 * 8) / 2.5)  # 2.5 members
+    assert jarc.stats.cvar(x, 0.9) == 10.0  # (1 - 0.9) * 10 is one member despite round-off
+    assert jarc.stats.cvar(x, 0.5) == pytest.approx(8.0)
+    assert jarc.stats.cvar(x, 0.01) == pytest.approx((54 + 0.9 * 1) / 9.9)  # 9.9 members
 
 
 @pytest.mark.parametrize("alpha", [0.5, 0.63, 0.9, 0.95, 0.977])
 def test_cvar_is_the_rockafellar_uryasev_minimum(alpha):
     x = np.random.default_rng(3).lognormal(size=137)
-    assert jarc.cvar(x, alpha) == pytest.approx(_cvar_by_minimisation(x, alpha), rel=1e-12)
-    assert np.quantile(x, alpha) <= jarc.cvar(x, alpha) <= x.max()
+    assert jarc.stats.cvar(x, alpha) == pytest.approx(_cvar_by_minimisation(x, alpha), rel=1e-12)
+    assert np.quantile(x, alpha) <= jarc.stats.cvar(x, alpha) <= x.max()
 
 
 def test_cvar_bad_input():
     x = np.arange(9.0)
     with pytest.raises(ValueError, match="at least one member"):
-        jarc.cvar(x, 0.9)  # (1 - 0.9) * 9 = 0.9 members
+        jarc.stats.cvar(x, 0.9)  # (1 - 0.9) * 9 = 0.9 members
     for alpha in (0.0, 1.0, -0.1, 1.5):
         with pytest.raises(ValueError, match="alpha must lie in"):
-            jarc.cvar(x, alpha)
+            jarc.stats.cvar(x, alpha)
     with pytest.raises(ValueError, match="finite"):
-        jarc.cvar([1.0, np.nan, 2.0], 0.5)
+        jarc.stats.cvar([1.0, np.nan, 2.0], 0.5)
     with pytest.raises(ValueError, match="1-D"):
-        jarc.cvar([], 0.5)
+        jarc.stats.cvar([], 0.5)
 
 
 def _run(n=200, seed=0):
@@ -131,9 +131,9 @@ def test_summarize_never_lets_a_failed_member_in(poison):
     metrics, ok, _, _ = _run()
     assert 0 < np.count_nonzero(~ok) < ok.size
     clean = {name: values[ok] for name, values in metrics.items()}
-    reference = jarc.summarize(clean, np.ones(ok.sum(), dtype=bool))
+    reference = jarc.stats.summarize(clean, np.ones(ok.sum(), dtype=bool))
     poisoned = {name: np.where(ok, values, poison) for name, values in metrics.items()}
-    summary = jarc.summarize(poisoned, ok)
+    summary = jarc.stats.summarize(poisoned, ok)
     assert _per_metric(summary) == _per_metric(reference)
     sample = metrics["force_error_std"][ok]
     assert summary["force_error_std_count"] == ok.sum() == summary["ok_count"]
@@ -141,14 +141,14 @@ def test_summarize_never_lets_a_failed_member_in(poison):
     assert summary["force_error_std_p50"] == pytest.approx(np.median(sample))
     assert summary["force_error_std_p90"] == pytest.approx(np.quantile(sample, 0.9))
     assert summary["force_error_std_p99"] == pytest.approx(np.quantile(sample, 0.99))
-    assert summary["force_error_std_cvar90"] == pytest.approx(jarc.cvar(sample, 0.9))
+    assert summary["force_error_std_cvar90"] == pytest.approx(jarc.stats.cvar(sample, 0.9))
     assert summary["force_error_std_max"] == sample.max()
     assert summary["force_error_std_min"] == sample.min()
     assert summary["force_error_std_note"] is None
     failures = int(np.count_nonzero(~ok))
     assert summary["n"] == ok.size and summary["failures"] == failures
     assert summary["failure_fraction"] == failures / ok.size
-    assert (summary["failure_ci_low"], summary["failure_ci_high"]) == jarc.wilson_interval(
+    assert (summary["failure_ci_low"], summary["failure_ci_high"]) == jarc.stats.wilson_interval(
         failures, ok.size
     )
     assert summary["failure_upper_bound_only"] is False
@@ -157,7 +157,7 @@ def test_summarize_never_lets_a_failed_member_in(poison):
 
 def test_summarize_zero_failures_reports_an_upper_bound():
     metrics, _, _, _ = _run(n=50)
-    summary = jarc.summarize(metrics, np.ones(50, dtype=bool))
+    summary = jarc.stats.summarize(metrics, np.ones(50, dtype=bool))
     assert summary["failures"] == 0 and summary["failure_ci_low"] == 0.0
     assert summary["failure_upper_bound_only"] is True
     assert "upper bound" in summary["failure_note"]
@@ -167,7 +167,7 @@ def test_summarize_zero_failures_reports_an_upper_bound():
 def test_summarize_every_member_failed_is_nan_free():
     metrics, _, _, _ = _run(n=20)
     metrics["force_error_std"][:5] = np.nan
-    summary = jarc.summarize(metrics, np.zeros(20, dtype=bool))
+    summary = jarc.stats.summarize(metrics, np.zeros(20, dtype=bool))
     assert summary["failures"] == 20 and summary["failure_fraction"] == 1.0
     assert summary["failure_ci_high"] == 1.0
     for stat in ("mean", "p50", "p90", "p99", "cvar90", "max", "min"):
@@ -180,12 +180,12 @@ def test_summarize_every_member_failed_is_nan_free():
 
 def test_summarize_levels_name_the_keys_and_a_small_sample_has_no_cvar():
     values = np.arange(1.0, 6.0)
-    summary = jarc.summarize(
+    summary = jarc.stats.summarize(
         {"x": values}, np.ones(5, dtype=bool), quantiles=(0.25, 0.975), cvar_level=0.8
     )
     assert summary["x_p25"] == 2.0 and summary["x_p97.5"] == pytest.approx(4.9)
     assert summary["x_cvar80"] == 5.0
-    small = jarc.summarize({"x": values}, np.ones(5, dtype=bool))
+    small = jarc.stats.summarize({"x": values}, np.ones(5, dtype=bool))
     assert small["x_cvar90"] is None and "at least 10 ok members" in small["x_note"]
     assert small["x_mean"] == 3.0
 
@@ -193,15 +193,15 @@ def test_summarize_levels_name_the_keys_and_a_small_sample_has_no_cvar():
 def test_summarize_bad_input():
     metrics, ok, _, _ = _run(n=30)
     with pytest.raises(ValueError, match="ok must be a boolean"):
-        jarc.summarize(metrics, ok.astype(int))
+        jarc.stats.summarize(metrics, ok.astype(int))
     with pytest.raises(ValueError, match=r"metrics\['x'\] must hold one value per member"):
-        jarc.summarize({"x": np.zeros(29)}, ok)
+        jarc.stats.summarize({"x": np.zeros(29)}, ok)
     bad = np.where(ok, 1.0, 0.0)
     bad[np.flatnonzero(ok)[0]] = np.nan
     with pytest.raises(ValueError, match=r"metrics\['x'\] must be finite on the ok members"):
-        jarc.summarize({"x": bad}, ok)
+        jarc.stats.summarize({"x": bad}, ok)
     with pytest.raises(ValueError, match="quantiles must lie in"):
-        jarc.summarize(metrics, ok, quantiles=(50,))
+        jarc.stats.summarize(metrics, ok, quantiles=(50,))
 
 
 def test_worst_members_order_and_draws():
@@ -209,7 +209,7 @@ def test_worst_members_order_and_draws():
     ok = np.array([True, False, True, False, True, True])
     failure_time = np.array([np.inf, 2.5, np.inf, 0.5, np.inf, np.inf])
     draws = {"a": np.arange(6.0), "b": 10.0 * np.arange(6.0)}
-    worst = jarc.worst_members(values, ok, draws, k=4, failure_time=failure_time)
+    worst = jarc.stats.worst_members(values, ok, draws, k=4, failure_time=failure_time)
     assert [m["index"] for m in worst] == [3, 1, 2, 4]  # earliest failure first, ties by index
     assert [m["rank"] for m in worst] == [1, 2, 3, 4]
     assert worst[0] == {
@@ -221,17 +221,17 @@ def test_worst_members_order_and_draws():
         "draws": {"a": 3.0, "b": 30.0},
     }
     assert worst[2]["value"] == 7.0 and worst[2]["failure_time"] is None
-    ok_first = jarc.worst_members(values, ok, draws, k=10, failures_first=False)
+    ok_first = jarc.stats.worst_members(values, ok, draws, k=10, failures_first=False)
     assert [m["index"] for m in ok_first] == [2, 4, 0, 5, 1, 3]
     assert all(m["value"] is None for m in ok_first if not m["ok"])
     json.dumps(ok_first, allow_nan=False)
     with pytest.raises(ValueError, match="k must be an integer >= 1"):
-        jarc.worst_members(values, ok, draws, k=0)
+        jarc.stats.worst_members(values, ok, draws, k=0)
 
 
 def test_parameter_importance_ranks_the_driving_parameter_first():
     metrics, ok, _, draws = _run(n=400)
-    ranking = jarc.parameter_importance(metrics["force_error_std"], ok, draws)
+    ranking = jarc.stats.parameter_importance(metrics["force_error_std"], ok, draws)
     names = [name for name, _ in ranking]
     scores = dict(ranking)
     # the mass drives the metric, the speed drives the failures, the noise neither
@@ -241,13 +241,15 @@ def test_parameter_importance_ranks_the_driving_parameter_first():
     assert all(isinstance(s, float) and 0.0 <= s <= 2.0 for s in scores.values())
     # a parameter that only drives the failures leads when the metric is noise
     noise = np.random.default_rng(9).normal(size=ok.size)
-    assert jarc.parameter_importance(noise, ok, draws)[0][0] == "road.speed"
+    assert jarc.stats.parameter_importance(noise, ok, draws)[0][0] == "road.speed"
 
 
 def test_parameter_importance_constant_parameter_scores_zero():
     metrics, ok, _, draws = _run(n=50)
     draws = {**draws, "fixed": np.full(50, 3.0)}
-    assert dict(jarc.parameter_importance(metrics["force_error_std"], ok, draws))["fixed"] == 0.0
+    assert (
+        dict(jarc.stats.parameter_importance(metrics["force_error_std"], ok, draws))["fixed"] == 0.0
+    )
 
 
 def test_plot_ecdf_one_curve_per_controller_from_the_ok_members():
@@ -258,7 +260,7 @@ def test_plot_ecdf_one_curve_per_controller_from_the_ok_members():
         "ARC": {"metrics": metrics, "ok": np.ones(ok.size, dtype=bool)},
         "broken": {**metrics, "ok": np.zeros(ok.size, dtype=bool)},
     }
-    fig, ax = jarc.plot_ecdf(results, "force_error_std", unit="N")
+    fig, ax = jarc.plots.plot_ecdf(results, "force_error_std", unit="N")
     assert fig.axes == [ax]
     lq = ax.lines[0]
     assert np.max(lq.get_xdata()) < 1e3  # the failed rows' 1e9 is not drawn
@@ -274,7 +276,7 @@ def test_plot_metric_vs_parameters_one_panel_per_parameter():
     metrics, ok, _, draws = _run()
     draws = {**draws, "valve.gain": np.linspace(0.9, 1.1, ok.size)}
     values = np.where(ok, metrics["force_error_std"], 1e9)
-    fig, axes = jarc.plot_metric_vs_parameters(values, ok, draws, "force_error_std [N]")
+    fig, axes = jarc.plots.plot_metric_vs_parameters(values, ok, draws, "force_error_std [N]")
     assert axes.shape == (4,) and len(fig.axes) == 4
     assert [ax.get_xlabel() for ax in axes] == list(draws)
     assert axes[0].get_ylim()[1] < 1e3  # the failed members sit on the edge, not at 1e9
@@ -286,19 +288,19 @@ def test_plot_metric_vs_parameters_one_panel_per_parameter():
 
 def test_plot_failure_map_axes():
     _, ok, _, draws = _run()
-    fig, ax = jarc.plot_failure_map(ok, draws, "road.speed", "plant.sprung_mass")
+    fig, ax = jarc.plots.plot_failure_map(ok, draws, "road.speed", "plant.sprung_mass")
     assert fig.axes == [ax] and ax.get_xlabel() == "road.speed"
     plt.close(fig)
-    fig, ax = jarc.plot_failure_map(ok, draws, "road.speed", "plant.sprung_mass", bins=6)
+    fig, ax = jarc.plots.plot_failure_map(ok, draws, "road.speed", "plant.sprung_mass", bins=6)
     assert len(fig.axes) == 2 and fig.axes[0] is ax  # the map and its colorbar
     plt.close(fig)
     with pytest.raises(ValueError, match="no parameter 'road.grade'"):
-        jarc.plot_failure_map(ok, draws, "road.grade", "road.speed")
+        jarc.plots.plot_failure_map(ok, draws, "road.grade", "road.speed")
 
 
 def test_import_jarc_does_not_import_matplotlib():
     code = (
-        "import sys, json; import jarc; jarc.summarize({'x': [1.0, 2.0]}, [True, True]); "
+        "import sys, json; import jarc; jarc.stats.summarize({'x': [1.0, 2.0]}, [True, True]); "
         "print(json.dumps('matplotlib' in sys.modules))"
     )
     out = subprocess.run(
@@ -308,11 +310,11 @@ def test_import_jarc_does_not_import_matplotlib():
 
 
 def test_cvar_tail_splits_whole_members_and_the_next_ones_weight():
-    assert jarc.cvar_tail(20, 0.9) == (2, 0.0)  # 0.1 * 20 in floats is 1.9999999999999996
-    whole, fraction = jarc.cvar_tail(10, 0.75)
+    assert jarc.stats.cvar_tail(20, 0.9) == (2, 0.0)  # 0.1 * 20 in floats is 1.9999999999999996
+    whole, fraction = jarc.stats.cvar_tail(10, 0.75)
     assert whole == 2 and fraction == pytest.approx(0.5)
-    assert jarc.cvar_tail(8, 0.75) == (2, 0.0)
+    assert jarc.stats.cvar_tail(8, 0.75) == (2, 0.0)
     with pytest.raises(ValueError, match=r"tail \(1 - alpha\) \* n must hold at least one member"):
-        jarc.cvar_tail(5, 0.9)
+        jarc.stats.cvar_tail(5, 0.9)
     with pytest.raises(ValueError, match="alpha"):
-        jarc.cvar_tail(10, 1.0)
+        jarc.stats.cvar_tail(10, 1.0)

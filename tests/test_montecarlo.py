@@ -57,7 +57,7 @@ def test_draws_follow_the_member_keys(qc_case):
     # the relative spreads stay inside their bounds, the class mix takes only its classes
     mass = result.draws["plant.sprung_mass"]
     assert np.all((mass >= 0.8 * 243.0) & (mass <= 1.2 * 243.0))
-    classes = {jarc.ISO8608_CLASSES[c] for c in "ABC"}
+    classes = {jarc.signals.ISO8608_CLASSES[c] for c in "ABC"}
     assert set(np.unique(result.draws["road.roughness"])) <= classes
     # the true plant is perturbed, the controller keeps its nominal model
     draw = {k: v[0] for k, v in direct.items()}
@@ -107,7 +107,7 @@ def test_resume_with_another_specification_names_what_differs(qc_case, tmp_path)
     with pytest.raises(ValueError, match=r"n: was 4, now 6"):
         _run(qc_case, n=6, chunk=2, out=tmp_path, resume=True)
     scenario, gains, uncertainty = qc_case
-    other = jarc.Uncertainty({"plant.sprung_mass": jarc.RelativeUniform(0.1)})
+    other = jarc.Uncertainty({"plant.sprung_mass": jarc.distributions.RelativeUniform(0.1)})
     with pytest.raises(ValueError, match="uncertainty"):
         jarc.montecarlo(
             scenario,
@@ -126,7 +126,7 @@ def test_resume_with_another_specification_names_what_differs(qc_case, tmp_path)
 def test_a_diverging_member_is_a_failure_with_its_draw_and_no_metrics(qc_case):
     scenario, gains, _ = qc_case
     # the literal paper road 30x over: the quarter car leaves its envelope for large amplitudes
-    uncertainty = jarc.Uncertainty({"exogenous.amplitude": jarc.Choice([0.01, 3.0])})
+    uncertainty = jarc.Uncertainty({"exogenous.amplitude": jarc.distributions.Choice([0.01, 3.0])})
     result = jarc.montecarlo(
         scenario, uncertainty, gains, n=8, key=1, chunk=4, block=2, progress=False
     )
@@ -160,16 +160,31 @@ def test_bad_run_settings_are_named(qc_case, kwargs, match):
     "parameters, match",
     [
         (
-            {"plant.no_such_field": jarc.Uniform(1.0, 2.0)},
+            {"plant.no_such_field": jarc.distributions.Uniform(1.0, 2.0)},
             "unknown parameter 'plant.no_such_field'",
         ),
-        ({"weather.rain": jarc.Uniform(1.0, 2.0)}, "unknown parameter 'weather.rain'"),
-        ({"plant.sprung_mass": jarc.Uniform(300.0, 200.0)}, r"low < high, got low = 300.0"),
-        ({"plant.sprung_mass": jarc.Normal(243.0, -1.0)}, r"std must be >= 0"),
-        ({"plant.sprung_mass": jarc.RelativeUniform(-0.1)}, r"spread must be >= 0"),
-        ({"plant.sprung_mass": jarc.RelativeUniform(1.5)}, r"QuarterCar.sprung_mass must be > 0"),
-        ({"road.speed": jarc.Uniform(-5.0, 10.0)}, r"road.speed must stay > 0 \(m/s\)"),
-        ({"plant.bulk_modulus": jarc.Uniform(-1e7, 4e7)}, r"QuarterCar.bulk_modulus must be > 0"),
+        (
+            {"weather.rain": jarc.distributions.Uniform(1.0, 2.0)},
+            "unknown parameter 'weather.rain'",
+        ),
+        (
+            {"plant.sprung_mass": jarc.distributions.Uniform(300.0, 200.0)},
+            r"low < high, got low = 300.0",
+        ),
+        ({"plant.sprung_mass": jarc.distributions.Normal(243.0, -1.0)}, r"std must be >= 0"),
+        ({"plant.sprung_mass": jarc.distributions.RelativeUniform(-0.1)}, r"spread must be >= 0"),
+        (
+            {"plant.sprung_mass": jarc.distributions.RelativeUniform(1.5)},
+            r"QuarterCar.sprung_mass must be > 0",
+        ),
+        (
+            {"road.speed": jarc.distributions.Uniform(-5.0, 10.0)},
+            r"road.speed must stay > 0 \(m/s\)",
+        ),
+        (
+            {"plant.bulk_modulus": jarc.distributions.Uniform(-1e7, 4e7)},
+            r"QuarterCar.bulk_modulus must be > 0",
+        ),
     ],
 )
 def test_bad_uncertainty_is_named(qc_case, parameters, match):
@@ -213,7 +228,7 @@ def test_seed2_default_draws_stay_inside_the_arc_bounds():
 
 def test_cylinder_members_start_from_their_own_equilibrium():
     scenario, gains = cylinder.make_scenario("arc", horizon=0.05)
-    u = jarc.Uncertainty({"exogenous.mean": jarc.Fixed(-400.0)})
+    u = jarc.Uncertainty({"exogenous.mean": jarc.distributions.Fixed(-400.0)})
     member = u.apply(scenario, {"exogenous.mean": jnp.asarray(-400.0)})
     y0 = np.asarray(member.initial_y0())
     plant = member.plant
@@ -418,8 +433,10 @@ def test_cli_bad_input_is_a_clear_error(tmp_path, args, message):
 def test_perturb_model_rebuilds_the_controller_from_the_drawn_plant(qc_case):
     scenario, gains, _ = qc_case
     draw = {"plant.bulk_modulus": jnp.asarray(5.5e7)}
-    true_only = jarc.Uncertainty({"plant.bulk_modulus": jarc.RelativeUniform(0.3)})
-    both = jarc.Uncertainty({"plant.bulk_modulus": jarc.RelativeUniform(0.3)}, perturb_model=True)
+    true_only = jarc.Uncertainty({"plant.bulk_modulus": jarc.distributions.RelativeUniform(0.3)})
+    both = jarc.Uncertainty(
+        {"plant.bulk_modulus": jarc.distributions.RelativeUniform(0.3)}, perturb_model=True
+    )
     nominal = float(scenario.controller.model.theta1_min)
     assert float(true_only.apply(scenario, draw).controller.model.theta1_min) == nominal
     rebuilt = both.apply(scenario, draw).controller.model
@@ -439,7 +456,7 @@ def test_a_second_run_with_other_gains_reuses_the_compiled_program(qc_case):
 
     def counted(s, rollout):  # traced once per compilation of the member function
         traces.append(1)
-        return {"force_error_std": jarc.force_error_std(rollout)}
+        return {"force_error_std": jarc.metrics.force_error_std(rollout)}
 
     counting = dataclasses.replace(scenario, metrics=counted)
     first = jarc.montecarlo(counting, uncertainty, gains, n=4, key=11, block=2, progress=False)

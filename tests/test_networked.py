@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 import jarc
-from jarc import LoadForce, NetworkedController, inter_event_times, network_summary
+from jarc import NetworkedController
+from jarc.metrics import inter_event_times, network_summary
+from jarc.signals import LoadForce
 from jarc.studies.cylinder import CylinderSetup, initial_state, make_driver, make_reference
 
 
@@ -94,7 +96,7 @@ def test_ack_changes_the_trigger_reference():
 def test_the_network_occupation_reaches_the_trigger():
     """The trigger's epsilon_j (Eq. 37) follows the occupation the network reports, latched at
     the events: 20 % before 0.1 s, 80 % after; the network state is a `NetworkState`."""
-    schedule = jarc.OccupationSchedule((0.0, 0.1), (20.0, 80.0))
+    schedule = jarc.signals.OccupationSchedule((0.0, 0.1), (20.0, 80.0))
     r = _rollout(jarc.IdealNetwork(occupation_schedule=schedule), horizon=0.2)
     occupation = np.asarray(r.signals["occupation"])
     epsilon = np.asarray(r.signals["epsilon"])
@@ -106,8 +108,8 @@ def test_the_network_occupation_reaches_the_trigger():
     np.testing.assert_allclose(epsilon[switch:], 0.8)
     ctrl = NetworkedController(jarc.CylinderARC(trigger=jarc.AdjustableTrigger()))
     state = ctrl.init(jarc.CylinderARCGains.exp2(), None, None)
-    assert isinstance(state.network, jarc.NetworkState)
-    assert isinstance(state.inner.trigger, jarc.TriggerState)
+    assert isinstance(state.network, jarc.extend.NetworkState)
+    assert isinstance(state.inner.trigger, jarc.extend.TriggerState)
 
 
 def test_inter_event_statistics_match_numpy():
@@ -145,7 +147,7 @@ def _raises(fn, *words):
 
 def test_bad_input_names_field_value_and_unit():
     g = jarc.CylinderARCGains.exp2()
-    _raises(lambda: jarc.OccupationSchedule((0.0,), (120.0,)), "occupation", "120", "%")
+    _raises(lambda: jarc.signals.OccupationSchedule((0.0,), (120.0,)), "occupation", "120", "%")
     ctrl = jarc.CylinderARC()
     y = jarc.SingleRodCylinder().equilibrium_state(0.0)
     ref = (0.0, 0.0, 0.0, 0.0)

@@ -88,7 +88,7 @@ def test_passive_and_ideal_force_lq_eigenvalues():
     _assert_eigs(
         eig_passive, [-9.94 + 58.15j, -9.94 - 58.15j, -0.617 + 7.33j, -0.617 - 7.33j], 0.01
     )
-    k = np.array(jarc.PAPER_LQ_GAIN)
+    k = np.array(jarc.control.PAPER_LQ_GAIN)
     eig_lq = np.linalg.eigvals(a1 - np.outer(b1[:, 0], k))
     print(f"ideal-force LQ eigenvalues: {_sorted(eig_lq)}")
     _assert_eigs(eig_lq, [-16.47 + 34.07j, -16.47 - 34.07j, -23.37, -4.66], 0.01)

@@ -133,7 +133,7 @@ def test_bad_substeps_raises(substeps):
         (jarc.SineRoad(amplitude=math.inf), "SineRoad.amplitude", "m"),
         (jarc.SineRoad(frequency=math.nan), "SineRoad.frequency", "Hz"),
         (jarc.SineRoad(phase=math.inf), "SineRoad.phase", "rad"),
-        (jarc.BumpRoad(height=math.nan), "BumpRoad.height", "m"),
+        (jarc.signals.BumpRoad(height=math.nan), "BumpRoad.height", "m"),
     ],
 )
 def test_non_finite_road_raises(road, field, unit):

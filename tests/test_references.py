@@ -9,7 +9,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import jarc  # noqa: E402
-from jarc import SCurveReference, SineReference  # noqa: E402
+from jarc import SCurveReference  # noqa: E402
+from jarc.signals import SineReference  # noqa: E402
 
 
 _derivatives = jax.jit(lambda ref, t: ref.derivatives(t))
@@ -153,24 +154,24 @@ def test_sine_reference():
 def test_reference_family_selects_and_scales_its_members():
     t = jnp.linspace(0.0, 12.0, 1201)
     for family, paper in (
-        (jarc.ReferenceFamily.exp1(), jarc.SCurveReference.exp1()),
-        (jarc.ReferenceFamily.exp2(), jarc.SCurveReference.exp2()),
+        (jarc.signals.ReferenceFamily.exp1(), jarc.SCurveReference.exp1()),
+        (jarc.signals.ReferenceFamily.exp2(), jarc.SCurveReference.exp2()),
     ):
         np.testing.assert_allclose(family.derivatives(t), paper.derivatives(t), atol=1e-12)
     # amplitude scales the travel and keeps the move's timing; speed s divides it by s
-    curve = jarc.ReferenceFamily.exp2(amplitude=0.5, speed=0.8, dwell=2.0).s_curve()
+    curve = jarc.signals.ReferenceFamily.exp2(amplitude=0.5, speed=0.8, dwell=2.0).s_curve()
     assert float(curve.travel) == pytest.approx(0.15)
     assert float(curve.move_duration) == pytest.approx(1.55 / 0.8)
     assert float(curve.half_period) == pytest.approx(1.55 / 0.8 + 2.0 * 0.95)
     # the sinusoid starts at rest at -L/2, like the S-curves
-    xd, xd1, _, _ = jarc.ReferenceFamily.sine(amplitude=1.1)(jnp.zeros(()))
+    xd, xd1, _, _ = jarc.signals.ReferenceFamily.sine(amplitude=1.1)(jnp.zeros(()))
     assert float(xd) == pytest.approx(-0.165) and abs(float(xd1)) < 1e-12
     # the shape is a leaf: one vmap evaluates members of every shape
     shapes = jnp.array([0.0, 1.0, 2.0])
-    xs = jax.vmap(lambda s: jarc.ReferenceFamily(shape=s)(t)[0])(shapes)
+    xs = jax.vmap(lambda s: jarc.signals.ReferenceFamily(shape=s)(t)[0])(shapes)
     np.testing.assert_allclose(xs[0], jarc.SCurveReference.exp1()(t)[0], atol=1e-12)
-    np.testing.assert_allclose(xs[2], jarc.ReferenceFamily.sine()(t)[0], atol=1e-12)
+    np.testing.assert_allclose(xs[2], jarc.signals.ReferenceFamily.sine()(t)[0], atol=1e-12)
     with pytest.raises(ValueError, match=r"ReferenceFamily.speed must be > 0"):
-        jarc.ReferenceFamily(speed=0.0).validate()
+        jarc.signals.ReferenceFamily(speed=0.0).validate()
     with pytest.raises(ValueError, match=r"ReferenceFamily.dwell must be >= 0"):
-        jarc.ReferenceFamily(dwell=-1.0).validate()
+        jarc.signals.ReferenceFamily(dwell=-1.0).validate()

@@ -1,4 +1,4 @@
-"""The tabulated road and the spectral ISO 8608 road (`jarc.iso8608_road`).
+"""The tabulated road and the spectral ISO 8608 road (`jarc.signals.iso8608_road`).
 
 PSD check: class C at 20 m/s, 4 km of road (200 s) on a 1.25 ms grid (`sample_period=2.5e-3`,
 so 0.025 m apart, as the sum-of-sines check in test_lq_roads_filters.py); Welch (Hann, 400 m
@@ -17,11 +17,11 @@ import scipy.signal
 import jarc
 
 
-G0_C = jarc.ISO8608_CLASSES["C"]  # m^3 at n0 = 0.1 cycles/m
+G0_C = jarc.signals.ISO8608_CLASSES["C"]  # m^3 at n0 = 0.1 cycles/m
 
 
 def _road(key=jax.random.key(0), roughness=G0_C, speed=20.0, horizon=1.0, sample_period=5e-4):
-    return jarc.iso8608_road(
+    return jarc.signals.iso8608_road(
         key, roughness=roughness, speed=speed, horizon=horizon, sample_period=sample_period
     )
 
@@ -97,7 +97,7 @@ def test_spectral_velocity_is_derivative_of_displacement():
 
 def test_spectral_vmap_over_roughness_speed_key():
     keys = jax.random.split(jax.random.key(2), 3)
-    roughness = jnp.array([jarc.ISO8608_CLASSES[c] for c in "BCD"])
+    roughness = jnp.array([jarc.signals.ISO8608_CLASSES[c] for c in "BCD"])
     speeds = jnp.array([10.0, 20.0, 30.0])
     batch = jax.jit(jax.vmap(lambda k, g, s: _road(k, roughness=g, speed=s)))(
         keys, roughness, speeds
@@ -145,7 +145,7 @@ def test_spectral_same_key_same_bits():
 
 def _table():
     rng = np.random.default_rng(0)
-    return jarc.TabulatedRoad(
+    return jarc.signals.TabulatedRoad(
         start=0.5, step=0.25, displacements=rng.normal(size=9), velocities=rng.normal(size=9)
     )
 
@@ -205,7 +205,7 @@ def test_engine_spectral_road_agrees_with_sum_of_sines_statistically():
     @jax.vmap
     def spectral(key):
         road_key, key = jax.random.split(key)
-        road = jarc.iso8608_road(
+        road = jarc.signals.iso8608_road(
             road_key,
             roughness=G0_C,
             speed=speed,
@@ -252,7 +252,7 @@ def test_engine_spectral_road_agrees_with_sum_of_sines_statistically():
 def test_spectral_bad_input_names_field_value_unit(override, words):
     kwargs = dict(roughness=G0_C, speed=20.0, horizon=1.0, sample_period=5e-4) | override
     with pytest.raises(ValueError) as info:
-        jarc.iso8608_road(jax.random.key(0), **kwargs)
+        jarc.signals.iso8608_road(jax.random.key(0), **kwargs)
     for word in words:
         assert word in str(info.value), (word, str(info.value))
 
@@ -269,7 +269,7 @@ def test_spectral_bad_input_names_field_value_unit(override, words):
 )
 def test_tabulated_bad_input_names_field_value_unit(override, words):
     fields = dict(start=0.0, step=0.25, displacements=np.zeros(2), velocities=np.zeros(2))
-    road = jarc.TabulatedRoad(**(fields | override))
+    road = jarc.signals.TabulatedRoad(**(fields | override))
     with pytest.raises(ValueError) as info:
         road.validate()
     for word in words:

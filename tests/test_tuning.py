@@ -84,7 +84,9 @@ def test_objective_bad_input():
 @pytest.mark.parametrize("alpha, n", [(0.9, 20), (0.75, 8), (0.8, 10), (0.7, 9)])
 def test_cvar_matches_jarc(alpha, n):
     x = jax.random.normal(jax.random.key(n), (n,)) ** 2
-    assert float(tuning.cvar(x, alpha)) == pytest.approx(jarc.cvar(np.asarray(x), alpha), rel=1e-12)
+    assert float(tuning.cvar(x, alpha)) == pytest.approx(
+        jarc.stats.cvar(np.asarray(x), alpha), rel=1e-12
+    )
     # its gradient goes to the tail only: the mean of the whole-number tail
     if (1 - alpha) * n == round((1 - alpha) * n):
         tail = round((1 - alpha) * n)
@@ -127,7 +129,7 @@ def test_pathwise_gradient_matches_finite_differences(setup):
     scenario, gains, uncertainty = setup
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 600.0), "eps11": (1e3, 1e6)})
     check = tuning.check_gradient(
-        space, tuning.Objective(constraints=()), scenario, uncertainty, gains, 0, 4
+        tuning.Problem(space, tuning.Objective(constraints=()), scenario, uncertainty, gains), 0, 4
     )
     print(check)
     for name, error in zip(check["names"], check["relative_error"]):
@@ -137,10 +139,10 @@ def test_pathwise_gradient_matches_finite_differences(setup):
 def test_failed_member_gets_the_fixed_penalty_and_no_gradient(setup):
     scenario, gains, _ = setup
     # a 3 m sine road amplitude saturates the valve and fails the member within 5 ms
-    uncertainty = jarc.Uncertainty({"exogenous.amplitude": jarc.Choice([0.01, 3.0])})
+    uncertainty = jarc.Uncertainty({"exogenous.amplitude": jarc.distributions.Choice([0.01, 3.0])})
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 600.0)})
     objective = tuning.Objective(constraints=(), failure_penalty=7.0)
-    loss = tuning.make_loss(space, objective, scenario, uncertainty, gains)
+    loss = tuning.make_loss(tuning.Problem(space, objective, scenario, uncertainty, gains))
     z = space.to_vector(gains)
     key = jax.random.key(0)
 
@@ -171,11 +173,7 @@ def test_tune_lowers_the_loss_compiles_once_and_saves(setup, tmp_path):
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 600.0), "eps11": (1e3, 1e6)})
     objective = tuning.Objective(constraints=())
     result = tuning.tune(
-        space,
-        objective,
-        scenario,
-        uncertainty,
-        gains,
+        tuning.Problem(space, objective, scenario, uncertainty, gains),
         steps=4,
         members=4,
         validation_members=4,
@@ -206,11 +204,7 @@ def test_tune_stops_after_non_finite_steps(setup):
     objective = tuning.Objective(terms=(("failure_time", 1.0, 1.0),), constraints=())
     with pytest.raises(RuntimeError, match="3 tuning steps in a row"):
         tuning.tune(
-            space,
-            objective,
-            scenario,
-            uncertainty,
-            gains,
+            tuning.Problem(space, objective, scenario, uncertainty, gains),
             steps=5,
             members=2,
             validation_members=2,

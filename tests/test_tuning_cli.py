@@ -27,18 +27,18 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 def problem():
     scenario, gains = quarter_car.make_scenario("one_state", horizon=HORIZON)
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 600.0), "eps11": (1e3, 1e6)})
-    return (
-        space,
-        tuning.Objective(constraints=()),
-        scenario,
-        quarter_car.default_uncertainty(),
-        gains,
+    return tuning.Problem(
+        space, tuning.Objective(constraints=()), scenario, quarter_car.default_uncertainty(), gains
     )
 
 
-def _tune(problem, **kwargs):
+def _tune(problem, checkpoint_dir=None, resume=False, checkpoint_every=5, **kwargs):
     options = dict(steps=STEPS, members=2, validation_members=2, learning_rate=0.2, key=3)
-    return tuning.tune(*problem, **{**options, **kwargs})
+    if checkpoint_dir is not None:
+        options["checkpoints"] = tuning.Checkpoints(
+            checkpoint_dir, every=checkpoint_every, resume=resume
+        )
+    return tuning.tune(problem, **{**options, **kwargs})
 
 
 @pytest.fixture(scope="module")
@@ -98,30 +98,26 @@ def test_a_corrupt_checkpoint_falls_back_to_the_previous_one(problem, uninterrup
 
 
 def test_resuming_a_different_problem_is_refused(problem, tmp_path):
-    space, objective, scenario, uncertainty, gains = problem
+    space, scenario = problem.space, problem.scenario
+    uncertainty, gains = problem.uncertainty, problem.base_gains
     _tune(problem, steps=1, checkpoint_dir=tmp_path)
     with pytest.raises(ValueError, match=r"different tuning problem: members \(2 in the"):
         _tune(problem, steps=1, members=3, checkpoint_dir=tmp_path, resume=True)
     with pytest.raises(ValueError, match=r"objective.risk \('mean' .*'cvar:0.5' now\)"):
         other = tuning.Objective(risk="cvar:0.5", constraints=())
         tuning.tune(
-            space,
-            other,
-            scenario,
-            uncertainty,
-            gains,
+            tuning.Problem(space, other, scenario, uncertainty, gains),
             steps=1,
             members=2,
             validation_members=2,
             learning_rate=0.2,
             key=3,
-            checkpoint_dir=tmp_path,
-            resume=True,
+            checkpoints=tuning.Checkpoints(tmp_path, resume=True),
         )
     longer, _ = quarter_car.make_scenario("one_state", horizon=2 * HORIZON)
     with pytest.raises(ValueError, match=r"different tuning problem: scenario \("):
         _tune(
-            (space, objective, longer, uncertainty, gains),
+            problem.replace(scenario=longer),
             steps=1,
             checkpoint_dir=tmp_path,
             resume=True,
@@ -129,15 +125,13 @@ def test_resuming_a_different_problem_is_refused(problem, tmp_path):
     with pytest.raises(ValueError, match=r"uncertainty \("):
         nominal = type(uncertainty).nominal()
         _tune(
-            (space, objective, scenario, nominal, gains),
+            problem.replace(uncertainty=nominal),
             steps=1,
             checkpoint_dir=tmp_path,
             resume=True,
         )
     with pytest.raises(ValueError, match=r"key \("):
         _tune(problem, steps=1, key=4, checkpoint_dir=tmp_path, resume=True)
-    with pytest.raises(ValueError, match="resume=True needs a checkpoint_dir"):
-        _tune(problem, resume=True)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the same problem resumes without a warning
         assert _tune(problem, steps=1, checkpoint_dir=tmp_path, resume=True).resumed_from == 1
@@ -190,8 +184,9 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
         "force_error_std_mean",
         "force_error_std_cvar90",
         "failure_fraction",
-        "constraint_satisfaction",
-        "test_pass_fraction",
+        "within_limits",
+        "test_within_limits",
+        "test_indicator_mean_mean",
         "shifted_force_error_std_mean",
         "validation_loss",
         "rollouts",
@@ -209,8 +204,16 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
     assert summary["random"]["evaluations"] == 2
     assert summary["tuning"]["steps_taken"] == 2 and summary["tuning"]["traces"] == 1
     assert isinstance(summary["tuned"]["heldout_members"], int)
-    assert set(summary["paired"]) == {"tuned - paper", "tuned - random"}
-    assert summary["paired"]["tuned - paper"]["pairs"] == 4
+    paired = summary["paired"]["heldout"]["force_error_std"]
+    assert set(summary["paired"]) == {"heldout"}
+    assert set(paired) == {"tuned - paper", "tuned - random"}
+    assert paired["tuned - paper"]["pairs"] == 4
+    assert summary["heldout"]["test"] == {
+        "members": 2,
+        "horizon_s": 0.2,
+        "prefix": "test_",
+        "description": "the paper's sine-road test, the plant's spread",
+    }
     history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
     assert [r["step"] for r in history] == [1, 2]
     samples = np.load(out / "samples.npz")

@@ -81,11 +81,7 @@ def test_cancellation_has_the_one_state_space_and_unknown_controllers_raise():
 def test_short_tune_is_finite_and_keeps_the_best_validation_point(controller):
     scenario, gains, space, objective = _problem(controller, test_members=2)
     result = tuning.tune(
-        space,
-        objective,
-        scenario,
-        quarter_car.default_uncertainty(),
-        gains,
+        tuning.Problem(space, objective, scenario, quarter_car.default_uncertainty(), gains),
         steps=3,
         members=2,
         validation_members=2,
@@ -130,7 +126,9 @@ PATHWISE = {"two-state": ("delta", "eps2"), "eps-adaptive": ("inner.p1",)}
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_pathwise_gradient_follows_the_slopes_where_the_loss_has_one(controller):
     scenario, gains, space, objective = _problem(controller)
-    loss = tuning.make_loss(space, objective, scenario, quarter_car.default_uncertainty(), gains)
+    loss = tuning.make_loss(
+        tuning.Problem(space, objective, scenario, quarter_car.default_uncertainty(), gains)
+    )
     report = tuning.check_estimators(
         loss, space.to_vector(gains), 0, 4, names=space.names, tolerance=TOLERANCE
     )

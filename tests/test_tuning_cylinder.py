@@ -42,7 +42,7 @@ def test_the_space_resolves_on_the_paper_gains_inside_its_bounds(problem):
 def test_the_scenario_starts_from_the_paper_experiment(problem):
     scenario, gains, _ = problem
     assert gains.sigma == pytest.approx(0.02) and gains.m == pytest.approx(0.02)
-    np.testing.assert_allclose(np.asarray(gains.Gamma), np.asarray(jarc.TAMED_GAMMA))
+    np.testing.assert_allclose(np.asarray(gains.Gamma), np.asarray(jarc.control.TAMED_GAMMA))
     # the family's nominal member is the paper's Exp. 2 S-curve, and the trigger sees 80 %
     t = jnp.linspace(0.0, 5.0, 501)
     np.testing.assert_allclose(
@@ -80,10 +80,10 @@ def test_the_training_draws_validate_and_vary_the_reference(problem):
         )
     assert np.max(np.abs(positions[0] - positions[1])) > 1e-3  # m: two different references
     # the whole batch is one vmap of montecarlo members: finite, and the occupation matters
-    member = jarc.montecarlo_member(scenario, uncertainty, key)
+    member = jarc.extend.montecarlo_member(scenario, uncertainty, key)
     _, values = jax.jit(lambda g: jarc.batch_map(member, g, jnp.arange(3)))(gains)
     assert bool(jnp.all(values["ok"]))
-    for name in jarc.CYLINDER_METRICS:
+    for name in jarc.metrics.CYLINDER_METRICS:
         assert bool(jnp.all(jnp.isfinite(values[name]))), name
     # a rate-capped network's cap is drawn too
     capped, _ = tuning.cylinder_scenario("etarc", network="ratecap:250", horizon=HORIZON)
@@ -123,13 +123,13 @@ def test_bad_input_names_the_field_the_value_and_the_unit():
     with pytest.raises(ValueError, match=r"occupation .*\[0, 100\] %, got 120"):
         tuning.cylinder_scenario("etarc", occupation=120.0)
     with pytest.raises(ValueError, match=r"ReferenceFamily.shape must be 0 .*got 1\.5"):
-        jarc.ReferenceFamily(shape=1.5).validate()
+        jarc.signals.ReferenceFamily(shape=1.5).validate()
     with pytest.raises(ValueError, match=r"ConstantOccupation.level must lie in \[0.0, 100.0\] %"):
-        jarc.ConstantOccupation(150.0)
-    relax = jarc.SigmoidRelaxation(5e-3, straight_through=True)
+        jarc.signals.ConstantOccupation(150.0)
+    relax = jarc.control.SigmoidRelaxation(5e-3, straight_through=True)
     with pytest.raises(ValueError, match=r"relaxation: the time-triggered arc has no event"):
         tuning.cylinder_scenario("arc", relaxation=relax)
-    with pytest.raises(ValueError, match=r"relaxation must be a jarc.SigmoidRelaxation"):
+    with pytest.raises(ValueError, match=r"relaxation must be a jarc.control.SigmoidRelaxation"):
         tuning.cylinder_scenario("etarc", relaxation=5e-3)
 
 
@@ -138,7 +138,9 @@ def test_a_straight_through_scenario_runs_the_hard_trigger_and_prices_the_rate(p
     # bit, while the rate's pathwise gradient, exactly 0 through the hard decision, is not
     scenario, gains, uncertainty = problem
     relaxed, _ = tuning.cylinder_scenario(
-        "etarc", horizon=HORIZON, relaxation=jarc.SigmoidRelaxation(5e-3, straight_through=True)
+        "etarc",
+        horizon=HORIZON,
+        relaxation=jarc.control.SigmoidRelaxation(5e-3, straight_through=True),
     )
     space = tuning.cylinder_space("etarc")
     hard = jarc.montecarlo(scenario, uncertainty, gains, n=2, key=3, progress=False)
@@ -148,8 +150,12 @@ def test_a_straight_through_scenario_runs_the_hard_trigger_and_prices_the_rate(p
     rate_only = tuning.Objective(
         terms=(("transmissions_per_s", tuning.RATE_SCALE, 1.0),), constraints=()
     )
-    _, hard_grad = tuning.loss_and_grad(space, rate_only, scenario, uncertainty, gains, 3, 2)
-    _, soft_grad = tuning.loss_and_grad(space, rate_only, relaxed, uncertainty, gains, 3, 2)
+    _, hard_grad = tuning.loss_and_grad(
+        tuning.Problem(space, rate_only, scenario, uncertainty, gains), 3, 2
+    )
+    _, soft_grad = tuning.loss_and_grad(
+        tuning.Problem(space, rate_only, relaxed, uncertainty, gains), 3, 2
+    )
     sigma = space.names.index("sigma")
     assert float(hard_grad[sigma]) == 0.0
     assert float(soft_grad[sigma]) < 0.0  # a larger relative threshold sends less
@@ -180,17 +186,12 @@ def test_a_short_tune_is_finite_and_records_the_estimator_choice(problem):
     # a hybrid step: K2 by the pathwise gradient, the others smoothed
     choice = ("smoothed", "pathwise", "smoothed", "smoothed", "smoothed")
     result = tuning.tune(
-        space,
-        objective,
-        scenario,
-        uncertainty,
-        gains,
+        tuning.Problem(space, objective, scenario, uncertainty, gains),
         steps=2,
         members=2,
         validation_members=2,
         key=1,
-        estimator=choice,
-        pairs=2,
+        estimator=tuning.PerCoordinate(choice, pairs=2),
     )
     assert result.estimator == choice
     assert len(result.history) == 2 and result.skipped == 0

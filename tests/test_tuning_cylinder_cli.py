@@ -85,19 +85,24 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
     # the rate budget defaults to the paper design's own rate on training draws
     assert summary["objective"]["rate_limit_from_paper"] is True
     assert summary["objective"]["rate_limit_per_s"] > 0
-    assert summary["heldout"]["horizon_s"] == 0.2
-    assert set(summary["paired"]) == {"tuned - paper", "tuned - random"}
-    assert summary["paired"]["tuned - paper"]["pairs"] == 4
-    assert set(summary["paired_unseen"]) == set(summary["paired"])
-    assert set(summary["paired_other_gamma"]) == set(summary["paired"])
-    assert set(summary["paired_ratecap250_drop_fraction"]) == set(summary["paired"])
+    assert summary["heldout"]["heldout"]["horizon_s"] == 0.2
+    paired = summary["paired"]
+    assert set(paired["heldout"]) == {"l2sq_mm2_s", "transmissions_per_s"}  # nothing drops
+    assert set(paired["heldout"]["l2sq_mm2_s"]) == {"tuned - paper", "tuned - random"}
+    assert paired["heldout"]["l2sq_mm2_s"]["tuned - paper"]["pairs"] == 4
+    assert set(paired["unseen"]) == {"l2sq_mm2_s"}
+    assert set(paired["other_gamma"]) == {"l2sq_mm2_s"}
+    assert set(paired["ratecap250"]) == {"drop_fraction"}
+    for pairs in (paired["unseen"]["l2sq_mm2_s"], paired["ratecap250"]["drop_fraction"]):
+        assert set(pairs) == set(paired["heldout"]["l2sq_mm2_s"])
     for prefix in ("ratecap250_", "printed_gamma_"):
         for metric in METRICS:
             assert f"{prefix}{metric}_mean" in summary["tuned"], (prefix, metric)
     # no packet is dropped on the ideal network; the rate cap set is a RateCap's
     assert summary["baseline"]["drop_fraction_mean"] == 0.0
-    assert summary["heldout"]["sets"]["ratecap250"] == {"prefix": "ratecap250_", "members": 4}
-    assert summary["heldout"]["other_gamma"] == "paper"
+    assert summary["heldout"]["ratecap250"]["prefix"] == "ratecap250_"
+    assert summary["heldout"]["ratecap250"]["members"] == 4
+    assert summary["heldout"]["other_gamma"]["prefix"] == "printed_gamma_"
     timing = summary["timing"]
     assert set(timing) == {"tuner_s", "random_s", "heldout_s", "total_s"}
     assert timing["total_s"] >= timing["tuner_s"] + timing["random_s"] + timing["heldout_s"]
@@ -161,10 +166,10 @@ def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path):
     done = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     summary = json.loads((out / "summary.json").read_text())
-    assert set(summary["heldout"]["sets"]) == {"heldout", "unseen", "other_gamma"}
+    assert set(summary["heldout"]) == {"heldout", "unseen", "other_gamma"}
     assert "ratecap250_drop_fraction_mean" not in summary["tuned"]
-    assert summary["paired_drop_fraction"]["tuned - paper"]["pairs"] == 4
-    assert "drop_fraction, Exp. 2 S-curve over ratecap:250@0.001" in done.stdout
+    assert summary["paired"]["heldout"]["drop_fraction"]["tuned - paper"]["pairs"] == 4
+    assert "drop_fraction, the Exp. 2 S-curve over ratecap:250" in done.stdout
 
 
 @pytest.mark.parametrize(

@@ -243,14 +243,7 @@ def test_two_processes_tune_the_cylinder_like_one(tmp_path):
     assert summaries[0]["tuning"]["processes"] == 2
     # the budgets measured from the paper design's members are the same in both runs
     assert summaries[0]["objective"] == summaries[1]["objective"]
-    parts = (
-        "baseline",
-        "tuned",
-        "random",
-        "paired",
-        "paired_ratecap250_drop_fraction",
-        "paired_other_gamma",
-    )
+    parts = ("baseline", "tuned", "random", "paired")
     numbers = [_numbers({k: s[k] for k in parts}) for s in summaries]
     summary_difference = _relative_differences(*numbers)
     assert max(summary_difference.values(), default=0.0) <= 1e-12, summary_difference

@@ -28,7 +28,9 @@ def qc_case():
     scenario, gains = quarter_car.make_scenario("one_state", horizon=HORIZON)
     space = tuning.GainSpace.default_one_state()
     loss = tuning.make_loss(
-        space, tuning.Objective(), scenario, quarter_car.default_uncertainty(), gains
+        tuning.Problem(
+            space, tuning.Objective(), scenario, quarter_car.default_uncertainty(), gains
+        )
     )
     return space, loss, space.to_vector(gains)
 

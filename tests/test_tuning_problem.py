@@ -48,8 +48,8 @@ def test_the_certification_runs_its_own_members_inside_the_loss(setup):
     certified = tuning.Objective(constraints=(), certification=tight)
     key = jax.random.key(4)
     z = space.to_vector(gains)
-    base = tuning.make_loss(space, plain, scenario, uncertainty, gains)
-    loss = tuning.make_loss(space, certified, scenario, uncertainty, gains)
+    base = tuning.make_loss(tuning.Problem(space, plain, scenario, uncertainty, gains))
+    loss = tuning.make_loss(tuning.Problem(space, certified, scenario, uncertainty, gains))
     (value, values), grad = jax.jit(
         jax.value_and_grad(lambda z: loss(z, key, jnp.arange(2)), has_aux=True)
     )(z)
@@ -59,7 +59,7 @@ def test_the_certification_runs_its_own_members_inside_the_loss(setup):
     test = values["certification"]
     assert test["indicator_mean"].shape == (3,)
     # the test's members are montecarlo members of their own stream of the loss's key
-    member = jarc.montecarlo_member(
+    member = jarc.extend.montecarlo_member(
         scenario, tight.uncertainty, jax.random.fold_in(key, tuning.CERTIFICATION_STREAM)
     )
     _, direct = jax.vmap(member, in_axes=(None, 0))(gains, jnp.arange(3))
@@ -101,18 +101,16 @@ def test_validation_loss_is_the_one_tune_selects_by(setup):
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6)})
     objective = tuning.quarter_car_objective(horizon=HORIZON, test_members=2)
     result = tuning.tune(
-        space,
-        objective,
-        scenario,
-        uncertainty,
-        gains,
+        tuning.Problem(space, objective, scenario, uncertainty, gains),
         steps=1,
         members=2,
         validation_members=3,
         key=5,
     )
     val_loss = tuning.validation_loss(
-        space, objective, scenario, uncertainty, gains, key=5, validation_members=3
+        tuning.Problem(space, objective, scenario, uncertainty, gains),
+        key=5,
+        validation_members=3,
     )
     assert val_loss(space.to_vector(gains)) == result.start_val_loss
     assert val_loss(result.z) == result.history[0]["val_loss"]
@@ -122,36 +120,46 @@ def test_validation_loss_is_the_one_tune_selects_by(setup):
 def test_smoothed_and_hybrid_estimators_in_the_loop(setup):
     scenario, gains, uncertainty = setup
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6)})
-    objective = tuning.Objective(constraints=())
-    common = dict(steps=3, members=2, validation_members=2, learning_rate=0.2, key=2, pairs=2)
-    smoothed = tuning.tune(
-        space, objective, scenario, uncertainty, gains, estimator="smoothed", **common
-    )
+    problem = tuning.Problem(space, tuning.Objective(constraints=()), scenario, uncertainty, gains)
+    common = dict(steps=3, members=2, validation_members=2, learning_rate=0.2, key=2)
+    smoothed = tuning.tune(problem, estimator=tuning.Smoothed(pairs=2), **common)
     assert smoothed.estimator == ("smoothed", "smoothed") and smoothed.traces == 1
     assert smoothed.best_val_loss < smoothed.start_val_loss
     mixed = tuning.tune(
-        space, objective, scenario, uncertainty, gains, estimator=("pathwise", "smoothed"), **common
+        problem, estimator=tuning.PerCoordinate(("pathwise", "smoothed"), pairs=2), **common
     )
     assert mixed.estimator == ("pathwise", "smoothed")
     # step t's members are those of fold_in(train_key, t), train_key = split(key)[0]: the
     # loop's first pathwise step is loss_and_grad on them
-    pathwise = tuning.tune(space, objective, scenario, uncertainty, gains, **{**common, "steps": 1})
+    pathwise = tuning.tune(problem, **{**common, "steps": 1})
     step_key = jax.random.fold_in(jax.random.split(jax.random.key(2))[0], 1)
-    value, grad = tuning.loss_and_grad(space, objective, scenario, uncertainty, gains, step_key, 2)
+    value, grad = tuning.loss_and_grad(problem, step_key, 2)
     assert pathwise.history[0]["loss"] == pytest.approx(float(value), rel=1e-12)
     assert pathwise.history[0]["grad_norm"] == pytest.approx(float(jnp.linalg.norm(grad)), rel=1e-9)
     assert mixed.history[0]["loss"] == pathwise.history[0]["loss"]  # the exact loss either way
-    auto = tuning.tune(space, objective, scenario, uncertainty, gains, estimator="auto", **common)
+    auto = tuning.tune(problem, estimator=tuning.Auto(pairs=2), **common)
     assert auto.estimator_report is not None and len(auto.estimator) == 2
     assert auto.estimator == tuning.choose(auto.estimator_report)
-    with pytest.raises(ValueError, match="estimator must be 'pathwise', 'smoothed', 'auto'"):
-        tuning.tune(space, objective, scenario, uncertainty, gains, estimator="adjoint")
-    with pytest.raises(ValueError, match=r"names 'pathwise' or 'smoothed' for each of the 2"):
-        tuning.tune(space, objective, scenario, uncertainty, gains, estimator=("pathwise",))
-    with pytest.raises(ValueError, match="pairs must be an integer >= 1"):
-        tuning.tune(space, objective, scenario, uncertainty, gains, pairs=0)
-    with pytest.raises(ValueError, match="sigma must be a finite number > 0"):
-        tuning.tune(space, objective, scenario, uncertainty, gains, sigma=-0.1)
+
+
+def test_estimator_options_are_checked_when_made(setup):
+    scenario, gains, uncertainty = setup
+    space = tuning.GainSpace.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6)})
+    problem = tuning.Problem(space, tuning.Objective(constraints=()), scenario, uncertainty, gains)
+    with pytest.raises(ValueError, match=r"estimator must be tuning.Pathwise\(\).*'smoothed'"):
+        tuning.tune(problem, estimator="smoothed")
+    with pytest.raises(ValueError, match=r"PerCoordinate names 1 estimators for the 2 gains"):
+        tuning.tune(problem, estimator=tuning.PerCoordinate(("pathwise",)))
+    with pytest.raises(ValueError, match=r"PerCoordinate.estimators names 'pathwise' or"):
+        tuning.PerCoordinate(("adjoint", "smoothed"))
+    with pytest.raises(ValueError, match=r"Smoothed.pairs must be an integer >= 1.*got 0"):
+        tuning.Smoothed(pairs=0)
+    with pytest.raises(ValueError, match=r"Smoothed.sigma must be a finite number > 0.*-0.1"):
+        tuning.Auto(sigma=-0.1)
+    with pytest.raises(ValueError, match=r"Checkpoints.every must be an integer >= 1.*got 0"):
+        tuning.Checkpoints("somewhere", every=0)
+    with pytest.raises(ValueError, match=r"checkpoints must be a tuning.Checkpoints"):
+        tuning.tune(problem, checkpoints="somewhere")
 
 
 def test_tune_compiles_its_step_once_on_two_devices(tmp_path):
@@ -167,9 +175,9 @@ def test_tune_compiles_its_step_once_on_two_devices(tmp_path):
         "from jarc.studies import quarter_car\n"
         "scenario, gains = quarter_car.make_scenario('one_state', horizon=0.05)\n"
         "objective = tuning.quarter_car_objective(horizon=0.05, test_members=2)\n"
-        "result = tuning.tune(tuning.quarter_car_space(), objective, scenario,\n"
-        "                     quarter_car.default_uncertainty(), gains, steps=3, members=4,\n"
-        "                     validation_members=4)\n"
+        "problem = tuning.Problem(tuning.quarter_car_space(), objective, scenario,\n"
+        "                         quarter_car.default_uncertainty(), gains)\n"
+        "result = tuning.tune(problem, steps=3, members=4, validation_members=4)\n"
         "print(len(jax.devices()), result.traces)\n"
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -209,7 +217,7 @@ def test_paired_difference():
     # pairing cancels the spread: the interval is about +-2 * 1 / sqrt(200), not the metric's
     assert p["mean_ci_low"] < p["mean_difference"] < p["mean_ci_high"]
     assert p["mean_ci_high"] - p["mean_ci_low"] < 0.4
-    assert p["cvar_difference"] == pytest.approx(jarc.cvar(a, 0.9) - jarc.cvar(b, 0.9))
+    assert p["cvar_difference"] == pytest.approx(jarc.stats.cvar(a, 0.9) - jarc.stats.cvar(b, 0.9))
     assert p["cvar_ci_high"] < 0.0
     assert p == tuning.paired_difference(a, b, ok, ok)  # same seed, same interval
     # a failed member of either design is left out of the pairs

@@ -41,11 +41,7 @@ def tree_fingerprint(tree) -> str:
 
 
 def problem_fingerprint(
-    space,
-    objective,
-    scenario,
-    uncertainty,
-    base_gains,
+    problem,
     *,
     key,
     steps: int,
@@ -60,6 +56,7 @@ def problem_fingerprint(
     penalty and its certification's test), the scenario and base gains (`tree_fingerprint`),
     the uncertainty (`jarc.Uncertainty.fingerprint`), the key's data, the loop's sizes and the
     optimiser."""
+    space, objective = problem.space, problem.objective
     constraints = [[c.metric, c.limit, c.risk, c.weight] for c in objective.constraints]
     test = objective.certification
     certification = (
@@ -82,9 +79,9 @@ def problem_fingerprint(
         "objective.constraints": constraints,
         "objective.failure_penalty": objective.failure_penalty,
         "objective.certification": certification,
-        "scenario": tree_fingerprint(scenario),
-        "base_gains": tree_fingerprint(base_gains),
-        "uncertainty": uncertainty.fingerprint(),
+        "scenario": tree_fingerprint(problem.scenario),
+        "base_gains": tree_fingerprint(problem.base_gains),
+        "uncertainty": problem.uncertainty.fingerprint(),
         "key": np.asarray(jax.random.key_data(key)).tolist(),
         "steps": steps,
         "members": members,

@@ -7,12 +7,16 @@ import math
 from collections.abc import Mapping
 
 import equinox as eqx
+import jax
+import jax.numpy as jnp
 
 import jarc
 from jarc.studies import cylinder
 
-from ._gains import GainSpace
+from ._compare import HeldoutSet, probe_means
+from ._gains import GainSpace, set_gain
 from ._objective import Certification, Constraint, Objective
+from ._problem import Problem
 
 
 #: The controllers a cylinder problem can tune (`cylinder.MONTECARLO_CONTROLLERS`): the
@@ -60,23 +64,23 @@ def cylinder_scenario(
     horizon: float = 1.0,
     gamma: str = "tamed",
     occupation: float = 80.0,
-    relaxation: jarc.SigmoidRelaxation | None = None,
+    relaxation: jarc.control.SigmoidRelaxation | None = None,
 ):
     """Seed 2's cylinder scenario for tuning: `cylinder.make_scenario(trigger, network=network,
     horizon=horizon, gamma=gamma)` with two leaves a training draw can vary.
 
-    - The reference is a `jarc.ReferenceFamily` at the Exp. 2 S-curve (shape 1, amplitude,
+    - The reference is a `jarc.signals.ReferenceFamily` at the Exp. 2 S-curve (shape 1, amplitude,
       speed and dwell 1: the paper's reference, to round-off), so `reference.shape`,
       `reference.amplitude`, ... are Monte Carlo parameters (`cylinder_training_uncertainty`).
     - For a trigger whose thresholds scale with the occupation (ET-ARC, C1), on a network that
       reports none (`ideal`, `ratecap:R`), the background occupation is a
-      `jarc.ConstantOccupation` of `occupation` % (the parameter
+      `jarc.signals.ConstantOccupation` of `occupation` % (the parameter
       `controller.occupation_schedule.level`); 80 % is the sheet's Exp. 2 background, the
       one Table I's ET-ARC rows see under both networks. (`cylinder.make_scenario` gives ET-ARC
       over a `RateCap` no occupation, so 0 % and $\\epsilon_j = 0.1$.) Over `congestion` the
       network's own schedule stays: it also sets the drop probability.
 
-    - `relaxation`: an optional `jarc.SigmoidRelaxation` put on an event trigger (ET-ARC, C1,
+    - `relaxation`: an optional `jarc.control.SigmoidRelaxation` put on an event trigger (ET-ARC, C1,
       C2), the experiment of a differentiable trigger. With `straight_through=True` the
       rollout is still exactly the hard one (only the reverse pass sees the sigmoid of the
       decision margin), so losses, validation and every reported number stay the exact
@@ -98,12 +102,12 @@ def cylinder_scenario(
             f"occupation must be a bandwidth occupation in [0, 100] %, got {occupation!r}"
         )
     scenario, gains = cylinder.make_scenario(trigger, network=network, horizon=horizon, gamma=gamma)
-    scenario = eqx.tree_at(lambda s: s.reference, scenario, jarc.ReferenceFamily.exp2())
+    scenario = eqx.tree_at(lambda s: s.reference, scenario, jarc.signals.ReferenceFamily.exp2())
     if trigger in _OCCUPATION_SCALED and network != "congestion":
         scenario = eqx.tree_at(
             lambda s: s.controller.occupation_schedule,
             scenario,
-            jarc.ConstantOccupation(float(occupation)),
+            jarc.signals.ConstantOccupation(float(occupation)),
             is_leaf=lambda x: x is None,
         )
     name = f"{scenario.name} (tuning)"
@@ -113,9 +117,9 @@ def cylinder_scenario(
                 f"relaxation: the time-triggered {trigger} has no event decision to relax; use "
                 "etarc, c1 or c2"
             )
-        if not isinstance(relaxation, jarc.SigmoidRelaxation):
+        if not isinstance(relaxation, jarc.control.SigmoidRelaxation):
             raise ValueError(
-                f"relaxation must be a jarc.SigmoidRelaxation or None, got {relaxation!r}"
+                f"relaxation must be a jarc.control.SigmoidRelaxation or None, got {relaxation!r}"
             )
         scenario = eqx.tree_at(
             lambda s: s.controller.inner.trigger.relaxation,
@@ -137,7 +141,7 @@ def cylinder_training_uncertainty(
     - the true plant inside the ARC's bounds and the load force: `cylinder.default_uncertainty`
       (mass 60-90 kg, friction, bulk modulus 7.5e8-1.5e9 Pa, leakage, load mean -150 to 50 N
       and amplitude 0-40 N);
-    - the reference (`jarc.ReferenceFamily`): `reference.shape` the Exp. 1 S-curve, the Exp.
+    - the reference (`jarc.signals.ReferenceFamily`): `reference.shape` the Exp. 1 S-curve, the Exp.
       2 S-curve or the sinusoid with probabilities 1/4, 1/2, 1/4 (the paper's reference is
       the one the held-out set scores); `reference.amplitude` 0.5-1.1 (travel 0.15-0.33 m);
       `reference.speed` 0.6-1.0 (at most the paper's: Exp. 2 at amplitude 1.1 and speed 1
@@ -158,16 +162,16 @@ def cylinder_training_uncertainty(
     parameters = dict(cylinder.default_uncertainty().parameters)
     parameters.update(
         {
-            "reference.shape": jarc.Choice((0.0, 1.0, 2.0), (0.25, 0.5, 0.25)),
-            "reference.amplitude": jarc.Uniform(0.5, 1.1),
-            "reference.speed": jarc.Uniform(0.6, 1.0),
-            "reference.dwell": jarc.Uniform(0.3, 2.0),
+            "reference.shape": jarc.distributions.Choice((0.0, 1.0, 2.0), (0.25, 0.5, 0.25)),
+            "reference.amplitude": jarc.distributions.Uniform(0.5, 1.1),
+            "reference.speed": jarc.distributions.Uniform(0.6, 1.0),
+            "reference.dwell": jarc.distributions.Uniform(0.3, 2.0),
         }
     )
     if trigger in _OCCUPATION_SCALED and network != "congestion":
-        parameters["controller.occupation_schedule.level"] = jarc.Uniform(20.0, 95.0)
+        parameters["controller.occupation_schedule.level"] = jarc.distributions.Uniform(20.0, 95.0)
     if network.startswith("ratecap:"):
-        parameters["controller.network.max_rate"] = jarc.RelativeUniform(0.25)
+        parameters["controller.network.max_rate"] = jarc.distributions.RelativeUniform(0.25)
     return jarc.Uncertainty(
         parameters, label=f"seed2 training ({trigger}, {network}): plant, load, network, references"
     )
@@ -299,3 +303,261 @@ def cylinder_objective(
         failure_penalty=failure_penalty,
         certification=certification,
     )
+
+
+#: The cylinder's held-out metrics, each reported as `<metric>_<stat>`.
+CYLINDER_HELDOUT_METRICS = (
+    "l1_mm_s",
+    "l2sq_mm2_s",
+    "max_mm",
+    "transmissions_per_s",
+    "drop_fraction",
+)
+#: The reference the training never saw (the `unseen` held-out set): a sinusoid of 0.4 Hz at
+#: amplitude 0.7 (0.21 m of travel, peak 0.26 m/s, inside the valve's 0.3 m/s). The training
+#: family's sinusoids run at 0.25 Hz x speed 0.6-1.0, i.e. 0.15-0.25 Hz.
+UNSEEN_REFERENCE = {"shape": 2.0, "sine_frequency": 0.4, "amplitude": 0.7}
+#: The network of the drop-fraction set (`ratecap250_*`): Table I's 250 updates/s cap.
+DROP_NETWORK = "ratecap:250"
+#: The key streams of the budget probes, folded into the tuning key: the paper design's rate
+#: (and drop fraction) on training draws, and its rate on the Exp. 2 S-curve.
+_TRAINING_PROBE, _EXP2_PROBE = 7, 8
+
+
+def _other_gamma(gamma: str) -> str:
+    return "paper" if gamma == "tamed" else "tamed"
+
+
+def _limit(value, name: str, unit: str, high: float | None = None):
+    """A budget argument: None, "paper" or a number > 0 (and <= `high`)."""
+    if value is None or value == "paper":
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"{name} must be None, 'paper' or a finite number ({unit}), got {value!r}")
+    if value <= 0 or (high is not None and value > high):
+        bounds = f"in (0, {high:g}]" if high is not None else "> 0"
+        raise ValueError(f"{name} must be {bounds} ({unit}), got {value!r}")
+    return float(value)
+
+
+def cylinder_problem(
+    trigger: str = "etarc",
+    *,
+    network: str = "ideal",
+    horizon: float = 2.0,
+    gamma: str = "tamed",
+    relaxation: jarc.control.SigmoidRelaxation | None = None,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    rate_limit: float | str | None = "paper",
+    drop_limit: float | str | None = None,
+    certify: int = 4,
+    rate_weight: float = 0.0,
+    risk: str = "mean",
+    key,
+    probe_members: int = 16,
+    probe_dir=None,
+) -> Problem:
+    """Seed 2's tuning problem as `jarc tune cylinder` runs it: `cylinder_scenario(trigger,
+    network=network, horizon=horizon, gamma=gamma, relaxation=relaxation)` from the paper's
+    Exp. 2 gains, over `cylinder_training_uncertainty(trigger, network)`, the space
+    `cylinder_space(trigger, bounds=bounds)`, and `cylinder_objective`: tracking subject to
+    the budgets.
+
+    - `rate_limit`: mean transmissions/s allowed on the training members, a number, None, or
+      `"paper"`: the paper design's mean over `probe_members` training draws of the key
+      `fold_in(key, 7)` (`probe_means`).
+    - `certify`: Exp. 2 S-curve members per evaluation (a `Certification` under the plant and
+      load spread) that must meet the rate budget too (the paper design's rate there, probed
+      on `fold_in(key, 8)`, under `rate_limit="paper"`); 0: none. A budget met on average over
+      the training family need not hold on one reference.
+    - `drop_limit`: mean drop fraction allowed (in (0, 1]), None, or `"paper"` (probed as the
+      rate); over a network that drops only.
+    - `rate_weight`: the weight of transmissions_per_s / `RATE_SCALE` in the loss (>= 0).
+    - `key`: the tuning key (`tuning.experiment_keys(seed)[0]`); `probe_dir`: a directory
+      every process can write, needed over several processes (the probes are shared out).
+
+    The budgets as measured are in `problem.info`: `rate_limit_per_s`,
+    `rate_limit_from_paper`, `certified_rate_per_s`, `drop_limit`, `drop_limit_from_paper`,
+    `certification_members`, `rate_weight`, `rate_scale_per_s`, `l2_scale_mm2_s`.
+
+    **Raises:** `ValueError` naming the argument, value and unit (an unknown trigger or
+    network, a drop limit over the ideal network, budgets out of range, ...).
+    """
+    rate_limit = _limit(rate_limit, "rate_limit", "transmissions/s")
+    drop_limit = _limit(drop_limit, "drop_limit", "fraction of the sent packets", high=1.0)
+    if drop_limit is not None and network == "ideal":
+        raise ValueError(
+            "drop_limit: the ideal network drops no packet; train over a network that drops "
+            "(ratecap:R or congestion) to hold a drop fraction"
+        )
+    if isinstance(certify, bool) or not isinstance(certify, int) or certify < 0:
+        raise ValueError(f"certify must be an integer >= 0 (members), got {certify!r}")
+    if not (
+        isinstance(rate_weight, int | float) and math.isfinite(rate_weight) and rate_weight >= 0
+    ):
+        raise ValueError(
+            f"rate_weight must be a finite number >= 0 (dimensionless, per {RATE_SCALE:g} "
+            f"transmissions/s), got {rate_weight!r}"
+        )
+    space = cylinder_space(trigger, bounds=bounds)
+    scenario, paper_gains = cylinder_scenario(
+        trigger, network=network, horizon=horizon, gamma=gamma, relaxation=relaxation
+    )
+    uncertainty = cylinder_training_uncertainty(trigger, network)
+    probe = {"n": probe_members}
+    measured_rate = None
+    wanted = [
+        m
+        for m, limit in (("transmissions_per_s", rate_limit), ("drop_fraction", drop_limit))
+        if limit == "paper"
+    ]
+    if wanted:
+        paper_means = probe_means(
+            scenario,
+            uncertainty,
+            paper_gains,
+            wanted,
+            key=jax.random.fold_in(key, _TRAINING_PROBE),
+            out=None if probe_dir is None else probe_dir / "training",
+            **probe,
+        )
+        if rate_limit == "paper":
+            measured_rate = rate_limit = paper_means["transmissions_per_s"]
+        if drop_limit == "paper":
+            drop_limit = paper_means["drop_fraction"]
+    certification, certified_rate = None, None
+    if rate_limit is not None and certify > 0:
+        # the budget held on the paper's own reference too: the family's nominal member, which
+        # the plant-and-load draws leave so
+        plant_and_load = cylinder.default_uncertainty()
+        certified_rate = rate_limit
+        if measured_rate is not None:
+            certified_rate = probe_means(
+                scenario,
+                plant_and_load,
+                paper_gains,
+                ["transmissions_per_s"],
+                key=jax.random.fold_in(key, _EXP2_PROBE),
+                out=None if probe_dir is None else probe_dir / "exp2",
+                **probe,
+            )["transmissions_per_s"]
+        certification = Certification(
+            scenario=scenario,
+            uncertainty=plant_and_load,
+            members=certify,
+            constraints=(Constraint("transmissions_per_s", certified_rate),),
+        )
+    objective = cylinder_objective(
+        horizon=horizon,
+        communication_weight=rate_weight,
+        rate_limit=rate_limit,
+        drop_limit=drop_limit,
+        risk=risk,
+        certification=certification,
+    )
+    info = {
+        "rate_limit_per_s": rate_limit,
+        "rate_limit_from_paper": measured_rate is not None,
+        "certified_rate_per_s": certified_rate,
+        "drop_limit": drop_limit,
+        "drop_limit_from_paper": "drop_fraction" in wanted,
+        "certification_members": 0 if certification is None else certification.members,
+        "rate_weight": rate_weight,
+        "rate_scale_per_s": RATE_SCALE,
+        "l2_scale_mm2_s": L2_SCALE_PER_S * horizon,
+    }
+    return Problem(space, objective, scenario, uncertainty, paper_gains, info=info)
+
+
+def cylinder_heldout_sets(
+    trigger: str = "etarc",
+    *,
+    key,
+    network: str = "ideal",
+    gamma: str = "tamed",
+    horizon: float = 30.0,
+    members: int = 256,
+) -> tuple[HeldoutSet, ...]:
+    """The held-out sets `jarc tune cylinder` scores every design on, all over the plant and
+    load spread of `cylinder.default_uncertainty` (the reference fixed per set), `members`
+    members each, each with its own key from `key` (`tuning.experiment_keys(seed)[1]`), with
+    the hard trigger (no relaxation):
+
+    - `heldout` (main): the Exp. 2 S-curve over `network` for `horizon` s; paired in
+      `l2sq_mm2_s`, `transmissions_per_s` and, over a network that drops, `drop_fraction`;
+    - `unseen` (`unseen_*`): `UNSEEN_REFERENCE`, a reference the training never saw;
+    - `ratecap250` (`ratecap250_*`): the Exp. 2 S-curve over `DROP_NETWORK` (its drop
+      fraction; left out when `network` is that one);
+    - `other_gamma` (`printed_gamma_*` or `tamed_gamma_*`): the Exp. 2 S-curve with the other
+      $\\Gamma$ than `gamma` put into each design's gains (tuned on the tamed one, reported on
+      the printed one: the paper's design as printed).
+    """
+
+    def scenario_on(net):
+        return cylinder_scenario(trigger, network=net, horizon=horizon, gamma=gamma)[0]
+
+    plant_and_load = cylinder.default_uncertainty()
+    held = scenario_on(network)
+    unseen = eqx.tree_at(
+        lambda s: s.reference, held, jarc.signals.ReferenceFamily(**UNSEEN_REFERENCE)
+    )
+    unseen = dataclasses.replace(unseen, name=f"{held.name} unseen")
+    other = _other_gamma(gamma)
+    other_vector = jnp.asarray(
+        jarc.control.PAPER_GAMMA if other == "paper" else jarc.control.TAMED_GAMMA
+    )
+    label = "printed" if other == "paper" else "tamed"
+    metrics = CYLINDER_HELDOUT_METRICS
+    sets = [
+        HeldoutSet(
+            "heldout",
+            held,
+            plant_and_load,
+            members,
+            key,
+            metrics=metrics,
+            paired=("l2sq_mm2_s", "transmissions_per_s")
+            + (("drop_fraction",) if network != "ideal" else ()),
+            description=f"the Exp. 2 S-curve over {network}",
+        ),
+        HeldoutSet(
+            "unseen",
+            unseen,
+            plant_and_load,
+            members,
+            jax.random.fold_in(key, 1),
+            metrics=metrics,
+            prefix="unseen_",
+            paired=("l2sq_mm2_s",),
+            description=f"a {UNSEEN_REFERENCE['sine_frequency']:g} Hz sinusoid the training never saw",
+        ),
+    ]
+    if network != DROP_NETWORK:
+        sets.append(
+            HeldoutSet(
+                "ratecap250",
+                scenario_on(DROP_NETWORK),
+                plant_and_load,
+                members,
+                jax.random.fold_in(key, 2),
+                metrics=metrics,
+                prefix="ratecap250_",
+                paired=("drop_fraction",),
+                description=f"the Exp. 2 S-curve over {DROP_NETWORK}",
+            )
+        )
+    sets.append(
+        HeldoutSet(
+            "other_gamma",
+            held,
+            plant_and_load,
+            members,
+            jax.random.fold_in(key, 3),
+            metrics=metrics,
+            prefix=f"{label}_gamma_",
+            paired=("l2sq_mm2_s",),
+            gains_of=lambda gains: set_gain(gains, "Gamma", other_vector),
+            description=f"the Exp. 2 S-curve with the {label} Gamma in the design",
+        )
+    )
+    return tuple(sets)

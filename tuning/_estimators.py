@@ -22,24 +22,22 @@ def _member_indices(members):
     return indices
 
 
-def make_loss(space, objective, scenario, uncertainty, base_gains):
-    """The tuning loss as a pure function `loss(z, key, members) -> (scalar, values)`: the
-    gains `space.from_vector(z, base_gains)` run on members `members` (a 1-D array of member
-    indices) of `key`'s Monte Carlo under `uncertainty` (`jarc.montecarlo_member`, batched by
-    `jarc.batch_map`), scored by `objective`. Member $i$ of `key` is the same member whatever
-    the batch (its draw, road and sensor noise come from `fold_in(key, i)`): the same key and
-    indices give common random numbers between evaluations. Traceable in `z` and `key`.
-    With a certification (`Objective.certification`) its members run too, from their own
-    stream of `key`, and `values["certification"]` holds their values.
-
-    Checks the space against `base_gains` and the objective against the space first.
+def make_loss(problem):
+    """The tuning loss of `problem` (a `tuning.Problem`) as a pure function `loss(z, key,
+    members) -> (scalar, values)`: the gains `problem.gains(z)` run on members `members` (a
+    1-D array of member indices) of `key`'s Monte Carlo under `problem.uncertainty`
+    (`jarc.extend.montecarlo_member`, batched by `jarc.batch_map`), scored by `problem.objective`.
+    Member $i$ of `key` is the same member whatever the batch (its draw, road and sensor noise
+    come from `fold_in(key, i)`): the same key and indices give common random numbers between
+    evaluations. Traceable in `z` and `key`. With a certification (`Objective.certification`)
+    its members run too, from their own stream of `key`, and `values["certification"]` holds
+    their values.
     """
-    space.check(base_gains)
-    objective.check(space)
+    objective = problem.objective
 
     def loss(z, key, members):
-        gains = space.from_vector(z, base_gains)
-        member = jarc.montecarlo_member(scenario, uncertainty, key)
+        gains = problem.gains(z)
+        member = jarc.extend.montecarlo_member(problem.scenario, problem.uncertainty, key)
         _, values = jarc.batch_map(member, gains, members)
         if objective.certification is None:
             return objective(values), values
@@ -49,34 +47,28 @@ def make_loss(space, objective, scenario, uncertainty, base_gains):
     return loss
 
 
-def loss_and_grad(space, objective, scenario, uncertainty, base_gains, key, members, *, z=None):
+def loss_and_grad(problem, key, members, *, z=None):
     """The loss and its pathwise gradient with respect to the tuning vector $z$:
     `jax.value_and_grad` of `objective` over members `members` of `key`'s Monte Carlo, through
     the rollouts' discrete adjoint. Unbiased for the batch's loss where the loss is smooth in
     $z$; biased where it is not (hard saturation, a member on the edge of failing).
 
-    **Arguments:** `space` (a `GainSpace`), `objective` (an `Objective`), `scenario` (a
-    `jarc.Scenario`), `uncertainty` (a `jarc.Uncertainty`), `base_gains` (the controller's gains
-    pytree; the untuned leaves and, without `z`, the point), `key` (a PRNG key or an integer
-    seed), `members` (a batch size n, meaning members 0..n-1, or a 1-D array of member indices),
-    `z` (the point, shape `(space.size,)`; default `space.to_vector(base_gains)`).
+    **Arguments:** `problem` (a `tuning.Problem`), `key` (a PRNG key or an integer seed),
+    `members` (a batch size n, meaning members 0..n-1, or a 1-D array of member indices), `z`
+    (the point, shape `(space.size,)`; default `problem.start`, the base gains).
 
     **Returns:** `(loss, grad)`: a scalar and an array of shape `(space.size,)` (per unit of
     $z$: per unit of log gain for a gain in log coordinates).
     """
     key = jax.random.key(key) if isinstance(key, int) else key
-    loss = make_loss(space, objective, scenario, uncertainty, base_gains)
-    z = space.to_vector(base_gains) if z is None else jnp.asarray(z)
+    loss = make_loss(problem)
+    z = problem.start if z is None else jnp.asarray(z)
     value_and_grad = jax.jit(jax.value_and_grad(lambda z, k, m: loss(z, k, m)[0]))
     return value_and_grad(z, key, _member_indices(members))
 
 
 def check_gradient(
-    space,
-    objective,
-    scenario,
-    uncertainty,
-    base_gains,
+    problem,
     key,
     members,
     *,
@@ -96,14 +88,12 @@ def check_gradient(
     """
     key = jax.random.key(key) if isinstance(key, int) else key
     indices = _member_indices(members)
-    z = space.to_vector(base_gains) if z is None else jnp.asarray(z)
-    value, grad = loss_and_grad(
-        space, objective, scenario, uncertainty, base_gains, key, indices, z=z
-    )
-    loss = make_loss(space, objective, scenario, uncertainty, base_gains)
+    z = problem.start if z is None else jnp.asarray(z)
+    value, grad = loss_and_grad(problem, key, indices, z=z)
+    loss = make_loss(problem)
     forward = jax.jit(lambda z, k, m: loss(z, k, m)[0])
     differences = []
-    for j in range(space.size):
+    for j in range(problem.space.size):
         offset = jnp.zeros_like(z).at[j].set(step)
         up = forward(z + offset, key, indices)
         down = forward(z - offset, key, indices)
@@ -111,7 +101,7 @@ def check_gradient(
     pathwise = [float(g) for g in np.asarray(grad)]
     errors = [abs(g - d) / max(abs(d), 1e-12) for g, d in zip(pathwise, differences)]
     return {
-        "names": list(space.names),
+        "names": list(problem.space.names),
         "loss": float(value),
         "pathwise": pathwise,
         "finite_difference": differences,

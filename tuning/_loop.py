@@ -1,6 +1,7 @@
 """The tuning loop: optax steps on the pathwise gradient, validation, early stopping."""
 
 import dataclasses
+import os
 import pathlib
 import time
 from collections.abc import Callable
@@ -18,7 +19,17 @@ from ._checkpoint import (
     share_checkpoint,
 )
 from ._estimators import _member_indices, make_loss
-from ._smoothing import ESTIMATORS, _check_positive, _smoothed, check_estimators, choose, hybrid
+from ._smoothing import (
+    AbstractEstimator,
+    Auto,
+    Pathwise,
+    PerCoordinate,
+    Smoothed,
+    _smoothed,
+    check_estimators,
+    choose,
+    hybrid,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,12 +79,37 @@ def default_optimizer(steps: int, learning_rate: float = 0.05) -> optax.Gradient
     return optax.chain(optax.clip_by_global_norm(1.0), optax.adam(schedule))
 
 
+@dataclasses.dataclass(frozen=True)
+class Checkpoints:
+    """Where and how often `tune` keeps its loop state on disk.
+
+    **Fields:**
+
+    - `directory`: the checkpoint directory (created when needed). Checkpoints (the point, the
+        optimiser state, the best point and its validation loss, the counters, the history)
+        are written atomically every `every` steps, at the end and on `KeyboardInterrupt`; the
+        last two are kept.
+    - `every`: steps between checkpoints (>= 1).
+    - `resume`: continue from the newest sound checkpoint in `directory` (a corrupt one is
+        skipped with a warning and the one before it used; none: start afresh). The resumed
+        run takes the same steps with the same keys, so it ends with bit-identical results to
+        an uninterrupted one. Without `resume` the directory's checkpoints are replaced.
+    """
+
+    directory: str | os.PathLike
+    every: int = 5
+    resume: bool = False
+
+    def __post_init__(self):
+        if isinstance(self.every, bool) or not isinstance(self.every, int) or self.every < 1:
+            raise ValueError(
+                f"Checkpoints.every must be an integer >= 1 (steps), got {self.every!r}"
+            )
+        object.__setattr__(self, "directory", pathlib.Path(self.directory))
+
+
 def tune(
-    space,
-    objective,
-    scenario,
-    uncertainty,
-    base_gains,
+    problem,
     *,
     steps: int = 50,
     members: int = 8,
@@ -81,22 +117,19 @@ def tune(
     key=0,
     optimizer: optax.GradientTransformation | None = None,
     learning_rate: float = 0.05,
+    estimator: AbstractEstimator = Pathwise(),
     patience: int = 10,
     max_skipped: int = 5,
-    checkpoint_dir=None,
-    checkpoint_every: int = 5,
-    resume: bool = False,
+    checkpoints: Checkpoints | None = None,
     callback: Callable[[dict], None] | None = None,
-    estimator="pathwise",
-    pairs: int = 8,
-    sigma: float = 0.05,
 ) -> TuneResult:
-    """Tune the gains of `space` for `objective` over `uncertainty` by gradient descent.
+    """Tune the gains of `problem.space` for `problem.objective` over `problem.uncertainty` by
+    gradient descent.
 
     Step $t$ (1, 2, ...) draws its training members from `fold_in(train_key, t)`: members 0
     .. `members` - 1 of that key (common random numbers within a step, fresh members every
-    step). Its pathwise gradient (`loss_and_grad`) goes through `optimizer`, and the new point
-    is projected onto the space's box. After every step the loss of a fixed validation set
+    step). Its gradient (`estimator`) goes through `optimizer`, and the new point is projected
+    onto the space's box. After every step the loss of a fixed validation set
     (`validation_members` members of its own key) decides the best point; `patience` steps
     without a better validation loss end the loop. A step whose loss or gradient is not finite
     is skipped (the point and the optimiser state stay) and counted; `max_skipped` in a row
@@ -104,49 +137,38 @@ def tune(
 
     **Arguments:**
 
-    - `space`, `objective`, `scenario`, `uncertainty`, `base_gains`: as `loss_and_grad`; the
-        start is `base_gains` (the paper's gains).
+    - `problem`: a `tuning.Problem`; the start is its `base_gains` (the paper's gains).
     - `steps`: the most optimiser steps (>= 1).
     - `members`, `validation_members`: batch sizes (>= 1; a CVaR risk needs a tail of at least
         one member in both).
     - `key`: a PRNG key or an integer seed; split into the training and validation keys.
     - `optimizer`: an `optax.GradientTransformation` on $z$; default `default_optimizer(steps,
         learning_rate)`.
+    - `estimator`: `tuning.Pathwise()` (default; reverse mode through the rollouts' discrete
+        adjoint), `tuning.Smoothed(pairs, sigma)` (antithetic Gaussian smoothing of the exact
+        loss), `tuning.PerCoordinate(("pathwise", "smoothed", ...))` (`hybrid`), or
+        `tuning.Auto()`: `check_estimators` on the validation members at the start chooses per
+        coordinate (`choose`), and the report is kept in the result.
     - `patience`: steps without a better validation loss before stopping (>= 1).
     - `max_skipped`: non-finite steps in a row before raising (>= 1).
-    - `checkpoint_dir`: a directory for checkpoints of the loop state (the point, the optimiser
-        state, the best point and its validation loss, the counters, the history), written
-        atomically every `checkpoint_every` steps, at the end and on `KeyboardInterrupt`; the
-        last two are kept. None: no checkpoints.
-    - `resume`: continue from the newest sound checkpoint in `checkpoint_dir` (a corrupt one
-        is skipped with a warning and the one before it used; none: start afresh). The resumed
-        run takes the same steps with the same keys, so it ends with bit-identical results to
-        an uninterrupted one. Without `resume` the directory's checkpoints are replaced.
+    - `checkpoints`: a `tuning.Checkpoints` (directory, every, resume), or None: no
+        checkpoints.
     - `callback`: called with each step's history record after the step (e.g. progress), in
         every process of a multi-process run.
-    - `estimator`: the gradient of each step: `"pathwise"` (default; reverse mode through the
-        rollouts' discrete adjoint, `loss_and_grad`), `"smoothed"` (antithetic Gaussian
-        smoothing of the exact loss, `smoothed_loss_and_grad`, with `pairs` pairs at scale
-        `sigma`, the perturbations drawn from the step's own key), a per-coordinate tuple of
-        those two names (`hybrid`), or `"auto"`: `check_estimators` on the validation members
-        at the start chooses per coordinate (`choose`), and the report is kept in the result.
-    - `pairs`, `sigma`: the smoothed estimator's antithetic pairs (>= 1) and scale (> 0, units
-        of $z$).
 
     Under `jax.distributed.initialize` every process calls `tune` with the same arguments: each
     batch is split over all the processes' devices (`jarc.batch_map` over `jax.devices()`), so
     a process runs its share of the members and the loss and the gradient are reduced by JAX
     collectives; the members, keys and loss are those of one process, and so are the results
-    (to round-off: each device runs a smaller batch). Only process 0 reads and writes
-    `checkpoint_dir` (it need not be shared); on `resume` it sends the checkpoint it loaded to
-    the other processes.
+    (to round-off: each device runs a smaller batch). Only process 0 reads and writes the
+    checkpoint directory (it need not be shared); on resume it sends the checkpoint it loaded
+    to the other processes.
 
     **Returns:** a `TuneResult`.
 
-    **Raises:** `ValueError` for bad arguments (and those of `GainSpace` and `Objective`), and
-    on `resume` for a checkpoint of a different problem (the message names what differs:
-    space, objective, scenario, uncertainty, key, steps, members, optimiser);
-    `RuntimeError` after `max_skipped` non-finite steps in a row.
+    **Raises:** `ValueError` for bad arguments, and on resume for a checkpoint of a different
+    problem (the message names what differs: space, objective, scenario, uncertainty, key,
+    steps, members, optimiser); `RuntimeError` after `max_skipped` non-finite steps in a row.
     """
     start_time = time.perf_counter()
     for name, value in (
@@ -155,28 +177,33 @@ def tune(
         ("validation_members", validation_members),
         ("patience", patience),
         ("max_skipped", max_skipped),
-        ("checkpoint_every", checkpoint_every),
     ):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    if isinstance(pairs, bool) or not isinstance(pairs, int) or pairs < 1:
+    if not isinstance(estimator, (Pathwise, Smoothed, PerCoordinate, Auto)):
         raise ValueError(
-            f"pairs must be an integer >= 1 (antithetic smoothing pairs), got {pairs!r}"
+            "estimator must be tuning.Pathwise(), tuning.Smoothed(pairs, sigma), "
+            f"tuning.PerCoordinate(...) or tuning.Auto(), got {estimator!r}"
         )
-    _check_positive("sigma", sigma, "smoothing scale in units of z: log gain for a log gain")
-    if resume and checkpoint_dir is None:
-        raise ValueError("resume=True needs a checkpoint_dir to resume from")
+    if checkpoints is not None and not isinstance(checkpoints, Checkpoints):
+        raise ValueError(f"checkpoints must be a tuning.Checkpoints or None, got {checkpoints!r}")
+    space = problem.space
+    pairs = getattr(estimator, "pairs", 8)
+    sigma = getattr(estimator, "sigma", 0.05)
     key = jax.random.key(key) if isinstance(key, int) else key
     train_key, validation_key = jax.random.split(key)
-    loss = make_loss(space, objective, scenario, uncertainty, base_gains)
+    loss = make_loss(problem)
     validation_indices = _member_indices(validation_members)
     report = None
-    if isinstance(estimator, str) and estimator == "auto":
+    if isinstance(estimator, Auto):
         report = check_estimators(
             loss,
-            space.to_vector(base_gains),
+            problem.start,
             validation_key,
             validation_indices,
+            windows=estimator.windows,
+            points=estimator.points,
+            tolerance=estimator.tolerance,
             pairs=pairs,
             sigma=sigma,
             smoothing_key=jax.random.fold_in(validation_key, 1),
@@ -184,13 +211,9 @@ def tune(
         )
         choice = choose(report)
     else:
-        choice = _estimator_choice(estimator, space)
+        choice = estimator.choice(space.names)
     fingerprint = problem_fingerprint(
-        space,
-        objective,
-        scenario,
-        uncertainty,
-        base_gains,
+        problem,
         key=key,
         steps=steps,
         members=members,
@@ -243,7 +266,7 @@ def tune(
     # the compiled step then sees the same kind of input, whereas the step's own outputs carry
     # the device layout of its batch split (over several CPU devices a different sharding than
     # a fresh array's, which would compile the step a second time).
-    z = np.asarray(space.to_vector(base_gains))
+    z = np.asarray(problem.start)
     opt_state = jax.device_get(optimizer.init(z))
     # the loop state: arrays (to the checkpoint's payload) and JSON values (to its manifest)
     arrays = {"z": z, "opt_state": opt_state, "best_z": z}
@@ -251,8 +274,9 @@ def tune(
     resumed_from = None
     # process 0 alone touches the checkpoints (the others' directory may be another one)
     writer = jax.process_index() == 0
-    directory = None if checkpoint_dir is None else pathlib.Path(checkpoint_dir)
-    if directory is not None and resume:
+    directory = None if checkpoints is None else checkpoints.directory
+    checkpoint_every = steps if checkpoints is None else checkpoints.every
+    if directory is not None and checkpoints.resume:
         load = lambda: load_checkpoint(directory, arrays, fingerprint)
         found = load() if jax.process_count() == 1 else share_checkpoint(load, arrays)
         if found is not None:
@@ -300,7 +324,7 @@ def tune(
     # host-local values: under several processes the loop's arrays span all their devices
     best_z = np.asarray(arrays["best_z"])
     return TuneResult(
-        gains=space.from_vector(jnp.asarray(best_z), base_gains),
+        gains=problem.gains(jnp.asarray(best_z)),
         z=best_z,
         best_step=loop["best_step"],
         best_val_loss=loop["best_val"],
@@ -318,24 +342,6 @@ def tune(
 
 # The smoothed estimator's perturbations of step t: fold_in(fold_in(train_key, this), t).
 _SMOOTHING_STREAM = 0x5304
-
-
-def _estimator_choice(estimator, space) -> tuple[str, ...]:
-    """`tune`'s `estimator` argument as one estimator name per coordinate."""
-    if isinstance(estimator, str):
-        if estimator not in ESTIMATORS:
-            raise ValueError(
-                f"estimator must be 'pathwise', 'smoothed', 'auto' or one of those two per "
-                f"coordinate, got {estimator!r}"
-            )
-        return (estimator,) * space.size
-    choice = tuple(estimator)
-    if len(choice) != space.size or any(c not in ESTIMATORS for c in choice):
-        raise ValueError(
-            f"estimator as a sequence names 'pathwise' or 'smoothed' for each of the "
-            f"{space.size} gains {space.names}, got {choice!r}"
-        )
-    return choice
 
 
 def _one_step(arrays, loop, train_step, validation_loss, patience, max_skipped):
@@ -379,9 +385,7 @@ def _one_step(arrays, loop, train_step, validation_loss, patience, max_skipped):
     return arrays, loop
 
 
-def validation_loss(
-    space, objective, scenario, uncertainty, base_gains, *, key=0, validation_members: int = 16
-) -> Callable:
+def validation_loss(problem, *, key=0, validation_members: int = 16) -> Callable:
     """The validation loss `tune(..., key=key, validation_members=...)` selects by, as a
     compiled function `val_loss(z) -> float` of the tuning vector: the baselines
     (`random_search`, `cma_search`, `grid_search`) given it select on the same members as the
@@ -394,7 +398,7 @@ def validation_loss(
         raise ValueError(f"validation_members must be an integer >= 1, got {validation_members!r}")
     key = jax.random.key(key) if isinstance(key, int) else key
     _, validation_key = jax.random.split(key)
-    loss = make_loss(space, objective, scenario, uncertainty, base_gains)
+    loss = make_loss(problem)
     indices = _member_indices(validation_members)
     compiled = jax.jit(lambda z: loss(z, validation_key, indices)[0])
     return lambda z: float(compiled(np.asarray(z, dtype=float)))

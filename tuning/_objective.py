@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 
 import jarc
+from jarc.stats import cvar
 
 
 def _parse_alpha(text: str, spec: str) -> float:
@@ -48,31 +49,9 @@ def parse_risk(spec: str) -> tuple[float, float | None]:
     )
 
 
-def cvar(x, alpha: float):
-    """Differentiable conditional value at risk of a "larger is worse" sample, in JAX: the mean
-    of its worst $(1 - \\alpha)$ tail, in the Rockafellar-Uryasev form of `jarc.cvar` (the
-    mean of the $\\lfloor m \\rfloor$ largest values with the next one weighted by $m -
-    \\lfloor m \\rfloor$, $m = (1 - \\alpha) n$), through `jax.lax.top_k`; equal to
-    `jarc.cvar(x, alpha)`. Its gradient goes to the tail's members only.
-
-    **Arguments:** `x` (a 1-D sample, shape `(n,)`, any unit), `alpha` (a Python float in
-    (0, 1)).
-
-    **Returns:** a scalar in the unit of `x`.
-
-    **Raises:** `ValueError` for `alpha` outside (0, 1) or a tail $(1 - \\alpha) n < 1$ member.
-    """
-    whole, fraction = jarc.cvar_tail(x.shape[0], alpha)
-    top, _ = jax.lax.top_k(x, whole + (1 if fraction > 0.0 else 0))
-    total = jnp.sum(top[:whole])
-    if fraction > 0.0:
-        total = total + fraction * top[whole]
-    return total / (whole + fraction)
-
-
 def risk_statistic(x, spec: str):
     """The risk statistic `spec` (`"mean"`, `"cvar:A"`, `"blend:W:A"`; `parse_risk`) of a 1-D
-    sample, in JAX and differentiable."""
+    sample, in JAX and differentiable (the CVaR is `jarc.stats.cvar`)."""
     weight, alpha = parse_risk(spec)
     mean = jnp.mean(x)
     if alpha is None or weight == 0.0:
@@ -165,9 +144,9 @@ class Certification(eqx.Module):
             raise ValueError("a Certification needs at least one Constraint")
 
     def values(self, gains, key):
-        """The test's member values (`jarc.montecarlo_member`, each leaf of shape
+        """The test's member values (`jarc.extend.montecarlo_member`, each leaf of shape
         `(members,)`) at `gains`, for the loss's `key`. Traceable."""
-        member = jarc.montecarlo_member(
+        member = jarc.extend.montecarlo_member(
             self.scenario, self.uncertainty, jax.random.fold_in(key, CERTIFICATION_STREAM)
         )
         _, values = jarc.batch_map(member, gains, jnp.arange(self.members))
@@ -179,7 +158,7 @@ class Certification(eqx.Module):
 
 
 class Objective(eqx.Module):
-    """The loss of a batch of Monte Carlo members (`jarc.montecarlo_member`'s `values`, each
+    """The loss of a batch of Monte Carlo members (`jarc.extend.montecarlo_member`'s `values`, each
     leaf of shape `(batch,)`):
 
     $$L = R\\Big(\\big[\\textstyle\\sum_j w_j\\, m_{ij} / s_j\\big]_i\\Big) + \\sum_c P_c,$$

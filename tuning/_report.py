@@ -1,11 +1,12 @@
-"""Held-out comparisons of tuned designs: paired bootstrap intervals, the per-design summary
-`jarc tune` writes, and its figures."""
+"""Held-out comparisons of tuned designs: paired bootstrap intervals, the figures and the files
+of a comparison."""
 
+import json
 import math
 
 import numpy as np
 
-import jarc
+from jarc.stats import cvar
 
 
 def paired_difference(
@@ -58,10 +59,10 @@ def paired_difference(
     )
     if (1.0 - alpha) * len(a) < 1.0 - 1e-9:  # no tail of one member: no CVaR to compare
         return {**out, "cvar_difference": None, "cvar_ci_low": None, "cvar_ci_high": None}
-    cvar_diffs = np.array([jarc.cvar(a[i], alpha) - jarc.cvar(b[i], alpha) for i in index])
+    cvar_diffs = np.array([cvar(a[i], alpha) - cvar(b[i], alpha) for i in index])
     return {
         **out,
-        "cvar_difference": float(jarc.cvar(a, alpha) - jarc.cvar(b, alpha)),
+        "cvar_difference": float(cvar(a, alpha) - cvar(b, alpha)),
         "cvar_ci_low": float(np.percentile(cvar_diffs, low)),
         "cvar_ci_high": float(np.percentile(cvar_diffs, high)),
     }
@@ -125,3 +126,63 @@ def plot_before_after(rollouts: dict, title: str):
     axes[-1, 0].set_xlabel("t (s)")
     fig.suptitle(title)
     return fig, axes
+
+
+def save_comparison(out, comparison, *, metric: str, unit: str, extra: dict | None = None) -> list:
+    """Write a `Comparison`'s files to the directory `out` (created when needed):
+
+    - `gains.json`: the tuned gains with the paper's values, units and bounds (`save_gains`);
+    - `history.jsonl`: one line per gradient step (`TuneResult.history`);
+    - `summary.json`: `extra` (the problem's own description) then `Comparison.to_json()`;
+    - `samples.npz`: every member of every held-out set of every design
+      (`baseline/...` for the paper's design, `<design>/<set>/...` beyond the main set);
+    - `loss.png` (`plot_loss`) and `heldout_ecdf.png` (the ECDF of `metric`, in `unit`, on the
+      main held-out set, `jarc.plots.plot_ecdf`).
+
+    **Returns:** the paths written.
+    """
+    import pathlib
+
+    import matplotlib.pyplot as plt
+
+    from jarc.io import write_json
+    from jarc.plots import plot_ecdf
+
+    from ._io import save_gains
+
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    result, problem = comparison.result, comparison.problem
+    main = comparison.sets[0].name
+    written = [save_gains(out / "gains.json", result.gains, problem.space, problem.base_gains)]
+    with open(out / "history.jsonl", "w") as f:
+        for record in result.history:
+            f.write(json.dumps(record) + "\n")
+    written.append(out / "history.jsonl")
+    written.append(write_json(out / "summary.json", {**(extra or {}), **comparison.to_json()}))
+    np.savez(
+        out / "samples.npz",
+        **{
+            f"{label if label != 'paper' else 'baseline'}{'' if name == main else '/' + name}/{k}": v
+            for label, sets in comparison.runs.items()
+            for name, run in sets.items()
+            for k, v in run.samples().items()
+        },
+    )
+    written.append(out / "samples.npz")
+    fig, _ = plot_loss(result.history, result.start_val_loss, comparison.searches)
+    fig.savefig(out / "loss.png", dpi=110)
+    plt.close(fig)
+    written.append(out / "loss.png")
+    fig, _ = plot_ecdf(
+        {
+            f"{label} gains": {"ok": sets[main].ok, **sets[main].metrics}
+            for label, sets in comparison.runs.items()
+        },
+        metric,
+        unit=unit,
+    )
+    fig.savefig(out / "heldout_ecdf.png", dpi=110)
+    plt.close(fig)
+    written.append(out / "heldout_ecdf.png")
+    return written

@@ -2,6 +2,7 @@
 of the exact loss, its check with the pathwise gradient against least-squares slopes, and the
 per-coordinate choice between the two."""
 
+import dataclasses
 import math
 
 import jax
@@ -252,3 +253,89 @@ def choose(report) -> tuple[str, ...]:
     where neither passed: the smoothed estimate at least follows the loss at the scale
     $\\sigma$). Feed it to `hybrid`."""
     return tuple("pathwise" if "pathwise" in p else "smoothed" for p in report["passes"])
+
+
+# --- the estimator a tuning run uses -----------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Pathwise:
+    """The pathwise gradient: reverse mode through the rollouts' discrete adjoint
+    (`loss_and_grad`), one reverse pass per member. Exact for the batch where the loss is
+    smooth; biased at kinks, quantisation steps and failure edges."""
+
+    def choice(self, names) -> tuple[str, ...]:
+        return ("pathwise",) * len(names)
+
+
+@dataclasses.dataclass(frozen=True)
+class Smoothed:
+    """Antithetic Gaussian smoothing of the exact loss (`smoothed_loss_and_grad`): `pairs`
+    antithetic pairs (>= 1) at scale `sigma` (> 0, units of $z$: log gain for a gain in log
+    coordinates), 2 `pairs` + 1 forward rollouts per member, the perturbations of step $t$
+    drawn from the step's own key."""
+
+    pairs: int = 8
+    sigma: float = 0.05
+
+    def __post_init__(self):
+        if isinstance(self.pairs, bool) or not isinstance(self.pairs, int) or self.pairs < 1:
+            raise ValueError(
+                f"Smoothed.pairs must be an integer >= 1 (antithetic pairs), got {self.pairs!r}"
+            )
+        _check_positive(
+            "Smoothed.sigma", self.sigma, "smoothing scale in units of z: log gain for a log gain"
+        )
+
+    def choice(self, names) -> tuple[str, ...]:
+        return ("smoothed",) * len(names)
+
+
+@dataclasses.dataclass(frozen=True)
+class PerCoordinate:
+    """One estimator per coordinate (`hybrid`): `estimators[j]` is `"pathwise"` or
+    `"smoothed"` for gain $j$; the smoothed ones with `pairs` and `sigma` as `Smoothed`."""
+
+    estimators: tuple[str, ...]
+    pairs: int = 8
+    sigma: float = 0.05
+
+    def __post_init__(self):
+        object.__setattr__(self, "estimators", tuple(self.estimators))
+        unknown = sorted({e for e in self.estimators if e not in ESTIMATORS})
+        if unknown or not self.estimators:
+            raise ValueError(
+                f"PerCoordinate.estimators names 'pathwise' or 'smoothed' per coordinate, got "
+                f"{self.estimators!r}"
+            )
+        Smoothed(self.pairs, self.sigma)  # the same checks
+
+    def choice(self, names) -> tuple[str, ...]:
+        if len(self.estimators) != len(names):
+            raise ValueError(
+                f"PerCoordinate names {len(self.estimators)} estimators for the {len(names)} "
+                f"gains {tuple(names)}: give one per gain"
+            )
+        return self.estimators
+
+
+@dataclasses.dataclass(frozen=True)
+class Auto:
+    """The estimator per coordinate chosen by `check_estimators` at the start of a run, on
+    the validation members (`choose`: pathwise where it passes, smoothed elsewhere); `pairs`,
+    `sigma` as `Smoothed`, `windows`, `points`, `tolerance` as `check_estimators`. The report
+    is kept in `TuneResult.estimator_report`."""
+
+    pairs: int = 8
+    sigma: float = 0.05
+    windows: tuple[float, ...] = (0.05, 0.2)
+    points: int = 5
+    tolerance: float = 0.2
+
+    def __post_init__(self):
+        Smoothed(self.pairs, self.sigma)
+        object.__setattr__(self, "windows", tuple(self.windows))
+
+
+#: What `tune(estimator=...)` accepts.
+AbstractEstimator = Pathwise | Smoothed | PerCoordinate | Auto

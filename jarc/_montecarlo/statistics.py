@@ -14,6 +14,8 @@ import operator
 import statistics as _stdlib_statistics
 from collections.abc import Mapping, Sequence
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 
@@ -150,9 +152,9 @@ def cvar_tail(n: int, alpha: float) -> tuple[int, float]:
     return whole, fraction
 
 
-def cvar(x, alpha: float = 0.9) -> float:
+def cvar(x, alpha: float = 0.9):
     """Conditional value at risk of a "larger is worse" sample: the mean of its worst
-    $(1 - \\alpha)$ tail.
+    $(1 - \\alpha)$ tail. One definition for the Monte Carlo's reports and the tuner's risk.
 
     Defined on the empirical distribution of the sample in the Rockafellar-Uryasev form
 
@@ -171,27 +173,40 @@ def cvar(x, alpha: float = 0.9) -> float:
     interpolation rule. (Rockafellar & Uryasev, "Conditional value-at-risk for general loss
     distributions", J. Banking & Finance 26, 2002.)
 
+    A JAX array or tracer is reduced in JAX (`jax.lax.top_k`: traceable, differentiable, its
+    gradient reaching the tail's members only; a tuner's risk over a batch); anything else in
+    NumPy float64 (a report's statistic, a Python float). The two agree to round-off.
+
     **Arguments:**
 
-    - `x`: the sample, a 1-D array of finite values (same unit as the result).
-    - `alpha`: the level, in (0, 1); the tail holds the worst `1 - alpha` of the sample.
+    - `x`: the sample, a 1-D array (same unit as the result); finite where it is concrete.
+    - `alpha`: the level, a Python float in (0, 1); the tail holds the worst `1 - alpha` of the
+        sample.
 
-    **Returns:**
+    **Returns:** the CVaR in the unit of `x`: a Python float for a NumPy sample, a JAX scalar
+    for a JAX one.
 
-    The CVaR as a Python float, in the unit of `x`.
-
-    **Raises:**
-
-    `ValueError` for `alpha` outside (0, 1), an empty, non-1-D or non-finite sample, or a tail of
-    fewer than one member ($(1-\\alpha) n < 1$: e.g. fewer than 10 members at alpha = 0.9).
+    **Raises:** `ValueError` for `alpha` outside (0, 1), an empty or non-1-D sample, a concrete
+    non-finite sample, or a tail of fewer than one member ($(1-\\alpha) n < 1$: e.g. fewer than
+    10 members at alpha = 0.9).
     """
     alpha = _open_unit("alpha", alpha, "(probability level)")
+    traced = isinstance(x, jax.Array | jax.core.Tracer)
+    shape = np.shape(x)
+    if len(shape) != 1 or shape[0] < 1:
+        raise ValueError(f"x must be a 1-D sample of at least one member, got shape {shape}")
+    whole, fraction = cvar_tail(shape[0], alpha)
+    if traced:
+        if not isinstance(x, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(x))):
+            raise ValueError(f"x must be finite, got {x}")
+        top, _ = jax.lax.top_k(x, whole + (1 if fraction > 0.0 else 0))
+        total = jnp.sum(top[:whole])
+        if fraction > 0.0:
+            total = total + fraction * top[whole]
+        return total / (whole + fraction)
     values = np.asarray(x, dtype=float)
-    if values.ndim != 1 or values.size < 1:
-        raise ValueError(f"x must be a 1-D sample of at least one member, got shape {values.shape}")
     if not np.all(np.isfinite(values)):
         raise ValueError(f"x must be finite, got non-finite values {values[~np.isfinite(values)]}")
-    whole, fraction = cvar_tail(values.size, alpha)
     n = values.size
     ordered = np.sort(values)
     total = float(np.sum(ordered[n - whole :]))

@@ -1,8 +1,9 @@
-"""Formatting shared by the reproduction reports: Markdown cells and JSON-safe values."""
+"""Formatting shared by the reproduction reports: Markdown cells and the report's closing
+sections (JSON-safe values are `jarc.io.jsonable`)."""
 
 import math
 
-import numpy as np
+from jarc.io import jsonable as jsonable
 
 
 def format_value(x) -> str:
@@ -17,24 +18,6 @@ def format_value(x) -> str:
     if isinstance(x, list | tuple):
         return "[" + ", ".join(format_value(v) for v in x) + "]"
     return str(x)
-
-
-def jsonable(x):
-    """`x` with every integer as a Python int and every other number as a Python float
-    (non-finite ones as strings: "inf", "nan"), so `json.dumps` writes strict JSON."""
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [jsonable(v) for v in x]
-    if isinstance(x, bool | str) or x is None:
-        return x
-    if isinstance(x, int | np.integer):
-        return int(x)
-    try:
-        value = float(x)
-    except (TypeError, ValueError):
-        return str(x)
-    return value if math.isfinite(value) else str(value)
 
 
 def write_report(path, lines, timings: dict, figures) -> None:

@@ -20,17 +20,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from jarc import (
-    PAPER_GAMMA,
-    TAMED_GAMMA,
     AbsoluteThresholdTrigger,
     AdjustableTrigger,
-    CongestionDropout,
     CurrentDriver,
     CylinderARC,
     CylinderARCGains,
-    LoadForce,
     NetworkedController,
-    OccupationSchedule,
     RateCap,
     Rollout,
     Scenario,
@@ -39,15 +34,15 @@ from jarc import (
     SingleRodCylinder,
     TimeTrigger,
     Uncertainty,
-    Uniform,
     batch_map,
-    check_in_range,
-    check_nonnegative,
-    check_positive,
     cylinder_metrics,
     simulate,
     validate,
 )
+from jarc.control import PAPER_GAMMA, TAMED_GAMMA
+from jarc.distributions import Uniform
+from jarc.extend import check_in_range, check_nonnegative, check_positive
+from jarc.signals import CongestionDropout, LoadForce, OccupationSchedule
 
 
 #: Table I of the paper (Exp. 2, 30 s): L1 (mm s), "L2" (printed, read as mm^2 s), max (mm).

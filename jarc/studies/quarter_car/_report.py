@@ -11,17 +11,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jarc import (
-    ARCGains,
-    SineRoad,
-    batch_map,
-    force_error_std,
-    instability_indicator,
-    masked_mean,
-    plot_force_tracking,
-    plot_lyapunov_rate,
-    simulate,
-)
+from jarc import ARCGains, SineRoad, batch_map, simulate
+from jarc.metrics import force_error_std, instability_indicator, masked_mean
+from jarc.plots import plot_force_tracking, plot_lyapunov_rate
 
 from .._report import format_value, jsonable, write_report
 from ._study import (

@@ -23,9 +23,7 @@ from jarc import (
     EpsilonAdaptation,
     EpsilonAdaptationGains,
     OneStateARC,
-    PiecewiseRoad,
     QuarterCar,
-    RelativeUniform,
     Rollout,
     Scenario,
     SensorChain,
@@ -33,21 +31,16 @@ from jarc import (
     TwoStateARC,
     TwoStateARCGains,
     Uncertainty,
-    Uniform,
     ValveCancellation,
     batch_map,
-    check_positive,
-    force_error_std,
-    instability_indicator,
-    iso8608_class_mix,
-    masked_mean,
-    masked_rms,
-    masked_std,
-    num_samples,
     simulate,
-    sos_filter,
     validate,
 )
+from jarc.control import sos_filter
+from jarc.distributions import RelativeUniform, Uniform, iso8608_class_mix
+from jarc.extend import check_positive, num_samples
+from jarc.metrics import force_error_std, instability_indicator, masked_mean, masked_rms, masked_std
+from jarc.signals import PiecewiseRoad
 
 
 #: Fig. 16 sweep (Hz). Every rate gives a whole number of samples over a 1 s (or 0.5 s, 0.25 s)

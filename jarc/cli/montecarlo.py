@@ -1,0 +1,179 @@
+"""`jarc montecarlo quarter-car|cylinder`: per controller, a Monte Carlo over the seed's
+uncertainty (`jarc.montecarlo`): a table, `summary.json`, `samples.npz` and figures."""
+
+import pathlib
+
+from ._common import add_runtime_flags, enable_x64, save_figure, start_runtime, writable_out
+
+
+#: The defaults per system: controllers, horizon (s), members.
+DEFAULTS = {
+    "quarter-car": {"controller": "one-state", "horizon": 3.0, "n": 1000},
+    "cylinder": {"controller": "etarc", "horizon": 30.0, "n": 200},
+}
+
+
+def register(subparsers, summary: str) -> None:
+    mc = subparsers.add_parser("montecarlo", help=summary, description=__doc__)
+    systems = mc.add_subparsers(dest="system", required=True)
+    for system, text in (("quarter-car", "seed 1 quarter car"), ("cylinder", "seed 2 cylinder")):
+        d = DEFAULTS[system]
+        m = systems.add_parser(system, help=f"{text}: robustness over the default uncertainty")
+        m.add_argument("--n", type=int, default=None, help=f"members (default {d['n']})")
+        m.add_argument("--chunk", type=int, default=256, help="members per chunk file (>= 2)")
+        m.add_argument("--block", type=int, default=128, help="members per device per call")
+        m.add_argument(
+            "--controller",
+            default=None,
+            help=f"comma-separated controllers (default {d['controller']})",
+        )
+        m.add_argument("--horizon", type=float, default=None, help=f"s (default {d['horizon']:g})")
+        m.add_argument("--uncertainty", default="default", help="default, nominal or FILE.json")
+        m.add_argument("--seed", type=int, default=0, help="key of the draws and the noise")
+        m.add_argument("--resume", action="store_true", help="skip chunks already in --out")
+        m.add_argument("--out", default=f"out/montecarlo-{system}", help="output directory")
+        add_runtime_flags(m)
+        if system == "cylinder":
+            m.add_argument(
+                "--network", default="ideal", help="ideal, ratecap:RATE (updates/s) or congestion"
+            )
+        m.set_defaults(run=run)
+
+
+def _uncertainty(spec: str, study):
+    import jarc
+
+    if spec == "default":
+        return study.default_uncertainty()
+    if spec == "nominal":
+        return jarc.Uncertainty.nominal()
+    path = pathlib.Path(spec)
+    if not path.is_file():
+        raise ValueError(
+            f"--uncertainty must be 'default', 'nominal' or a JSON file, got {spec!r} (no such file)"
+        )
+    return jarc.Uncertainty.from_json(str(path))
+
+
+def run(args) -> dict:
+    """Per controller, a Monte Carlo over the uncertainty; a table, summary.json, samples.npz
+    and figures in `--out`."""
+    out = writable_out(args.out)
+    if args.n is not None and (args.n < 1):
+        raise ValueError(f"--n must be an integer >= 1, got {args.n} members")
+    defaults = DEFAULTS[args.system]
+    n = defaults["n"] if args.n is None else args.n
+    horizon = defaults["horizon"] if args.horizon is None else args.horizon
+    controllers = [c.strip() for c in (args.controller or defaults["controller"]).split(",")]
+    from jarc.studies import cylinder, quarter_car
+
+    study = quarter_car if args.system == "quarter-car" else cylinder
+    known = tuple(study.MONTECARLO_CONTROLLERS)
+    unknown = [c for c in controllers if c not in known]
+    if unknown:
+        raise ValueError(f"--controller: unknown {unknown} for {args.system}; choose from {known}")
+    uncertainty = _uncertainty(args.uncertainty, study)
+    start_runtime(args)
+    enable_x64()
+    import jax
+    import numpy as np
+
+    import jarc
+
+    results, summaries = {}, {}
+    for name in controllers:
+        if args.system == "quarter-car":
+            scenario, gains = quarter_car.make_scenario(name, horizon=horizon)
+        else:
+            scenario, gains = cylinder.make_scenario(name, network=args.network, horizon=horizon)
+        if jax.process_index() == 0:
+            print(
+                f"{args.system} {name}: {n} members x {horizon:g} s, "
+                f"{uncertainty.label or 'custom'} uncertainty, "
+                f"{len(jax.local_devices())} device(s) x {jax.process_count()} process(es)"
+            )
+        result = jarc.montecarlo(
+            scenario,
+            uncertainty,
+            gains,
+            n=n,
+            key=args.seed,
+            chunk=args.chunk,
+            block=args.block,
+            out=out / name,
+            resume=args.resume,
+            progress=not args.no_progress,
+        )
+        results[name] = result
+        summaries[name] = {
+            **result.summary,
+            "seconds": result.seconds,
+            "devices": result.devices,
+            "processes": result.processes,
+            "spec": result.spec,
+        }
+    if jax.process_index() != 0:
+        return summaries
+    for name, result in results.items():
+        _print_table(name, result)
+    payload = {
+        "system": args.system,
+        "uncertainty": uncertainty.to_json(),
+        "perturbs": "the true plant only" if not uncertainty.perturb_model else "plant and model",
+        "controllers": summaries,
+    }
+    jarc.io.write_json(out / "summary.json", payload)
+    np.savez(
+        out / "samples.npz",
+        **{f"{c}/{k}": v for c, r in results.items() for k, v in r.samples().items()},
+    )
+    figures = _figures(results, out)
+    print(f"wrote {out / 'summary.json'}, {out / 'samples.npz'} and {len(figures)} figures")
+    return payload
+
+
+def _print_table(name, result) -> None:
+    s = result.summary
+    bound = "upper bound" if s.get("failure_upper_bound_only") else "95% CI"
+    print(
+        f"\n{name}: failures {s['failures']}/{s['n']} = {s['failure_fraction']:.4g} "
+        f"({bound} [{s['failure_ci_low']:.3g}, {s['failure_ci_high']:.3g}]), "
+        f"{result.seconds:.1f} s"
+    )
+    width = max(len(m) for m in result.metrics)
+    print(f"{'metric':<{width}}  {'p50':>11} {'p90':>11} {'p99':>11} {'CVaR0.9':>11} {'max':>11}")
+    for metric in result.metrics:
+        cells = [s.get(f"{metric}_{k}") for k in ("p50", "p90", "p99", "cvar90", "max")]
+        text = " ".join(f"{c:>11.4g}" if c is not None else f"{'-':>11}" for c in cells)
+        print(f"{metric:<{width}}  {text}")
+    primary = next(iter(result.metrics))
+    for w in s["worst"][primary][:3]:
+        draws = ", ".join(f"{k}={v:.4g}" for k, v in w["draws"].items())
+        what = f"failed at {w['failure_time']:.3g} s" if not w["ok"] else f"{w['value']:.4g}"
+        print(f"  worst {primary}: member {w['index']}, {what} ({draws})")
+
+
+def _figures(results, out: pathlib.Path) -> list:
+    import jarc
+
+    written = []
+    first = next(iter(results.values()))
+    for metric in first.metrics:
+        fig, _ = jarc.plots.plot_ecdf(
+            {c: {"ok": r.ok, **r.metrics} for c, r in results.items()}, metric
+        )
+        written.append(out / f"ecdf_{metric}.png")
+        save_figure(fig, written[-1])
+    for name, r in results.items():
+        if not r.draws:
+            continue
+        primary = next(iter(r.metrics))
+        fig, _ = jarc.plots.plot_metric_vs_parameters(r.metrics[primary], r.ok, r.draws, primary)
+        written.append(out / f"{name}_{primary}_vs_parameters.png")
+        save_figure(fig, written[-1])
+        ranked = [p for p, _ in jarc.stats.parameter_importance(r.metrics[primary], r.ok, r.draws)]
+        if len(ranked) >= 2:
+            fig, _ = jarc.plots.plot_failure_map(r.ok, r.draws, ranked[0], ranked[1])
+            written.append(out / f"{name}_failure_map.png")
+            save_figure(fig, written[-1])
+    return written

@@ -1,0 +1,947 @@
+"""`jarc tune quarter-car|cylinder`: robust gain tuning of a paper's controller against the
+paper's design, random search and CMA-ES on the same held-out Monte Carlo sets
+(`tuning.compare_designs`), or the cylinder's tracking-communication front
+(`tuning.pareto_sweep`). The command turns flags into the library's arguments, prints the
+tables and writes the files."""
+
+import math
+
+from ._common import (
+    add_runtime_flags,
+    enable_x64,
+    positive_float,
+    positive_int,
+    print_designs,
+    print_paired,
+    save_figure,
+    start_runtime,
+    writable_out,
+)
+
+
+#: The rows of the quarter car's held-out table: (label, summary key, format).
+QUARTER_CAR_ROWS = (
+    ("force_error_std mean (N)", "force_error_std_mean", "{:.4g}"),
+    ("force_error_std p90 (N)", "force_error_std_p90", "{:.4g}"),
+    ("force_error_std CVaR0.9 (N)", "force_error_std_cvar90", "{:.4g}"),
+    ("force_error_std max (N)", "force_error_std_max", "{:.4g}"),
+    ("failure fraction", "failure_fraction", "{:.4g}"),
+    ("saturation <= 1% (members)", "within_limits", "{:.4g}"),
+    ("sine test: indicator mean (N)", "test_indicator_mean_mean", "{:.3g}"),
+    ("sine test: Ind <= 2.5 N (members)", "test_within_limits", "{:.3g}"),
+    ("shifted: force_error_std mean (N)", "shifted_force_error_std_mean", "{:.4g}"),
+    ("shifted: CVaR0.9 (N)", "shifted_force_error_std_cvar90", "{:.4g}"),
+    ("shifted: failure fraction", "shifted_failure_fraction", "{:.4g}"),
+    ("validation loss", "validation_loss", "{:.4g}"),
+    ("rollouts", "rollouts", "{:d}"),
+    ("wall seconds", "seconds", "{:.1f}"),
+)
+#: The units of the cylinder's held-out metrics.
+CYLINDER_UNITS = {
+    "l1_mm_s": "mm s",
+    "l2sq_mm2_s": "mm^2 s",
+    "max_mm": "mm",
+    "transmissions_per_s": "1/s",
+    "drop_fraction": "-",
+}
+_GAMMAS = ("tamed", "paper")
+#: The steps and the patience of each front point's run (`--pareto`) unless given.
+PARETO_STEPS, PARETO_PATIENCE = 80, 25
+#: The controllers a front is drawn beside, each with the paper's design on the same held-out
+#: members: ET-ARC (when the front is another trigger's), Exp. 1's C1 and C2, and the
+#: time-triggered ARC (every sample sent).
+PARETO_COMPARED = ("etarc", "c1", "c2", "arc")
+#: The learning rate of a warm-started front point, relative to `--learning-rate`.
+WARM_START_RATE = 1.0 / 3.0
+#: The reference point of the fronts' hypervolume, relative to the paper design's coordinates.
+HYPERVOLUME_REFERENCE = 1.1
+
+
+# --- the flags ------------------------------------------------------------------------------
+
+
+def register(subparsers, summary: str) -> None:
+    tune = subparsers.add_parser("tune", help=summary, description=__doc__)
+    systems = tune.add_subparsers(dest="system", required=True)
+    t = systems.add_parser(
+        "quarter-car", help="seed 1 quarter car: tune the ARC's gains (tuning.compare_designs)"
+    )
+    t.add_argument(
+        "--controller",
+        default="one-state",
+        help="one-state, two-state, cancellation or eps-adaptive",
+    )
+    t.add_argument(
+        "--gains",
+        default=None,
+        help="comma-separated gains to tune (default: the controller's space)",
+    )
+    t.add_argument("--steps", type=int, default=40, help="optimiser steps")
+    t.add_argument("--heldout", type=int, default=512, help="held-out members (random roads)")
+    t.add_argument(
+        "--test-members",
+        type=int,
+        default=32,
+        help="held-out members of the paper's sine-road test",
+    )
+    t.add_argument("--horizon", type=float, default=1.0, help="training horizon, s")
+    t.add_argument("--heldout-horizon", type=float, default=3.0, help="held-out horizon, s")
+    t.add_argument(
+        "--estimator",
+        default=None,
+        help="pathwise, smoothed or auto (default: pathwise for one-state, whose gradient "
+        "check passes; auto for the others)",
+    )
+    t.add_argument(
+        "--baselines",
+        default="random,cma",
+        help="comma-separated searches on the same validation set: random, cma, grid (2 "
+        "gains), or none",
+    )
+    _add_search_flags(t, risk="cvar:0.75", screen=32, learning_rate=0.2, out="out/tune")
+    add_runtime_flags(t)
+    t.set_defaults(run=run_quarter_car)
+
+    c = systems.add_parser(
+        "cylinder",
+        help="seed 2 cylinder: tune the ARC's gains and the trigger's thresholds "
+        "(tuning.compare_designs, or tuning.pareto_sweep with --pareto)",
+    )
+    c.add_argument(
+        "--trigger",
+        default="etarc",
+        help="etarc (k1, K2, K3, sigma, m), c1 or c2 (k1, K2, K3, m), arc or rc (k1, K2, K3)",
+    )
+    c.add_argument(
+        "--network",
+        default="ideal",
+        help="ideal, ratecap:RATE (updates/s) or congestion, optionally @PERIOD (s, must be "
+        "the controller's 0.001)",
+    )
+    c.add_argument("--gamma", default="tamed", help="tamed (default) or paper (the printed Gamma)")
+    c.add_argument(
+        "--relaxation",
+        type=float,
+        default=None,
+        metavar="T",
+        help="experiment: train on a straight-through trigger of temperature T (V; hard "
+        "forward, sigmoid backward), the estimator still per gain by check_estimators; every "
+        "reported number from the hard trigger",
+    )
+    c.add_argument(
+        "--bounds",
+        default=None,
+        help="NAME=LOW:HIGH,... replacing the space's default bounds (gain units)",
+    )
+    c.add_argument(
+        "--rate-limit",
+        default="paper",
+        help="mean transmissions/s allowed (a constraint); paper (default: the paper design's "
+        "mean rate on training draws) or none",
+    )
+    c.add_argument(
+        "--drop-limit",
+        default="none",
+        help="mean drop fraction allowed (a constraint, in (0, 1]) over a network that drops "
+        "(ratecap:R, congestion); paper (the paper design's on training draws) or none "
+        "(default)",
+    )
+    c.add_argument(
+        "--certify",
+        type=int,
+        default=4,
+        help="Exp. 2 S-curve members per evaluation that must also meet the rate budget (the "
+        "paper design's rate there under --rate-limit paper; 0: none)",
+    )
+    c.add_argument(
+        "--rate-weight",
+        type=float,
+        default=0.0,
+        help="weight of transmissions_per_s / 150 in the loss (>= 0)",
+    )
+    c.add_argument(
+        "--pareto",
+        default=None,
+        metavar="W1,W2,...",
+        help="the tracking-communication front instead of one run: one tuning per "
+        "communication weight (no rate budget), warm-started from its neighbour; writes "
+        "pareto.json and pareto.png",
+    )
+    c.add_argument(
+        "--grid",
+        type=int,
+        default=8,
+        help="with --pareto: the (sigma, m) grid's values per threshold at the paper's k, "
+        "scored beside the front (0: none)",
+    )
+    c.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="optimiser steps per run (default 50, 80 per weight of --pareto; a run stops "
+        "after --patience without a better validation)",
+    )
+    c.add_argument(
+        "--patience",
+        type=int,
+        default=None,
+        help="validations without improvement before a run stops (default 10, 25 per weight "
+        "of --pareto)",
+    )
+    c.add_argument(
+        "--heldout",
+        type=int,
+        default=256,
+        help="held-out members of each held-out set (the Exp. 2 S-curve, the unseen "
+        "sinusoid, the S-curve over RateCap(250), the other Gamma)",
+    )
+    c.add_argument("--horizon", type=float, default=2.0, help="training horizon, s")
+    c.add_argument(
+        "--heldout-horizon",
+        type=float,
+        default=30.0,
+        help="held-out horizon, s (default: the full Exp. 2 S-curve)",
+    )
+    c.add_argument(
+        "--estimator",
+        default=None,
+        help="pathwise, smoothed or auto (default auto: check_estimators per gain)",
+    )
+    c.add_argument(
+        "--baselines",
+        default="random,cma",
+        help="comma-separated searches on the same validation set: random, cma, or none",
+    )
+    _add_search_flags(c, risk="mean", screen=16, learning_rate=0.3, out="out/tune-cylinder")
+    add_runtime_flags(c)
+    c.set_defaults(run=run_cylinder)
+
+
+def _add_search_flags(parser, *, risk: str, screen: int, learning_rate: float, out: str) -> None:
+    """The flags both systems share: the batch sizes, the risk, the smoothed estimator's
+    pairs, the screen, the Adam rate, the baselines' budget, the seed, the output and the
+    checkpoints; the defaults that differ are arguments."""
+    parser.add_argument("--members", type=int, default=8, help="training members per step")
+    parser.add_argument("--validation-members", type=int, default=16, help="validation members")
+    parser.add_argument(
+        "--risk", default=risk, help="mean, cvar:ALPHA or blend:WEIGHT:ALPHA over the members"
+    )
+    parser.add_argument(
+        "--pairs", type=int, default=8, help="antithetic pairs (smoothed estimator)"
+    )
+    parser.add_argument(
+        "--screen",
+        type=int,
+        default=screen,
+        help="random candidates screened on the validation set; the best (or the paper's "
+        "design) starts the gradient (0: start at the paper's)",
+    )
+    parser.add_argument(
+        "--learning-rate",
+        type=float,
+        default=learning_rate,
+        help="Adam rate on log gains (relative change per step)",
+    )
+    parser.add_argument(
+        "--baseline-evaluations",
+        type=int,
+        default=None,
+        help="evaluations per baseline (default: the tuner's wall time instead)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="root key of training, validation, held-out"
+    )
+    parser.add_argument("--out", default=out, help="output directory")
+    parser.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
+    parser.add_argument("--checkpoint-every", type=int, default=5, help="steps between checkpoints")
+
+
+# --- the checks before any work ---------------------------------------------------------------
+
+
+def _estimator(name: str, pairs: int):
+    import tuning
+
+    if name == "pathwise":
+        return tuning.Pathwise()
+    if name == "smoothed":
+        return tuning.Smoothed(pairs=pairs)
+    if name == "auto":
+        return tuning.Auto(pairs=pairs)
+    raise ValueError(f"--estimator must be pathwise, smoothed or auto, got {name!r}")
+
+
+def _check_common(args, space, held_sets) -> list:
+    """The checks both systems share: the sizes, the screen, the checkpoints, the learning
+    rate, the horizons, the estimator, the baselines, the processes and the risk.
+    `held_sets`: the held-out sets' `(flag, members)`. Returns the baselines' names."""
+    import tuning
+
+    positive_int(args.steps, "--steps", "optimiser steps")
+    positive_int(args.members, "--members", "members")
+    positive_int(args.validation_members, "--validation-members", "members")
+    for flag, n in held_sets:
+        positive_int(n, flag, "members")
+    positive_int(args.pairs, "--pairs", "antithetic pairs")
+    if args.screen < 0:
+        raise ValueError(f"--screen must be an integer >= 0, got {args.screen} candidates")
+    positive_int(args.checkpoint_every, "--checkpoint-every", "steps")
+    if args.baseline_evaluations is not None:
+        positive_int(args.baseline_evaluations, "--baseline-evaluations", "evaluations")
+    positive_float(args.learning_rate, "--learning-rate", "(relative change per step)")
+    positive_float(args.horizon, "--horizon", "s")
+    positive_float(args.heldout_horizon, "--heldout-horizon", "s")
+    _estimator(args.estimator, 8)
+    baselines = [b.strip() for b in args.baselines.split(",") if b.strip()]
+    baselines = [] if baselines == ["none"] else baselines
+    wrong = [b for b in baselines if b not in tuning.BASELINES]
+    if wrong:
+        raise ValueError(
+            f"--baselines: unknown {wrong}; choose from {', '.join(tuning.BASELINES)} "
+            "(comma-separated) or none"
+        )
+    if "grid" in baselines and space.size != 2:
+        raise ValueError(
+            f"--baselines grid needs exactly 2 tuned gains (a plane, as seed 1's Fig. 16), got "
+            f"{space.size} ({', '.join(space.names)}); use random or cma"
+        )
+    processes = getattr(args, "num_processes", None)
+    if processes is not None:
+        positive_int(processes, "--num-processes", "processes")
+        for flag, n in held_sets:
+            try:
+                tuning.heldout_chunk(n, processes, flag)
+            except ValueError as err:
+                raise ValueError(f"{flag} {n}: {err}") from None
+    try:
+        weight, alpha = tuning.parse_risk(args.risk)
+    except ValueError as err:
+        raise ValueError(f"--risk: {err}") from err
+    if alpha is not None and weight > 0:
+        for flag, n in (
+            ("--members", args.members),
+            ("--validation-members", args.validation_members),
+        ):
+            if (1.0 - alpha) * n < 1.0 - 1e-9:
+                raise ValueError(
+                    f"--risk {args.risk}: the CVaR tail (1 - {alpha:g}) x {flag} {n} holds less "
+                    f"than one member; give {flag} >= {math.ceil(1.0 / (1.0 - alpha) - 1e-9)} or "
+                    "a lower level"
+                )
+    return baselines
+
+
+def _check_quarter_car(args):
+    """Everything `jarc tune quarter-car` can check before any JAX work. Returns `(names,
+    baselines)`."""
+    import tuning
+    from jarc.studies import quarter_car
+
+    if args.controller not in quarter_car.MONTECARLO_CONTROLLERS:
+        raise ValueError(
+            f"--controller: unknown {args.controller!r}; choose from "
+            f"{', '.join(quarter_car.MONTECARLO_CONTROLLERS)}"
+        )
+    try:
+        full = tuning.quarter_car_space(args.controller)
+    except ValueError as err:
+        raise ValueError(
+            f"--controller {args.controller}: not supported for tuning ({err})"
+        ) from err
+    names = (
+        full.names
+        if args.gains is None
+        else [n.strip() for n in args.gains.split(",") if n.strip()]
+    )
+    unknown = [n for n in names if n not in full.names]
+    if not names or unknown:
+        raise ValueError(
+            f"--gains: unknown gain(s) {unknown or [args.gains]} for {args.controller}; choose "
+            f"from {', '.join(full.names)} (comma-separated)"
+        )
+    if len(set(names)) != len(names):
+        raise ValueError(f"--gains: a gain is named twice in {args.gains!r}")
+    space = tuning.GainSpace.from_bounds(
+        {n: (full.lows[full.names.index(n)], full.highs[full.names.index(n)]) for n in names}
+    )
+    if args.estimator is None:
+        args.estimator = "pathwise" if args.controller == "one-state" else "auto"
+    baselines = _check_common(
+        args, space, (("--heldout", args.heldout), ("--test-members", args.test_members))
+    )
+    return list(names), baselines
+
+
+def _progress(args, lead: bool):
+    """A tqdm bar over the steps (None without one) and the callback that moves it."""
+    if not lead or args.no_progress:
+        return None, None
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=args.steps, unit="step", desc="tune", dynamic_ncols=True)
+    skipped = [0]
+
+    def callback(record):
+        skipped[0] += int(record["skipped"])
+        val = "skip" if record["val_loss"] is None else f"{record['val_loss']:.4g}"
+        bar.set_postfix(
+            loss=f"{record['loss']:.4g}",
+            grad=f"{record['grad_norm']:.3g}",
+            val=val,
+            skipped=skipped[0],
+        )
+        bar.update(1)
+
+    return bar, callback
+
+
+def _compare(args, problem, heldout, baselines, out, lead: bool):
+    """`tuning.compare_designs` with the flags' settings, a progress bar and printed stages."""
+    import jax
+
+    import tuning
+
+    bar, callback = _progress(args, lead)
+    try:
+        return tuning.compare_designs(
+            problem,
+            heldout,
+            seed=args.seed,
+            steps=args.steps,
+            members=args.members,
+            validation_members=args.validation_members,
+            learning_rate=args.learning_rate,
+            estimator=_estimator(args.estimator, args.pairs),
+            patience=getattr(args, "patience", None) or 10,
+            screen=args.screen,
+            baselines=baselines,
+            baseline_evaluations=args.baseline_evaluations,
+            checkpoints=tuning.Checkpoints(
+                out / "checkpoints", every=args.checkpoint_every, resume=args.resume
+            ),
+            heldout_dir=None if jax.process_count() == 1 else out / "heldout",
+            callback=callback,
+            log=(lambda line: print(line, flush=True)) if lead else None,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _print_all_paired(comparison, units: dict, names: dict) -> None:
+    for set_name, by_metric in comparison.paired.items():
+        for metric, paired in by_metric.items():
+            print(f"{metric}, {names.get(set_name, set_name)}:")
+            print_paired(paired, units.get(metric, ""))
+
+
+# --- jarc tune quarter-car --------------------------------------------------------------------
+
+
+def run_quarter_car(args) -> dict:
+    """Tune seed 1's controller gains (`tuning.compare_designs` on `tuning.quarter_car_problem`
+    and `tuning.quarter_car_heldout_sets`): a table, gains.json, history.jsonl, summary.json,
+    samples.npz, loss.png, before_after.png, heldout_ecdf.png and checkpoints/ in `--out`.
+
+    Under `--coordinator` (`jax.distributed`) every process runs the same command: each tuning
+    batch is split over all the processes' devices, the baselines' budget is in evaluations,
+    the held-out members are shared out by chunks (merged through `--out`/heldout/, so `--out`
+    must be a directory every process can write), and process 0 alone prints and writes."""
+    out = writable_out(args.out)
+    names, baselines = _check_quarter_car(args)
+    import tuning
+    from jarc.studies import quarter_car
+
+    start_runtime(args)
+    enable_x64()
+    import jax
+
+    lead = jax.process_index() == 0
+    problem = tuning.quarter_car_problem(
+        args.controller, gains=names, horizon=args.horizon, risk=args.risk
+    )
+    _, heldout_key = tuning.experiment_keys(args.seed)
+    heldout = tuning.quarter_car_heldout_sets(
+        args.controller,
+        key=heldout_key,
+        horizon=args.heldout_horizon,
+        members=args.heldout,
+        test_members=args.test_members,
+    )
+    if lead:
+        print(
+            f"tuning {', '.join(names)} of quarter-car {args.controller}: {args.steps} steps x "
+            f"{args.members} members x {args.horizon:g} s ({args.estimator} gradient), "
+            f"validation {args.validation_members}, risk {args.risk}, "
+            f"{len(jax.local_devices())} device(s) x {jax.process_count()} process(es)"
+        )
+    comparison = _compare(args, problem, heldout, baselines, out, lead)
+    extra = {
+        "system": "quarter-car",
+        "controller": args.controller,
+        "risk": args.risk,
+        "uncertainty": quarter_car.default_uncertainty().to_json(),
+    }
+    payload = {**extra, **comparison.to_json()}
+    if not lead:
+        return payload
+    print_designs(
+        comparison.summaries,
+        f"\nheld-out: {args.heldout} members x {args.heldout_horizon:g} s on random roads (own "
+        f"key), the sine-road test ({args.test_members} members) and the shifted set; "
+        "rollouts and seconds include each design's search",
+        QUARTER_CAR_ROWS,
+    )
+    _print_all_paired(comparison, {"force_error_std": "N"}, {"heldout": "random roads"})
+    tuning.save_comparison(out, comparison, metric="force_error_std", unit="N", extra=extra)
+    _before_after(out, args, comparison)
+    print(
+        f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png, "
+        f"before_after.png and heldout_ecdf.png to {out}"
+    )
+    return payload
+
+
+def _before_after(out, args, comparison) -> None:
+    """The quarter car's time responses: the paper's sine road (nominal plant) and a held-out
+    draw's random road, paper vs tuned gains."""
+    import jax
+
+    import tuning
+    from jarc.studies import quarter_car
+
+    kind = quarter_car.MONTECARLO_CONTROLLERS[args.controller]
+    sine, _ = quarter_car.make_scenario(kind, horizon=args.heldout_horizon)
+    key = jax.random.key(args.seed)
+    panels = {"the paper's sine road, nominal plant": {}, "a random road (a held-out draw)": {}}
+    draws = quarter_car.default_uncertainty()
+    for label, gains in (
+        ("paper", comparison.designs["paper"].gains),
+        ("tuned", comparison.designs["tuned"].gains),
+    ):
+        panels["the paper's sine road, nominal plant"][label] = sine.rollout(gains, key)
+        drawn = draws.apply(sine, draws.draw(key, sine), key)
+        panels["a random road (a held-out draw)"][label] = drawn.rollout(gains, key)
+    fig, _ = tuning.plot_before_after(
+        panels, f"quarter-car {args.controller}: paper vs tuned gains"
+    )
+    save_figure(fig, out / "before_after.png")
+
+
+# --- jarc tune cylinder ----------------------------------------------------------------------
+
+
+def _parse_network(spec: str, sample_period: float) -> str:
+    """`--network`: `ideal`, `ratecap:R` (R updates/s) or `congestion`, optionally followed by
+    `@T`, the network's sample period in s, which must equal the controller's. Returns the
+    name without the period (`cylinder.make_network`'s)."""
+    from jarc.studies import cylinder
+
+    name, _, period = spec.partition("@")
+    if period:
+        try:
+            value = float(period)
+        except ValueError:
+            raise ValueError(
+                f"--network {spec}: the sample period after '@' must be a number of s, got "
+                f"{period!r}"
+            ) from None
+        if not math.isclose(value, sample_period, rel_tol=1e-9, abs_tol=0.0):
+            raise ValueError(
+                f"--network {spec}: the network's sample period {value:g} s differs from the "
+                f"controller's {sample_period:g} s (the trigger and the network run at the "
+                "controller's rate)"
+            )
+    if name.startswith("ratecap:"):
+        rate = name.split(":", 1)[1]
+        try:
+            float(rate)
+        except ValueError:
+            raise ValueError(
+                f"--network {spec}: the rate cap must be a number of updates/s, got {rate!r}"
+            ) from None
+    try:
+        cylinder.make_network(name, sample_period)
+    except ValueError as err:
+        raise ValueError(f"--network {spec}: {err}") from err
+    return name
+
+
+def _parse_bounds(text):
+    if not text:
+        return None
+    bounds = {}
+    for item in (p.strip() for p in text.split(",") if p.strip()):
+        name, _, span = item.partition("=")
+        low, _, high = span.partition(":")
+        try:
+            bounds[name.strip()] = (float(low), float(high))
+        except ValueError:
+            raise ValueError(
+                f"--bounds: {item!r} is not NAME=LOW:HIGH (in the gain's unit: k1, K2, K3 1/s, "
+                "sigma -, m V)"
+            ) from None
+        if not (bounds[name.strip()][0] < bounds[name.strip()][1]):
+            raise ValueError(f"--bounds: {item!r}: LOW must be below HIGH")
+    return bounds
+
+
+def _budget(text: str, flag: str, unit: str, high: float | None = None):
+    """`--rate-limit` / `--drop-limit`: a number, `paper` or `none`."""
+    value = str(text).strip().lower()
+    if value in ("paper", "none"):
+        return None if value == "none" else "paper"
+    try:
+        number = float(value)
+    except ValueError:
+        raise ValueError(
+            f"{flag} must be a number of {unit}, paper or none, got {text!r}"
+        ) from None
+    if not (math.isfinite(number) and number > 0 and (high is None or number <= high)):
+        bounds = f"in (0, {high:g}]" if high is not None else "finite and > 0"
+        raise ValueError(f"{flag} must be {bounds} ({unit}), got {text}")
+    return number
+
+
+def _check_cylinder(args):
+    """Everything `jarc tune cylinder` can check before any JAX work. Returns `(space,
+    baselines, network)`; sets `args.rate_value`, `args.drop_value`, `args.pareto_weights`."""
+    import tuning
+    from jarc.studies import cylinder
+
+    # a front's warm-started runs adjust a neighbour's optimum through a noisy validation:
+    # more steps, more patience (measured: 6 weights, 50 steps and patience 10 gave 4
+    # distinct front points, 80 and 25 gave 5)
+    if args.steps is None:
+        args.steps = PARETO_STEPS if args.pareto else 50
+    if args.patience is None:
+        args.patience = PARETO_PATIENCE if args.pareto else 10
+    if args.trigger not in tuning.CYLINDER_TRIGGERS:
+        raise ValueError(
+            f"--trigger: unknown {args.trigger!r}; choose from {', '.join(tuning.CYLINDER_TRIGGERS)}"
+        )
+    if args.gamma not in _GAMMAS:
+        raise ValueError(f"--gamma must be tamed or paper, got {args.gamma!r}")
+    network = _parse_network(args.network, cylinder.CylinderSetup().sample_period)
+    if args.relaxation is not None:
+        if args.trigger in ("arc", "rc"):
+            raise ValueError(
+                f"--relaxation: the time-triggered {args.trigger} has no event decision to "
+                "relax; use etarc, c1 or c2"
+            )
+        positive_float(args.relaxation, "--relaxation", "V")
+    try:
+        space = tuning.cylinder_space(args.trigger, bounds=_parse_bounds(args.bounds))
+    except ValueError as err:
+        raise ValueError(f"--bounds {args.bounds}: {err}") from err
+    if not (math.isfinite(args.rate_weight) and args.rate_weight >= 0):
+        raise ValueError(
+            f"--rate-weight must be a finite number >= 0 (dimensionless, per "
+            f"{tuning.RATE_SCALE:g} transmissions/s), got {args.rate_weight}"
+        )
+    args.rate_value = _budget(args.rate_limit, "--rate-limit", "transmissions/s")
+    args.drop_value = _budget(
+        args.drop_limit, "--drop-limit", "fraction of the sent packets", high=1.0
+    )
+    if args.drop_value is not None and network == "ideal":
+        raise ValueError(
+            f"--drop-limit {args.drop_limit}: the ideal network drops no packet; train over "
+            "--network ratecap:R or congestion to hold a drop fraction"
+        )
+    if args.pareto:
+        weights = []
+        for item in (w.strip() for w in args.pareto.split(",") if w.strip()):
+            try:
+                weights.append(float(item))
+            except ValueError:
+                raise ValueError(
+                    f"--pareto: {item!r} is not a communication weight (a number >= 0, "
+                    "dimensionless); give comma-separated weights"
+                ) from None
+            if not (math.isfinite(weights[-1]) and weights[-1] >= 0):
+                raise ValueError(
+                    f"--pareto: communication weight {item} must be a finite number >= 0 "
+                    f"(dimensionless, per {tuning.RATE_SCALE:g} transmissions/s)"
+                )
+        if len(weights) < 2:
+            raise ValueError(f"--pareto needs at least 2 weights, got {args.pareto!r}")
+        if args.coordinator or (args.num_processes or 1) > 1:
+            raise ValueError(
+                "--pareto runs in one process: drop --coordinator / --num-processes (a single "
+                "jarc tune cylinder run can use several)"
+            )
+        if args.trigger in ("arc", "rc"):
+            raise ValueError(
+                f"--pareto: the time-triggered {args.trigger} sends every sample (1000 "
+                "transmissions/s whatever its gains): no communication to trade; use etarc, c1 "
+                "or c2"
+            )
+        if args.grid < 0 or args.grid == 1:
+            raise ValueError(
+                f"--grid must be 0 (no grid) or an integer >= 2 (values per threshold), got "
+                f"{args.grid}"
+            )
+        args.pareto_weights = sorted(set(weights))
+    positive_int(args.patience, "--patience", "validations without improvement")
+    if args.certify < 0:
+        raise ValueError(f"--certify must be an integer >= 0, got {args.certify} members")
+    if args.estimator is None:
+        args.estimator = "auto"
+    baselines = _check_common(
+        args,
+        space,
+        (("--heldout", args.heldout), ("--validation-members", args.validation_members)),
+    )
+    return space, baselines, network
+
+
+def _cylinder_rows(sets):
+    labels = {
+        "heldout": "",
+        "unseen": "unseen: ",
+        "ratecap250": "RateCap(250): ",
+        "other_gamma": None,
+    }
+    rows = []
+    for s in sets:
+        label = labels.get(s.name)
+        if label is None:  # the other Gamma's set, named by its prefix
+            label = s.prefix.replace("_gamma_", " Gamma: ")
+        metrics = s.metrics if s.name in ("heldout", "unseen") else ("l2sq_mm2_s", *s.metrics[3:])
+        for metric in metrics:
+            for stat, name in (("mean", "mean"), ("cvar90", "CVaR0.9")):
+                rows.append(
+                    (
+                        f"{label}{metric} {name} ({CYLINDER_UNITS[metric]})",
+                        f"{s.prefix}{metric}_{stat}",
+                        "{:.4g}",
+                    )
+                )
+        rows.append((f"{label}failure fraction", f"{s.prefix}failure_fraction", "{:.4g}"))
+    rows += [
+        ("validation loss", "validation_loss", "{:.4g}"),
+        ("rollouts", "rollouts", "{:d}"),
+        ("wall seconds", "seconds", "{:.1f}"),
+    ]
+    return tuple(rows)
+
+
+def run_cylinder(args) -> dict:
+    """Tune seed 2's ARC gains and its trigger's thresholds (`tuning.compare_designs` on
+    `tuning.cylinder_problem` and `tuning.cylinder_heldout_sets`), or with `--pareto` the
+    tracking-communication front (`tuning.pareto_sweep`). Writes gains.json, history.jsonl,
+    summary.json, samples.npz, loss.png, heldout_ecdf.png and checkpoints/ (or pareto.json and
+    pareto.png) in `--out`."""
+    out = writable_out(args.out)
+    space, baselines, network = _check_cylinder(args)
+    import tuning
+    from jarc.studies import cylinder
+
+    start_runtime(args)
+    enable_x64()
+    import jax
+
+    import jarc
+
+    processes, lead = jax.process_count(), jax.process_index() == 0
+    relaxation = None
+    if args.relaxation is not None:
+        relaxation = jarc.control.SigmoidRelaxation(args.relaxation, straight_through=True)
+    tuning_key, heldout_key = tuning.experiment_keys(args.seed)
+    heldout = tuning.cylinder_heldout_sets(
+        args.trigger,
+        key=heldout_key,
+        network=network,
+        gamma=args.gamma,
+        horizon=args.heldout_horizon,
+        members=args.heldout,
+    )
+    if args.pareto:
+        return _pareto(args, space, network, relaxation, heldout[0], out)
+    problem = tuning.cylinder_problem(
+        args.trigger,
+        network=network,
+        horizon=args.horizon,
+        gamma=args.gamma,
+        relaxation=relaxation,
+        bounds=_parse_bounds(args.bounds),
+        rate_limit=args.rate_value,
+        drop_limit=args.drop_value,
+        certify=args.certify,
+        rate_weight=args.rate_weight,
+        risk=args.risk,
+        key=tuning_key,
+        probe_members=args.validation_members,
+        probe_dir=None if processes == 1 else out / "probes",
+    )
+    info = problem.info
+    rate_limit, certified = info["rate_limit_per_s"], info["certified_rate_per_s"]
+    limit_text = "none" if rate_limit is None else f"{rate_limit:.4g}/s"
+    if info["rate_limit_from_paper"]:
+        limit_text += " (the paper design's mean on the training draws)"
+    if certified is not None:
+        limit_text += f", and {certified:.4g}/s on {args.certify} Exp. 2 S-curve members"
+    if info["drop_limit"] is not None:
+        limit_text += f", drop fraction limit {info['drop_limit']:.4g}"
+    if lead:
+        print(
+            f"tuning {', '.join(space.names)} of cylinder {args.trigger} over {args.network} "
+            f"({args.gamma} Gamma): {args.steps} steps x {args.members} members x "
+            f"{args.horizon:g} s ({args.estimator} gradient), validation "
+            f"{args.validation_members}, risk {args.risk}, rate limit {limit_text}, rate "
+            f"weight {args.rate_weight:g}, {len(jax.local_devices())} device(s) x "
+            f"{processes} process(es)",
+            flush=True,
+        )
+    comparison = _compare(args, problem, heldout, baselines, out, lead)
+    if not lead:  # process 0 holds every member and writes the files
+        return {"system": "cylinder", "process": jax.process_index()}
+    extra = {
+        "system": "cylinder",
+        "trigger": args.trigger,
+        "network": args.network,
+        "gamma": args.gamma,
+        "relaxation": None
+        if relaxation is None
+        else {
+            "temperature_V": args.relaxation,
+            "straight_through": True,
+            "note": "training only; validation, the baselines and every held-out set run the "
+            "hard trigger (a straight-through rollout is the hard one)",
+        },
+        "risk": args.risk,
+        "objective": info,
+        "uncertainty": problem.uncertainty.to_json(),
+        "heldout_reference": "the Exp. 2 S-curve",
+        "heldout_uncertainty": cylinder.default_uncertainty().to_json(),
+        "unseen_reference": tuning.UNSEEN_REFERENCE,
+    }
+    payload = {**extra, **comparison.to_json()}
+    print_designs(
+        comparison.summaries,
+        f"\nheld-out: {args.heldout} members x {args.heldout_horizon:g} s: "
+        + "; ".join(s.description for s in heldout)
+        + "; rollouts and seconds include each design's search",
+        _cylinder_rows(heldout),
+    )
+    _print_all_paired(comparison, CYLINDER_UNITS, {s.name: s.description for s in heldout})
+    print("wall time: " + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in comparison.timing.items()))
+    tuning.save_comparison(out, comparison, metric="l2sq_mm2_s", unit="mm^2 s", extra=extra)
+    print(
+        f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png and "
+        f"heldout_ecdf.png to {out}"
+    )
+    return payload
+
+
+def _pareto(args, space, network, relaxation, heldout, out) -> dict:
+    """`--pareto W1,W2,...`: `tuning.pareto_sweep` over the communication weights (no rate
+    budget), beside the `--grid` x `--grid` (sigma, m) grid at the paper's k (m alone for C1
+    and C2) and the other controllers of `PARETO_COMPARED` at their paper designs, every design
+    on the same held-out Exp. 2 S-curve members with the hard trigger. Writes pareto.json and
+    pareto.png."""
+    import tuning
+
+    tuning_key, _ = tuning.experiment_keys(args.seed)
+    problem = tuning.cylinder_problem(
+        args.trigger,
+        network=network,
+        horizon=args.horizon,
+        gamma=args.gamma,
+        relaxation=relaxation,
+        bounds=_parse_bounds(args.bounds),
+        rate_limit=None,
+        certify=0,
+        risk=args.risk,
+        key=tuning_key,
+    )
+    compared = {}
+    for trigger in (t for t in PARETO_COMPARED if t != args.trigger):
+        scenario, gains = tuning.cylinder_scenario(
+            trigger, network=network, horizon=args.heldout_horizon, gamma=args.gamma
+        )
+        compared[trigger] = (scenario, gains, tuning.cylinder_space(trigger).names)
+    front = tuning.pareto_sweep(
+        problem,
+        args.pareto_weights,
+        lambda weight: tuning.cylinder_objective(
+            horizon=args.horizon, communication_weight=weight, risk=args.risk
+        ),
+        heldout,
+        seed=args.seed,
+        steps=args.steps,
+        patience=args.patience,
+        members=args.members,
+        validation_members=args.validation_members,
+        learning_rate=args.learning_rate,
+        warm_start_rate=WARM_START_RATE,
+        estimator=_estimator(args.estimator, args.pairs),
+        checkpoints_dir=out / "checkpoints",
+        checkpoint_every=args.checkpoint_every,
+        resume=args.resume,
+        grid_gains=[n for n in space.names if n.split(".")[-1] in ("sigma", "m")]
+        if args.grid
+        else (),
+        grid_points=args.grid or 8,
+        compared=compared,
+        reference_factor=HYPERVOLUME_REFERENCE,
+        log=lambda line: print(line, flush=True),
+    )
+    payload = {
+        "system": "cylinder",
+        "trigger": args.trigger,
+        "network": args.network,
+        "gamma": args.gamma,
+        "weights": args.pareto_weights,
+        "relaxation_temperature_V": args.relaxation,
+        "estimator": args.estimator,
+        "steps": args.steps,
+        "patience": args.patience,
+        "learning_rate": args.learning_rate,
+        "warm_start_rate": WARM_START_RATE,
+        "rate_scale_per_s": tuning.RATE_SCALE,
+        "heldout": {
+            "members": args.heldout,
+            "horizon_s": args.heldout_horizon,
+            "reference": "the Exp. 2 S-curve",
+            "uncertainty": heldout.uncertainty.to_json(),
+        },
+        **front.to_json(),
+    }
+    import jarc
+
+    jarc.io.write_json(out / "pareto.json", payload)
+    fig, _ = tuning.plot_front(
+        front,
+        title=f"cylinder {args.trigger}: tracking vs communication",
+        labels={"paper": f"paper {args.trigger}", **{t: f"paper {t}" for t in compared}},
+    )
+    save_figure(fig, out / "pareto.png")
+    x_name, y_name = front.axes
+    paper = front.baseline
+    print(
+        f"paper design: {x_name} {paper[f'{x_name}_mean']:.4g}, {y_name} "
+        f"{paper[f'{y_name}_mean']:.4g}"
+    )
+    for trigger, row in front.compared.items():
+        print(
+            f"{trigger} (paper design): {x_name} {row[f'{x_name}_mean']:.4g}, {y_name} "
+            f"{row[f'{y_name}_mean']:.4g}"
+        )
+    weights = [p["weight"] for p in front.points]
+    print(
+        f"non-dominated: weights {[weights[i] for i in front.non_dominated]} "
+        f"({front.distinct_front_points} distinct); dominating the paper's design beyond the "
+        f"paired intervals: {[weights[i] for i in front.dominating_the_paper_beyond_intervals]}"
+    )
+    hv = front.hypervolume
+    if front.grid["points"]:
+        ratio = f", ratio {hv['tuned_over_grid']:.3g}" if hv["tuned_over_grid"] else ""
+        print(
+            f"hypervolume against {HYPERVOLUME_REFERENCE:g}x the paper design: tuned "
+            f"{hv['tuned']:.4g}, {args.grid}x{args.grid} grid {hv['grid']:.4g} (mm^2 s x 1/s)"
+            + ratio
+        )
+    print("wall time: " + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in front.timing.items()))
+    print(f"wrote pareto.json and pareto.png to {out}")
+    return payload

@@ -1,0 +1,528 @@
+"""Comparing designs: the screen, the gradient run, the baseline searches at equal wall time,
+the held-out sets every design is scored on, and the paired differences between designs, as
+one library call (`compare_designs`) that returns a `Comparison`."""
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Sequence
+
+import jax
+import numpy as np
+
+import jarc
+
+from ._baselines import SearchResult, cma_search, grid_search, random_search
+from ._gains import get_gain
+from ._loop import Checkpoints, TuneResult, tune, validation_loss
+from ._problem import Problem
+from ._report import paired_difference
+from ._smoothing import AbstractEstimator, Pathwise
+
+
+#: The baseline searches `compare_designs` knows.
+BASELINES = ("random", "cma", "grid")
+#: The statistics of every held-out metric in a design's summary row.
+STATISTICS = ("mean", "p90", "cvar90", "max")
+
+
+def experiment_keys(seed: int):
+    """The two root keys of an experiment of integer `seed`: `(tuning_key, heldout_key)`,
+    disjoint by construction (`jax.random.split(jax.random.key(seed))`). `compare_designs`
+    tunes and validates on the first; give the held-out sets keys of the second (as
+    `tuning.quarter_car_heldout_sets` and `tuning.cylinder_heldout_sets` do)."""
+    tuning_key, heldout_key = jax.random.split(jax.random.key(seed))
+    return tuning_key, heldout_key
+
+
+@dataclasses.dataclass(frozen=True)
+class HeldoutSet:
+    """Members every design is scored on after the search, with a key of their own.
+
+    **Fields:**
+
+    - `name`: the set's name (`runs[design][name]`, `paired[name]`).
+    - `scenario`, `uncertainty`: the `jarc.Scenario` and the `jarc.Uncertainty` it draws from.
+    - `members`: members (>= 1); `key`: their key (member $i$ is `fold_in(key, i)`).
+    - `metrics`: the metrics reported as `<prefix><metric>_<stat>` (`STATISTICS`).
+    - `prefix`: the summary keys' prefix (`""` for the main set).
+    - `paired`: the metrics whose tuned-minus-other differences are reported
+        (`paired_difference` on the members both designs kept).
+    - `limits`: `{metric: limit}`: the fraction of members that did not fail and meet every
+        limit (`<=`, in the metric's unit) is `<prefix>within_limits`.
+    - `gains_of`: None, or a function of a design's gains giving the gains this set runs
+        (e.g. the design with another adaptation rate).
+    - `description`: what the set is, for reports.
+    """
+
+    name: str
+    scenario: object
+    uncertainty: object
+    members: int
+    key: object
+    metrics: tuple[str, ...]
+    prefix: str = ""
+    paired: tuple[str, ...] = ()
+    limits: dict = dataclasses.field(default_factory=dict)
+    gains_of: Callable | None = None
+    description: str = ""
+
+    def __post_init__(self):
+        if isinstance(self.members, bool) or not isinstance(self.members, int) or self.members < 1:
+            raise ValueError(
+                f"held-out set {self.name!r}: members must be an integer >= 1, got "
+                f"{self.members!r} members"
+            )
+        object.__setattr__(self, "metrics", tuple(self.metrics))
+        object.__setattr__(self, "paired", tuple(self.paired))
+        object.__setattr__(self, "limits", dict(self.limits))
+
+    def gains_for(self, gains):
+        """The gains this set runs for a design's `gains`."""
+        return gains if self.gains_of is None else self.gains_of(gains)
+
+
+@dataclasses.dataclass(frozen=True)
+class Design:
+    """A design in a comparison: its `gains`, what its search cost (`rollouts`, `seconds`, the
+    search's `evaluations`) before any held-out member."""
+
+    gains: object
+    rollouts: int = 0
+    seconds: float = 0.0
+    evaluations: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class Comparison:
+    """What `compare_designs` found.
+
+    **Fields:**
+
+    - `problem`: the `Problem` tuned.
+    - `result`: the gradient run's `TuneResult`; `screen`: the screen's `SearchResult` (None
+        without one); `searches`: each baseline's `SearchResult`.
+    - `designs`: `"paper"` (the problem's base gains), `"tuned"` and each baseline, as `Design`s.
+    - `sets`: the `HeldoutSet`s; `runs[design][set]`: their `jarc.MonteCarloResult`s.
+    - `summaries[design]`: one row per design with the same keys (`design_summary`): the gains,
+        per set its metrics' statistics, failures and limits, the validation loss, the
+        rollouts and seconds (search and held-out members).
+    - `paired[set][metric]["tuned - <design>"]`: `paired_difference` of tuned minus every other
+        design on the members both kept.
+    - `settings`: the run's settings (steps, members, learning rate, ...), for the record.
+    - `tuning_rollouts`: the tuner's forward rollouts (screen, steps, validations).
+    - `timing`: wall seconds of the tuner (screen included), each baseline, the held-out sets
+        and the whole call.
+    """
+
+    problem: Problem
+    result: TuneResult
+    screen: SearchResult | None
+    searches: dict
+    designs: dict
+    sets: tuple
+    runs: dict
+    summaries: dict
+    paired: dict
+    settings: dict
+    tuning_rollouts: int
+    timing: dict
+
+    def record(self) -> dict:
+        """The tuning run as JSON values: the settings and what the run did."""
+        result, screen = self.result, self.screen
+        return {
+            **self.settings,
+            "steps_taken": len(result.history),
+            "best_step": result.best_step,
+            "start_val_loss": result.start_val_loss,
+            "best_val_loss": result.best_val_loss,
+            "skipped": result.skipped,
+            "stopped": result.stopped,
+            "resumed_from": result.resumed_from,
+            "rollouts": self.tuning_rollouts,
+            "seconds": result.wall_time,
+            "traces": result.traces,
+            "screened": 0 if screen is None else screen.evaluations,
+            "screen_seconds": 0.0 if screen is None else screen.seconds,
+        }
+
+    def to_json(self) -> dict:
+        """The comparison as JSON values (`summary.json`'s common part): `tuned_gains`,
+        `estimator`, `tuning` (`record`), `heldout` (per set its members, horizon, prefix
+        and description), `baseline` (the paper's design), `tuned` and each baseline (the rows of
+        `summaries`), `paired`, `timing`."""
+        rows = {("baseline" if k == "paper" else k): v for k, v in self.summaries.items()}
+        return {
+            "tuned_gains": list(self.problem.space.names),
+            "estimator": list(self.result.estimator),
+            "tuning": self.record(),
+            "heldout": {
+                s.name: {
+                    "members": s.members,
+                    "horizon_s": s.scenario.horizon,
+                    "prefix": s.prefix,
+                    "description": s.description,
+                }
+                for s in self.sets
+            },
+            **rows,
+            "paired": self.paired,
+            "timing": self.timing,
+        }
+
+
+def heldout_chunk(n: int, processes: int, name: str = "held-out set") -> int:
+    """The chunk size of a held-out Monte Carlo of `n` members: `jarc.montecarlo`'s default
+    (256) in one process; over several, a chunk for every process (a member's numbers do not
+    depend on it).
+
+    **Raises:** `ValueError` when `n` members cannot give every process a chunk of >= 2."""
+    if processes == 1:
+        return 256
+    chunk = max(2, math.ceil(n / processes))
+    while chunk > 2 and math.ceil(n / chunk) < processes:
+        chunk -= 1
+    if math.ceil(n / chunk) < processes:
+        raise ValueError(
+            f"{name}: {n} members cannot give each of {processes} processes a chunk of at "
+            f"least 2 members; give >= {2 * processes - 1} members"
+        )
+    return chunk
+
+
+def score_design(sets: Sequence[HeldoutSet], gains, *, out=None) -> dict:
+    """Every held-out set's `jarc.montecarlo` of one design's `gains`: `{set name: result}`.
+    With `out` (a directory every process can write; required over several processes) each
+    set is merged through `out/<set name>/`."""
+    processes = jax.process_count()
+    runs = {}
+    for s in sets:
+        runs[s.name] = jarc.montecarlo(
+            s.scenario,
+            s.uncertainty,
+            s.gains_for(gains),
+            n=s.members,
+            key=s.key,
+            progress=False,
+            chunk=heldout_chunk(s.members, processes, f"held-out set {s.name!r}"),
+            out=None if out is None else out / s.name,
+        )
+    return runs
+
+
+def design_summary(gains, names, sets, runs, **extra) -> dict:
+    """One design's row of a comparison: `gains` (the tuned names' values), per set (prefix
+    $p$) `<p><metric>_<stat>` for its metrics and `STATISTICS`, `<p>failure_fraction`,
+    `<p>failures` and with limits `<p>within_limits`; from the first (main) set also
+    `failure_ci_low`, `failure_ci_high` and `heldout_members`; then `extra` (e.g. the
+    validation loss, the search's rollouts and seconds)."""
+    row = {"gains": {n: float(get_gain(gains, n)) for n in names}}
+    for s in sets:
+        run, p = runs[s.name], s.prefix
+        summary = run.summary
+        for metric in s.metrics:
+            for stat in STATISTICS:
+                row[f"{p}{metric}_{stat}"] = summary[f"{metric}_{stat}"]
+        row[f"{p}failure_fraction"] = summary["failure_fraction"]
+        row[f"{p}failures"] = int(summary["failures"])
+        if s.limits:
+            ok = np.asarray(run.ok)
+            within = ok.copy()
+            for metric, limit in s.limits.items():
+                within &= np.where(ok, run.metrics[metric], np.inf) <= limit
+            row[f"{p}within_limits"] = float(np.mean(within))
+    main = runs[sets[0].name].summary
+    row.update(
+        failure_ci_low=main["failure_ci_low"],
+        failure_ci_high=main["failure_ci_high"],
+        heldout_members=int(main["n"]),
+    )
+    row.update(extra)
+    return row
+
+
+def paired_differences(sets, runs, *, seed: int, first: str = "tuned") -> dict:
+    """`paired[set][metric]["<first> - <design>"]`: `paired_difference` of design `first`
+    minus every other design, for each set's `paired` metrics, on the members both kept; the
+    bootstrap's resampling from `seed`."""
+    out = {}
+    for s in sets:
+        if not s.paired:
+            continue
+        out[s.name] = {}
+        reference = runs[first][s.name]
+        for metric in s.paired:
+            out[s.name][metric] = {
+                f"{first} - {label}": paired_difference(
+                    reference.metrics[metric],
+                    design_runs[s.name].metrics[metric],
+                    reference.ok,
+                    design_runs[s.name].ok,
+                    seed=seed,
+                )
+                for label, design_runs in runs.items()
+                if label != first
+            }
+    return out
+
+
+def probe_means(scenario, uncertainty, gains, metrics, *, n: int, key, out=None) -> dict:
+    """The means of `metrics` over `n` members of `key` (`jarc.montecarlo`; NaN-free over the
+    members that did not fail), e.g. the paper design's rate that sets a budget. Over several
+    processes the members are shared out by chunks through `out` (required there) and process
+    0's values are sent to every process, so that all of them build the same objective."""
+    processes = jax.process_count()
+    run = jarc.montecarlo(
+        scenario,
+        uncertainty,
+        gains,
+        n=n,
+        key=key,
+        progress=False,
+        chunk=heldout_chunk(n, processes, "probe"),
+        out=None if processes == 1 else out,
+    )
+    values = np.array(
+        [np.nanmean(run.metrics[m]) if jax.process_index() == 0 else 0.0 for m in metrics]
+    )
+    if processes > 1:
+        from jax.experimental import multihost_utils
+
+        values = np.asarray(multihost_utils.broadcast_one_to_all(values))
+    return {m: float(v) for m, v in zip(metrics, values)}
+
+
+def _forwards_per_member(estimator: tuple[str, ...], pairs: int) -> int:
+    """Rollouts per training member and step: one reverse pass for pathwise coordinates, 2
+    pairs + 1 forwards for smoothed ones."""
+    return (1 if "pathwise" in estimator else 0) + (2 * pairs + 1 if "smoothed" in estimator else 0)
+
+
+def compare_designs(
+    problem: Problem,
+    heldout: Sequence[HeldoutSet],
+    *,
+    seed: int = 0,
+    steps: int = 40,
+    members: int = 8,
+    validation_members: int = 16,
+    learning_rate: float = 0.2,
+    estimator: AbstractEstimator = Pathwise(),
+    patience: int = 10,
+    screen: int = 32,
+    baselines: Sequence[str] = ("random", "cma"),
+    baseline_evaluations: int | None = None,
+    checkpoints: Checkpoints | None = None,
+    heldout_dir=None,
+    callback: Callable[[dict], None] | None = None,
+    log: Callable[[str], None] | None = None,
+) -> Comparison:
+    """Tune `problem`, search it by the `baselines` on the same validation set, and score the
+    paper's, the tuned and the baselines' designs on the same held-out members.
+
+    1. **The screen**: the paper's gains and `screen` random candidates (`random_search`, key
+       `seed + 2`) on the validation set; the best starts the gradient (0: the paper's).
+    2. **The gradient run**: `tune` from there (`steps`, `members`, `validation_members`,
+       `learning_rate`, `estimator`, `patience`, `checkpoints`; key: `experiment_keys(seed)[0]`).
+    3. **The baselines** on the same validation loss (`validation_loss`): `"random"`
+       (`random_search`, key `seed + 1`), `"cma"` (`cma_search`, seed `seed + 1`), `"grid"`
+       (`grid_search`, 2 gains), each for the tuner's wall time, screen and compilation
+       included (the validation loss is compiled before any search's clock starts), or for
+       `baseline_evaluations` evaluations each. Over several processes the budget is the
+       tuner's rollouts in evaluations (wall clocks differ between hosts).
+    4. **Held out**: every design on every set of `heldout` (`score_design`), a summary row per
+       design (`design_summary`) and the paired differences of tuned minus each other design
+       (`paired_differences`, bootstrap seed `seed`).
+
+    An evaluation's rollouts count the certification's members (`Objective.certification`)
+    beside the validation members. No printing and no files: `log` receives one line per
+    stage, `callback` each step's history record (progress bars), `checkpoints` keeps the
+    gradient run's state, and over several processes `heldout_dir` (a directory every process
+    can write) merges the held-out sets.
+
+    **Returns:** a `Comparison`.
+
+    **Raises:** `ValueError` for an unknown baseline, a grid on a space that is not 2 gains, a
+    screen < 0, or held-out sets without members; and those of `tune`.
+    """
+    began = time.perf_counter()
+    baselines = tuple(baselines)
+    wrong = [b for b in baselines if b not in BASELINES]
+    if wrong:
+        raise ValueError(f"baselines: unknown {wrong}; choose from {', '.join(BASELINES)}")
+    if "grid" in baselines and problem.space.size != 2:
+        raise ValueError(
+            f"the grid baseline needs exactly 2 tuned gains (a plane, as seed 1's Fig. 16), got "
+            f"{problem.space.size} ({', '.join(problem.space.names)}); use random or cma"
+        )
+    if isinstance(screen, bool) or not isinstance(screen, int) or screen < 0:
+        raise ValueError(f"screen must be an integer >= 0 (random candidates), got {screen!r}")
+    if baseline_evaluations is not None and (
+        isinstance(baseline_evaluations, bool)
+        or not isinstance(baseline_evaluations, int)
+        or baseline_evaluations < 1
+    ):
+        raise ValueError(
+            f"baseline_evaluations must be None or an integer >= 1, got {baseline_evaluations!r}"
+        )
+    heldout = tuple(heldout)
+    if not heldout:
+        raise ValueError("heldout needs at least one HeldoutSet (the main set first)")
+    log = log or (lambda line: None)
+    processes = jax.process_count()
+    space = problem.space
+    tuning_key, _ = experiment_keys(seed)
+    certification = problem.objective.certification
+    per_evaluation = 0 if certification is None else certification.members
+    val_loss = validation_loss(problem, key=tuning_key, validation_members=validation_members)
+    z0 = np.asarray(problem.start)
+    members_per_evaluation = validation_members + per_evaluation
+    start_problem, screened = problem, None
+    if screen:
+        # a global look before the local descent: the best of the paper's gains and `screen`
+        # random candidates on the validation set is the gradient's start (own key stream)
+        screened = random_search(
+            val_loss,
+            space,
+            candidates=screen + 1,
+            key=seed + 2,
+            z0=z0,
+            members=members_per_evaluation,
+        )
+        start_problem = problem.replace(base_gains=problem.gains(screened.best_z))
+        start = ", ".join(
+            f"{n}={float(get_gain(start_problem.base_gains, n)):.5g}" for n in space.names
+        )
+        log(
+            f"screened {screened.evaluations} candidates in {screened.seconds:.1f} s: start at {start}"
+        )
+    result = tune(
+        start_problem,
+        steps=steps,
+        members=members,
+        validation_members=validation_members,
+        key=tuning_key,
+        learning_rate=learning_rate,
+        estimator=estimator,
+        patience=patience,
+        checkpoints=checkpoints,
+        callback=callback,
+    )
+    if result.resumed_from is not None:
+        log(f"resumed from the checkpoint of step {result.resumed_from}")
+    if result.estimator_report is not None:
+        log(
+            "estimator per gain (check_estimators): "
+            + ", ".join(f"{n}: {e}" for n, e in zip(space.names, result.estimator))
+        )
+    validated = sum(r["val_loss"] is not None for r in result.history)
+    pairs = getattr(estimator, "pairs", 8)
+    tuning_rollouts = len(result.history) * (members + per_evaluation) * _forwards_per_member(
+        result.estimator, pairs
+    ) + (validated + 1) * (validation_members + per_evaluation)
+    tuner_seconds = result.wall_time + (screened.seconds if screened else 0.0)
+    if screened:
+        tuning_rollouts += screened.rollouts
+    designs = {
+        "paper": Design(problem.base_gains),
+        "tuned": Design(result.gains, tuning_rollouts, tuner_seconds, len(result.history)),
+    }
+    searches = {}
+    cap = baseline_evaluations or 100_000
+    budget = None if baseline_evaluations else tuner_seconds
+    if processes > 1 and baseline_evaluations is None:
+        # every process must take the same evaluations: equal rollouts, not equal wall time
+        cap, budget = max(1, tuning_rollouts // members_per_evaluation), None
+    if baselines:
+        # compiled before any search's clock starts: each search gets the tuner's whole wall
+        # time (which includes the tuner's own compilation) for evaluations alone
+        val_loss(z0)
+    for name in baselines:
+        log(
+            f"baseline {name}: "
+            + (f"{budget:.1f} s" if budget else f"{cap} evaluations")
+            + " on the validation set"
+        )
+        if name == "random":
+            search = random_search(
+                val_loss,
+                space,
+                candidates=cap,
+                key=seed + 1,
+                z0=z0,
+                members=members_per_evaluation,
+                max_seconds=budget,
+            )
+        elif name == "cma":
+            search = cma_search(
+                val_loss,
+                space,
+                z0,
+                budget_evaluations=cap,
+                seed=seed + 1,
+                members=members_per_evaluation,
+                max_seconds=budget,
+            )
+        else:
+            side = max(2, int(math.isqrt(cap))) if baseline_evaluations else 8
+            search = grid_search(
+                val_loss, space, points_per_axis=side, members=members_per_evaluation
+            )
+        searches[name] = search
+        designs[name] = Design(
+            problem.gains(search.best_z), search.rollouts, search.seconds, search.evaluations
+        )
+
+    runs, summaries, heldout_seconds = {}, {}, 0.0
+    held = sum(s.members for s in heldout)
+    for label, design in designs.items():
+        started = time.perf_counter()
+        runs[label] = score_design(
+            heldout, design.gains, out=None if heldout_dir is None else heldout_dir / label
+        )
+        spent = time.perf_counter() - started
+        heldout_seconds += spent
+        summaries[label] = design_summary(
+            design.gains,
+            space.names,
+            heldout,
+            runs[label],
+            validation_loss=val_loss(space.to_vector(design.gains)),
+            evaluations=int(design.evaluations),
+            rollouts=int(design.rollouts + held),
+            seconds=float(design.seconds + spent),
+        )
+    paired = paired_differences(heldout, runs, seed=seed)
+    timing = {
+        "tuner_s": tuner_seconds,
+        **{f"{name}_s": designs[name].seconds for name in baselines},
+        "heldout_s": heldout_seconds,
+        "total_s": time.perf_counter() - began,
+    }
+    settings = {
+        "steps": steps,
+        "members": members,
+        "validation_members": validation_members,
+        "horizon_s": problem.scenario.horizon,
+        "learning_rate": learning_rate,
+        "seed": seed,
+        "patience": patience,
+        "processes": processes,
+        "baselines": list(baselines),
+        "baseline_evaluations": baseline_evaluations,
+    }
+    return Comparison(
+        problem=problem,
+        result=result,
+        screen=screened,
+        searches=searches,
+        designs=designs,
+        sets=heldout,
+        runs=runs,
+        summaries=summaries,
+        paired=paired,
+        settings=settings,
+        tuning_rollouts=tuning_rollouts,
+        timing=timing,
+    )

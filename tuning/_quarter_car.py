@@ -1,0 +1,213 @@
+"""Seed 1's tuning problem, ready to run: the quarter car's scenario, uncertainty, gain space,
+objective and held-out sets, as `jarc tune quarter-car` uses them."""
+
+import jax
+
+import jarc
+from jarc.studies import quarter_car
+
+from ._compare import HeldoutSet
+from ._gains import GainSpace
+from ._objective import Certification, Constraint, Objective
+from ._problem import Problem
+
+
+#: The instability criterion of seed 1's Fig. 16: the indicator's time-mean after settling, N.
+INDICATOR_LIMIT = 2.5
+#: The largest fraction of samples at which the valve current may saturate.
+SATURATION_LIMIT = 0.01
+
+
+def quarter_car_test_uncertainty() -> jarc.Uncertainty:
+    """Seed 1's default uncertainty without its random road: the plant's spread and the
+    sensor's noise scale on the paper's own sine road (`quarter_car.make_scenario`'s), the test on
+    which the paper set its instability limit."""
+    parameters = quarter_car.default_uncertainty().parameters
+    return jarc.Uncertainty(
+        {name: d for name, d in parameters.items() if not name.startswith("road.")},
+        label="seed1 sine-road test",
+    )
+
+
+def quarter_car_shifted_uncertainty() -> jarc.Uncertainty:
+    """A harsher world than the training's, for a report and never a gate: ISO 8608 classes C
+    and D (an average to a poor minor road) at 10-30 m/s, and a valve 20-60 % slower than the
+    nominal (the lag that destabilises the one-state ARC), the rest of the plant's spread as
+    in `quarter_car.default_uncertainty`."""
+    parameters = dict(quarter_car.default_uncertainty().parameters)
+    tau = float(quarter_car.make_plant(quarter_car.QuarterCarSetup()).servo_valve_time_constant)
+    parameters["road.roughness"] = jarc.distributions.iso8608_class_mix(("C", "D"))
+    parameters["plant.servo_valve_time_constant"] = jarc.distributions.Uniform(1.2 * tau, 1.6 * tau)
+    return jarc.Uncertainty(parameters, label="seed1 shifted: ISO C-D roads, slower valve")
+
+
+def quarter_car_objective(
+    controller: str = "one-state",
+    *,
+    horizon: float = 1.0,
+    risk: str = "mean",
+    test_members: int = 4,
+    indicator_limit: float = INDICATOR_LIMIT,
+    saturation_limit: float = SATURATION_LIMIT,
+) -> Objective:
+    """Seed 1's tuning objective for `controller` (a `quarter_car.MONTECARLO_CONTROLLERS` name):
+
+    - the term: force tracking, `force_error_std` over 100 N, under `risk` over the training
+      members (random ISO 8608 roads and the plant's spread, `quarter_car.default_uncertainty`);
+    - on the training members: `current_saturation_fraction` <= `saturation_limit` (its mean);
+    - a `Certification` on the paper's test: `test_members` members of the sine road of
+      `quarter_car.make_scenario` (`horizon` s) under `quarter_car_test_uncertainty`, whose
+      `indicator_mean` must average at most `indicator_limit` (2.5 N, the paper's Fig. 16
+      criterion).
+
+    Why the indicator is checked on the sine road and not on the training roads: the paper set
+    2.5 N where sensor noise alone gives ~0.8 N, on a 5 Hz road with nothing in the indicator's
+    70-150 Hz band. On random roads the band is full of road: the paper's own gains average
+    3.1, 6.1 and 12.1 N on ISO A, B and C roads at 20 m/s, and ~8 N over the default
+    uncertainty; a limit of 2.5 N there is infeasible for every stable design, and a tuner
+    held to it trades tracking for a quiet band (measured: held-out force-error std 105 N with
+    the paper's gains, 145 N "tuned"). An unstable design still shows on the random roads, as
+    saturated current (0.05-0.9 of the samples, measured) and a force error near its
+    indicator, which the saturation limit and the tracking term price.
+    """
+    kind = quarter_car.MONTECARLO_CONTROLLERS.get(controller, controller)
+    scenario, _ = quarter_car.make_scenario(kind, horizon=horizon)
+    test = Certification(
+        scenario=scenario,
+        uncertainty=quarter_car_test_uncertainty(),
+        members=test_members,
+        constraints=(Constraint("indicator_mean", indicator_limit),),
+    )
+    return Objective(
+        terms=(("force_error_std", 100.0, 1.0),),
+        risk=risk,
+        constraints=(Constraint("current_saturation_fraction", saturation_limit),),
+        certification=test,
+    )
+
+
+def quarter_car_space(controller: str = "one-state") -> GainSpace:
+    """The default gain space of seed 1's `controller` (a `quarter_car.MONTECARLO_CONTROLLERS` name
+    or its study kind): `GainSpace.default_one_state()` for the one-state ARC and for the
+    valve cancellation (whose gains are the one-state ARC's: the filter's time constant and
+    speed-up are leaves of the wrapper, not gains), `GainSpace.default_two_state()` for the
+    two-state ARC, `GainSpace.default_eps_adaptive()` for the epsilon adaptation."""
+    spaces = {
+        "one_state": GainSpace.default_one_state,
+        "cancellation": GainSpace.default_one_state,
+        "two_state": GainSpace.default_two_state,
+        "epsilon_adaptation": GainSpace.default_eps_adaptive,
+    }
+    kind = quarter_car.MONTECARLO_CONTROLLERS.get(controller, controller)
+    if kind not in spaces:
+        raise ValueError(
+            f"controller {controller!r}: no default gain space; seed 1's controllers are "
+            f"{sorted(quarter_car.MONTECARLO_CONTROLLERS)} (or build one with "
+            "tuning.GainSpace.from_bounds)"
+        )
+    return spaces[kind]()
+
+
+def quarter_car_problem(
+    controller: str = "one-state",
+    *,
+    gains=None,
+    horizon: float = 1.0,
+    risk: str = "cvar:0.75",
+    test_members: int = 4,
+) -> Problem:
+    """Seed 1's tuning problem for `controller` (a `quarter_car.MONTECARLO_CONTROLLERS` name):
+    the scenario of `quarter_car.make_scenario` over `horizon` s with the paper's gains as the
+    start, the training members of `quarter_car.default_uncertainty` (random ISO 8608 A-C
+    roads at 10-30 m/s, the plant's spread, sensor noise), the controller's default space
+    (`quarter_car_space`) or the gains of it named in `gains`, and `quarter_car_objective`
+    (force tracking under `risk`, the saturation limit, the paper's sine-road test with
+    `test_members` members per evaluation).
+
+    **Raises:** `ValueError` naming the controller or the gain: an unknown controller, one
+    without a default space, a gain outside the space or named twice.
+    """
+    if controller not in quarter_car.MONTECARLO_CONTROLLERS:
+        raise ValueError(
+            f"controller: unknown {controller!r}; choose from "
+            f"{', '.join(quarter_car.MONTECARLO_CONTROLLERS)}"
+        )
+    full = quarter_car_space(controller)
+    names = full.names if gains is None else tuple(gains)
+    unknown = [n for n in names if n not in full.names]
+    if not names or unknown:
+        raise ValueError(
+            f"gains: unknown gain(s) {unknown or list(names)} for {controller}; choose from "
+            f"{', '.join(full.names)}"
+        )
+    if len(set(names)) != len(names):
+        raise ValueError(f"gains: a gain is named twice in {list(names)}")
+    space = GainSpace.from_bounds(
+        {n: (full.lows[full.names.index(n)], full.highs[full.names.index(n)]) for n in names}
+    )
+    kind = quarter_car.MONTECARLO_CONTROLLERS[controller]
+    scenario, paper_gains = quarter_car.make_scenario(kind, horizon=horizon)
+    objective = quarter_car_objective(
+        controller, horizon=horizon, risk=risk, test_members=test_members
+    )
+    return Problem(space, objective, scenario, quarter_car.default_uncertainty(), paper_gains)
+
+
+def quarter_car_heldout_sets(
+    controller: str = "one-state",
+    *,
+    key,
+    horizon: float = 3.0,
+    members: int = 512,
+    test_members: int = 32,
+) -> tuple[HeldoutSet, ...]:
+    """The held-out sets `jarc tune quarter-car` scores every design on, each with its own
+    key from `key` (`tuning.experiment_keys(seed)[1]`), over `horizon` s:
+
+    - `heldout` (the main set): `members` draws of the training distribution
+      (`quarter_car.default_uncertainty`), reported as `force_error_std_*`,
+      `indicator_mean_*`, `current_saturation_fraction_*`, with `within_limits` the fraction
+      of members that did not fail and saturate at most `SATURATION_LIMIT` of the samples;
+      the tuned design's paired differences in `force_error_std`;
+    - `test`: `test_members` members of the paper's sine-road test
+      (`quarter_car_test_uncertainty`), `test_indicator_mean_*` and `test_within_limits` (the
+      indicator's time-mean at most `INDICATOR_LIMIT`);
+    - `shifted`: `members` members of a harsher world (`quarter_car_shifted_uncertainty`: ISO
+      C-D roads, a valve 20-60 % slower), `shifted_force_error_std_*`; reported, never a gate.
+    """
+    kind = quarter_car.MONTECARLO_CONTROLLERS.get(controller, controller)
+    scenario, _ = quarter_car.make_scenario(kind, horizon=horizon)
+    return (
+        HeldoutSet(
+            "heldout",
+            scenario,
+            quarter_car.default_uncertainty(),
+            members,
+            key,
+            metrics=("force_error_std", "indicator_mean", "current_saturation_fraction"),
+            paired=("force_error_std",),
+            limits={"current_saturation_fraction": SATURATION_LIMIT},
+            description="random roads and the plant's spread (the training distribution)",
+        ),
+        HeldoutSet(
+            "test",
+            scenario,
+            quarter_car_test_uncertainty(),
+            test_members,
+            jax.random.fold_in(key, 1),
+            metrics=("indicator_mean",),
+            prefix="test_",
+            limits={"indicator_mean": INDICATOR_LIMIT},
+            description="the paper's sine-road test, the plant's spread",
+        ),
+        HeldoutSet(
+            "shifted",
+            scenario,
+            quarter_car_shifted_uncertainty(),
+            members,
+            jax.random.fold_in(key, 2),
+            metrics=("force_error_std",),
+            prefix="shifted_",
+            description=quarter_car_shifted_uncertainty().label,
+        ),
+    )

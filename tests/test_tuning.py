@@ -72,7 +72,7 @@ def test_objective_bad_input():
     with pytest.raises(ValueError, match="scale must be finite and > 0"):
         tuning.Objective(terms=(("force_error_std", 0.0, 1.0),))
     with pytest.raises(ValueError, match="at least one member"):
-        tuning.cvar(jnp.arange(4.0), 0.9)
+        jarc.stats.cvar(jnp.arange(4.0), 0.9)
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 600.0), "lq_gain[0]": (1e3, 1e6)})
     with pytest.raises(ValueError, match="degenerate"):
         tuning.Objective().check(space)
@@ -81,16 +81,27 @@ def test_objective_bad_input():
     ).check(space)
 
 
+def _rockafellar_uryasev(x, alpha):
+    """CVaR from its definition, v + E[(x - v)^+] / (1 - alpha), v the lower alpha-quantile
+    (the smallest x_i with at least alpha n members at or below it)."""
+    x = np.sort(np.asarray(x, dtype=float))
+    n = len(x)
+    v = x[min(n - 1, int(np.ceil(alpha * n - 1e-9)) - 1)]
+    return v + np.sum(np.maximum(x - v, 0.0)) / ((1.0 - alpha) * n)
+
+
 @pytest.mark.parametrize("alpha, n", [(0.9, 20), (0.75, 8), (0.8, 10), (0.7, 9)])
-def test_cvar_matches_jarc(alpha, n):
+def test_one_cvar_in_jax_and_numpy(alpha, n):
     x = jax.random.normal(jax.random.key(n), (n,)) ** 2
-    assert float(tuning.cvar(x, alpha)) == pytest.approx(
-        jarc.stats.cvar(np.asarray(x), alpha), rel=1e-12
-    )
+    reference = _rockafellar_uryasev(x, alpha)
+    traced = jax.jit(lambda x: jarc.stats.cvar(x, alpha))(x)
+    assert float(traced) == pytest.approx(reference, rel=1e-12)
+    assert float(jarc.stats.cvar(x, alpha)) == pytest.approx(reference, rel=1e-12)
+    assert jarc.stats.cvar(np.asarray(x), alpha) == pytest.approx(reference, rel=1e-12)
     # its gradient goes to the tail only: the mean of the whole-number tail
     if (1 - alpha) * n == round((1 - alpha) * n):
         tail = round((1 - alpha) * n)
-        grad = jax.grad(lambda x: tuning.cvar(x, alpha))(x)
+        grad = jax.grad(lambda x: jarc.stats.cvar(x, alpha))(x)
         worst = np.argsort(np.asarray(x))[-tail:]
         expected = np.zeros(n)
         expected[worst] = 1.0 / tail

@@ -8,15 +8,11 @@ import time
 import jax
 import numpy as np
 
-from jarc import CylinderARCGains
-
 from .._report import format_value, jsonable, write_report
-from ._study import (
+from ._claims import (
     DECIDING_METRICS,
     PAPER_TABLE1,
     TABLE1_LABELS,
-    UNLIMITED_RATE,
-    CylinderSetup,
     claim_etarc_below_cap,
     claim_exp1_congested,
     claim_exp1_idle,
@@ -24,14 +20,20 @@ from ._study import (
     claim_no_zeno,
     claim_unlimited_arc_beats_rc,
     claim_unlimited_arc_best,
-    exp1_batch,
-    exp2_batch,
-    gains_for,
-    make_reference,
-    member,
-    metrics_dict,
-    theta_bound_fraction,
 )
+from ._figures import (
+    _save,
+    plot_control_inputs,
+    plot_etarc_signals,
+    plot_inter_event_histogram,
+    plot_phase_metrics,
+    plot_theta,
+    plot_tracking_errors,
+    plot_update_frequency,
+)
+from ._measures import metrics_dict, theta_bound_fraction
+from ._scenarios import UNLIMITED_RATE, exp1_batch, exp2_batch, member
+from ._setup import CylinderSetup, gains_for, make_reference
 
 
 CLAIM_KEYS = (
@@ -44,64 +46,65 @@ CLAIM_KEYS = (
     "no_zeno",
 )
 
-#: Every sheet assumption the run depends on (shown in report.md).
+#: Every assumption the run depends on, with its section of `docs/models/cylinder.md` (shown in
+#: report.md).
 ASSUMPTIONS = (
-    ("units", "SI; theta bounds and Gamma as printed", "sheet 0.1 [F]"),
+    ("units", "SI; theta bounds and Gamma as printed", "§0.1 [F]"),
     (
         "valve gain kq kv",
         "2.7e-8 m^3/(s V Pa^0.5) per edge, +-10 V hard saturation",
-        "sheet 0.3 [F]",
+        "§0.3 [F]",
     ),
     (
         "true plant mismatch",
         "M 75 kg, Bf 150 N s/m, Af 60 N, beta_e 8e8 Pa, D1 = D2 = 3e-8 m^3/s "
         "(+10 % ripple at 1 Hz)",
-        "sheet 1.2 [A]; ripple frequency [A] (code)",
+        "§1.2 [A]; ripple frequency [A] (code)",
     ),
-    ("external load", "F(t) = -50 + 20 sin(2 pi 0.5 t) N, an exogenous input", "sheet 1.2 [A]"),
+    ("external load", "F(t) = -50 + 20 sin(2 pi 0.5 t) N, an exogenous input", "§1.2 [A]"),
     (
         "controller model",
         "nominal SingleRodCylinder (areas, volumes V01 4.14e-4, V02 2.91e-4 m^3, "
         "valve gains, Ps 4 MPa, Pr 0)",
-        "sheet 1.2 [P]/[A]",
+        "§1.2 [P]/[A]",
     ),
     (
         "sampling",
         "controller, trigger and network at 1 kHz; plant RK4 at 0.1 ms (10 substeps)",
-        "sheet 1.2 [A]",
+        "§1.2 [A]",
     ),
     ("sensors", "ideal position, velocity, P1, P2 (noise option off)", "[A]"),
     (
         "initial state",
         "at rest at xd(0) = -0.15 m, pressures balancing F(0) with equal valve drops",
-        "sheet 1.2 [A] (F(0) balance: ours)",
+        "§1.2 [A] (F(0) balance: ours)",
     ),
     ("robust terms", "pragmatic alpha2s = -K2 z2/theta1min, alpha3s = -K3 z3/(g theta5min)", "[P]"),
     (
         "references",
         "7-segment S-curves over 0.30 m, Exp 1 0.15 m/s, 0.15 m/s^2, 1.5 m/s^3, half "
         "period 5 s; Exp 2 0.25 m/s, 1 m/s^2, 10 m/s^3, half period 2.5 s",
-        "sheet 2.8 (v, a [P])",
+        "§2.8 (v, a [P])",
     ),
     (
         "Gamma",
         "claims on the printed (paper) Gamma by default (CylinderSetup.gamma); the tamed Gamma "
         "(gamma2 = gamma3 = 1e-5) reported beside",
-        "paper [P]; tamed: sheet 0.2 [A]",
+        "paper [P]; tamed: §0.2 [A]",
     ),
     (
         "Exp 1 network",
         "CongestionDropout: p = 20 % idle (t < 15 s), 80 % congested; loss "
         "q = clip((p/100 + r/2000 - 0.75)/0.25, 0, 1), r the own 1-s rate; no ACK",
-        "sheet 2.9 [A]",
+        "§2.9 [A]",
     ),
     ("C1", "sigma = 0, N = -1, m = 0.02 V, eps_j = p/100", "[P] structure, m [A]"),
-    ("C2", "C1 with a static eps = 0.5 (threshold 0.01 V)", "sheet 2.7 [A]; ref [11] unavailable"),
+    ("C2", "C1 with a static eps = 0.5 (threshold 0.01 V)", "§2.7 [A]; ref [11] unavailable"),
     (
         "Exp 2 network",
         "RateCap stochastic: delivered with prob. min(1, f_cap/r), f_cap = 250 Hz, "
         "r the own 1-s rate; infinite bandwidth = RateCap(1e12)",
-        "sheet 2.9 [A]",
+        "§2.9 [A]",
     ),
     (
         "Exp 2 occupation",
@@ -109,8 +112,8 @@ ASSUMPTIONS = (
         "[A]: 'bulk of the bandwidth hogged', no number",
     ),
     ("ET-ARC", "sigma = 0.02, m = 0.02 V, xi(0) = 1.86, k1 = K2 = K3 = 60", "[P]"),
-    ("sign of g in mu", "branch chosen self-consistently (sheet 2.4)", "sheet 2.4 [A]"),
-    ("no ACK", "trigger compares with the last sent value", "sheet 2.6 [A]"),
+    ("sign of g in mu", "branch chosen self-consistently (§2.4)", "§2.4 [A]"),
+    ("no ACK", "trigger compares with the last sent value", "§2.6 [A]"),
 )
 
 
@@ -121,173 +124,6 @@ def quick_setup() -> CylinderSetup:
 
 def _other(gamma: str) -> str:
     return "paper" if gamma == "tamed" else "tamed"
-
-
-# --- figures ---------------------------------------------------------------------------------
-
-
-def _save(fig, path):
-    import matplotlib.pyplot as plt
-
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def plot_tracking_errors(rollouts: dict, reference, title: str, switch_time=None):
-    """Figs. 4/6 style: $z_1(t)$ (mm) of each named rollout. **Returns:** `(fig, ax)`."""
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
-    first = next(iter(rollouts.values()))
-    t = np.asarray(first.ts)
-    axes[0].plot(t, 1e3 * np.asarray(reference(first.ts)[0]), "k", lw=1.0, label="x_d")
-    for name, r in rollouts.items():
-        z1 = 1e3 * (np.asarray(r.states[:, 0]) - np.asarray(reference(r.ts)[0]))
-        axes[1].plot(t, z1, lw=0.7, label=name)
-        axes[0].plot(t, 1e3 * np.asarray(r.states[:, 0]), lw=0.7, label=name)
-    axes[0].set_ylabel("position [mm]")
-    axes[1].set_ylabel("z1 [mm]")
-    axes[1].set_xlabel("time [s]")
-    axes[0].set_title(title)
-    for ax in axes:
-        if switch_time is not None:
-            ax.axvline(switch_time, color="grey", ls="--", lw=0.8)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
-    return fig, axes
-
-
-def plot_phase_metrics(c1_rows: dict, c2_rows: dict):
-    """Fig. 5 style: per-phase L1, sqrt(int z1^2), max and transmissions of C1 and C2."""
-    import matplotlib.pyplot as plt
-
-    keys = [
-        ("l1_mm_s", "||z1||_1 [mm s]"),
-        ("l2_mm_s05", "sqrt(int z1^2) [mm s^0.5]"),
-        ("max_mm", "max|z1| [mm]"),
-        ("transmissions", "transmissions"),
-        ("drops", "dropped packets"),
-    ]
-    fig, axes = plt.subplots(1, len(keys), figsize=(15, 3.6), constrained_layout=True)
-    phases = list(c1_rows)
-    x = np.arange(len(phases))
-    for ax, (k, label) in zip(axes, keys):
-        ax.bar(x - 0.2, [c1_rows[p][k] for p in phases], 0.4, label="C1")
-        ax.bar(x + 0.2, [c2_rows[p][k] for p in phases], 0.4, label="C2")
-        ax.set_xticks(x, phases)
-        ax.set_title(label, fontsize=9)
-        ax.grid(alpha=0.3, axis="y")
-    axes[0].legend()
-    fig.suptitle("Fig. 5: Exp. 1 per-phase comparison (idle / congested)")
-    return fig, axes
-
-
-def plot_update_frequency(rollouts: dict, rate_cap: float, window: float = 1.0):
-    """Fig. 7 style: sliding 1-s transmission rate and delivery rate, with the cap."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(10, 4), constrained_layout=True)
-    for name, r in rollouts.items():
-        dt = 1.0 / r.sample_rate
-        n = max(1, int(round(window / dt)))
-        for sig, style in (("transmit", "-"), ("delivered", ":")):
-            flags = np.asarray(r.signals[sig], dtype=float)
-            rate = np.convolve(flags, np.ones(n), mode="full")[: flags.size] / window
-            ax.plot(np.asarray(r.ts), rate, style, lw=0.9, label=f"{name} {sig}")
-    ax.axhline(rate_cap, color="k", ls="--", lw=0.8, label=f"cap {rate_cap:g} Hz")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("packets/s (sliding 1 s)")
-    ax.set_title("Fig. 7: updating frequency in Exp. 2")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return fig, ax
-
-
-def plot_control_inputs(rollouts: dict):
-    """Fig. 8 style: the applied (held) valve command of each rollout, V."""
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(
-        len(rollouts),
-        1,
-        figsize=(10, 2.2 * len(rollouts)),
-        sharex=True,
-        constrained_layout=True,
-        squeeze=False,
-    )
-    for ax, (name, r) in zip(axes[:, 0], rollouts.items()):
-        ax.plot(np.asarray(r.ts), np.asarray(r.commands[:, 0]), lw=0.6)
-        ax.set_ylabel(f"{name}\nu [V]")
-        ax.grid(alpha=0.3)
-    axes[0, 0].set_title("Fig. 8: control inputs in Exp. 2 (actuator-held command)")
-    axes[-1, 0].set_xlabel("time [s]")
-    return fig, axes
-
-
-def plot_etarc_signals(r):
-    """Fig. 9 style: $\\xi$, $N(\\xi)$, $z_3$, trigger instants and inter-event times."""
-    import matplotlib.pyplot as plt
-
-    t = np.asarray(r.ts)
-    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True, constrained_layout=True)
-    axes[0].plot(t, np.asarray(r.signals["xi"]), lw=0.8)
-    axes[0].set_ylabel("xi")
-    axes[1].plot(t, np.asarray(r.signals["nussbaum"]), lw=0.8)
-    axes[1].set_ylabel("N(xi)")
-    axes[2].plot(t, np.asarray(r.signals["z3"]), lw=0.6)
-    axes[2].set_ylabel("z3 [N]")
-    tr = np.asarray(r.signals["transmit"], dtype=bool)
-    gaps = np.diff(t[tr])
-    axes[3].plot(t[tr][1:], 1e3 * gaps, ".", ms=2)
-    axes[3].set_ylabel("inter-event [ms]")
-    axes[3].set_xlabel("time [s] (dots: trigger instants)")
-    axes[0].set_title("Fig. 9: ET-ARC signals (Exp. 2, limited bandwidth)")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-    return fig, axes
-
-
-def plot_theta(rollouts: dict, gains: CylinderARCGains):
-    """Fig. 10 style: the seven $\\hat\\theta_i$ with their bounds."""
-    import matplotlib.pyplot as plt
-
-    units = ["1/kg", "1/s", "m/s^2", "m/s^2", "Pa", "Pa m^3/s", "Pa m^3/s"]
-    fig, axes = plt.subplots(4, 2, figsize=(11, 9), sharex=True, constrained_layout=True)
-    for i, ax in enumerate(axes.flat[:7]):
-        for name, r in rollouts.items():
-            ax.plot(
-                np.asarray(r.ts), np.asarray(r.signals[f"theta_hat_{i + 1}"]), lw=0.8, label=name
-            )
-        ax.axhline(float(gains.theta_min[i]), color="k", ls=":", lw=0.6)
-        ax.axhline(float(gains.theta_max[i]), color="k", ls=":", lw=0.6)
-        ax.set_ylabel(f"theta_{i + 1} [{units[i]}]", fontsize=8)
-        ax.grid(alpha=0.3)
-    axes.flat[0].legend(fontsize=7)
-    axes.flat[7].axis("off")
-    fig.suptitle("Fig. 10: parameter estimates in Exp. 2 (dotted: bounds)")
-    return fig, axes
-
-
-def plot_inter_event_histogram(coarse, fine):
-    """Inter-event time histograms of ET-ARC at the 1 ms and the 0.1 ms check period."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 4), constrained_layout=True)
-    for name, r in (("1 ms check", coarse), ("0.1 ms check", fine)):
-        t = np.asarray(r.ts)[np.asarray(r.signals["transmit"], dtype=bool)]
-        gaps = 1e3 * np.diff(t)
-        if gaps.size:
-            ax.hist(gaps, bins=np.logspace(-1.5, 2.5, 80), histtype="step", label=name)
-    ax.set_xscale("log")
-    ax.set_xlabel("inter-event time [ms]")
-    ax.set_ylabel("count")
-    ax.set_title("ET-ARC inter-event times (Theorem 1: Zeno-free)")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    return fig, ax
-
-
-# --- report ----------------------------------------------------------------------------------
 
 
 def _table_lines(table: dict, title: str):
@@ -330,10 +166,11 @@ def _write_report(
         "# jarc reproduction of seed 2 (Chen et al., event-triggered ARC, IEEE TSMC 2025)",
         "",
         f"Mode: {'quick (smoke run, 6 s horizons)' if quick else 'full (30 s horizons)'}. "
-        "Definitions in `jarc/_seed2.py`. 'Better' = smaller on all three Table I metrics "
-        "(L1, int z1^2, max |z1|); the square root of int z1^2 orders runs identically. "
-        "The paper's 'L2' column is printed beside both readings (sheet 0.4: it is consistent "
-        "with int z1^2 only).",
+        "Claim definitions in `jarc/studies/cylinder/_claims.py`. 'Better' = smaller on all "
+        "three Table I metrics (L1, int z1^2, max |z1|); the square root of int z1^2 orders runs "
+        "identically. "
+        "The paper's 'L2' column is printed beside both readings (it is consistent "
+        "with int z1^2 only: docs/models/cylinder.md#04-the-l2-column-of-table-i).",
         "",
         "## Claims",
         "",
@@ -397,14 +234,11 @@ def _write_report(
         "",
         "## Assumptions this run depends on",
         "",
-        "| item | value | source |",
+        "| item | value | source (section of docs/models/cylinder.md) |",
         "|---|---|---|",
     ]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in ASSUMPTIONS]
     write_report(out / "report.md", lines, timings, figures)
-
-
-# --- the study -------------------------------------------------------------------------------
 
 
 def reproduce(
@@ -651,6 +485,3 @@ def reproduce(
             print(f"[seed2] claim {name}: holds={c['holds']}")
         print(f"[seed2] wrote {out / 'report.md'} and {out / 'metrics.json'}")
     return payload
-
-
-__all__ = ["CLAIM_KEYS", "quick_setup", "reproduce"]

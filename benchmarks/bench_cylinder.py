@@ -3,13 +3,14 @@
 Usage: `.venv/bin/python benchmarks/bench_cylinder.py [--horizon 1.0] [--batches 1 64 256]
 [--cpu-cores N]`.
 
-Both run the same closed loop: the sheet's true plant with the load F(t), the time-triggered
-cylinder ARC (Exp. 2 gains, tamed Gamma) at 1 kHz, ideal sensors, +-10 V saturation, RK4 at
-0.1 ms. The reference loop inlines RK4 on `plant.vector_field` and calls `CylinderARC.step`
-directly (no engine, no sensor chain, no failure flags, no checkpoint). It first checks that
-both compute the same tracking error, then prints control steps per second at each batch size
-(vmapped over the gain K3) and the ratio, measured in the same run; then the gradient of the
-mean squared tracking error with `adjoint="discrete"` (the default) and `"autodiff"`.
+Both run the same closed loop: the true plant with the load F(t)
+(`docs/models/cylinder.md#12-parameters`), the time-triggered cylinder ARC (Exp. 2 gains, tamed
+Gamma) at 1 kHz, ideal sensors, +-10 V saturation, RK4 at 0.1 ms. The reference loop inlines RK4 on
+`plant.vector_field` and calls `CylinderARC.step` directly (no engine, no sensor chain, no failure
+flags, no checkpoint). It first checks that both compute the same tracking error, then prints
+control steps per second at each batch size (vmapped over the gain K3) and the ratio, measured in
+the same run; then the gradient of the mean squared tracking error with `adjoint="discrete"` (the
+default) and `"autodiff"`.
 """
 
 import argparse

@@ -53,7 +53,8 @@ def instability_indicator(
     window: int = 20,
     measured: bool = True,
 ):
-    """Instability indicator Ind(t) of seed 1, Section 4.4 / Fig. 11 (sheet section 8), N.
+    """Instability indicator Ind(t) of seed 1, Section 4.4 / Fig. 11, N
+    (`docs/models/quarter_car.md#8-instability-indicator`).
 
     Band-pass the tracking error (Butterworth, `scipy.signal.butter(order, [low, high])` at the
     controller rate: `order=2` is a 4-pole band-pass) and take the population std of the last

@@ -1,4 +1,4 @@
-"""Two-state ARC (seed 1, Section 4.2; sheet section 5)."""
+"""Two-state ARC (seed 1, Section 4.2; `docs/models/quarter_car.md#5-two-state-arc`)."""
 
 import equinox as eqx
 import jax
@@ -106,7 +106,7 @@ def test_closed_loop_stable_and_tracks(rollouts):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured: at the sheet's default gains (delta=1e6, eps2=15000, p2=400) the two-state "
+    reason="measured: at the default gains (delta=1e6, eps2=15000, p2=400) the two-state "
     "ARC has MORE 70-150 Hz force content than the one-state ARC (robust gain of step 2 large "
     "compared with the 2 kHz rate, current saturates); the paper's Fig. 8 claim is not reproduced",
 )

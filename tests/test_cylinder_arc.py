@@ -47,8 +47,8 @@ POINTS = [
 ]
 
 
-def sheet_closed_form(gains, x1, x2, x3, th, ref):
-    """Sheet section 2.3, pragmatic alpha2s."""
+def closed_form(gains, x1, x2, x3, th, ref):
+    """`docs/models/cylinder.md#23-partial-derivatives`, pragmatic alpha2s."""
     xd, xd1, xd2, xd3 = ref
     k1, K2, t1min = gains.k1, gains.K2, gains.theta_min[0]
     dS = (2000 / math.pi) / (1 + (1000 * x2) ** 2)
@@ -73,8 +73,8 @@ def sheet_closed_form(gains, x1, x2, x3, th, ref):
 def test_alpha2_derivatives_vs_closed_form(point):
     x1, x2, x3, ref = point
     ours = alpha2_derivatives(GAINS, x1, x2, x3, THETA, ref)
-    sheet = sheet_closed_form(GAINS, x1, x2, x3, np.asarray(THETA), ref)
-    for key, value in sheet.items():
+    expected = closed_form(GAINS, x1, x2, x3, np.asarray(THETA), ref)
+    for key, value in expected.items():
         np.testing.assert_allclose(ours[key], value, rtol=1e-12, atol=1e-9, err_msg=key)
     assert float(ours["alpha2"]) == pytest.approx(float(alpha2(GAINS, x1, x2, THETA, ref)))
 
@@ -169,7 +169,8 @@ def test_valve_branch_resolution():
     expected_minus = s1 * kqv * math.sqrt(1.5e6) + s2 * kqv * math.sqrt(1.5e6)
     assert float(gp) == pytest.approx(float(expected_plus))
     assert float(gm) == pytest.approx(float(expected_minus))
-    assert 1.5e-4 < float(gp) < 2.6e-4 and 1.5e-4 < float(gm) < 2.6e-4  # sheet 1.3
+    # docs/models/cylinder.md#13-derived-quantities
+    assert 1.5e-4 < float(gp) < 2.6e-4 and 1.5e-4 < float(gm) < 2.6e-4
     # continuous: u = D/g_sign(D)
     for bracket in (3e-4, -3e-4, 0.0):
         u, g = resolve_valve_branch(jnp.asarray(bracket), 0.0, gp, gm)
@@ -205,7 +206,7 @@ def _state(sent, epsilon, xi=1.86, count=3):
 
 def test_nussbaum_value_at_the_papers_xi0():
     # Eq. (34): N(1.86) = 1.86^2 cos(1.86) = -3.4596 sin(1.86 - pi/2) = -3.4596 * 0.28519
-    assert float(nussbaum(1.86)) == pytest.approx(-0.98664, abs=5e-5)  # the sheet's ~ -0.986
+    assert float(nussbaum(1.86)) == pytest.approx(-0.98664, abs=5e-5)  # ~ -0.986
     assert float(nussbaum(0.0)) == 0.0
     assert float(nussbaum(math.pi)) == pytest.approx(-(math.pi**2))
 
@@ -283,7 +284,8 @@ def test_first_sample_always_transmits():
 
 
 def test_time_trigger_is_the_continuous_law():
-    """u = (Fa + Fr)/g_sign: the branch of g follows the sign of the demand (sheet 2.4)."""
+    """u = (Fa + Fr)/g_sign: the branch of g follows the sign of the demand
+    (`docs/models/cylinder.md#24-valve-command-and-the-sign-of-g`)."""
     gp, gm = 2.4e-4, 1.6e-4
     for fa, fr in [(3e-4, -1e-4), (-3e-4, 1e-4)]:
         d = fa + fr
@@ -312,7 +314,8 @@ def _synthetic_demands():
 
 
 def _numpy_adjustable(sigma, m, xi0, demands, occupation, dt=1e-3):
-    """Eqs. (33)-(37) and sheet 2.4 written out in plain Python floats."""
+    """Eqs. (33)-(37) and `docs/models/cylinder.md#24-valve-command-and-the-sign-of-g` written out
+    in plain Python floats."""
     sent, eps, xi, events = 0.0, 0.1, xi0, 0
     flags, sents = [], []
     columns = [np.asarray(v).tolist() for v in demands]
@@ -466,7 +469,8 @@ def test_step_time_trigger_and_signals():
     u, state2, sig = ctrl.step(GAINS, state, y, ref(0.0), None)
     assert bool(sig["transmit"]) and int(state2.trigger.num_transmissions) == 1
     assert float(sig["transmit_weight"]) == 1.0
-    assert float(sig["z3"]) == pytest.approx(0.0, abs=1e-6)  # sheet: z3(0) = 0 at rest
+    # z3(0) = 0 at rest (docs/models/cylinder.md#12-parameters)
+    assert float(sig["z3"]) == pytest.approx(0.0, abs=1e-6)
     # the jerk is already on at t = 0 (xd3 = 10 m/s^3): a small feed-forward through
     # d(alpha2)/dt; with a reference at rest the command is zero
     assert u.shape == (1,) and 0.0 < float(u[0]) < 0.01

@@ -64,7 +64,7 @@ def test_etarc_rate_below_cap(payload):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="loss blackout under the sheet's congestion model q = 0.2 + r/500: C1 and C2 send "
+    reason="loss blackout under the congestion model q = 0.2 + r/500: C1 and C2 send "
     "730-780/s in congestion and lose 99.9 % of packets (6 s run: max |z1| 141 vs 147 mm; 30 s: "
     "479 mm); the trigger comparison is meaningless with the loop open",
 )

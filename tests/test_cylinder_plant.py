@@ -19,8 +19,9 @@ from jarc import (  # noqa: E402
 )
 
 
-# --- the sheet's numbers, written out independently of the plant code ----------------------
-SHEET = dict(
+# --- the numbers of docs/models/cylinder.md#12-parameters, written out independently of the plant
+# code
+NOMINAL = dict(
     D=0.040,
     d=0.025,
     Ps=4.0e6,
@@ -37,7 +38,7 @@ SHEET = dict(
     ripple=0.0,
     ripple_hz=1.0,
 )
-TRUE = dict(SHEET, M=75.0, Bf=150.0, Af=60.0, beta=8e8, D1=3e-8, D2=3e-8, ripple=0.1)
+TRUE = dict(NOMINAL, M=75.0, Bf=150.0, Af=60.0, beta=8e8, D1=3e-8, D2=3e-8, ripple=0.1)
 
 
 def numpy_rhs(t, y, command, force, p):
@@ -99,7 +100,7 @@ def rk4_rollout(plant, y0, commands, forces, dt=1e-3, substeps=10):
     return jnp.concatenate([y0[None], ys])
 
 
-def test_true_plant_matches_sheet():
+def test_true_plant_matches_the_documented_values():
     p = SingleRodCylinder.true_plant()
     assert p.mass == 75.0 and p.viscous_friction_coefficient == 150.0
     assert p.coulomb_friction_coefficient == 60.0 and p.bulk_modulus == 8e8
@@ -114,7 +115,7 @@ def test_true_plant_matches_sheet():
 @pytest.mark.parametrize("which", ["nominal", "true"])
 def test_vector_field_matches_numpy(which):
     plant = SingleRodCylinder() if which == "nominal" else SingleRodCylinder.true_plant()
-    params = SHEET if which == "nominal" else TRUE
+    params = NOMINAL if which == "nominal" else TRUE
     y = np.array([0.03, -0.12, 1.7e6, 2.1e6])
     for t, u, f in [(0.0, 2.0, 0.0), (0.3, -7.0, -40.0), (0.7, 15.0, 10.0), (0.1, 0.0, 5.0)]:
         ours = plant.vector_field(t, jnp.asarray(y), jnp.array([u, f]))
@@ -144,7 +145,7 @@ def test_rk4_matches_scipy_radau(which, amplitude, coulomb, bound):
     (rtol 1e-10) on the independent NumPy model. Error = max over time and states of
     |difference| / scale with scale (0.25 m, 0.3 m/s, Ps, Ps)."""
     plant = SingleRodCylinder() if which == "nominal" else SingleRodCylinder.true_plant()
-    params = dict(SHEET if which == "nominal" else TRUE)
+    params = dict(NOMINAL if which == "nominal" else TRUE)
     if coulomb is not None:
         plant = eqx.tree_at(lambda p: p.coulomb_friction_coefficient, plant, coulomb)
         params["Af"] = coulomb
@@ -209,8 +210,8 @@ def _steady_state(plant, command):
 
 
 def test_steady_no_load_velocity_closed_form():
-    """Sheet 1.3 (friction-free, F_L = 0): v_ext = kqv*10*sqrt(Ps/(1+alpha^3))/A1 and
-    v_ret = sqrt(alpha)*v_ext."""
+    """`docs/models/cylinder.md#13-derived-quantities` (friction-free, F_L = 0): v_ext =
+    kqv*10*sqrt(Ps/(1+alpha^3))/A1 and v_ret = sqrt(alpha)*v_ext."""
     plant = SingleRodCylinder(viscous_friction_coefficient=0.0, coulomb_friction_coefficient=0.0)
     a1 = math.pi * 0.04**2 / 4
     alpha = (0.04**2 - 0.025**2) / 0.04**2
@@ -223,7 +224,8 @@ def test_steady_no_load_velocity_closed_form():
     assert float(ext[1]) == pytest.approx(alpha**3 * 4e6 / (1 + alpha**3), rel=1e-9)
     # beyond the saturation: same speed
     assert float(_steady_state(plant, 25.0)[0]) == pytest.approx(v_ext, rel=1e-10)
-    # The sheet prints v_ext = 0.385 and v_ret = 0.30 m/s; the formula gives 0.388 / 0.303.
+    # The formula gives 0.388 / 0.303 m/s (docs/models/cylinder.md#13-derived-quantities; earlier
+    # notes rounded them to 0.385 / 0.30).
     assert v_ext == pytest.approx(0.388, abs=5e-4)
     assert v_ret == pytest.approx(0.303, abs=5e-4)
 
@@ -232,7 +234,8 @@ _linearize = jax.jit(lambda plant, y, u: plant.linearize(y, u))
 
 
 def test_hydraulic_natural_frequency_from_linearize():
-    """Sheet 1.3: omega_h^2 = beta (A1^2/V1 + A2^2/V2)/M ~ 8.3e4 (288 rad/s) at mid-stroke."""
+    """`docs/models/cylinder.md#13-derived-quantities`: omega_h^2 = beta (A1^2/V1 + A2^2/V2)/M ~
+    8.3e4 (288 rad/s) at mid-stroke."""
     a1 = math.pi * 0.04**2 / 4
     a2 = math.pi * (0.04**2 - 0.025**2) / 4
     omega_h = math.sqrt(1e9 * (a1**2 / 4.14e-4 + a2**2 / 2.91e-4) / 70.0)

@@ -208,7 +208,7 @@ def test_sensor_chain_quantisation_step():
     sensor = jarc.SensorChain.quarter_car(lag=False, noise=False)
     full_scale = np.asarray(sensor.full_scale)
     step = 2 * full_scale / (2**12 - 1)
-    np.testing.assert_allclose(step[4], 2.442, atol=5e-4)  # F_a LSB: 10 kN / 4095, sheet 2.44 N
+    np.testing.assert_allclose(step[4], 2.442, atol=5e-4)  # F_a LSB: 10 kN / 4095
     rng = np.random.default_rng(0)
     for _ in range(50):
         y = np.concatenate(

@@ -52,7 +52,7 @@ def test_rate_cap_window_mode_never_exceeds_the_budget():
     assert abs(delivered.mean() - 0.25) < 0.01
 
 
-def test_congestion_dropout_matches_the_sheet_formula():
+def test_congestion_dropout_matches_the_documented_formula():
     network = net.CongestionDropout()
     state = network.init()
     # idle, own rate 0: no loss; congested: q = (0.8 + r/2000 - 0.75)/0.25

@@ -1,14 +1,16 @@
-"""The quarter-car plant against the equation sheet (`seed1-equations.md`, sections 1, 2 and 12).
+"""The quarter-car plant against its documented equations
+(`docs/models/quarter_car.md#1-quarter-car-dynamics-and-the-lq-outer-loop`,
+`docs/models/quarter_car.md#2-actuator` and `docs/models/quarter_car.md#12-numeric-checks`).
 
 Measured (default parameters, float64):
 
 - passive A1 eigenvalues -9.944 +- 58.154j, -0.617 +- 7.326j; ideal-force LQ (A1 - B1[:, F_a] K)
-  -16.467 +- 34.073j, -23.371, -4.664 (sheet: -9.94 +- 58.15j, -0.617 +- 7.33j; -16.47 +- 34.07j,
-  -23.37, -4.66).
+  -16.467 +- 34.073j, -23.371, -4.664 (documented: -9.94 +- 58.15j, -0.617 +- 7.33j; -16.47 +-
+  34.07j, -23.37, -4.66).
 - full 6-state linearisation at rest, k2 = 0: -9.950 +- 172.515j, -0.611 +- 20.005j, 0 (1.6e-17),
   -217.391. With the default leakage (theta1 k2 = 1 1/s): the integrator moves to -0.01573, and the
-  two oscillatory pairs move to -10.397 +- 172.540j and -0.656 +- 20.001j. The sheet (section 12)
-  calls these "the same"; they are not quite: the leakage adds -theta1 k2 = -1 1/s to the trace,
+  two oscillatory pairs move to -10.397 +- 172.540j and -0.656 +- 20.001j. They are not quite
+  the pairs without leakage: the leakage adds -theta1 k2 = -1 1/s to the trace,
   and only 0.016 of it goes to the integrator. The test checks that trace identity.
 """
 
@@ -23,9 +25,11 @@ import scipy.integrate
 import jarc
 
 
-def sheet_matrices(ms, mus, cs, cus, ks, kus):
-    """A1, B1 of sheet section 1, Eq. (2.3), X = [x_w - x_r, xw_dot, x_c - x_w, xc_dot],
-    u = [F_a, xr_dot]. Written out from the sheet, independently of `plant.passive_matrices`."""
+def documented_matrices(ms, mus, cs, cus, ks, kus):
+    """A1, B1 of Eq. (2.3)
+    (`docs/models/quarter_car.md#1-quarter-car-dynamics-and-the-lq-outer-loop`), X = [x_w - x_r,
+    xw_dot, x_c - x_w, xc_dot], u = [F_a, xr_dot]. Written out from the docs, independently of
+    `plant.passive_matrices`."""
     a1 = np.array(
         [
             [0.0, 1.0, 0.0, 0.0],
@@ -64,9 +68,9 @@ def linearised(plant):
     return plant.linearize(jnp.zeros(6), jnp.zeros(3))
 
 
-def test_linearisation_equals_sheet_a1_b1(plant, linearised):
+def test_linearisation_equals_documented_a1_b1(plant, linearised):
     a, b = (np.asarray(m) for m in linearised)
-    a1, b1 = sheet_matrices(**TABLE1)
+    a1, b1 = documented_matrices(**TABLE1)
     # mechanical rows; columns X and F_a of A; road velocity column of B
     np.testing.assert_allclose(a[:4, :4], a1, rtol=1e-14, atol=1e-12)
     np.testing.assert_allclose(a[:4, 4], b1[:, 0], rtol=1e-14, atol=1e-16)
@@ -75,14 +79,14 @@ def test_linearisation_equals_sheet_a1_b1(plant, linearised):
     np.testing.assert_array_equal(a[:4, 5], 0.0)
     np.testing.assert_array_equal(b[:, 1], 0.0)
     np.testing.assert_array_equal(b[:4, 0], 0.0)
-    # passive_matrices (used by other code) agrees with the sheet too
+    # passive_matrices (used by other code) agrees with the documented matrices too
     pa, pb = plant.passive_matrices()
     np.testing.assert_allclose(np.asarray(pa), a1, rtol=1e-14)
     np.testing.assert_allclose(np.asarray(pb), b1, rtol=1e-14)
 
 
 def test_passive_and_ideal_force_lq_eigenvalues():
-    a1, b1 = sheet_matrices(**TABLE1)
+    a1, b1 = documented_matrices(**TABLE1)
     eig_passive = np.linalg.eigvals(a1)
     print(f"\npassive A1 eigenvalues: {_sorted(eig_passive)}")
     _assert_eigs(
@@ -92,17 +96,18 @@ def test_passive_and_ideal_force_lq_eigenvalues():
     eig_lq = np.linalg.eigvals(a1 - np.outer(b1[:, 0], k))
     print(f"ideal-force LQ eigenvalues: {_sorted(eig_lq)}")
     _assert_eigs(eig_lq, [-16.47 + 34.07j, -16.47 - 34.07j, -23.37, -4.66], 0.01)
-    # F_d = +KX is the unstable sign (sheet section 1)
+    # F_d = +KX is the unstable sign
+    # (docs/models/quarter_car.md#1-quarter-car-dynamics-and-the-lq-outer-loop)
     eig_wrong = np.linalg.eigvals(a1 + np.outer(b1[:, 0], k))
     _assert_eigs(eig_wrong, [5.78 + 67.0j, 5.78 - 67.0j, 3.59 + 5.99j, 3.59 - 5.99j], 0.01)
 
 
 def test_full_linearisation_eigenvalues_without_and_with_leakage(plant, linearised):
-    sheet = [-9.95 + 172.5j, -9.95 - 172.5j, -0.611 + 20.0j, -0.611 - 20.0j, 0.0, -217.4]
+    expected = [-9.95 + 172.5j, -9.95 - 172.5j, -0.611 + 20.0j, -0.611 - 20.0j, 0.0, -217.4]
     a0, _ = jarc.QuarterCar(leakage_coefficient=0.0).linearize(jnp.zeros(6), jnp.zeros(3))
     eig0 = np.linalg.eigvals(np.asarray(a0))
     print(f"\n6-state eigenvalues, k2 = 0: {_sorted(eig0)}")
-    _assert_eigs(eig0, sheet, 0.06)
+    _assert_eigs(eig0, expected, 0.06)
     assert np.min(np.abs(eig0)) < 1e-9  # the pure integrator
 
     a, _ = linearised
@@ -121,10 +126,10 @@ def test_full_linearisation_eigenvalues_without_and_with_leakage(plant, linearis
 
 def test_passive_road_response_linear_model_vs_solve_ivp(plant):
     """Ramp road (road velocity step of 0.1 m/s at t = 0), passive car (F_a = 0, spool at 0):
-    `control.forced_response` of the sheet's (A1, B1[:, road velocity], I, 0) against
+    `control.forced_response` of the documented (A1, B1[:, road velocity], I, 0) against
     `solve_ivp` of the mechanical rows of `plant.numpy_vector_field`."""
     road_velocity = 0.1
-    a1, b1 = sheet_matrices(**TABLE1)
+    a1, b1 = documented_matrices(**TABLE1)
     sys = control.ss(a1, b1[:, 1:2], np.eye(4), np.zeros((4, 1)))
     t = np.linspace(0.0, 3.0, 3001)
     linear = control.forced_response(sys, T=t, U=np.full_like(t, road_velocity), X0=np.zeros(4))

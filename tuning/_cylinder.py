@@ -71,7 +71,8 @@ def cylinder_scenario(
     - For a trigger whose thresholds scale with the occupation (ET-ARC, C1), on a network that
       reports none (`ideal`, `ratecap:R`), the background occupation is a
       `jarc.ConstantOccupation` of `occupation` % (the parameter
-      `controller.occupation_schedule.level`); 80 % is the sheet's Exp. 2 background, the
+      `controller.occupation_schedule.level`); 80 % is the Exp. 2 background of
+      `docs/models/cylinder.md#29-limited-bandwidth-networks`, the
       one Table I's ET-ARC rows see under both networks. (`cylinder.make_scenario` gives ET-ARC
       over a `RateCap` no occupation, so 0 % and $\\epsilon_j = 0.1$.) Over `congestion` the
       network's own schedule stays: it also sets the drop probability.
@@ -137,12 +138,12 @@ def cylinder_training_uncertainty(
     - the true plant inside the ARC's bounds and the load force: `cylinder.default_uncertainty`
       (mass 60-90 kg, friction, bulk modulus 7.5e8-1.5e9 Pa, leakage, load mean -150 to 50 N
       and amplitude 0-40 N);
-    - the reference (`jarc.ReferenceFamily`): `reference.shape` the Exp. 1 S-curve, the Exp.
-      2 S-curve or the sinusoid with probabilities 1/4, 1/2, 1/4 (the paper's reference is
-      the one the held-out set scores); `reference.amplitude` 0.5-1.1 (travel 0.15-0.33 m);
-      `reference.speed` 0.6-1.0 (at most the paper's: Exp. 2 at amplitude 1.1 and speed 1
-      peaks at 0.275 m/s, inside the valve's 0.3 m/s; faster saturates the command at
-      +-10 V, the sheet's 17 mm regime); `reference.dwell` 0.3-2 (x the experiment's);
+    - the reference (`jarc.ReferenceFamily`): `reference.shape` the Exp. 1 S-curve, the Exp. 2
+      S-curve or the sinusoid with probabilities 1/4, 1/2, 1/4 (the paper's reference is the one the
+      held-out set scores); `reference.amplitude` 0.5-1.1 (travel 0.15-0.33 m); `reference.speed`
+      0.6-1.0 (at most the paper's: Exp. 2 at amplitude 1.1 and speed 1 peaks at 0.275 m/s, inside
+      the valve's 0.3 m/s; faster saturates the command at +-10 V, the 17 mm regime of
+      `docs/models/cylinder.md#03-the-valve-gain`); `reference.dwell` 0.3-2 (x the experiment's);
     - the occupation the trigger sees, for ET-ARC and C1 outside `congestion`:
       `controller.occupation_schedule.level` 20-95 % ($\\epsilon_j$ 0.2-0.95 by Eq. 37);
     - the rate cap of a `ratecap:R` network: `controller.network.max_rate` R +- 25 %.

@@ -188,17 +188,17 @@ class GainSpace(eqx.Module):
     def default_one_state(cls) -> "GainSpace":
         """The one-state ARC's robust-control gains of seed 1, in log coordinates:
 
-        - `p1` in [20, 2000] 1/s: the pole of the force-error dynamics $\\dot z = -p_1 z + ...$
-          (Eq. (3.7) of the sheet). Below 20 1/s (a 50 ms time constant) the force loop is
-          slower than the body mode's ~1.2 Hz and the LQ outer loop's demand is not tracked at
-          all; 2000 1/s is $p_1 T_s = 1$ at 2 kHz, the dead-beat limit of the sampled error
-          dynamics, beyond which the sampled law overshoots itself. What limits p1 inside
-          the box is the valve lag, and the constraints say where: measured on the default
-          uncertainty (32 members, 1 s), p1 = 800 1/s with eps = 1e6 passes the paper's
-          indicator test on the sine road (mean 2.29 N) and p1 = 1000 fails it (2.86 N); at
-          1500 1/s every design tried is unstable (sine-road indicator 89-650 N). (An earlier
-          bound of 600 1/s, the valve's $1/\\tau_{sv}$, was where a random search's best p1
-          sat: the bound, not the physics, chose it.) The paper's 140 1/s sits well inside.
+        - `p1` in [20, 2000] 1/s: the pole of the force-error dynamics $\\dot z = -p_1 z + ...$ (Eq.
+          (3.7), `docs/models/quarter_car.md#3-one-state-arc`). Below 20 1/s (a 50 ms time constant)
+          the force loop is slower than the body mode's ~1.2 Hz and the LQ outer loop's demand is
+          not tracked at all; 2000 1/s is $p_1 T_s = 1$ at 2 kHz, the dead-beat limit of the sampled
+          error dynamics, beyond which the sampled law overshoots itself. What limits p1 inside the
+          box is the valve lag, and the constraints say where: measured on the default uncertainty
+          (32 members, 1 s), p1 = 800 1/s with eps = 1e6 passes the paper's indicator test on the
+          sine road (mean 2.29 N) and p1 = 1000 fails it (2.86 N); at 1500 1/s every design tried is
+          unstable (sine-road indicator 89-650 N). (An earlier bound of 600 1/s, the valve's
+          $1/\\tau_{sv}$, was where a random search's best p1 sat: the bound, not the physics, chose
+          it.) The paper's 140 1/s sits well inside.
         - `eps11`, `eps12` in [1e3, 1e6] N^2/s: the robust term's $\\varepsilon$ of Eq. (3.8)
           (its gain is $h^2/(4\\varepsilon)$). Below 1e3 the robust gain is 15x the paper's
           15000 and chatters against the valve lag; above 1e6 (66x the paper's) the robust
@@ -217,12 +217,12 @@ class GainSpace(eqx.Module):
         - `one_state.p1`, `one_state.eps11`, `one_state.eps12`: the first backstepping step
           ($\\alpha_1$ is the one-state law), with the bounds and reasons of
           `default_one_state`: [20, 2000] 1/s ($p_1 T_s = 1$ at 2 kHz) and [1e3, 1e6] N^2/s.
-        - `p2` in [20, 2000] 1/s: the pole of $z_2 = u - \\alpha_1$ (sheet section 5). 2000 1/s
-          is $p_2 T_s = 1$ at 2 kHz, the dead-beat limit of the sampled $z_2$ dynamics, as for
-          $p_1$; 20 1/s (a 50 ms time constant) is ten times slower than the open valve's own
-          lag ($1/\\tau$ = 217 1/s): below it the second step asks the valve to follow
-          $\\alpha_1$ more slowly than it does unaided. The sheet's 400 1/s ($\\approx 2/\\tau$)
-          sits inside.
+        - `p2` in [20, 2000] 1/s: the pole of $z_2 = u - \\alpha_1$
+          (`docs/models/quarter_car.md#5-two-state-arc`). 2000 1/s is $p_2 T_s = 1$ at 2 kHz, the
+          dead-beat limit of the sampled $z_2$ dynamics, as for $p_1$; 20 1/s (a 50 ms time
+          constant) is ten times slower than the open valve's own lag ($1/\\tau$ = 217 1/s): below
+          it the second step asks the valve to follow $\\alpha_1$ more slowly than it does unaided.
+          The default 400 1/s ($\\approx 2/\\tau$) sits inside.
         - `delta` in [2e4, 1e8] N: the weight of $z_2$ in $V_2 = V_1 + \\frac{\\delta}{2}z_2^2$.
           Its cross term couples the two errors: $\\dot e_1 = -p_1e_1 + \\theta_1k_3z_2$,
           $\\dot z_2 = -p_2z_2 - (\\theta_1k_3/\\delta)e_1$, a mode at
@@ -233,13 +233,13 @@ class GainSpace(eqx.Module):
           $(\\theta_1k_3)^2/\\delta$ = 7.6e3 1/s^2 against $p_1p_2$ = 5.6e4 1/s^2 at the
           defaults: above, $\\delta$ no longer shapes the linear loop and acts only through the
           robust gain $\\delta h_2^2/(4\\varepsilon_2)$, which $\\varepsilon_2$ spans already.
-          The sheet's 1e6 N (a 139 Hz coupled mode) sits inside.
+          The default 1e6 N (a 139 Hz coupled mode) sits inside.
         - `eps2` in [1e3, 1e6] N^2/s: the second step's robust tolerance; its gain
           $\\delta h_2^2/(4\\varepsilon_2)$ goes as $1/\\varepsilon_2$. Measured on the sine road
-          (1 s, one member) it is 1430 1/s at the median with the sheet's 15000 (5-95 %:
+          (1 s, one member) it is 1430 1/s at the median with the default 15000 (5-95 %:
           550-5200 1/s), already near the sampled limit $1/T_s$ = 2000 1/s: 1e3 N^2/s makes it
           15 times that (chatter against the sampling), 1e6 N^2/s makes it ~20 1/s, negligible
-          against $p_2$ (the design is plain backstepping). The sheet's 15000 sits inside.
+          against $p_2$ (the design is plain backstepping). The default 15000 sits inside.
 
         `valve_time_constant` (the controller's $\\tau$, the plant's by default) is a model
         number, not a gain, and the LQ gain is left out as in `default_one_state`.
@@ -265,7 +265,8 @@ class GainSpace(eqx.Module):
         - `inner.p1` in [20, 1000] 1/s: as `default_one_state`'s p1, with the dead-beat limit
           $p_1 T_s = 1$ at the adaptation's 1 kHz.
         - `eta1`, `eta2` in [30, 3e4] 1/s^2: the rates of
-          $\\dot\\varepsilon = \\pm\\eta s_k^2$, $s_k = 2Ind_k - F_{offset}$ (sheet section 9).
+          $\\dot\\varepsilon = \\pm\\eta s_k^2$, $s_k = 2Ind_k - F_{offset}$
+          (`docs/models/quarter_car.md#9-epsilon-adaptation`).
           With $|s_k|$ = 10 N (Ind = 10 N rising, Ind = 0 falling, at the paper's offset) the
           rate $\\eta \\cdot$ 100 N^2 crosses the clip [15000, 100000] N^2/s in 85000 /
           ($100\\eta$) s: 28 s at 30 1/s^2, far longer than the 3 s runs of Figs. 12-15 (the
@@ -274,10 +275,10 @@ class GainSpace(eqx.Module):
           clip's edges. The paper's 1000 sits inside (0.85 s).
         - `force_offset` in [2, 40] N: the adaptation raises $\\varepsilon$ while
           $Ind > F_{offset}/2$. At 2 N that is 1 N, the sensor noise's own indicator (~0.8 N,
-          sheet section 7): below, the adaptation reads noise as instability and rides at
-          $\\varepsilon_{max}$. At 40 N it is 20 N, the study's instability threshold
-          (`QuarterCarSetup.unstable_threshold`): above, it waits until the run counts as unstable.
-          The paper's 10 N sits inside.
+          `docs/models/quarter_car.md#7-sensors-and-driver`): below, the adaptation reads noise as
+          instability and rides at $\\varepsilon_{max}$. At 40 N it is 20 N, the study's instability
+          threshold (`QuarterCarSetup.unstable_threshold`): above, it waits until the run counts as
+          unstable. The paper's 10 N sits inside.
         - `eps0` in [15000, 60000] N^2/s: the initial $\\varepsilon$. The adaptation clips
           $\\varepsilon$ to [`eps_min`, `eps_max`] = [15000, 100000] after the first sample (and
           `jarc.EpsilonAdaptationGains.validate` rejects an `eps0` outside it), so a lower start

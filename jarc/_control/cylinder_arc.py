@@ -2,7 +2,7 @@
 
 Chen et al., "Adaptive Robust Motion Control for Hydraulic Actuators With an Adjustable Event
 Trigger", IEEE TSMC 2025 (seed 2), Eqs. (9)-(25) and (33)-(37), with the typo fixes and the
-implementation choices of `seed2-model.md` section 2. SI units throughout.
+implementation choices of `docs/models/cylinder.md#2-control-law`. SI units throughout.
 
 The pure functions (`alpha2`, `alpha2_derivatives`, `valve_gain_branches`, `projected_update`,
 ...) are the math; `CylinderARC` arranges them into a sampled-data controller with explicit
@@ -35,7 +35,8 @@ NUM_PARAMETERS = 7
 
 #: $\Gamma$ as printed in the paper (Sec. IV-A), per entry of $\theta$.
 PAPER_GAMMA = (1e-11, 1e-2, 1e-2, 1e-8, 1e-7, 1e-3, 1e-3)
-#: The sheet's tamed $\Gamma$ (section 0.2): $\gamma_2 = \gamma_3 = 10^{-5}$, rest as printed.
+#: The tamed $\Gamma$ (`docs/models/cylinder.md#02-the-adaptation-rates`):
+#: $\gamma_2 = \gamma_3 = 10^{-5}$, rest as printed.
 TAMED_GAMMA = (1e-11, 1e-5, 1e-5, 1e-8, 1e-7, 1e-3, 1e-3)
 #: $\theta_{\min}$, $\theta_{\max}$ and $\hat\theta(0)$ of the paper (Sec. IV-A), with
 #: $\theta = [1/M, B_f/M, A_f/M, \bar F/M, \beta_e, \beta_e\bar D_1, \beta_e\bar D_2]$
@@ -73,7 +74,8 @@ class CylinderARCGains(eqx.Module):
       $\\hat\\theta(0)$, units `[1/kg, 1/s, m/s^2, m/s^2, Pa, Pa m^3/s, Pa m^3/s]`.
     - `sigma` (-), `m` (V): trigger design parameters of Eqs. (33)-(34).
     - `xi0` (-): $\\xi(0)$ of the Nussbaum gain, Eq. (35).
-    - `static_epsilon` (-): $\\bar\\epsilon$ of the static-threshold baseline C2 (sheet 2.7 [A]).
+    - `static_epsilon` (-): $\\bar\\epsilon$ of the static-threshold baseline C2 ([A],
+      `docs/models/cylinder.md#27-baselines`).
     - `eps1` (m^2/s^3), `eps2` (N^2/s), `delta1` (m/s^2), `delta2` (N/s), `young_d`,
       `young_d1`: $\\varepsilon_1, \\varepsilon_2, \\delta_1, \\delta_2, d, d_1$ of the full
       nonlinear robust terms, Eqs. (13), (17), (22), (27), (30); used only by
@@ -103,7 +105,8 @@ class CylinderARCGains(eqx.Module):
     @classmethod
     def exp1(cls, gamma: Literal["paper", "tamed"] = "paper", **overrides) -> "CylinderARCGains":
         """Experiment 1 (Sec. IV-A): $k_1 = K_2 = K_3 = 50$, $\\sigma = 0$, $m = 0.02$ V
-        (the sheet's [A] values for C1, whose $\\sigma$ and $m$ the paper omits)."""
+        ([A] values for C1, whose $\\sigma$ and $m$ the paper omits;
+        `docs/models/cylinder.md#27-baselines`)."""
         values = dict(k1=50.0, K2=50.0, K3=50.0, sigma=0.0, m=0.02, Gamma=_gamma(gamma))
         values.update(overrides)
         return cls(**values)
@@ -193,7 +196,7 @@ def _gamma(which: str):
 
 
 def tracking_errors(gains: CylinderARCGains, x1, x2, reference):
-    """Eq. (11) and the sheet's fix of "r̈" (section 2.1).
+    """Eq. (11) and the fix of "r̈" (`docs/models/cylinder.md#21-errors`).
 
     **Arguments:** `x1` position (m), `x2` velocity (m/s), `reference = (xd, xd1, xd2, ...)`.
 
@@ -283,14 +286,16 @@ def alpha2_derivatives(
     friction_sharpness: ScalarLike = 1000.0,
 ) -> dict[str, Array]:
     """The partial derivatives of $\\alpha_2$ and the calculable part of its rate, Eq. (21),
-    by forward- and reverse-mode autodiff of `alpha2` (sheet section 2.3).
+    by forward- and reverse-mode autodiff of `alpha2`
+    (`docs/models/cylinder.md#23-partial-derivatives`).
 
     Time enters $\\alpha_2$ only through the reference, so $\\partial\\alpha_2/\\partial t$ is the
     directional derivative along $(\\dot x_d, \\ddot x_d, x_d^{(3)})$, and
     $\\dot\\alpha_{2c} = \\partial_{x_1}\\alpha_2\\,x_2
     + \\partial_{x_2}\\alpha_2\\,\\hat{\\dot x}_2 + \\partial_t\\alpha_2$ is one `jax.jvp` with
     $\\hat\\theta$ held constant, where $\\hat{\\dot x}_2 = \\hat\\theta_1x_3 - \\hat\\theta_2x_2
-    - \\hat\\theta_3S(x_2) + \\hat\\theta_4$ (the estimate, sheet typo fix).
+    - \\hat\\theta_3S(x_2) + \\hat\\theta_4$ (the estimate, a typo fix:
+    `docs/models/cylinder.md#05-typos-in-the-paper`).
 
     **Arguments:** `x1` (m), `x2` (m/s), `x3` load force (N), `theta_hat` (7,),
     `reference = (xd, xd1, xd2, xd3)`.
@@ -357,7 +362,8 @@ def valve_gain_branches(model: SingleRodCylinder, x1, p1, p2, floor_fraction: Sc
 
 
 def project_rate(theta_hat, rate, theta_min, theta_max):
-    """The discontinuous projection of Eq. (9) (sheet-fixed cases): entry $i$ of `rate` is
+    """The discontinuous projection of Eq. (9) (cases fixed as in
+    `docs/models/cylinder.md#05-typos-in-the-paper`): entry $i$ of `rate` is
     zeroed where $\\hat\\theta_i \\ge \\theta_{i,\\max}$ and the rate is $> 0$, or
     $\\hat\\theta_i \\le \\theta_{i,\\min}$ and the rate is $< 0$."""
     blocked = ((theta_hat >= theta_max) & (rate > 0)) | ((theta_hat <= theta_min) & (rate < 0))
@@ -403,7 +409,8 @@ class _ARCTerms(eqx.Module):
 
 class CylinderARC(AbstractController):
     """Sampled-data ARC motion controller of the single-rod cylinder, time- or
-    event-triggered (Chen et al. 2025, Eqs. (9)-(25), (33)-(37); sheet section 2).
+    event-triggered (Chen et al. 2025, Eqs. (9)-(25), (33)-(37);
+    `docs/models/cylinder.md#2-control-law`).
 
     At each sample $t_k = kT_s$:
 
@@ -515,7 +522,7 @@ class CylinderARC(AbstractController):
         phi2 = regressor_phi2(alpha2a, x2, shape)
         phi3 = jnp.stack(
             [
-                (gains.w2 / gains.w3) * z2 - dalpha2_dx2 * x3,  # z2, not z3 (sheet fix)
+                (gains.w2 / gains.w3) * z2 - dalpha2_dx2 * x3,  # z2, not z3 (Eq. 24's typo)
                 dalpha2_dx2 * x2,
                 dalpha2_dx2 * shape,
                 -dalpha2_dx2,

@@ -28,10 +28,10 @@ class DesiredForceFilter(eqx.Module):
     """Second-order low-pass $F_d' = \\omega_f^2/(s^2 + 2\\zeta\\omega_f s + \\omega_f^2)\\,F_d$,
     discretised by exact ZOH at the controller rate.
 
-    The paper (seed 1, Section 3.1) tracks "a filtered $F_d$" without giving the filter; the sheet
-    (section 3) proposes 30 Hz and $\\zeta = 1/\\sqrt 2$, which pass the 5 Hz road content and
-    remove the 70-150 Hz band from $\\dot F_d'$. Its state is $[F_d', \\dot F_d']$;
-    `outputs` also gives $\\ddot F_d'$ (needed by the two-state ARC).
+    The paper (seed 1, Section 3.1) tracks "a filtered $F_d$" without giving the filter; jarc takes
+    (`docs/models/quarter_car.md#3-one-state-arc`) 30 Hz and $\\zeta = 1/\\sqrt 2$, which pass the
+    5 Hz road content and remove the 70-150 Hz band from $\\dot F_d'$. Its state is
+    $[F_d', \\dot F_d']$; `outputs` also gives $\\ddot F_d'$ (needed by the two-state ARC).
 
     The corner and damping are traced arguments, so a gain pytree can tune them.
     """
@@ -68,8 +68,9 @@ class DesiredForceFilter(eqx.Module):
 def design_bandpass(low: float, high: float, sample_rate: float, order: int = 2) -> np.ndarray:
     """Butterworth band-pass coefficients as second-order sections (`scipy.signal.butter`).
 
-    `order` follows scipy/MATLAB: `order=2` gives a 4-pole band-pass, the sheet's reading of the
-    paper's "2nd order band-pass Butterworth" (seed 1, Section 4.4, Fig. 11).
+    `order` follows scipy/MATLAB: `order=2` gives a 4-pole band-pass, jarc's reading of the
+    paper's "2nd order band-pass Butterworth" (seed 1, Section 4.4, Fig. 11;
+    `docs/models/quarter_car.md#8-instability-indicator`).
     """
     check_positive("bandpass low", low, "Hz")
     check_positive("bandpass high", high, "Hz")

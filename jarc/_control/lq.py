@@ -12,7 +12,8 @@ PAPER_LQ_GAIN = (4.6e4, -1.1e3, -2.5e3, 3e3)
 
 def lq_force_demand(gain: Float[Array, " 4"], x: Float[Array, " 4"]):
     """$F_d = -KX$, N. With the paper's $K$ the ideal-force loop has poles
-    $-16.47 \\pm 34.07j$, $-23.37$, $-4.66$ (sheet section 1)."""
+    $-16.47 \\pm 34.07j$, $-23.37$, $-4.66$
+    (`docs/models/quarter_car.md#1-quarter-car-dynamics-and-the-lq-outer-loop`)."""
     return -jnp.dot(gain, x)
 
 

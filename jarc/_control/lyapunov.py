@@ -17,7 +17,8 @@ def error_system_matrix(
 ) -> tuple[Float[Array, "2 2"], Float[Array, ""]]:
     """The linearised $(e_1, z_2)$ error system of the one-state ARC with the valve lag.
 
-    Assumptions (sheet section 4; each is ours, the paper's Eqs. 3.10-3.12 are lost):
+    Assumptions (each is ours, the paper's Eqs. 3.10-3.12 are lost;
+    `docs/models/quarter_car.md#4-servo-valve-dynamics-in-the-error-system`):
 
     - no model error: $\\theta_1 = \\hat\\theta_1$ (`gains.theta1_hat0`), $k_1, k_2, k_3$ those of
       `model`, $d = 0$, and $f \\approx 0$ in Eq. (4.3);
@@ -59,11 +60,11 @@ def lyapunov_rate_grid(
 ):
     """$\\dot V(e_1, z_2)$ of Eqs. (4.4)-(4.5) of seed 1 on an `n` x `n` grid (Figs. 4-6).
 
-    $V = p_{11}e_1^2 + p_{22}z_2^2 + 2p_{12}e_1z_2$ (Eq. 4.4) with $P$ solving
-    $A^TP + PA = -Q$ for the linearisation $A$ of `error_system_matrix` (see there for every
-    assumption), $Q = \\mathrm{diag}$(`state_weights`) (default (1, 1e6): 10 N of $e_1$ weighs
-    as 0.01 N^0.5 of $z_2$, as for $\\delta$ in the two-state ARC). $\\dot V$ is the right side
-    of Eq. (4.5) as rebuilt in sheet section 4:
+    $V = p_{11}e_1^2 + p_{22}z_2^2 + 2p_{12}e_1z_2$ (Eq. 4.4) with $P$ solving $A^TP + PA = -Q$ for
+    the linearisation $A$ of `error_system_matrix` (see there for every assumption),
+    $Q = \\mathrm{diag}$(`state_weights`) (default (1, 1e6): 10 N of $e_1$ weighs as 0.01 N^0.5 of
+    $z_2$, as for $\\delta$ in the two-state ARC). $\\dot V$ is the right side of Eq. (4.5) as
+    `docs/models/quarter_car.md#4-servo-valve-dynamics-in-the-error-system` rebuilds it:
 
     $\\dot V = 2p_{11}[-p_1e_1^2 + \\varepsilon_{11} + \\varepsilon_{12} + b\\,e_1z_2]
     + 2p_{22}z_2\\dot z_2 + 2p_{12}(\\dot e_1z_2 + e_1\\dot z_2)$,

@@ -3,9 +3,10 @@
 Chen et al. 2025, Eq. (36): the actuator applies $\\mu(t_j)$ of the last *delivered* packet and
 holds it until the next one arrives. `NetworkedController` wraps a `CylinderARC` (whose trigger
 decides *when* to send, Eq. (33)) and an `AbstractNetwork` (which decides *whether* a sent packet
-arrives, sheet section 2.9) into one `AbstractController`, so the engine runs the whole
-controller-network-actuator chain inside its `lax.scan`. `network_summary` turns the recorded
-flags into per-rollout counts and inter-event statistics (Theorem 1: no Zeno behaviour).
+arrives, `docs/models/cylinder.md#29-limited-bandwidth-networks`) into one `AbstractController`, so
+the engine runs the whole controller-network-actuator chain inside its `lax.scan`. `network_summary`
+turns the recorded flags into per-rollout counts and inter-event statistics (Theorem 1: no Zeno
+behaviour).
 """
 
 import equinox as eqx
@@ -50,7 +51,7 @@ class NetworkedController(AbstractController):
        `network.transmit(state, send, t_k, key_k)` with the engine's per-sample key;
     3. the actuator takes the packet's value if it was delivered, else holds (Eq. 36).
 
-    Without an acknowledgement (`ack=False`, the sheet's default [A]) the trigger (33)
+    Without an acknowledgement (`ack=False`, the default [A]) the trigger (33)
     compares $\\mu$ with the last *sent* value, which after a drop differs from what the
     valve holds; with `ack=True` it compares with the actuator's held value
     (`actuator_command=` of `CylinderARC.step`), so a lost packet is resent at the next

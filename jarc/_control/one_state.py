@@ -23,7 +23,8 @@ class ARCGains(eqx.Module):
 
     Defaults are the paper's (seed 1, Section 3.1): $\\varepsilon_{11} = \\varepsilon_{12} =
     15000$ N^2/s, $p_1 = 140$ 1/s, $K$ = [4.6e4, -1.1e3, -2.5e3, 3e3]; the desired-force filter
-    (30 Hz, $\\zeta = 1/\\sqrt2$) is the sheet's choice (the paper gives none). $\\hat\\theta_1(0)$
+    (30 Hz, $\\zeta = 1/\\sqrt2$) is jarc's choice (the paper gives none;
+    `docs/models/quarter_car.md#3-one-state-arc`). $\\hat\\theta_1(0)$
     defaults to $0.95\\,\\theta_1$ of the default plant and the adaptation rate to 0 ("we will not
     activate the adaptation of $\\theta$").
     """
@@ -59,8 +60,9 @@ def valve_current(flow_command, measured_force, servo_valve_gain, supply_pressur
     """Eq. (3.9): $i_{sv} = (u_d/K_{sv})/\\sqrt{P_s - \\mathrm{sgn}(u_d)F_a/A_p}$, A.
 
     $\\mathrm{sgn}(x_{sp})$ is replaced by $\\mathrm{sgn}(u_d)$ (they agree since
-    $\\mathrm{sgn}\\,u = \\mathrm{sgn}\\,x_{sp}$) and the root is floored at $0.01P_s$ (sheet
-    section 2.4) so the current stays finite as the load pressure nears the supply.
+    $\\mathrm{sgn}\\,u = \\mathrm{sgn}\\,x_{sp}$) and the root is floored at $0.01P_s$
+    (`docs/models/quarter_car.md#24-valve-current`) so the current stays finite as the load pressure
+    nears the supply.
     """
     drop = supply_pressure - jnp.sign(flow_command) * measured_force / piston_area
     return flow_command / (servo_valve_gain * safe_sqrt(jnp.maximum(drop, 0.01 * supply_pressure)))
@@ -130,7 +132,8 @@ class ForceModel(eqx.Module):
 def one_state_arc_law(
     model: ForceModel, gains, theta1_hat, force, rel_velocity, fd, fd_rate, eps11, eps12
 ):
-    """Eqs. (3.3)-(3.6) as rebuilt (sheet section 3): $u_d = u_{1a} + u_{1s}$, N^0.5.
+    """Eqs. (3.3)-(3.6) as rebuilt in `docs/models/quarter_car.md#3-one-state-arc`:
+    $u_d = u_{1a} + u_{1s}$, N^0.5.
 
     - $e_1 = F_a - F_d'$,  $\\phi_1 = (\\dot F_d' - p_1e_1)/\\hat\\theta_1$
     - $u_{1a} = [k_1v + k_2F_a]/k_3 + \\phi_1/k_3$  (Eq. 3.4)
@@ -179,10 +182,10 @@ class OneStateARCState(eqx.Module):
 class OneStateARC(AbstractController):
     """LQ outer loop + one-state ARC force tracking (seed 1, Section 3.1).
 
-    Per sample, in the sheet's order (section 7): measured $X$ and $F_a$ -> $F_d = -KX$ ->
-    $F_d'$, $\\dot F_d'$ from the filter state -> $u_d$ (Eqs. 3.3-3.6) -> $i_{sv}$ (Eq. 3.9) ->
-    filter and $\\hat\\theta_1$ updates. The driver (`jarc.CurrentDriver`) then saturates at
-    30 mA. Measurement: `[x_w - x_r, dx_w/dt, x_c - x_w, dx_c/dt, F_a]`; state:
+    Per sample, in the order of `docs/models/quarter_car.md#7-sensors-and-driver`: measured $X$ and
+    $F_a$ -> $F_d = -KX$ -> $F_d'$, $\\dot F_d'$ from the filter state -> $u_d$ (Eqs. 3.3-3.6) ->
+    $i_{sv}$ (Eq. 3.9) -> filter and $\\hat\\theta_1$ updates. The driver (`jarc.CurrentDriver`)
+    then saturates at 30 mA. Measurement: `[x_w - x_r, dx_w/dt, x_c - x_w, dx_c/dt, F_a]`; state:
     `jarc.OneStateARCState`.
 
     Build with `OneStateARC.from_plant(plant, sample_rate=2000.0)`.

@@ -53,8 +53,8 @@ class ValveCancellation(AbstractController):
     $C$ is discretised by Tustin at the controller rate (first-order section, zero initial
     state: the loop starts at rest). `placement`:
 
-    - `"current"` (default, sheet section 6): filter the inner controller's current command
-      (after Eq. 3.9, before the driver's 30 mA saturation).
+    - `"current"` (default, `docs/models/quarter_car.md#6-servo-valve-cancellation`): filter the
+      inner controller's current command (after Eq. 3.9, before the driver's 30 mA saturation).
     - `"flow"`: filter the inner ARC's flow command $u_d$ (signal `flow_command`) and redo
       Eq. (3.9) from it with the measured force; the inner must be a one- or two-state ARC.
 
@@ -122,7 +122,8 @@ class ValveCancellation(AbstractController):
 
 
 class EpsilonAdaptationGains(eqx.Module):
-    """Gains of the epsilon adaptation (seed 1, Section 4.4; law of sheet section 9).
+    """Gains of the epsilon adaptation (seed 1, Section 4.4; the law of
+    `docs/models/quarter_car.md#9-epsilon-adaptation`).
 
     - `inner`: the wrapped controller's gains, `jarc.ARCGains` or `jarc.TwoStateARCGains`. The
       adaptation drives their $\\varepsilon_{11}$, $\\varepsilon_{12}$ (`eps11`, `eps12`, or
@@ -209,16 +210,16 @@ class EpsilonAdaptation(AbstractController):
     """Epsilon adaptation (seed 1, Section 4.4): raise $\\varepsilon$ when the online
     instability indicator sees the onset of vibration, lower it slowly otherwise.
 
-    Every sample $k$ (sheet sections 7-9): run the inner controller with
-    $\\varepsilon_{11} = \\varepsilon_{12} = \\varepsilon_k$; band-pass its $e_1$ (Butterworth
+    Every sample $k$ (`docs/models/quarter_car.md#9-epsilon-adaptation`): run the inner controller
+    with $\\varepsilon_{11} = \\varepsilon_{12} = \\varepsilon_k$; band-pass its $e_1$ (Butterworth
     `band`, `order` in scipy's convention, at the controller rate; `sos_step`); $Ind_k$ = the
-    population std of the last `window` band-passed samples (ring buffer; fewer while it fills,
-    as `jarc.instability_indicator`); $s_k = 2Ind_k - F_{offset}$,
-    $\\dot\\varepsilon = +\\eta_1s_k^2$ if $s_k > 0$ else $-\\eta_2s_k^2$,
-    $\\varepsilon_{k+1} = \\mathrm{clip}(\\varepsilon_k + T_s\\dot\\varepsilon,
-    \\varepsilon_{min}, \\varepsilon_{max})$.
+    population std of the last `window` band-passed samples (ring buffer; fewer while it fills, as
+    `jarc.instability_indicator`); $s_k = 2Ind_k - F_{offset}$, $\\dot\\varepsilon = +\\eta_1s_k^2$
+    if $s_k > 0$ else $-\\eta_2s_k^2$, $\\varepsilon_{k+1} = \\mathrm{clip}(\\varepsilon_k +
+    T_s\\dot\\varepsilon, \\varepsilon_{min}, \\varepsilon_{max})$.
 
-    The law itself was lost in the paper's text; this is the sheet's proposal (section 9, tag (c)).
+    The law itself was lost in the paper's text; this is jarc's reconstruction
+    (`docs/models/quarter_car.md#9-epsilon-adaptation`).
     Signals add `epsilon` ($\\varepsilon_k$ used at sample $k$) and `indicator` ($Ind_k$);
     state: `jarc.EpsilonAdaptationState`.
 

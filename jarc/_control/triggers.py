@@ -1,8 +1,10 @@
 """Event triggers of the cylinder ARC: when a new valve command is sent (seed 2).
 
 Chen et al., "Adaptive Robust Motion Control for Hydraulic Actuators With an Adjustable Event
-Trigger", IEEE TSMC 2025, Eqs. (33)-(37), with the sheet's choices (`seed2-model.md` 2.4,
-2.6, 2.7). SI units: commands in V, valve gains $g$ in m^2/(s V), flows $g\\alpha_3$ in m^2/s.
+Trigger", IEEE TSMC 2025, Eqs. (33)-(37), with the choices of
+`docs/models/cylinder.md#24-valve-command-and-the-sign-of-g`,
+`docs/models/cylinder.md#26-event-trigger` and `docs/models/cylinder.md#27-baselines`.
+SI units: commands in V, valve gains $g$ in m^2/(s V), flows $g\\alpha_3$ in m^2/s.
 
 A trigger turns the controller's valve demand at one sample ($g\\alpha_{3a}$, $g\\alpha_{3s}$,
 $z_3$ and both branches of $g$, a `ValveDemand`) into the command law $\\mu$ and the decision to
@@ -50,7 +52,7 @@ if TYPE_CHECKING:
     from .cylinder_arc import CylinderARCGains
 
 
-# --- the trigger math (Eqs. 33-37, sheet 2.4) ------------------------------------------------
+# --- the trigger math (Eqs. 33-37, `docs/models/cylinder.md#26-event-trigger`) ----------------
 
 
 def nussbaum(xi):
@@ -81,7 +83,8 @@ def event_triggered(held_command, mu, sigma_j, m_j) -> Array:
 
 
 def resolve_valve_branch(bracket, offset, g_plus, g_minus):
-    """Resolve the sign of $g$, which depends on the sign of the command (sheet 2.4 [A]).
+    """Resolve the sign of $g$, which depends on the sign of the command ([A],
+    `docs/models/cylinder.md#24-valve-command-and-the-sign-of-g`).
 
     The command is $u(s) = $ `bracket` $/g_s$ $-$ `offset` for the branch $s = \\pm$. The
     branch $s$ is consistent when $\\mathrm{sign}(u(s)) = s$ (with $u = 0$ counted as $+$,
@@ -278,7 +281,9 @@ class AbstractTrigger(eqx.Module):
 class TimeTrigger(AbstractTrigger):
     """Send every sample: the continuous ARC $u = \\alpha_{3a} + \\alpha_{3s}$ (Yao 2000), with
     the sign of $g$ resolved exactly, $u = D/g_{\\mathrm{sign}(D)}$ for
-    $D = g\\alpha_{3a} + g\\alpha_{3s}$ (sheet 2.4). Neither $\\epsilon$ nor $\\xi$ changes."""
+    $D = g\\alpha_{3a} + g\\alpha_{3s}$
+    (`docs/models/cylinder.md#24-valve-command-and-the-sign-of-g`). Neither $\\epsilon$ nor $\\xi$
+    changes."""
 
     def init(self, gains: "CylinderARCGains") -> TriggerState:
         return _initial_state(gains)
@@ -323,7 +328,8 @@ def _threshold_decision(
 ):
     """Eqs. (33), (34), (36), (37) for a given $N(\\xi)$ and $\\sigma$: $\\mu$ at the latched
     $\\epsilon$ decides, an event latches `fresh`, and $\\mu$ is re-evaluated with it. The
-    branch of $g$ is resolved with the offset $\\mathrm{sign}(z_3)m_j$ (sheet 2.4).
+    branch of $g$ is resolved with the offset $\\mathrm{sign}(z_3)m_j$
+    (`docs/models/cylinder.md#24-valve-command-and-the-sign-of-g`).
     **Returns:** `(decision, sent, held)`."""
     first = state.num_transmissions == 0
     compared = _compared_command(state, acknowledged)
@@ -371,7 +377,7 @@ class AbsoluteThresholdTrigger(AbstractTrigger):
       with $\\sigma = 0$, $N = -1$: $\\epsilon_j$ of Eq. (37) is latched from the occupation at
       each event, $m_j = \\epsilon_jm$.
     - C2 (`occupation_scaled=False`, `AbsoluteThresholdTrigger.c2()`): the "fixed threshold"
-      of ref. [11] as the sheet defines it (2.7 [A]): $\\epsilon \\equiv$
+      of ref. [11] as `docs/models/cylinder.md#27-baselines` defines it ([A]): $\\epsilon \\equiv$
       `gains.static_epsilon`, so $m_j = \\bar\\epsilon m$ whatever the occupation.
 
     **Fields:**

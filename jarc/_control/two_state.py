@@ -1,4 +1,5 @@
-"""Two-state ARC: backstepping through the servo valve (seed 1, Section 4.2; sheet section 5)."""
+"""Two-state ARC: backstepping through the servo valve (seed 1, Section 4.2;
+`docs/models/quarter_car.md#5-two-state-arc`)."""
 
 import equinox as eqx
 import jax
@@ -27,8 +28,8 @@ class TwoStateARCGains(eqx.Module):
     - `valve_time_constant` (s): the controller's $\\tau$; default the plant's 0.0046 s.
 
     The paper gives none of the second-step numbers ("the full form of the solution will be
-    omitted"); the defaults are the sheet's (section 5), to be tuned (Fig. 16 picked the best
-    design per sampling rate).
+    omitted"); the defaults are jarc's (`docs/models/quarter_car.md#5-two-state-arc`), to be tuned
+    (Fig. 16 picked the best design per sampling rate).
     """
 
     one_state: ARCGains = eqx.field(default_factory=ARCGains)
@@ -83,7 +84,7 @@ class TwoStateModel(eqx.Module):
 
     def relative_acceleration(self, x, force):
         """$\\hat{\\dot v} = \\ddot x_c - \\ddot x_w$ from the model's Eqs. (2.1)-(2.2) with
-        $\\dot x_r = 0$ (sheet section 5), m/s^2."""
+        $\\dot x_r = 0$ (`docs/models/quarter_car.md#5-two-state-arc`), m/s^2."""
         y = jnp.concatenate([x, jnp.stack([force, 0.0 * force])])
         dy = self.mechanics.vector_field(0.0, y, jnp.zeros(3))
         return dy[3] - dy[1]
@@ -125,7 +126,7 @@ class TwoStateARCState(eqx.Module):
 class TwoStateARC(AbstractController):
     """LQ outer loop + two-state ARC (seed 1, Section 4.2), designed by backstepping through
     the servo valve $\\tau\\dot x_{sp} = -x_{sp} + K_{sv}i_{sv}$ (Eq. 4.2). The paper omits the
-    law; this is the sheet's derivation (section 5, tag (c)).
+    law; this derivation is jarc's (`docs/models/quarter_car.md#5-two-state-arc`).
 
     - Step 1: $\\alpha_1(F_a, v, F_d', \\dot F_d', \\hat\\theta_1)$ = the one-state law
       (Eqs. 3.3-3.6), $z_2 = u - \\alpha_1$.

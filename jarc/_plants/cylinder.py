@@ -35,13 +35,14 @@ def smooth_sign(velocity, sharpness: ScalarLike = 1000.0):
 
 
 def smooth_sign_derivative(velocity, sharpness: ScalarLike = 1000.0):
-    """$S'(v) = (2k/\\pi) / (1 + (k v)^2)$, in s/m (the closed form of sheet section 2.3)."""
+    """$S'(v) = (2k/\\pi) / (1 + (k v)^2)$, in s/m (the closed form of
+    `docs/models/cylinder.md#23-partial-derivatives`)."""
     return (2.0 * sharpness / jnp.pi) / (1.0 + (sharpness * velocity) ** 2)
 
 
 class SingleRodCylinder(AbstractPlant):
-    """Single-rod hydraulic cylinder with a four-way critical-centre valve, Eqs. (1)-(5) and
-    (7) of Chen et al. (IEEE TSMC 2025), with the parameter sheet `seed2-model.md` section 1.
+    """Single-rod hydraulic cylinder with a four-way critical-centre valve, Eqs. (1)-(5) and (7) of
+    Chen et al. (IEEE TSMC 2025); the model and its parameters: `docs/models/cylinder.md#1-plant`.
 
     - load, Eq. (1): $M\\dot v = A_1P_1 - A_2P_2 - B_f v - A_f S(v) + F(t)$
     - chambers, Eqs. (2)-(3): $\\dot P_1 = \\beta_e/V_1(x)\\,(-A_1 v + Q_1 + D_1)$,
@@ -54,19 +55,20 @@ class SingleRodCylinder(AbstractPlant):
       safe (`safe_sqrt`), so the plant has finite derivatives at $u = 0$ and where a pressure
       reaches $P_r$ or $P_s$.
 
-    State (SI): `[x, v, P1, P2]` (load position m, with $x = 0$ at mid-stroke; velocity m/s;
-    chamber pressures Pa). With `valve_lag=True` a fifth entry, the lagged valve command
-    (V), follows $\\tau_v\\dot u_s = \\mathrm{sat}(u) - u_s$ (sheet section 1.4, an [A]
-    robustness case; the paper omits valve dynamics). `state_names` reflects the choice.
+    State (SI): `[x, v, P1, P2]` (load position m, with $x = 0$ at mid-stroke; velocity m/s; chamber
+    pressures Pa). With `valve_lag=True` a fifth entry, the lagged valve command (V), follows
+    $\\tau_v\\dot u_s = \\mathrm{sat}(u) - u_s$ (an [A] robustness case, the paper omits valve
+    dynamics: `docs/models/cylinder.md#14-numerics-and-the-valve-lag`). `state_names` reflects the
+    choice.
 
     Input: `[valve_command, external_force]` (V, N). The command is hard-saturated to
     $\\pm$`command_limit` inside the plant, so any input is safe.
 
-    Defaults are the nominal sheet values (section 1.2): bore 40 mm, rod 25 mm, stroke 0.5 m,
-    $P_s = 4$ MPa, $P_r = 0$, $M = 70$ kg, $B_f = 50$ N s/m, $A_f = 98$ N,
+    Defaults are the nominal values (`docs/models/cylinder.md#12-parameters`): bore 40 mm, rod
+    25 mm, stroke 0.5 m, $P_s = 4$ MPa, $P_r = 0$, $M = 70$ kg, $B_f = 50$ N s/m, $A_f = 98$ N,
     $\\beta_e = 10^9$ Pa, $V_{01} = 4.14\\times10^{-4}$ m^3, $V_{02} = 2.91\\times10^{-4}$ m^3,
     $k_qk_v = 2.7\\times10^{-8}$ m^3/(s V Pa^0.5) per edge, no leakage.
-    `SingleRodCylinder.true_plant()` gives the sheet's mismatched "true" plant.
+    `SingleRodCylinder.true_plant()` gives the mismatched "true" plant.
 
     Outside the stroke the chamber volumes are floored at 1 % of the dead volumes, only to
     keep a diverging run finite; `envelope_ok` flags such runs long before.
@@ -381,8 +383,8 @@ class SingleRodCylinder(AbstractPlant):
 
     # --- helpers ----------------------------------------------------------------------------
     def equilibrium_state(self, position: ScalarLike = 0.0, external_force: ScalarLike = 0.0):
-        """The sheet's initial state (section 1.2): at rest at `position` (m), with
-        $A_1P_1 - A_2P_2 = -F$ (load force balancing the external force `external_force`, N)
+        """The initial state of `docs/models/cylinder.md#12-parameters`: at rest at `position` (m),
+        with $A_1P_1 - A_2P_2 = -F$ (load force balancing the external force `external_force`, N)
         and equal valve drops $P_s - P_1 = P_2 - P_r$. With $P_r = 0$ and $F = 0$ this is
         $P_1 = P_sA_2/(A_1+A_2)$, $P_2 = P_sA_1/(A_1+A_2)$. The lag state, if any, is 0 V.
 
@@ -399,18 +401,18 @@ class SingleRodCylinder(AbstractPlant):
         return jnp.stack([jnp.asarray(e, dtype=float) for e in entries])
 
     def hydraulic_natural_frequency(self, position: ScalarLike = 0.0) -> Array:
-        """$\\omega_h = \\sqrt{\\beta_e(A_1^2/V_1 + A_2^2/V_2)/M}$ at `position`, rad/s
-        (sheet section 1.3: 288 rad/s, 46 Hz, at mid-stroke with the defaults)."""
+        """$\\omega_h = \\sqrt{\\beta_e(A_1^2/V_1 + A_2^2/V_2)/M}$ at `position`, rad/s (288 rad/s,
+        46 Hz, at mid-stroke with the defaults; `docs/models/cylinder.md#13-derived-quantities`)."""
         v1, v2 = self.chamber_volumes(position)
         stiffness = self.bulk_modulus * (self.piston_area**2 / v1 + self.annulus_area**2 / v2)
         return jnp.sqrt(stiffness / self.mass)
 
     @classmethod
     def true_plant(cls, **overrides) -> "SingleRodCylinder":
-        """The sheet's mismatched "true" plant (section 1.2, [A]): $M = 75$ kg,
+        """The mismatched "true" plant (`docs/models/cylinder.md#12-parameters`, [A]): $M = 75$ kg,
         $B_f = 150$ N s/m, $A_f = 60$ N, $\\beta_e = 8\\times10^8$ Pa,
         $D_1 = D_2 = 3\\times10^{-8}$ m^3/s with a 10 % ripple at 1 Hz (ripple frequency [A],
-        the sheet gives none). Feed `jarc.LoadForce()` as the external force input.
+        ours). Feed `jarc.LoadForce()` as the external force input.
         Keyword `overrides` replace any field.
         """
         values = dict(

@@ -18,15 +18,15 @@ PSI = 6894.757293168361  # Pa per psi
 class QuarterCar(AbstractPlant):
     """Quarter car with a single-stage servo valve and a double-acting cylinder.
 
-    Equations (Chantranuwathana & Peng, seed 1; rebuilt in `seed1-equations.md`):
+    Equations (Chantranuwathana & Peng, seed 1; `docs/models/quarter_car.md#2-actuator`):
 
     - body, Eq. (2.1): $m_s \\ddot x_c = k_s(x_w - x_c) + c_s(\\dot x_w - \\dot x_c) + F_a$
     - wheel, Eq. (2.2): $m_{us}\\ddot x_w = -k_s(x_w - x_c) - c_s(\\dot x_w - \\dot x_c)
       - k_{us}(x_w - x_r) - c_{us}(\\dot x_w - \\dot x_r) - F_a$
     - servo valve, Eq. (2.4)/(4.2): $\\tau \\dot x_{sp} = -x_{sp} + K_{sv} i_{sv}$
     - force, Eq. (3.1): $\\dot F_a = \\theta_1[-k_1(\\dot x_c - \\dot x_w) - k_2F_a + k_3 u] + d$
-      with $\\theta_1 = \\beta/V$, $k_1 = 2A_p^2$, $k_3 = 2A_pK_{xd}$, $k_2$ the leakage
-      coefficient (sheet section 2.3), and the valve flow variable of Eq. (3.2)
+      with $\\theta_1 = \\beta/V$, $k_1 = 2A_p^2$, $k_3 = 2A_pK_{xd}$, $k_2$ the leakage coefficient
+      (`docs/models/quarter_car.md#23-leakage`), and the valve flow variable of Eq. (3.2)
       $u = x_{sp}\\sqrt{\\max(P_s - \\mathrm{sgn}(x_{sp})F_a/A_p, 0)}$.
 
     State (SI): `[x_w - x_r, dx_w/dt, x_c - x_w, dx_c/dt, F_a, x_sp]`
@@ -37,9 +37,11 @@ class QuarterCar(AbstractPlant):
     m/s). Road displacement does not enter the dynamics (the state is relative to the road)
     but is part of the contract so that a user's road model plugs in unchanged.
 
-    Defaults are Table 1 of the paper. Two sheet corrections: the chamber volume is in m^3
-    (the Table prints m^2), and the leakage $k_2 = V/\\beta$ (so $\\theta_1 k_2 = 1$ 1/s,
-    after Alleyne & Hedrick 1995) since the paper gives no value; pass 0 to remove it.
+    Defaults are Table 1 of the paper (`docs/models/quarter_car.md#0-symbols-units-and-parameters`),
+    with two corrections (`docs/models/quarter_car.md#11-table-1-and-the-road-amplitude`): the
+    chamber volume is in m^3 (the Table prints m^2), and the leakage $k_2 = V/\\beta$ (so
+    $\\theta_1 k_2 = 1$ 1/s, after Alleyne & Hedrick 1995) since the paper gives no value; pass 0 to
+    remove it.
     """
 
     sprung_mass: ScalarLike = leaf(243.0)  # kg
@@ -232,8 +234,9 @@ class QuarterCar(AbstractPlant):
         return jnp.zeros(6)
 
     def passive_matrices(self):
-        """The sheet's $(A_1, B_1)$ of Eq. (2.3) for $X = [x_w-x_r, \\dot x_w, x_c-x_w, \\dot x_c]$
-        and $\\bar u = [F_a, \\dot x_r]$, built from the parameters (not by differentiation)."""
+        """$(A_1, B_1)$ of Eq. (2.3) for $X = [x_w-x_r, \\dot x_w, x_c-x_w, \\dot x_c]$ and
+        $\\bar u = [F_a, \\dot x_r]$, built from the parameters (not by differentiation);
+        `docs/models/quarter_car.md#1-quarter-car-dynamics-and-the-lq-outer-loop`."""
         ms, mus = self.sprung_mass, self.unsprung_mass
         ks, kus, cs, cus = (
             self.suspension_stiffness,

@@ -1,4 +1,5 @@
-"""Measurement chain and current driver between plant and controller (seed 1 sheet section 7)."""
+"""Measurement chain and current driver between plant and controller (seed 1,
+`docs/models/quarter_car.md#7-sensors-and-driver`)."""
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -19,9 +20,9 @@ class SensorChain(eqx.Module):
     lag band-limits it. With `lag=False` the noise is added at the sample. With `quantize=True`
     the sample is rounded to `bits` over `[-full_scale, full_scale]` (straight-through gradient).
 
-    Defaults are `SensorChain.quarter_car()`; the noise levels and ranges are the sheet's
-    proposals (section 7), since the paper only says "noise at the level present in our
-    experiment".
+    Defaults are `SensorChain.quarter_car()`; the noise levels and ranges are ours
+    (`docs/models/quarter_car.md#7-sensors-and-driver`), since the paper only says "noise at the
+    level present in our experiment".
     """
 
     channels: tuple[int, ...] = eqx.field(static=True)
@@ -106,8 +107,9 @@ class CurrentDriver(eqx.Module):
     """Saturation and DAC between the controller and the valve.
 
     $|i| \\le$ `limit` (seed 1: 30 mA, Section 3) and, with `dac=True`, rounding to `bits` over
-    `[-limit, limit]` (sheet section 7: 12-bit DAC). The saturation is exact (zero gradient when
-    saturated); the DAC rounding has a straight-through gradient.
+    `[-limit, limit]` (12-bit DAC, `docs/models/quarter_car.md#7-sensors-and-driver`). The
+    saturation is exact (zero gradient when saturated); the DAC rounding has a straight-through
+    gradient.
     """
 
     limit: ScalarLike = leaf(0.030)  # A

@@ -9,8 +9,8 @@ from .base import AbstractExogenous
 
 
 class LoadForce(AbstractExogenous):
-    """External load $F(t) = F_0 + a\\sin(2\\pi f t)$ on the rod, N; the sheet's true-plant
-    load (`seed2-model.md` section 1.2 [A]) by default: $-50 + 20\\sin(\\pi t)$.
+    """External load $F(t) = F_0 + a\\sin(2\\pi f t)$ on the rod, N; the true-plant load
+    (`docs/models/cylinder.md#12-parameters`, [A]) by default: $-50 + 20\\sin(\\pi t)$.
 
     It is an exogenous input (the entry of the plant input `u` after the valve command), not a
     plant parameter. Fields are leaves, so a batch can draw them (`jax.vmap`).

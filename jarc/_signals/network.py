@@ -2,8 +2,9 @@
 
 The paper (Chen et al., seed 2) sends the control over an RS-422 bus shared with other nodes and
 says that under load packets "lose ... stochastically", and in Exp. 2 that "if the updating
-frequency exceeds a set value, the data sent is supposed to drop out". It gives no loss model;
-the models here are the sheet's proposals (`seed2-model.md` section 2.9), each a parameter set.
+frequency exceeds a set value, the data sent is supposed to drop out". It gives no loss model; the
+models here are ours (`docs/models/cylinder.md#29-limited-bandwidth-networks`), each a parameter
+set.
 
 Every network is an `eqx.Module` with explicit state (a `NetworkState`): `init()` and
 `transmit(state, send, t, key) -> (delivered, state)`, evaluated once per controller sample.
@@ -25,7 +26,8 @@ from .._core.validation import check_in_range, check_positive
 class OccupationSchedule(eqx.Module):
     """Background bandwidth occupation $p(t)$ in percent: `levels[i]` from `switch_times[i]` on.
 
-    Exp. 1 default: 20 % for $t < 15$ s (idle), 80 % after (congested) [sheet 2.9, assumption].
+    Exp. 1 default: 20 % for $t < 15$ s (idle), 80 % after (congested) [A]
+    (`docs/models/cylinder.md#29-limited-bandwidth-networks`).
     """
 
     switch_times: tuple[float, ...] = eqx.field(static=True, default=(0.0, 15.0))
@@ -54,7 +56,8 @@ class ConstantOccupation(eqx.Module):
     `controller.occupation_schedule.level` of a `jarc.Uncertainty` (what the ET-ARC and C1
     triggers see through Eq. (37): $\\epsilon_j = p/100$ for $p \\in [10, 100]$ %).
 
-    **Fields:** `level` (%, in [0, 100]; default 80, the sheet's Exp. 2 background).
+    **Fields:** `level` (%, in [0, 100]; default 80, the Exp. 2 background of
+    `docs/models/cylinder.md#29-limited-bandwidth-networks`).
     """
 
     level: ScalarLike = leaf(80.0)  # %
@@ -163,9 +166,10 @@ class IdealNetwork(AbstractNetwork):
 
 class CongestionDropout(AbstractNetwork):
     """Exp. 1: load-dependent loss. A packet is lost with probability
-    $q = \\mathrm{clip}((p/100 + r/R_{tot} - \\rho_{thr})/(1 - \\rho_{thr}), 0, 1)$ (sheet 2.9),
+    $q = \\mathrm{clip}((p/100 + r/R_{tot} - \\rho_{thr})/(1 - \\rho_{thr}), 0, 1)$,
     so idle (20 %) loses nothing below 1100 packets/s and congestion (80 %) loses
-    $0.2 + r/500$: a trigger that sends more loses more."""
+    $0.2 + r/500$: a trigger that sends more loses more
+    (`docs/models/cylinder.md#29-limited-bandwidth-networks`)."""
 
     sample_period: float = eqx.field(static=True, default=1e-3)
     rate_window: float = eqx.field(static=True, default=1.0)
@@ -199,8 +203,8 @@ class RateCap(AbstractNetwork):
     - `mode="window"`: deterministic; a packet arrives only if fewer than
       $f_{cap}W$ packets arrived in the last `cap_window` s ($W$ = 0.1 s: 25 packets at 250 Hz).
 
-    Default $f_{cap}$ = 250 Hz: between the ET-ARC trigger rate and the 1 kHz of the
-    time-triggered laws (sheet 2.9; the paper gives no number).
+    Default $f_{cap}$ = 250 Hz: between the ET-ARC trigger rate and the 1 kHz of the time-triggered
+    laws (the paper gives no number; `docs/models/cylinder.md#29-limited-bandwidth-networks`).
     """
 
     sample_period: float = eqx.field(static=True, default=1e-3)

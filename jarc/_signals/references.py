@@ -1,5 +1,6 @@
-"""Motion references for the cylinder: jerk-limited S-curves and sines (seed 2, sheet 2.8), and
-the family of both experiments' S-curves and a sinusoid that a Monte Carlo draws from."""
+"""Motion references for the cylinder: jerk-limited S-curves and sines (seed 2,
+`docs/models/cylinder.md#28-reference-trajectories`), and the family of both experiments' S-curves
+and a sinusoid that a Monte Carlo draws from."""
 
 import equinox as eqx
 import jax
@@ -44,7 +45,8 @@ def _move_timing(travel, max_velocity, max_acceleration, max_jerk):
 
 
 class SCurveReference(AbstractReference):
-    """Back-and-forth jerk-limited (7-segment) S-curve, sheet section 2.8.
+    """Back-and-forth jerk-limited (7-segment) S-curve,
+    `docs/models/cylinder.md#28-reference-trajectories`.
 
     Each half period is one rest-to-rest move of length `travel` (m) followed by a dwell:
     from `start` to `start + travel` in the first half period, back in the second, and so
@@ -70,13 +72,13 @@ class SCurveReference(AbstractReference):
 
     @classmethod
     def exp1(cls) -> "SCurveReference":
-        """Experiment 1 of the paper (sheet 2.8): 0.30 m, 0.15 m/s [P], 0.15 m/s^2 [P],
+        """Experiment 1 of the paper: 0.30 m, 0.15 m/s [P], 0.15 m/s^2 [P],
         1.5 m/s^3 [A], half period 5 s (move 3.1 s + dwell 1.9 s)."""
         return cls(0.30, 0.15, 0.15, 1.5, 5.0)
 
     @classmethod
     def exp2(cls) -> "SCurveReference":
-        """Experiment 2 of the paper (sheet 2.8): 0.30 m, 0.25 m/s [P], 1.0 m/s^2 [P],
+        """Experiment 2 of the paper: 0.30 m, 0.25 m/s [P], 1.0 m/s^2 [P],
         10 m/s^3 [A], half period 2.5 s (move 1.55 s + dwell 0.95 s)."""
         return cls(0.30, 0.25, 1.0, 10.0, 2.5)
 
@@ -216,18 +218,20 @@ class SineReference(AbstractReference):
         check_finite("SineReference.phase", self.phase, "rad")
 
 
-# The paper's two S-curves (sheet 2.8) as (travel m, v m/s, a m/s^2, j m/s^3, dwell s): the
-# dwell is the half period minus the move, 5 - 3.1 s and 2.5 - 1.55 s.
+# The paper's two S-curves (`docs/models/cylinder.md#28-reference-trajectories`) as (travel m, v
+# m/s, a m/s^2, j m/s^3, dwell s): the dwell is the half period minus the move, 5 - 3.1 s and 2.5 -
+# 1.55 s.
 _EXPERIMENT_CURVES = ((0.30, 0.15, 0.15, 1.5, 1.9), (0.30, 0.25, 1.0, 10.0, 0.95))
 
 
 class ReferenceFamily(AbstractReference):
-    """One reference of a family, chosen by a leaf: the back-and-forth S-curve of Exp. 1 or of
-    Exp. 2 (sheet 2.8), or a sinusoid over the same stroke, each with a drawn amplitude, speed
-    and dwell. Every field is a JAX leaf, so a `jarc.Uncertainty` draws the shape with the rest
-    of a member (`reference.shape`, `reference.amplitude`, ...) and a whole Monte Carlo batch of
-    different references is one `jax.vmap`: the call evaluates the S-curve and the sinusoid and
-    selects with `jnp.where` (both are a few polynomial and trigonometric terms per sample).
+    """One reference of a family, chosen by a leaf: the back-and-forth S-curve of Exp. 1 or of Exp.
+    2 (`docs/models/cylinder.md#28-reference-trajectories`), or a sinusoid over the same stroke,
+    each with a drawn amplitude, speed and dwell. Every field is a JAX leaf, so a `jarc.Uncertainty`
+    draws the shape with the rest of a member (`reference.shape`, `reference.amplitude`, ...) and a
+    whole Monte Carlo batch of different references is one `jax.vmap`: the call evaluates the
+    S-curve and the sinusoid and selects with `jnp.where` (both are a few polynomial and
+    trigonometric terms per sample).
 
     - `shape` (-): 0 the Exp. 1 S-curve (0.30 m, 0.15 m/s, 0.15 m/s^2, 1.5 m/s^3, dwell 1.9 s),
       1 the Exp. 2 S-curve (0.30 m, 0.25 m/s, 1.0 m/s^2, 10 m/s^3, dwell 0.95 s), 2 the sinusoid

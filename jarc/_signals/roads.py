@@ -42,8 +42,9 @@ class SineRoad(AbstractRoad):
 
     The default amplitude is 0.01 m, not the printed 0.1 m: the literal road needs a 10 kN LQ force
     demand, more than the actuator's $A_pP_s = 7.6$ kN, and a 4.2 m/s suspension velocity, more than
-    three times the valve's no-load limit (sheet section 11). Pass `amplitude=0.1` for the literal
-    case.
+    three times the valve's no-load limit
+    (`docs/models/quarter_car.md#11-table-1-and-the-road-amplitude`). Pass `amplitude=0.1` for the
+    literal case.
     """
 
     amplitude: ScalarLike = leaf(0.01)  # m

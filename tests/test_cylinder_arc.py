@@ -635,7 +635,8 @@ def closed_loop(plant, ctrl, gains, ref, horizon, substeps=10):
 @pytest.mark.parametrize(
     "label, ctrl, gains, bound_mm",
     [
-        # Sheet section 5 (30 s, nominal plant, Exp 2): RC max |z1| 0.042 mm, ARC 0.041 mm.
+        # docs/models/cylinder.md#5-ideal-plant-check (30 s, nominal plant, Exp 2): RC max |z1| 0.042 mm,
+        # ARC 0.041 mm.
         # Measured here over the first 2 s: RC 0.0412 mm, ARC (paper Gamma) 0.0415 mm,
         # ET-ARC (paper Gamma) 0.049 mm with 1464 of 2000 samples sent.
         ("RC", CylinderARC(adaptation=False), CylinderARCGains.exp2(), 0.1),

@@ -18,6 +18,8 @@ DOCS = ROOT / "docs" / "models"
 CODE_DIRS = ("jarc", "tuning", "tests", "examples", "benchmarks")
 CITATION = re.compile(r"docs/models/([A-Za-z0-9_.-]+\.md)(?:#([A-Za-z0-9_-]+))?")
 OLD_SHEETS = ("seed1-equations.md", "seed2-model.md")
+#: "sheet 2.8", "Sheet section 5", "sheet s.7": a section of the old sheets, cited by number.
+OLD_SECTION = re.compile(r"\bsheet\s+(?:section\s+|s\.)?\d", re.IGNORECASE)
 
 
 def slugify(text: str, separator: str = "-") -> str:
@@ -115,6 +117,6 @@ def test_no_code_cites_the_old_sheets():
         f"{path.relative_to(ROOT)}:{number}"
         for path in code_files()
         for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
-        if any(sheet in line for sheet in OLD_SHEETS)
+        if any(sheet in line for sheet in OLD_SHEETS) or OLD_SECTION.search(line)
     ]
     assert not offenders, "cite docs/models/*.md instead: " + ", ".join(offenders)

@@ -61,7 +61,8 @@ def test_limits_travel_and_rest(name):
 
 
 def test_paper_timings():
-    """Sheet 2.8: Exp 1 move 3.1 s (t_j 0.1, t_a 0.9, t_v 0.9); Exp 2 move 1.55 s."""
+    """`docs/models/cylinder.md#28-reference-trajectories`: Exp 1 move 3.1 s (t_j 0.1, t_a 0.9, t_v 0.9); Exp 2
+    move 1.55 s."""
     ref1, ref2 = SCurveReference.exp1(), SCurveReference.exp2()
     assert float(ref1.move_duration) == pytest.approx(3.1, abs=1e-12)
     assert float(ref2.move_duration) == pytest.approx(1.55, abs=1e-12)

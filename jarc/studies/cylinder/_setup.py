@@ -143,8 +143,8 @@ def make_driver() -> CurrentDriver:
 
 
 def initial_state(plant: SingleRodCylinder, reference: SCurveReference, load: LoadForce):
-    """Sheet 1.2: at rest at $x_d(0)$, pressures balancing $F(0)$ with equal valve drops;
-    checked by `SingleRodCylinder.check_state`."""
+    """At rest at $x_d(0)$, pressures balancing $F(0)$ with equal valve drops
+    (`docs/models/cylinder.md#12-parameters`); checked by `SingleRodCylinder.check_state`."""
     y0 = plant.equilibrium_state(reference(0.0)[0], load.inputs(0.0)[0])
     plant.check_state(y0)
     return y0

@@ -115,6 +115,7 @@ def simulate_quarter_car(args) -> dict:
     )
     # Inside `jax.jit` the leaves are tracers and `simulate` cannot check them: check here.
     jarc.validate(plant, controller, gains, road, sensor=sensor, driver=driver)
+    integrator = jarc.FixedStep(substeps=args.substeps)
     run = jax.jit(
         lambda g, key: jarc.simulate(
             plant,
@@ -125,7 +126,7 @@ def simulate_quarter_car(args) -> dict:
             key=key,
             sensor=sensor,
             driver=driver,
-            substeps=args.substeps,
+            integrator=integrator,
         )
     )
     start = time.perf_counter()

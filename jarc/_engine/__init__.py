@@ -1,5 +1,5 @@
-"""The sampled-data engine: rollout, fixed-step solver, discrete adjoint, batch split, runtime
-settings, gradient-safe numerics and the input checks."""
+"""The sampled-data engine: rollout, its options (integrators, adjoints), fixed-step solver,
+discrete adjoint, batch split, runtime settings, gradient-safe numerics and the input checks."""
 
 from .._core.validation import (
     check_finite as check_finite,
@@ -11,6 +11,14 @@ from .._core.validation import (
 from .adjoint import rk4_adjoint_integrate as rk4_adjoint_integrate
 from .batch import batch_map as batch_map
 from .engine import Rollout as Rollout, simulate as simulate, validate as validate
+from .options import (
+    AbstractAdjoint as AbstractAdjoint,
+    AbstractIntegrator as AbstractIntegrator,
+    Adaptive as Adaptive,
+    AutodiffAdjoint as AutodiffAdjoint,
+    DiscreteAdjoint as DiscreteAdjoint,
+    FixedStep as FixedStep,
+)
 from .runtime import (
     usable_cores as usable_cores,
     use_cpu_cores as use_cpu_cores,

@@ -15,8 +15,9 @@ contiguous row, which saves XLA's CPU backend a layout transpose per RK4 stage (
 gradient 20-25 % faster for the quarter car's integration at batch 256, measured).
 
 Reverse mode only (a `jax.custom_vjp`): forward mode (`jax.jvp`, `jax.jacfwd`) raises, as it does
-through diffrax's default `RecursiveCheckpointAdjoint`; `jarc.simulate(..., adjoint="autodiff")`
-keeps the autodiff path for it.
+through diffrax's default `RecursiveCheckpointAdjoint`; `jarc.simulate(...,
+adjoint=jarc.AutodiffAdjoint())` keeps the autodiff path for it. `jarc.simulate` runs this
+adjoint through `jarc.DiscreteAdjoint`.
 """
 
 from collections.abc import Callable

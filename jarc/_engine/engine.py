@@ -12,8 +12,7 @@ from .._core.validation import check_finite, num_samples
 from .._plants.base import AbstractPlant
 from .._signals.base import AbstractExogenous, AbstractReference
 from .._signals.hardware import CurrentDriver, SensorChain
-from .adjoint import rk4_adjoint_integrate
-from .solver import FusedRK4, integrate_fixed
+from .options import AbstractAdjoint, AbstractIntegrator, FixedStep, resolve_adjoint
 
 
 class Rollout(eqx.Module):
@@ -120,24 +119,17 @@ def simulate(
     driver: CurrentDriver | None = None,
     reference=None,
     y0: Float[Array, " state"] | None = None,
-    substeps: int = 10,
-    solver: diffrax.AbstractSolver | None = None,
-    method: str = "fixed",
-    rtol: float = 1e-10,
-    atol: float = 1e-12,
-    checkpoint: bool | str | None = None,
-    adjoint: str = "auto",
-    unroll: int | bool = 1,
+    integrator: AbstractIntegrator = FixedStep(),
+    adjoint: AbstractAdjoint | None = None,
     validate: bool = True,
 ) -> Rollout:
     """Run the sampled-data closed loop for `horizon` seconds.
 
     Every controller sample $k$ (a `lax.scan` step): sample the sensors (lag state, noise from
     `key`, quantisation) -> `controller.step` -> `driver` (saturation, DAC) -> hold the command
-    over $[t_k, t_k + T_s]$ -> integrate plant and sensor lags with `substeps` equal steps of
-    `solver` (default `jarc.FusedRK4`). The exogenous input (road) is evaluated at the interval
-    midpoint $t_k + T_s/2$ and held, which makes its integral second-order accurate while the
-    integrator never looks an input up by time.
+    over $[t_k, t_k + T_s]$ -> integrate plant and sensor lags with `integrator`. The exogenous
+    input (road) is evaluated at the interval midpoint $t_k + T_s/2$ and held, which makes its
+    integral second-order accurate while the integrator never looks an input up by time.
 
     **Arguments:**
 
@@ -150,62 +142,35 @@ def simulate(
     - `reference`: optional callable `reference(ts)` returning a pytree whose leaves have a leading
       time axis; element $k$ is passed to the controller at sample $k$.
     - `y0`: initial plant state (default `plant.equilibrium()`).
-    - `substeps`: integrator steps per sample (fixed path).
-    - `method`: `"fixed"` (fast path) or `"adaptive"`: a tight-tolerance `diffrax.Dopri8` solve
-      with a PID step-size controller on every sample interval (validation path; `rtol`, `atol`).
-    - `adjoint`: how reverse mode goes through the integration between samples. `"discrete"`:
-      the hand-written discrete adjoint of `FusedRK4` (`jarc.rk4_adjoint_integrate`: the same
-      gradient as autodiff to round-off, reverse mode only), calling the plant's
-      `vector_field_vjp` (written out for both jarc plants: gradient 1.5-1.7x faster than
-      `"autodiff"` at batch 256; for a plant without one, autodiff of its vector field at the
-      stage points: forward 13-15 % faster than `"autodiff"`, gradient 0.84-1.05x its time,
-      measured on the quarter car); `"autodiff"`: JAX autodiff through the stages (needed for
-      `jax.jvp`/`jax.jacfwd`); `"auto"` (default): `"discrete"` where the fixed path runs
-      `FusedRK4`, else `"autodiff"`.
-    - `checkpoint`: what the backward pass rematerialises (`jax.checkpoint`). `True`: each whole
-      sample, so only the per-sample carries are kept; `"controller"`: the sensor sampling,
-      controller step and driver only; `False`: nothing. Default (`None`): `True` with the
-      autodiff adjoint (whose residuals are O(samples x substeps x stages)), `"controller"`
-      with the discrete one (which keeps one state per sample itself). Measured in
-      `benchmarks/` with the discrete adjoint: as fast as `False` (which needs 3.5 GB of XLA
-      temp at batch 1024 x 3 s, against 2.1 GB) and faster than `True`.
+    - `integrator`: how each sample interval is integrated: `jarc.FixedStep(solver, substeps,
+      unroll)` (the fast path; default `FixedStep()`: 10 steps of `jarc.FusedRK4`) or
+      `jarc.Adaptive(rtol, atol, solver, max_steps)` (the tight-tolerance validation path).
+    - `adjoint`: how reverse mode goes back through the integration, and what it
+      rematerialises (its `checkpoint`): `jarc.DiscreteAdjoint()` (the hand-written adjoint of
+      `FixedStep` with `FusedRK4`, reverse mode only) or `jarc.AutodiffAdjoint()` (any
+      integrator, and forward mode). Default `None`: `DiscreteAdjoint()` where `integrator` is
+      `FixedStep` with `FusedRK4`, else `AutodiffAdjoint()`. A `DiscreteAdjoint` with any other
+      integrator is a `ValueError`.
 
     Works under `jit`, `vmap` (over gains, plant parameters, roads, keys) and `grad`; under
-    `jvp` with `adjoint="autodiff"`.
-    Shapes (horizon, sample rate, substeps) and flags are static; all numbers are traced.
+    `jvp` with `jarc.FixedStep` and `adjoint=jarc.AutodiffAdjoint()`.
+    Shapes (horizon, sample rate, substeps) and the options are static; all numbers are traced.
 
     With `validate=True` everything is checked by `jarc.validate` (a `ValueError` naming the
     field, the value and the unit) where the values are concrete; inside `jit` or `vmap` they
     are tracers and the checks are skipped, so call `jarc.validate` on the concrete inputs
-    before jitting a batch (a bad member is then flagged by `ok`).
+    before jitting a batch (a bad member is then flagged by `ok`). The options check
+    themselves when they are built.
 
     **Returns:** a `jarc.Rollout`.
     """
     sensor = SensorChain.quarter_car() if sensor is None else sensor
     driver = CurrentDriver() if driver is None else driver
-    solver = FusedRK4() if solver is None else solver
+    adjoint = resolve_adjoint(integrator, adjoint)
+    checkpoint = adjoint.checkpoint
     sample_period = controller.sample_period
     sample_rate = 1.0 / sample_period
     n = num_samples(horizon, sample_rate)
-    if int(substeps) != substeps or substeps < 1:
-        raise ValueError(f"substeps must be an integer >= 1, got {substeps} substeps per sample")
-    if method not in ("fixed", "adaptive"):
-        raise ValueError(f"method must be 'fixed' or 'adaptive', got {method!r}")
-    if adjoint not in ("auto", "discrete", "autodiff"):
-        raise ValueError(f"adjoint must be 'auto', 'discrete' or 'autodiff', got {adjoint!r}")
-    rk4 = isinstance(solver, FusedRK4)
-    if adjoint == "discrete" and not (method == "fixed" and rk4):
-        raise ValueError(
-            "adjoint='discrete' is the adjoint of FusedRK4 on the fixed path; got "
-            f"method={method!r}, solver={type(solver).__name__}"
-        )
-    discrete = adjoint == "discrete" or (adjoint == "auto" and method == "fixed" and rk4)
-    if checkpoint is None:
-        checkpoint = "controller" if discrete else True
-    if checkpoint not in (True, False, "controller"):
-        raise ValueError(
-            f"checkpoint must be True, False, 'controller' or None, got {checkpoint!r}"
-        )
     if validate:
         _validate(plant, controller, gains, exogenous, sensor, driver, reference, y0)
 
@@ -224,9 +189,7 @@ def simulate(
     y_plant0 = plant.equilibrium() if y0 is None else jnp.asarray(y0, dtype=float)
     lag0 = y_plant0[jnp.array(sensor.channels)] if sensor.lag else jnp.zeros(0)
     term = _closed_loop_term(plant, sensor)
-    dt = sample_period / substeps
-    if discrete:
-        adjoint_params, adjoint_vf, adjoint_vjp = _closed_loop_adjoint_parts(plant, sensor)
+    vjp_parts = _closed_loop_adjoint_parts(plant, sensor)
 
     def measure(y, noise_k):
         yp, z = y
@@ -236,34 +199,16 @@ def simulate(
     ctrl0 = controller.init(gains, measure((y_plant0, lag0), noise[0]), ref0)
 
     def integrate(y, t0, args):
-        if discrete:
-            return rk4_adjoint_integrate(
-                adjoint_vf, adjoint_vjp, dt, substeps, adjoint_params, t0, y, args
-            )
-        if method == "fixed":
-            return integrate_fixed(solver, term, t0, dt, y, args, substeps, unroll)
-        sol = diffrax.diffeqsolve(
-            term,
-            diffrax.Dopri8(),
-            t0,
-            t0 + sample_period,
-            dt0=dt,
-            y0=y,
-            args=args,
-            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
-            saveat=diffrax.SaveAt(t1=True),
-            max_steps=4096,
-            throw=False,
-        )
-        return jtu.tree_map(lambda a: a[-1], sol.ys)
+        return adjoint.integrate(integrator, term, vjp_parts, t0, sample_period, y, args)
 
     def control(y, ctrl, noise_k, ref_k, ctrl_key):
         meas = measure(y, noise_k)
         request, ctrl_new, signals = controller.step(gains, ctrl, meas, ref_k, ctrl_key)
         return meas, request, ctrl_new, signals, driver(request)
 
-    # With the discrete adjoint the integration keeps O(state) residuals per sample itself, so
-    # only the controller's many small intermediates are rematerialised.
+    # checkpoint="controller" (the discrete adjoint's default: its integration keeps O(state)
+    # residuals per sample itself): only the controller's many small intermediates are
+    # rematerialised.
     control_fn = jax.checkpoint(control) if checkpoint == "controller" else control
 
     def one_sample(carry, inputs):

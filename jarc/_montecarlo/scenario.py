@@ -9,6 +9,7 @@ from .._control.base import AbstractController
 from .._core.custom_types import Array, Key
 from .._core.validation import check_positive, num_samples
 from .._engine.engine import Rollout, simulate, validate
+from .._engine.options import AbstractIntegrator, FixedStep
 from .._metrics import (
     current_saturation_fraction,
     cylinder_metrics,
@@ -94,7 +95,7 @@ def _default_metrics(plant) -> Callable:
 
 class Scenario(eqx.Module):
     """Everything of a closed-loop run except the gains: plant, controller, sensor, driver,
-    exogenous input, reference, initial state, horizon and substeps.
+    exogenous input, reference, initial state, horizon and integrator.
 
     `scenario.rollout(gains, key)` is `jarc.simulate` with these pieces; `scenario.evaluate(gains,
     key)` adds its metrics. The numeric fields of every piece are leaves, so
@@ -110,7 +111,9 @@ class Scenario(eqx.Module):
     - `sensor`, `driver`: default `SensorChain.quarter_car()` and `CurrentDriver()`.
     - `reference`: optional reference (the cylinder's S-curve).
     - `y0`: initial plant state (default `plant.equilibrium()`).
-    - `substeps` (static): RK4 steps per sample.
+    - `integrator`: how `jarc.simulate` integrates each sample interval; default
+      `jarc.FixedStep()` (10 RK4 substeps per sample, the fast path that Monte Carlo and tuning
+      run; its gradient is `jarc.DiscreteAdjoint`'s).
     - `settle` (s, static): metrics that need a settled run start here.
     - `metrics` (static): `fn(scenario, rollout) -> dict` of larger-is-worse scalars; default
       by plant: `quarter_car_scenario_metrics` or `cylinder_scenario_metrics`.
@@ -130,7 +133,7 @@ class Scenario(eqx.Module):
     driver: CurrentDriver = eqx.field(default_factory=CurrentDriver)
     reference: object = None
     y0: Array | None = None
-    substeps: int = eqx.field(static=True, default=10)
+    integrator: AbstractIntegrator = FixedStep()
     settle: float = eqx.field(static=True, default=0.5)
     metrics: Callable | None = eqx.field(static=True, default=None)
     controller_for: Callable | None = eqx.field(static=True, default=None)
@@ -144,9 +147,10 @@ class Scenario(eqx.Module):
             raise ValueError(
                 f"Scenario.settle must lie in [0, horizon = {self.horizon}) s, got {self.settle} s"
             )
-        if int(self.substeps) != self.substeps or self.substeps < 1:
-            raise ValueError(
-                f"Scenario.substeps must be an integer >= 1, got {self.substeps} substeps"
+        if not isinstance(self.integrator, AbstractIntegrator):
+            raise TypeError(
+                "Scenario.integrator must be a jarc.AbstractIntegrator (jarc.FixedStep(substeps=...) "
+                f"or jarc.Adaptive(...)), got {self.integrator!r}"
             )
 
     @property
@@ -197,7 +201,7 @@ class Scenario(eqx.Module):
             driver=self.driver,
             reference=self.reference,
             y0=self.initial_y0(),
-            substeps=self.substeps,
+            integrator=self.integrator,
             validate=False,
         )
 

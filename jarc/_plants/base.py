@@ -57,9 +57,9 @@ class AbstractPlant(eqx.Module):
         cotangent $v$ of $\\dot y$ (the parameters' cotangent is not part of it).
 
         This default is reverse-mode autodiff. jarc's discrete-adjoint integrator
-        (`jarc.simulate`'s default on the fixed `FusedRK4` path) calls it at every RK4 stage
-        point in the backward pass. With it, the gradient costs about what `adjoint="autodiff"`
-        costs. Overriding it with the derivative written out as element-wise code, which XLA
+        (`jarc.DiscreteAdjoint`, `jarc.simulate`'s default with `jarc.FixedStep` and `FusedRK4`)
+        calls it at every RK4 stage point in the backward pass. With it, the gradient costs
+        about what `jarc.AutodiffAdjoint` costs. Overriding it with the derivative written out as element-wise code, which XLA
         fuses far better than the autodiff transpose, made the quarter car's gradient 1.5-1.7x
         faster (see `benchmarks/`). An override must equal this default to round-off (tested
         per plant).

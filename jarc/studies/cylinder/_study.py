@@ -28,6 +28,7 @@ from jarc import (
     CurrentDriver,
     CylinderARC,
     CylinderARCGains,
+    FixedStep,
     LoadForce,
     NetworkedController,
     OccupationSchedule,
@@ -256,7 +257,7 @@ def _simulate(plant, controller, gains, load, reference, setup, key, horizon, su
         driver=make_driver(),
         reference=reference,
         y0=y0,
-        substeps=substeps,
+        integrator=FixedStep(substeps=substeps),
         validate=False,
     )
 
@@ -625,7 +626,7 @@ def make_scenario(
         sensor=make_sensor(setup),
         driver=make_driver(),
         reference=make_reference(experiment),
-        substeps=substeps_for(setup.sample_period, setup.plant_step),
+        integrator=FixedStep(substeps=substeps_for(setup.sample_period, setup.plant_step)),
         settle=0.0,
         initial_state=_equilibrium_start,
         name=f"seed2 {kind} {network}",

@@ -13,6 +13,7 @@ import numpy as np
 
 from jarc import (
     ARCGains,
+    FixedStep,
     SineRoad,
     batch_map,
     force_error_std,
@@ -133,7 +134,7 @@ def calibration_table(setup: QuarterCarSetup, key, horizon: float = 1.0, settle:
             horizon=horizon,
             key=key,
             sensor=sensor,
-            substeps=substeps,
+            integrator=FixedStep(substeps=substeps),
             validate=False,
         )
         ind = instability_indicator(r)

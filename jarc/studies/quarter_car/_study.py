@@ -22,6 +22,7 @@ from jarc import (
     ARCGains,
     EpsilonAdaptation,
     EpsilonAdaptationGains,
+    FixedStep,
     OneStateARC,
     PiecewiseRoad,
     QuarterCar,
@@ -579,7 +580,7 @@ def evaluate_designs(
             horizon=horizon,
             key=key,
             sensor=sensor,
-            substeps=substeps,
+            integrator=FixedStep(substeps=substeps),
             validate=False,
         )
         mask = _after(r, settle)
@@ -772,7 +773,7 @@ def make_scenario(
         exogenous=road,
         horizon=horizon,
         sensor=make_sensor(setup),
-        substeps=substeps_for(sample_rate, setup),
+        integrator=FixedStep(substeps=substeps_for(sample_rate, setup)),
         settle=min(setup.settle, 0.5 * horizon),
         controller_for=lambda p: make_controller(kind, setup, sample_rate, p),
         name=f"seed1 {kind}",

@@ -1,7 +1,9 @@
-"""The discrete adjoint of FusedRK4 (`adjoint="discrete"`, the default for the quarter car).
+"""The discrete adjoint of FusedRK4 (`adjoint=jarc.DiscreteAdjoint()`, the default for the
+quarter car).
 
 References are independent of the code under test: JAX reverse-mode autodiff of the same
-scheme (`integrate_fixed` with `FusedRK4`, and `adjoint="autodiff"` in `simulate`), and the
+scheme (`integrate_fixed` with `FusedRK4`, and `adjoint=jarc.AutodiffAdjoint()` in
+`simulate`), and the
 autodiff VJP of the vector field for the hand-written `QuarterCar.vector_field_vjp`.
 """
 
@@ -246,7 +248,7 @@ def test_simulate_discrete_adjoint_equals_autodiff():
         cost = lambda g, p, s: _cost(ctrl, g, p, s, adjoint)  # noqa: E731
         return jax.jit(jax.grad(cost, argnums=(0, 1, 2)))(gains, PLANT, sensor)
 
-    discrete, autodiff = grad("discrete"), grad("autodiff")
+    discrete, autodiff = grad(jarc.DiscreteAdjoint()), grad(jarc.AutodiffAdjoint())
     flat_d = jax.tree_util.tree_flatten_with_path(discrete)[0]
     flat_a = jax.tree_util.tree_leaves(autodiff)
     worst, nonzero = 0.0, 0
@@ -269,16 +271,10 @@ def test_adjoint_choice_and_errors():
     cost = lambda g, adjoint: _cost(ctrl, g, PLANT, sensor, adjoint, horizon=0.005)  # noqa: E731
     tangent = jax.tree_util.tree_map(jnp.zeros_like, gains)
     # the default takes the discrete adjoint for the quarter car: reverse mode only (forward
-    # mode through adjoint="autodiff" is tested in test_gradients.py::test_jvp_matches_grad)
+    # mode through jarc.AutodiffAdjoint() is tested in test_gradients.py::test_jvp_matches_grad)
     with pytest.raises(TypeError, match="custom_vjp"):
-        jax.jit(lambda g, t: jax.jvp(lambda g: cost(g, "auto"), (g,), (t,)))(gains, tangent)
+        jax.jit(lambda g, t: jax.jvp(lambda g: cost(g, None), (g,), (t,)))(gains, tangent)
     with pytest.raises(ValueError, match="checkpoint must be"):
-        jarc.simulate(
-            PLANT, ctrl, gains, jarc.SineRoad(), horizon=0.005, key=KEY, checkpoint="stages"
-        )
-    with pytest.raises(ValueError, match="adjoint must be"):
-        cost(gains, "backsolve")
-    with pytest.raises(ValueError, match="FusedRK4 on the fixed path"):
         jarc.simulate(
             PLANT,
             ctrl,
@@ -286,8 +282,21 @@ def test_adjoint_choice_and_errors():
             jarc.SineRoad(),
             horizon=0.005,
             key=KEY,
-            method="adaptive",
-            adjoint="discrete",
+            adjoint=jarc.AutodiffAdjoint(checkpoint="stages"),
+        )
+    # a string is not an option object (the strings of earlier versions included)
+    with pytest.raises(TypeError, match="adjoint must be"):
+        cost(gains, "backsolve")
+    with pytest.raises(ValueError, match=r"FixedStep\(solver=FusedRK4\(\)\) only"):
+        jarc.simulate(
+            PLANT,
+            ctrl,
+            gains,
+            jarc.SineRoad(),
+            horizon=0.005,
+            key=KEY,
+            integrator=jarc.Adaptive(),
+            adjoint=jarc.DiscreteAdjoint(),
         )
 
 
@@ -298,9 +307,9 @@ class _QuarterCarWithoutVJP(jarc.QuarterCar):
 
 
 def test_plant_without_hand_written_vjp_takes_the_discrete_adjoint():
-    """The default (`"auto"`) runs the discrete adjoint with the autodiff VJP at the stage
+    """The default (`adjoint=None`) runs the discrete adjoint with the autodiff VJP at the stage
     points for a plant that writes out no VJP (reverse mode only, so `jvp` raises), and its
-    gradient equals `adjoint="autodiff"` to round-off."""
+    gradient equals `adjoint=jarc.AutodiffAdjoint()` to round-off."""
     plant = _QuarterCarWithoutVJP()
     assert not plant.has_hand_written_vjp()
     ctrl = jarc.OneStateARC.from_plant(plant)
@@ -309,9 +318,9 @@ def test_plant_without_hand_written_vjp_takes_the_discrete_adjoint():
     tangent = jax.tree_util.tree_map(jnp.zeros_like, gains)
     cost = lambda g, adjoint: _cost(ctrl, g, plant, sensor, adjoint, horizon=0.02)  # noqa: E731
     with pytest.raises(TypeError, match="custom_vjp"):
-        jax.jit(lambda g, t: jax.jvp(lambda g: cost(g, "auto"), (g,), (t,)))(gains, tangent)
-    auto = jax.jit(jax.grad(lambda g: cost(g, "auto")))(gains)
-    reference = jax.jit(jax.grad(lambda g: cost(g, "autodiff")))(gains)
+        jax.jit(lambda g, t: jax.jvp(lambda g: cost(g, None), (g,), (t,)))(gains, tangent)
+    auto = jax.jit(jax.grad(lambda g: cost(g, None)))(gains)
+    reference = jax.jit(jax.grad(lambda g: cost(g, jarc.AutodiffAdjoint())))(gains)
     leaves = zip(jax.tree_util.tree_leaves(auto), jax.tree_util.tree_leaves(reference))
     worst = max(max_relative_error(a, b) for a, b in leaves if np.any(np.asarray(b) != 0))
     print(
@@ -335,8 +344,8 @@ def test_plant_without_hand_written_vjp_takes_the_discrete_adjoint():
         )
         return jnp.mean(r.force_error**2)
 
-    batched = jax.jit(jax.vmap(jax.grad(lambda y: cost_y0(y, "auto"))))(y0s)
-    single = jax.jit(jax.grad(lambda y: cost_y0(y, "autodiff")))
+    batched = jax.jit(jax.vmap(jax.grad(lambda y: cost_y0(y, None))))(y0s)
+    single = jax.jit(jax.grad(lambda y: cost_y0(y, jarc.AutodiffAdjoint())))
     for y0, got in zip(y0s, batched):
         assert max_relative_error(got, single(y0)) <= 1e-11
 
@@ -346,14 +355,17 @@ def test_discrete_path_forward_equals_autodiff_path():
     steps exactly `dt`, `FusedRK4` in `integrate_fixed` takes `(s + dt) - s`)."""
     ctrl = jarc.OneStateARC.from_plant(PLANT)
     runs = {
-        adjoint: jax.jit(
+        name: jax.jit(
             lambda g, adjoint=adjoint: (
                 jarc.simulate(
                     PLANT, ctrl, g, jarc.SineRoad(), horizon=0.05, key=KEY, adjoint=adjoint
                 ).states
             )
         )(ctrl.default_gains())
-        for adjoint in ("discrete", "autodiff")
+        for name, adjoint in (
+            ("discrete", jarc.DiscreteAdjoint()),
+            ("autodiff", jarc.AutodiffAdjoint()),
+        )
     }
     d, a = np.asarray(runs["discrete"]), np.asarray(runs["autodiff"])
     scale = np.max(np.abs(a), axis=0)
@@ -424,7 +436,7 @@ def test_cylinder_rollout_discrete_adjoint_equals_autodiff():
 
         return jax.jit(jax.grad(cost, argnums=(0, 1)))(gains, plant)
 
-    discrete, autodiff = grad("discrete"), grad("autodiff")
+    discrete, autodiff = grad(jarc.DiscreteAdjoint()), grad(jarc.AutodiffAdjoint())
     pairs = list(zip(jax.tree_util.tree_leaves(discrete), jax.tree_util.tree_leaves(autodiff)))
     worst = max(max_relative_error(d, a) for d, a in pairs if np.any(np.asarray(a) != 0))
     print(f"\ncylinder rollout gradient, discrete vs autodiff: worst relative {worst:.1e}")

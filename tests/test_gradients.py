@@ -42,7 +42,7 @@ DRIVER = jarc.CurrentDriver(dac=False)
 ROAD = jarc.SineRoad()
 
 
-def rollout(gains, plant, road=ROAD, key=KEY, adjoint="auto"):
+def rollout(gains, plant, road=ROAD, key=KEY, adjoint=None):
     return jarc.simulate(
         plant,
         CTRL,
@@ -56,7 +56,7 @@ def rollout(gains, plant, road=ROAD, key=KEY, adjoint="auto"):
     )
 
 
-def cost(gains, plant, adjoint="auto"):
+def cost(gains, plant, adjoint=None):
     return jnp.mean(rollout(gains, plant, adjoint=adjoint).force_error ** 2)
 
 
@@ -142,7 +142,7 @@ def test_jit_equals_eager():
 
 
 def test_jvp_matches_grad(gradients):
-    """Forward mode works through the rollout (with `adjoint="autodiff"`: the default discrete
+    """Forward mode works through the rollout (with `jarc.AutodiffAdjoint()`: the default discrete
     adjoint is reverse-only) and agrees with reverse mode on a mixed tangent."""
     zeros = lambda tree: jax.tree_util.tree_map(lambda x: jnp.zeros_like(jnp.asarray(x)), tree)
     tg = eqx.tree_at(
@@ -151,7 +151,7 @@ def test_jvp_matches_grad(gradients):
         (1.0, 10.0, jnp.array([100.0, 0.0, 0.0, 10.0])),
     )
     tp = eqx.tree_at(lambda p: p.bulk_modulus, zeros(PLANT), 1e5)
-    forward = lambda g, p: cost(g, p, adjoint="autodiff")  # noqa: E731
+    forward = lambda g, p: cost(g, p, adjoint=jarc.AutodiffAdjoint())  # noqa: E731
     primal, tangent = jax.jit(lambda g, p, tg, tp: jax.jvp(forward, (g, p), (tg, tp)))(
         GAINS, PLANT, tg, tp
     )

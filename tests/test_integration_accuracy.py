@@ -5,17 +5,17 @@ Setup: a 1 s closed-loop rollout of the default quarter car under the one-state 
 held valve currents are then replayed open loop, sample interval by sample interval, with the
 road input held at each interval's midpoint (as the engine holds it), through
 
-- the engine itself (fixed path, `substeps=10`, i.e. h = 50 us): must reproduce the closed loop
-  bit for bit (same inputs, same arithmetic);
-- the engine's slow path (`method="adaptive"`: Dopri8 + PID controller, rtol 1e-10, atol 1e-12);
+- the engine itself (`jarc.FixedStep(substeps=10)`, i.e. h = 50 us): must reproduce the closed
+  loop bit for bit (same inputs, same arithmetic);
+- the engine's slow path (`jarc.Adaptive()`: Dopri8 + PID controller, rtol 1e-10, atol 1e-12);
 - `scipy.integrate.solve_ivp(method="Radau", rtol=1e-10, atol=1e-12 * max|state_i|)` on the
   plant + sensor-lag vector field, restarted at every sample instant.
 
 "Relative error" of a component is max over the 2000 samples of |error| divided by the max over
 time of |state| of that component. Target: <= 1e-6 for all 6 plant states and 5 lag states.
 Measured (float64, 2 cores): fixed vs Radau 1.0e-7 (actuator force; others <= 3e-8, spool 2e-11),
-fixed vs adaptive the same, adaptive vs Radau 7e-10. The default `substeps=10` meets the target,
-so it is the substeps used here.
+fixed vs adaptive the same, adaptive vs Radau 7e-10. The default 10 substeps meet the target,
+so they are the substeps used here.
 """
 
 import diffrax
@@ -75,7 +75,7 @@ def setup():
         horizon=HORIZON,
         key=key,
         sensor=sensor,
-        substeps=SUBSTEPS,
+        integrator=jarc.FixedStep(substeps=SUBSTEPS),
     )
     assert bool(closed.ok)
     commands = closed.commands
@@ -88,8 +88,10 @@ def setup():
         reference=lambda ts: commands,
     )
     replay = ReplayController(ctrl.sample_period)
-    fixed = jarc.simulate(plant, replay, (), road, substeps=SUBSTEPS, **replay_kwargs)
-    adaptive = jarc.simulate(plant, replay, (), road, method="adaptive", **replay_kwargs)
+    fixed = jarc.simulate(
+        plant, replay, (), road, integrator=jarc.FixedStep(substeps=SUBSTEPS), **replay_kwargs
+    )
+    adaptive = jarc.simulate(plant, replay, (), road, integrator=jarc.Adaptive(), **replay_kwargs)
     return dict(
         plant=plant,
         ctrl=ctrl,
@@ -151,7 +153,7 @@ def test_closed_loop_fixed_vs_adaptive(setup):
         horizon=HORIZON,
         key=jax.random.key(0),
         sensor=s["sensor"],
-        method="adaptive",
+        integrator=jarc.Adaptive(),
     )
     plant_scale, _ = _scales(closed_adaptive)
     err = _relative(s["closed"].states, closed_adaptive.states, plant_scale)

@@ -122,7 +122,7 @@ def test_horizon_not_whole_number_of_samples_raises():
 @pytest.mark.parametrize("substeps", [0, -3, 2.5])
 def test_bad_substeps_raises(substeps):
     with pytest.raises(ValueError) as err:
-        _simulate(substeps=substeps)
+        _simulate(integrator=jarc.FixedStep(substeps=substeps))
     _assert_message(err, "substeps", re.escape(str(substeps)), "substeps per sample")
 
 

@@ -9,7 +9,8 @@ cylinder ARC (Exp. 2 gains, tamed Gamma) at 1 kHz, ideal sensors, +-10 V saturat
 directly (no engine, no sensor chain, no failure flags, no checkpoint). It first checks that
 both compute the same tracking error, then prints control steps per second at each batch size
 (vmapped over the gain K3) and the ratio, measured in the same run; then the gradient of the
-mean squared tracking error with `adjoint="discrete"` (the default) and `"autodiff"`.
+mean squared tracking error with `jarc.DiscreteAdjoint()` (the default) and
+`jarc.AutodiffAdjoint()`.
 """
 
 import argparse
@@ -39,7 +40,7 @@ def build(horizon):
     ts = ctrl.sample_period
     h = ts / substeps
 
-    def engine(k3, adjoint="auto"):
+    def engine(k3, adjoint=None):
         g = eqx.tree_at(lambda x: x.K3, gains, k3)
         r = jarc.simulate(
             plant,
@@ -52,7 +53,7 @@ def build(horizon):
             driver=make_driver(),
             reference=ref,
             y0=y0,
-            substeps=substeps,
+            integrator=jarc.FixedStep(substeps=substeps),
             validate=False,
             adjoint=adjoint,
         )
@@ -132,14 +133,14 @@ def main():
     k3 = jnp.linspace(50.0, 70.0, b)
     t_fwd = timed(jax.jit(lambda k: jnp.mean(jax.vmap(engine)(k) ** 2)), k3)
     print(f"\ngradient, batch {b}: forward {t_fwd:.3f} s")
-    for adjoint in ("discrete", "autodiff"):
+    for adjoint in (jarc.DiscreteAdjoint(), jarc.AutodiffAdjoint()):
 
         def cost(k, a=adjoint):
             return jnp.mean(jax.vmap(lambda q: engine(q, a))(k) ** 2)
 
         grad = jax.jit(jax.grad(cost))
         t_g = timed(grad, k3)
-        print(f"  adjoint={adjoint:9s}: {t_g:.3f} s, {t_g / t_fwd:.2f} x forward")
+        print(f"  {type(adjoint).__name__:15s}: {t_g:.3f} s, {t_g / t_fwd:.2f} x forward")
 
 
 if __name__ == "__main__":

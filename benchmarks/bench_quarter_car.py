@@ -57,10 +57,9 @@ def _jarc_e1(
     ctrl,
     road,
     horizon=HORIZON,
-    checkpoint=None,
     sensor=None,
     driver=None,
-    adjoint="auto",
+    adjoint=None,
 ):
     def f(gains, key):
         r = jarc.simulate(
@@ -70,10 +69,9 @@ def _jarc_e1(
             road,
             horizon=horizon,
             key=key,
-            substeps=SUBSTEPS,
             sensor=sensor,
             driver=driver,
-            checkpoint=checkpoint,
+            integrator=jarc.FixedStep(substeps=SUBSTEPS),
             adjoint=adjoint,
         )
         return r.force_error
@@ -218,12 +216,21 @@ def _peak_rss_gb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
 
 
+def _adjoint_option(jarc, cfg):
+    """A memory configuration's `adjoint=` option (the subprocess gets JSON, so the option by
+    name: `"default"` for `None`, else `"discrete"` / `"autodiff"` with its `checkpoint`)."""
+    if cfg["adjoint"] == "default":
+        return None
+    option = {"discrete": jarc.DiscreteAdjoint, "autodiff": jarc.AutodiffAdjoint}[cfg["adjoint"]]
+    return option(checkpoint=cfg["checkpoint"])
+
+
 def worker_memory(cfg):
     """Gradient at `batch` in a fresh process: XLA memory analysis, then (if `run`) one call
     and the process peak RSS."""
     jax, jarc, R, plant, ctrl, gains, road = _setup(True)
     if cfg["impl"] == "jarc":
-        e1 = _jarc_e1(jarc, plant, ctrl, road, checkpoint=cfg["checkpoint"], adjoint=cfg["adjoint"])
+        e1 = _jarc_e1(jarc, plant, ctrl, road, adjoint=_adjoint_option(jarc, cfg))
     else:
         consts = R.LoopConstants.from_jarc(
             plant, ctrl, jarc.SensorChain.quarter_car(), jarc.CurrentDriver()
@@ -409,7 +416,7 @@ def main(quick: bool):
     # --- 2. forward throughput -------------------------------------------------------------------
     say("\n[forward] control steps/s = batch x samples / best wall time")
     fwd_j, grad_j = _programs(jax, _jarc_e1(jarc, plant, ctrl, road))
-    _, grad_ja = _programs(jax, _jarc_e1(jarc, plant, ctrl, road, adjoint="autodiff"))
+    _, grad_ja = _programs(jax, _jarc_e1(jarc, plant, ctrl, road, adjoint=jarc.AutodiffAdjoint()))
     fwd_f, _ = _programs(jax, _fused_e1(R, consts))
     _, grad_fc = _programs(jax, _fused_e1(R, consts, checkpoint=True))
     n_samples = int(round(HORIZON * 2000))
@@ -452,8 +459,8 @@ def main(quick: bool):
     # --- 3. gradient -----------------------------------------------------------------------------
     say(
         "\n[gradient] grad of mean(e1^2) w.r.t. ARCGains; ratio = grad wall / forward wall; "
-        "jarc = default (discrete adjoint, controller-only checkpoint), jarc-autodiff = "
-        "adjoint='autodiff' (per-sample checkpoint)"
+        "jarc = default (DiscreteAdjoint, controller-only checkpoint), jarc-autodiff = "
+        "AutodiffAdjoint() (per-sample checkpoint)"
     )
     grad_res, paired = {}, {}
     for b in grad_batches:
@@ -490,7 +497,7 @@ def main(quick: bool):
     nb = 64 if quick else ref_batch
     say(
         f"\n[plant without vector_field_vjp] QuarterCar with the autodiff VJP, batch {nb}: "
-        "default (discrete adjoint, autodiff VJP at the stage points) vs adjoint='autodiff'"
+        "default (DiscreteAdjoint, autodiff VJP at the stage points) vs AutodiffAdjoint()"
     )
 
     class QuarterCarWithoutVJP(jarc.QuarterCar):
@@ -499,28 +506,28 @@ def main(quick: bool):
     user_plant = QuarterCarWithoutVJP()
     keys = jax.random.split(jax.random.PRNGKey(0), nb)
     user = {}
-    for adjoint in ("auto", "autodiff"):
+    for name, adjoint in (("default", None), ("autodiff", jarc.AutodiffAdjoint())):
         f, g = _programs(jax, _jarc_e1(jarc, user_plant, ctrl, road, adjoint=adjoint))
-        user[adjoint] = (
+        user[name] = (
             _time(jax, f, (gains, keys), reps_f)[1],
             _time(jax, g, (gains, keys), reps_g)[1],
         )
         say(
-            f"  {adjoint:8s}: forward {user[adjoint][0]:.3f} s, gradient {user[adjoint][1]:.3f} s "
-            f"({user[adjoint][1] / user[adjoint][0]:.2f}x)"
+            f"  {name:8s}: forward {user[name][0]:.3f} s, gradient {user[name][1]:.3f} s "
+            f"({user[name][1] / user[name][0]:.2f}x)"
         )
     say(
-        f"  default / autodiff wall: forward {user['auto'][0] / user['autodiff'][0]:.2f}, "
-        f"gradient {user['auto'][1] / user['autodiff'][1]:.2f}"
+        f"  default / autodiff wall: forward {user['default'][0] / user['autodiff'][0]:.2f}, "
+        f"gradient {user['default'][1] / user['autodiff'][1]:.2f}"
     )
 
     # --- 4. memory (fresh subprocesses) ----------------------------------------------------------
     say(f"\n[memory] gradient, batch {mem_batch} x {HORIZON} s, fresh subprocess each")
     jarc_mem = dict(impl="jarc", batch=mem_batch)
     mem_cfgs = [
-        ("jarc default", dict(jarc_mem, adjoint="auto", checkpoint=None, run=True)),
+        ("jarc default", dict(jarc_mem, adjoint="default", run=True)),
         ("jarc autodiff, ckpt", dict(jarc_mem, adjoint="autodiff", checkpoint=True, run=True)),
-        ("jarc discrete, no ckpt", dict(jarc_mem, adjoint="auto", checkpoint=False, run=False)),
+        ("jarc discrete, no ckpt", dict(jarc_mem, adjoint="discrete", checkpoint=False, run=False)),
     ]
     if not quick:
         mem_cfgs.append(

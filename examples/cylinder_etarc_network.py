@@ -37,7 +37,9 @@ rollout = jarc.simulate(
     driver=cylinder.make_driver(),
     reference=reference,
     y0=cylinder.initial_state(plant, reference, load),
-    substeps=cylinder.substeps_for(setup.sample_period, setup.plant_step),
+    integrator=jarc.FixedStep(
+        substeps=cylinder.substeps_for(setup.sample_period, setup.plant_step)
+    ),
 )
 metrics = jarc.cylinder_metrics(rollout, reference)
 for name in ("l1_mm_s", "l2sq_mm2_s", "max_mm", "mean_abs_mm", "max_abs_u_V"):

@@ -37,6 +37,10 @@ from ._control import (
     ValveCancellation as ValveCancellation,
 )
 from ._engine import (
+    Adaptive as Adaptive,
+    AutodiffAdjoint as AutodiffAdjoint,
+    DiscreteAdjoint as DiscreteAdjoint,
+    FixedStep as FixedStep,
     Rollout as Rollout,
     batch_map as batch_map,
     simulate as simulate,
@@ -69,13 +73,17 @@ from ._version import __version__ as __version__
 
 __all__ = [
     "ARCGains",
+    "Adaptive",
+    "AutodiffAdjoint",
     "AbsoluteThresholdTrigger",
     "AdjustableTrigger",
     "CurrentDriver",
     "CylinderARC",
     "CylinderARCGains",
+    "DiscreteAdjoint",
     "EpsilonAdaptation",
     "EpsilonAdaptationGains",
+    "FixedStep",
     "ISO8608Road",
     "IdealNetwork",
     "MonteCarloResult",

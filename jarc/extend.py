@@ -24,6 +24,8 @@ from ._core.validation import (
     num_samples as num_samples,
 )
 from ._engine import (
+    AbstractAdjoint as AbstractAdjoint,
+    AbstractIntegrator as AbstractIntegrator,
     FusedRK4 as FusedRK4,
     integrate_fixed as integrate_fixed,
     rk4_adjoint_integrate as rk4_adjoint_integrate,
@@ -47,6 +49,8 @@ from ._signals.base import (
 
 
 __all__ = [
+    "AbstractAdjoint",
+    "AbstractIntegrator",
     "AbstractController",
     "AbstractDistribution",
     "AbstractExogenous",

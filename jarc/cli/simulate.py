@@ -86,6 +86,7 @@ def run(args) -> dict:
     )
     # Inside `jax.jit` the leaves are tracers and `simulate` cannot check them: check here.
     jarc.validate(plant, controller, gains, road, sensor=sensor, driver=driver)
+    integrator = jarc.FixedStep(substeps=args.substeps)
     simulate = jax.jit(
         lambda g, key: jarc.simulate(
             plant,
@@ -96,7 +97,7 @@ def run(args) -> dict:
             key=key,
             sensor=sensor,
             driver=driver,
-            substeps=args.substeps,
+            integrator=integrator,
         )
     )
     start = time.perf_counter()

@@ -10,7 +10,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from jarc import RateCap, Rollout, Scenario, Uncertainty, batch_map, simulate, validate
+from jarc import FixedStep, RateCap, Rollout, Scenario, Uncertainty, batch_map, simulate, validate
 from jarc.distributions import Uniform
 from jarc.extend import check_positive
 from jarc.signals import CongestionDropout, LoadForce, OccupationSchedule
@@ -61,7 +61,7 @@ def _simulate(plant, controller, gains, load, reference, setup, key, horizon, su
         driver=make_driver(),
         reference=reference,
         y0=y0,
-        substeps=substeps,
+        integrator=FixedStep(substeps=substeps),
         validate=False,
     )
 
@@ -221,7 +221,7 @@ def make_scenario(
         sensor=make_sensor(setup),
         driver=make_driver(),
         reference=make_reference(experiment),
-        substeps=substeps_for(setup.sample_period, setup.plant_step),
+        integrator=FixedStep(substeps=substeps_for(setup.sample_period, setup.plant_step)),
         settle=0.0,
         initial_state=_equilibrium_start,
         name=f"seed2 {kind} {network}",

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jarc import ARCGains, SineRoad, batch_map, simulate
+from jarc import ARCGains, FixedStep, SineRoad, batch_map, simulate
 from jarc.metrics import force_error_std, instability_indicator, masked_mean
 
 from ._setup import QuarterCarSetup, make_controller, make_plant, make_sensor
@@ -78,7 +78,7 @@ def calibration_table(setup: QuarterCarSetup, key, horizon: float = 1.0, settle:
             horizon=horizon,
             key=key,
             sensor=sensor,
-            substeps=substeps,
+            integrator=FixedStep(substeps=substeps),
             validate=False,
         )
         ind = instability_indicator(r)

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jarc import SineRoad, batch_map, simulate, validate
+from jarc import FixedStep, SineRoad, batch_map, simulate, validate
 from jarc.extend import num_samples
 from jarc.metrics import instability_indicator, masked_mean, masked_std
 
@@ -120,7 +120,7 @@ def evaluate_designs(
             horizon=horizon,
             key=key,
             sensor=sensor,
-            substeps=substeps,
+            integrator=FixedStep(substeps=substeps),
             validate=False,
         )
         mask = _after(r, settle)

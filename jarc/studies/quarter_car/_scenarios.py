@@ -9,7 +9,7 @@ import dataclasses
 import equinox as eqx
 import jax
 
-from jarc import Rollout, Scenario, SineRoad, Uncertainty
+from jarc import FixedStep, Rollout, Scenario, SineRoad, Uncertainty
 from jarc.distributions import RelativeUniform, Uniform, iso8608_class_mix
 from jarc.extend import num_samples
 from jarc.signals import PiecewiseRoad
@@ -77,7 +77,7 @@ def make_scenario(
         exogenous=road,
         horizon=horizon,
         sensor=make_sensor(setup),
-        substeps=substeps_for(sample_rate, setup),
+        integrator=FixedStep(substeps=substeps_for(sample_rate, setup)),
         settle=min(setup.settle, 0.5 * horizon),
         controller_for=lambda p: make_controller(kind, setup, sample_rate, p),
         name=f"seed1 {kind}",

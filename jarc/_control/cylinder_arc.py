@@ -451,7 +451,7 @@ class CylinderARC(AbstractController):
     def __check_init__(self):
         if not isinstance(self.trigger, AbstractTrigger):
             raise TypeError(
-                "CylinderARC.trigger must be a jarc.AbstractTrigger (TimeTrigger(), "
+                "CylinderARC.trigger must be a jarc.extend.AbstractTrigger (TimeTrigger(), "
                 "AbsoluteThresholdTrigger.c1(), AbsoluteThresholdTrigger.c2() or "
                 f"AdjustableTrigger()), got {self.trigger!r}"
             )

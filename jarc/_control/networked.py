@@ -63,7 +63,7 @@ class NetworkedController(AbstractController):
 
     **Fields:**
 
-    - `inner`: the `CylinderARC`; its `trigger` (a `jarc.AbstractTrigger`) is the event
+    - `inner`: the `CylinderARC`; its `trigger` (a `jarc.extend.AbstractTrigger`) is the event
       trigger of the chain.
     - `network`: an `AbstractNetwork` with the same `sample_period`.
     - `occupation_schedule`: optional `OccupationSchedule` overriding `network.occupation`

@@ -168,7 +168,7 @@ class OneStateARCState(eqx.Module):
     """Explicit state of `OneStateARC`.
 
     - `filter` (2,): the desired-force filter's state $[F_d', \\dot F_d']$ (N, N/s) at this
-      sample (`jarc.DesiredForceFilter`).
+      sample (`jarc.control.DesiredForceFilter`).
     - `filter_matrices`: that filter's ZOH matrices $(A_d, B_d)$, shapes (2, 2) and (2, 1),
       computed once in `init` from the gains' corner (Hz) and damping.
     - `theta1_hat` (N/m^5): $\\hat\\theta_1$ used at this sample (Eq. 3.5).
@@ -186,7 +186,7 @@ class OneStateARC(AbstractController):
     $F_a$ -> $F_d = -KX$ -> $F_d'$, $\\dot F_d'$ from the filter state -> $u_d$ (Eqs. 3.3-3.6) ->
     $i_{sv}$ (Eq. 3.9) -> filter and $\\hat\\theta_1$ updates. The driver (`jarc.CurrentDriver`)
     then saturates at 30 mA. Measurement: `[x_w - x_r, dx_w/dt, x_c - x_w, dx_c/dt, F_a]`; state:
-    `jarc.OneStateARCState`.
+    `jarc.extend.OneStateARCState`.
 
     Build with `OneStateARC.from_plant(plant, sample_rate=2000.0)`.
     """

@@ -21,7 +21,7 @@ from .two_state import TwoStateARC, TwoStateARCGains
 
 
 def _force_model(controller: AbstractController) -> ForceModel:
-    """The `jarc.ForceModel` of a one-state (`.model`) or two-state (`.model.force`) ARC."""
+    """The `jarc.control.ForceModel` of a one-state (`.model`) or two-state (`.model.force`) ARC."""
     if isinstance(controller, OneStateARC):
         return controller.model
     if isinstance(controller, TwoStateARC):
@@ -35,7 +35,7 @@ def _force_model(controller: AbstractController) -> ForceModel:
 class ValveCancellationState(eqx.Module):
     """Explicit state of `ValveCancellation`.
 
-    - `inner`: the wrapped controller's state (e.g. `jarc.OneStateARCState`).
+    - `inner`: the wrapped controller's state (e.g. `jarc.extend.OneStateARCState`).
     - `cancellation`: the state of the Tustin section of $C(z)$ (transposed direct form II),
       in the units of the filtered command: A (`placement="current"`) or N^0.5
       (`placement="flow"`); 0 at the first sample (the loop starts at rest).
@@ -189,8 +189,8 @@ def _with_eps(inner_gains, eps):
 class EpsilonAdaptationState(eqx.Module):
     """Explicit state of `EpsilonAdaptation`.
 
-    - `inner`: the wrapped controller's state (`jarc.OneStateARCState` or
-      `jarc.TwoStateARCState`).
+    - `inner`: the wrapped controller's state (`jarc.extend.OneStateARCState` or
+      `jarc.extend.TwoStateARCState`).
     - `bandpass` (sections, 2): the indicator band-pass's state (transposed direct form II, N).
     - `ring` (window,): the last `window` band-passed $e_1$ samples, N (a ring buffer).
     - `count`: samples seen, kept below `2 * window` with the same residue mod `window` (the
@@ -214,14 +214,14 @@ class EpsilonAdaptation(AbstractController):
     with $\\varepsilon_{11} = \\varepsilon_{12} = \\varepsilon_k$; band-pass its $e_1$ (Butterworth
     `band`, `order` in scipy's convention, at the controller rate; `sos_step`); $Ind_k$ = the
     population std of the last `window` band-passed samples (ring buffer; fewer while it fills, as
-    `jarc.instability_indicator`); $s_k = 2Ind_k - F_{offset}$, $\\dot\\varepsilon = +\\eta_1s_k^2$
+    `jarc.metrics.instability_indicator`); $s_k = 2Ind_k - F_{offset}$, $\\dot\\varepsilon = +\\eta_1s_k^2$
     if $s_k > 0$ else $-\\eta_2s_k^2$, $\\varepsilon_{k+1} = \\mathrm{clip}(\\varepsilon_k +
     T_s\\dot\\varepsilon, \\varepsilon_{min}, \\varepsilon_{max})$.
 
     The law itself was lost in the paper's text; this is jarc's reconstruction
     (`docs/models/quarter_car.md#9-epsilon-adaptation`).
     Signals add `epsilon` ($\\varepsilon_k$ used at sample $k$) and `indicator` ($Ind_k$);
-    state: `jarc.EpsilonAdaptationState`.
+    state: `jarc.extend.EpsilonAdaptationState`.
 
     `inner` must be a `jarc.OneStateARC` or `jarc.TwoStateARC` (or a wrapper of one, such as
     `jarc.ValveCancellation`, whose gains are theirs): the adaptation writes $\\varepsilon_k$

@@ -48,7 +48,7 @@ class TwoStateARCGains(eqx.Module):
 
 
 class TwoStateModel(eqx.Module):
-    """What the two-state ARC knows: the force model of Eq. (3.1) (`jarc.ForceModel`), the
+    """What the two-state ARC knows: the force model of Eq. (3.1) (`jarc.control.ForceModel`), the
     quarter car `mechanics` (its Eqs. 2.1-2.2 give $\\hat{\\dot v}$, its servo-valve time constant
     the default of the gains' $\\tau$), the driver limit and the bound $\\Delta v_M$ on the
     unknown part of $\\dot v$. All leaves."""
@@ -109,7 +109,7 @@ class TwoStateARCState(eqx.Module):
     """Explicit state of `TwoStateARC`.
 
     - `filter` (2,): the desired-force filter's state $[F_d', \\dot F_d']$ (N, N/s) at this
-      sample (`jarc.DesiredForceFilter`).
+      sample (`jarc.control.DesiredForceFilter`).
     - `filter_matrices`: that filter's ZOH matrices $(A_d, B_d)$, shapes (2, 2) and (2, 1),
       computed once in `init` from the one-state gains' corner (Hz) and damping.
     - `theta1_hat` (N/m^5): $\\hat\\theta_1$ used at this sample (Eq. 3.5).
@@ -143,10 +143,10 @@ class TwoStateARC(AbstractController):
       from the filter, and the projected $\\dot{\\hat\\theta}_1$.
     - The valve state is estimated inside the controller: exact ZOH of Eq. (4.2) driven by the
       commanded current clipped at `model.current_limit`; $u = \\hat x_{sp}g(F_a,\\hat x_{sp})$.
-    - Output: $i_{sv}$ from $w$ by Eq. (3.9) (`jarc.valve_current`); the driver saturates it.
+    - Output: $i_{sv}$ from $w$ by Eq. (3.9) (`valve_current`); the driver saturates it.
 
     Measurement: `[x_w - x_r, dx_w/dt, x_c - x_w, dx_c/dt, F_a]`; state:
-    `jarc.TwoStateARCState`. Build with `TwoStateARC.from_plant(plant, sample_rate=2000.0)`.
+    `jarc.extend.TwoStateARCState`. Build with `TwoStateARC.from_plant(plant, sample_rate=2000.0)`.
     """
 
     model: TwoStateModel

@@ -134,7 +134,7 @@ def simulate(
     **Arguments:**
 
     - `plant`, `controller`, `gains`: the plant, the controller structure and its gains pytree.
-    - `exogenous`: a `jarc.AbstractExogenous` (a road, a load force): `inputs(t) -> (...,
+    - `exogenous`: a `jarc.extend.AbstractExogenous` (a road, a load force): `inputs(t) -> (...,
       n_exo)` fills the plant inputs after the commands.
     - `horizon`: s; must be a whole number of sample periods.
     - `key`: the only source of randomness (sensor noise and the controller's keys).
@@ -143,7 +143,7 @@ def simulate(
       time axis; element $k$ is passed to the controller at sample $k$.
     - `y0`: initial plant state (default `plant.equilibrium()`).
     - `integrator`: how each sample interval is integrated: `jarc.FixedStep(solver, substeps,
-      unroll)` (the fast path; default `FixedStep()`: 10 steps of `jarc.FusedRK4`) or
+      unroll)` (the fast path; default `FixedStep()`: 10 steps of `jarc.extend.FusedRK4`) or
       `jarc.Adaptive(rtol, atol, solver, max_steps)` (the tight-tolerance validation path).
     - `adjoint`: how reverse mode goes back through the integration, and what it
       rematerialises (its `checkpoint`): `jarc.DiscreteAdjoint()` (the hand-written adjoint of
@@ -269,11 +269,11 @@ def validate(
 
     Raises `ValueError` naming the field, the value and the unit for a non-physical plant
     parameter, sensor or driver setting, gain, exogenous-input or reference setting, or initial
-    state (`plant.check_state`); `TypeError` when `exogenous` is not a `jarc.AbstractExogenous`.
+    state (`plant.check_state`); `TypeError` when `exogenous` is not a `jarc.extend.AbstractExogenous`.
     `jarc.simulate(validate=True)` calls it; inside `jit`/`vmap` the leaves are tracers and
     every check is skipped, so call it once on the concrete inputs before jitting a batch (the
     CLI and the seed studies do). `sensor`/`driver` default as in `simulate`; a `reference`
-    that is a `jarc.AbstractReference` is validated, a plain callable is not.
+    that is a `jarc.extend.AbstractReference` is validated, a plain callable is not.
     """
     sensor = SensorChain.quarter_car() if sensor is None else sensor
     driver = CurrentDriver() if driver is None else driver
@@ -288,7 +288,7 @@ def _validate(plant, controller, gains, exogenous, sensor, driver, reference, y0
     if exogenous is not None:
         if not isinstance(exogenous, AbstractExogenous):
             raise TypeError(
-                "exogenous must be a jarc.AbstractExogenous (a road, a load force: "
+                "exogenous must be a jarc.extend.AbstractExogenous (a road, a load force: "
                 f"inputs(t) and validate()), got {type(exogenous).__name__}"
             )
         exogenous.validate()

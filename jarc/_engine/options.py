@@ -63,9 +63,9 @@ class FixedStep(AbstractIntegrator):
     """Equal steps aligned to the samples: the fast path, and the default.
 
     Every sample interval is integrated with `substeps` equal steps $h = T_s / \\text{substeps}$
-    of `solver` (`jarc.integrate_fixed`), so the held command is exact on every step and the
+    of `solver` (`jarc.extend.integrate_fixed`), so the held command is exact on every step and the
     vector field never looks an input up by time. This is the path that Monte Carlo runs and
-    tuning use; with `jarc.FusedRK4` (the default) it is the path `jarc.DiscreteAdjoint`
+    tuning use; with `jarc.extend.FusedRK4` (the default) it is the path `jarc.DiscreteAdjoint`
     differentiates.
 
     Measured on the quarter car (float64, 2 kHz, sensor lags on,
@@ -76,7 +76,7 @@ class FixedStep(AbstractIntegrator):
     **Arguments:**
 
     - `solver`: a fixed-step `diffrax.AbstractSolver`, called through `solver.step`; default
-      `jarc.FusedRK4()` (classical RK4 with its stages written out: diffrax's built-in
+      `jarc.extend.FusedRK4()` (classical RK4 with its stages written out: diffrax's built-in
       Runge-Kutta stage loop is 3-14x slower on jarc's 6-11 states, see `benchmarks/`).
     - `substeps`: steps per sample interval, an integer >= 1.
     - `unroll`: the `unroll` of the substep loop's `jax.lax.fori_loop` (an integer >= 1 or a
@@ -90,7 +90,7 @@ class FixedStep(AbstractIntegrator):
     def __check_init__(self):
         if not isinstance(self.solver, diffrax.AbstractSolver):
             raise TypeError(
-                "FixedStep.solver must be a diffrax.AbstractSolver (default jarc.FusedRK4()), "
+                "FixedStep.solver must be a diffrax.AbstractSolver (default jarc.extend.FusedRK4()), "
                 f"got {type(self.solver).__name__}"
             )
         _check_count("FixedStep.substeps", self.substeps, "substeps per sample")
@@ -177,7 +177,7 @@ class AbstractAdjoint(eqx.Module):
     backward pass rematerialises.
 
     The concrete adjoints are `jarc.DiscreteAdjoint` (the hand-written adjoint of
-    `jarc.FusedRK4`) and `jarc.AutodiffAdjoint` (JAX autodiff through the integrator).
+    `jarc.extend.FusedRK4`) and `jarc.AutodiffAdjoint` (JAX autodiff through the integrator).
 
     `checkpoint` says what the backward pass recomputes instead of storing
     (`jax.checkpoint`): `True`, each whole sample, so only the per-sample carries are kept;
@@ -200,14 +200,14 @@ class AbstractAdjoint(eqx.Module):
     ):
         """`integrator.integrate(term, t0, sample_period, y0, args)`, with this adjoint's
         reverse mode. `vjp_parts` is `(params, vf, vf_vjp)` of the same vector field for
-        `jarc.rk4_adjoint_integrate`."""
+        `jarc.extend.rk4_adjoint_integrate`."""
 
 
 class DiscreteAdjoint(AbstractAdjoint):
-    """The hand-written discrete adjoint of `jarc.FusedRK4`: the default where it applies.
+    """The hand-written discrete adjoint of `jarc.extend.FusedRK4`: the default where it applies.
 
     The backward pass recomputes each sample interval's substep states from its start and runs
-    the exact adjoint of every RK4 step (`jarc.rk4_adjoint_integrate`), calling the plant's
+    the exact adjoint of every RK4 step (`jarc.extend.rk4_adjoint_integrate`), calling the plant's
     `vector_field_vjp` at the four stage points. The gradient is that of autodiff through the
     same steps, to round-off (not an approximation of a continuous adjoint). Measured on the
     quarter car at batch 256 (`benchmarks/`): with the plant's VJP written out (both jarc
@@ -215,14 +215,14 @@ class DiscreteAdjoint(AbstractAdjoint):
     one, autodiff of its vector field at the stage points, the forward is 13-15 % faster and
     the gradient 0.84-1.05x the time.
 
-    Only for `jarc.FixedStep` with `solver=jarc.FusedRK4()`. Reverse mode only (a
+    Only for `jarc.FixedStep` with `solver=jarc.extend.FusedRK4()`. Reverse mode only (a
     `jax.custom_vjp`): `jax.jvp` and `jax.jacfwd` need `jarc.AutodiffAdjoint`. Its forward
-    steps exactly $h$, where `FusedRK4` inside `jarc.integrate_fixed` takes
+    steps exactly $h$, where `FusedRK4` inside `jarc.extend.integrate_fixed` takes
     $(s + h) - s$, so the two adjoints' rollouts agree to round-off, not bit for bit.
 
     **Arguments:**
 
-    - `checkpoint`: what the backward pass rematerialises (see `jarc.AbstractAdjoint`);
+    - `checkpoint`: what the backward pass rematerialises (see `jarc.extend.AbstractAdjoint`);
       default `"controller"`. The adjoint keeps one state per sample itself, so only the
       controller's many small intermediates are worth recomputing: measured in `benchmarks/`,
       `"controller"` is as fast as `False` (which needs 3.5 GB of XLA temp at batch
@@ -254,12 +254,12 @@ class AutodiffAdjoint(AbstractAdjoint):
     intermediates at every stage of every step, O(samples x substeps x stages). Needed for
     `jax.jvp` and `jax.jacfwd` through `jarc.simulate` with `jarc.FixedStep`
     (`jarc.DiscreteAdjoint` is reverse mode only), and for `jarc.Adaptive` or a fixed-step
-    solver other than `jarc.FusedRK4`. Through `jarc.Adaptive` it is reverse mode only, as
+    solver other than `jarc.extend.FusedRK4`. Through `jarc.Adaptive` it is reverse mode only, as
     diffrax's default `RecursiveCheckpointAdjoint` is.
 
     **Arguments:**
 
-    - `checkpoint`: what the backward pass rematerialises (see `jarc.AbstractAdjoint`);
+    - `checkpoint`: what the backward pass rematerialises (see `jarc.extend.AbstractAdjoint`);
       default `True` (each whole sample), which bounds the residuals by the per-sample carries.
     """
 
@@ -284,7 +284,7 @@ def resolve_adjoint(
     strings of earlier versions included)."""
     if not isinstance(integrator, AbstractIntegrator):
         raise TypeError(
-            "integrator must be a jarc.AbstractIntegrator: jarc.FixedStep(substeps=...) or "
+            "integrator must be a jarc.extend.AbstractIntegrator: jarc.FixedStep(substeps=...) or "
             f"jarc.Adaptive(rtol=..., atol=...), got {integrator!r}"
         )
     if adjoint is None:
@@ -292,7 +292,7 @@ def resolve_adjoint(
         return DiscreteAdjoint() if discrete else AutodiffAdjoint()
     if not isinstance(adjoint, AbstractAdjoint):
         raise TypeError(
-            "adjoint must be a jarc.AbstractAdjoint: jarc.DiscreteAdjoint(), "
+            "adjoint must be a jarc.extend.AbstractAdjoint: jarc.DiscreteAdjoint(), "
             f"jarc.AutodiffAdjoint() or None (the default rule), got {adjoint!r}"
         )
     adjoint.check(integrator)

@@ -106,7 +106,7 @@ class Scenario(eqx.Module):
 
     - `plant`: the *true* plant (what a Monte Carlo perturbs).
     - `controller`: the controller with its *nominal* model.
-    - `exogenous`: road or load force (`jarc.AbstractExogenous`).
+    - `exogenous`: road or load force (`jarc.extend.AbstractExogenous`).
     - `horizon` (s, static): a whole number of controller samples.
     - `sensor`, `driver`: default `SensorChain.quarter_car()` and `CurrentDriver()`.
     - `reference`: optional reference (the cylinder's S-curve).
@@ -149,7 +149,7 @@ class Scenario(eqx.Module):
             )
         if not isinstance(self.integrator, AbstractIntegrator):
             raise TypeError(
-                "Scenario.integrator must be a jarc.AbstractIntegrator (jarc.FixedStep(substeps=...) "
+                "Scenario.integrator must be a jarc.extend.AbstractIntegrator (jarc.FixedStep(substeps=...) "
                 f"or jarc.Adaptive(...)), got {self.integrator!r}"
             )
 

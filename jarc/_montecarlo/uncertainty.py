@@ -211,7 +211,7 @@ class Fixed(AbstractDistribution):
 
 def iso8608_class_mix(classes=("B", "C", "D"), weights=None) -> Choice:
     """A `Choice` over ISO 8608 road classes, as the roughness $G_d(n_0)$ (m^3) of
-    `jarc.ISO8608_CLASSES`, for the parameter `road.roughness`."""
+    `jarc.signals.ISO8608_CLASSES`, for the parameter `road.roughness`."""
     for c in classes:
         if c not in ISO8608_CLASSES:
             raise ValueError(f"road class must be one of A-H, got {c!r}")

@@ -412,7 +412,7 @@ class SingleRodCylinder(AbstractPlant):
         """The mismatched "true" plant (`docs/models/cylinder.md#12-parameters`, [A]): $M = 75$ kg,
         $B_f = 150$ N s/m, $A_f = 60$ N, $\\beta_e = 8\\times10^8$ Pa,
         $D_1 = D_2 = 3\\times10^{-8}$ m^3/s with a 10 % ripple at 1 Hz (ripple frequency [A],
-        ours). Feed `jarc.LoadForce()` as the external force input.
+        ours). Feed `jarc.signals.LoadForce()` as the external force input.
         Keyword `overrides` replace any field.
         """
         values = dict(

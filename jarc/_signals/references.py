@@ -236,7 +236,7 @@ class ReferenceFamily(AbstractReference):
     - `shape` (-): 0 the Exp. 1 S-curve (0.30 m, 0.15 m/s, 0.15 m/s^2, 1.5 m/s^3, dwell 1.9 s),
       1 the Exp. 2 S-curve (0.30 m, 0.25 m/s, 1.0 m/s^2, 10 m/s^3, dwell 0.95 s), 2 the sinusoid
       $x_d = -\\tfrac{1}{2}L\\cos(2\\pi f t)$, which starts at rest at $-L/2$ like the
-      S-curves (draw it with `jarc.Choice((0, 1, 2))`).
+      S-curves (draw it with `jarc.distributions.Choice((0, 1, 2))`).
     - `amplitude` (-): the travel $L$ is 0.30 m times it; the S-curve's velocity, acceleration
       and jerk limits scale with it too, so the move keeps its timing and shape.
     - `speed` (-): a time scale $s$: the S-curve's limits become $s v$, $s^2 a$, $s^3 j$ (the

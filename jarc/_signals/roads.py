@@ -193,7 +193,7 @@ class TabulatedRoad(AbstractRoad):
 
     Between grid points both are interpolated linearly (each from its own table), so a grid
     point reads its entry exactly; before `start` and after the last point they hold their first
-    and last entries. `jarc.iso8608_road` returns one whose grid holds every time the engine
+    and last entries. `jarc.signals.iso8608_road` returns one whose grid holds every time the engine
     asks for ($t_k$ and $t_k + T_s/2$), so a rollout only ever reads table entries.
 
     All four fields are array leaves: a batch of tables (one per Monte Carlo member) is a
@@ -350,7 +350,7 @@ def iso8608_road(
     **Arguments:**
 
     - `key`: the only source of randomness; same key, same bits.
-    - `roughness`: $G_d(n_0)$, m^3 (e.g. `jarc.ISO8608_CLASSES["C"]`). May be traced.
+    - `roughness`: $G_d(n_0)$, m^3 (e.g. `jarc.signals.ISO8608_CLASSES["C"]`). May be traced.
     - `speed`: $v$, m/s. May be traced (a Monte Carlo draws it per member under `vmap`).
     - `horizon`, `sample_period`: s, static: the table covers `[0, horizon]` with step
       `sample_period / 2` (the rollout's `horizon` and the controller's `sample_period`).
@@ -358,7 +358,7 @@ def iso8608_road(
     - `waviness`: $w$, static.
     - `min_period`: s, static: the low band's period $P_c$ is at least this.
 
-    **Returns:** a `jarc.TabulatedRoad`. Works under `jit`, `vmap` (over `key`, `roughness`,
+    **Returns:** a `jarc.signals.TabulatedRoad`. Works under `jit`, `vmap` (over `key`, `roughness`,
     `speed`) and `grad` (w.r.t. `roughness`, `speed`).
     """
     for name, value, unit in (

@@ -310,9 +310,12 @@ def _check_common(args, space, held_sets) -> list:
         positive_int(processes, "--num-processes", "processes")
         for flag, n in held_sets:
             try:
-                tuning.heldout_chunk(n, processes, flag)
-            except ValueError as err:
-                raise ValueError(f"{flag} {n}: {err}") from None
+                tuning.heldout_chunk(n, processes)
+            except ValueError:
+                raise ValueError(
+                    f"{flag} {n} members cannot give each of --num-processes {processes} "
+                    f"processes a chunk of at least 2 members; give {flag} >= {2 * processes - 1}"
+                ) from None
     try:
         weight, alpha = tuning.parse_risk(args.risk)
     except ValueError as err:
@@ -586,21 +589,15 @@ def _parse_bounds(text):
     return bounds
 
 
-def _budget(text: str, flag: str, unit: str, high: float | None = None):
+def _budget(text: str, flag: str, unit: str):
     """`--rate-limit` / `--drop-limit`: a number, `paper` or `none`."""
     value = str(text).strip().lower()
     if value in ("paper", "none"):
         return None if value == "none" else "paper"
     try:
-        number = float(value)
+        return float(value)
     except ValueError:
-        raise ValueError(
-            f"{flag} must be a number of {unit}, paper or none, got {text!r}"
-        ) from None
-    if not (math.isfinite(number) and number > 0 and (high is None or number <= high)):
-        bounds = f"in (0, {high:g}]" if high is not None else "finite and > 0"
-        raise ValueError(f"{flag} must be {bounds} ({unit}), got {text}")
-    return number
+        raise ValueError(f"{flag} must be {unit}, paper or none, got {text!r}") from None
 
 
 def _check_cylinder(args):
@@ -639,10 +636,16 @@ def _check_cylinder(args):
             f"--rate-weight must be a finite number >= 0 (dimensionless, per "
             f"{tuning.RATE_SCALE:g} transmissions/s), got {args.rate_weight}"
         )
-    args.rate_value = _budget(args.rate_limit, "--rate-limit", "transmissions/s")
+    args.rate_value = _budget(args.rate_limit, "--rate-limit", "a number of transmissions/s")
+    if isinstance(args.rate_value, float):
+        positive_float(args.rate_value, "--rate-limit", "transmissions/s")
     args.drop_value = _budget(
-        args.drop_limit, "--drop-limit", "fraction of the sent packets", high=1.0
+        args.drop_limit, "--drop-limit", "a fraction of the sent packets in (0, 1]"
     )
+    if isinstance(args.drop_value, float) and not 0.0 < args.drop_value <= 1.0:
+        raise ValueError(
+            f"--drop-limit must be a fraction of the sent packets in (0, 1], got {args.drop_limit}"
+        )
     if args.drop_value is not None and network == "ideal":
         raise ValueError(
             f"--drop-limit {args.drop_limit}: the ideal network drops no packet; train over "

@@ -3,7 +3,7 @@
 The everyday API is here: the two papers' plants, the sampled-data engine, the controllers,
 the signals a run needs, the metrics, and the Monte Carlo. The rest lives in sub-namespaces
 whose names say what they hold (`jarc.plants`, `jarc.signals`, `jarc.control`,
-`jarc.metrics`, `jarc.stats`, `jarc.distributions`, `jarc.plots`, `jarc.runtime`, `jarc.io`,
+`jarc.metrics`, `jarc.stability`, `jarc.stats`, `jarc.distributions`, `jarc.plots`, `jarc.runtime`, `jarc.io`,
 and `jarc.extend` for writing your own components); each has its `__all__`. The two papers'
 studies are `jarc.studies.quarter_car` and `jarc.studies.cylinder`; the command line is
 `jarc.cli` (also `python -m jarc`); gain tuning is the separate package `tuning`.
@@ -19,6 +19,7 @@ from . import (
     plots as plots,
     runtime as runtime,
     signals as signals,
+    stability as stability,
     stats as stats,
 )
 from ._control import (
@@ -116,6 +117,7 @@ __all__ = [
     "runtime",
     "signals",
     "simulate",
+    "stability",
     "stats",
     "use_cpu_cores",
     "use_cpu_devices",

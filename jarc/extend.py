@@ -30,6 +30,7 @@ from ._engine import (
     integrate_fixed as integrate_fixed,
     rk4_adjoint_integrate as rk4_adjoint_integrate,
 )
+from ._engine.engine import LoopState as LoopState
 from ._montecarlo import (
     AbstractDistribution as AbstractDistribution,
     montecarlo_member as montecarlo_member,
@@ -49,6 +50,7 @@ from ._signals.base import (
 
 
 __all__ = [
+    "LoopState",
     "AbstractAdjoint",
     "AbstractIntegrator",
     "AbstractController",

@@ -39,6 +39,7 @@ LAYERS = (
         "jarc.plots",
         "jarc.runtime",
         "jarc.signals",
+        "jarc.stability",
         "jarc.stats",
     ),
     ("jarc.studies",),

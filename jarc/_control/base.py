@@ -36,6 +36,14 @@ class AbstractController(eqx.Module):
     def step(self, gains, state, measurement: Array, reference, key: Key):
         """One sample: `(command, new_state, signals)`."""
 
+    def linearisation_obstacle(self) -> str | None:
+        """Why the closed loop cannot be linearised through this controller (a sentence naming
+        the hard decision), or None when it can: the stability margins
+        (`jarc.extend.loop_jacobian`) differentiate one sample of the loop, which a hard event
+        decision (send or hold, accept or drop) has no derivative for. None here: a controller
+        that is a smooth function of its measurements and state."""
+        return None
+
     @abc.abstractmethod
     def validate(self, gains) -> None:
         """Raise `ValueError` naming the field, value and unit of a non-physical gain or model

@@ -23,7 +23,9 @@ class Rollout(eqx.Module):
     `requested_commands[k]` the controller's output before it. `signals` holds the controller's
     diagnostics (for the quarter-car ARC: `force_demand` $F_d$, `filtered_force_demand` $F_d'$,
     `filtered_force_demand_rate` $\\dot F_d'$, `force_error` $e_1$ as the controller sees it,
-    ...) and `outputs` the plant's named outputs. `ok` is False when the run diverged: a state
+    ...) and `outputs` the plant's named outputs. With `simulate(..., record_loop_state=True)`,
+    `loop_states` holds the whole loop's state at every sample (a `LoopState` with a time axis)
+    and `exogenous_held`, `references` the inputs each sample held (else all three are None). `ok` is False when the run diverged: a state
     left the plant's envelope or a value became non-finite. From the failing sample on, the
     stored trajectory is frozen at the last good sample (so metrics and gradients of a failed
     member stay finite) and `failure_time` says when; it is `inf` for a good run.
@@ -42,6 +44,9 @@ class Rollout(eqx.Module):
     failure_time: Float[Array, ""]
     sample_rate: float = eqx.field(static=True)
     command_limit: Float[Array, ""] | float = float("inf")
+    loop_states: "LoopState | None" = None
+    exogenous_held: Float[Array, "time exo"] | None = None
+    references: object = None
 
     # --- quarter-car conveniences --------------------------------------------------------------
     @property
@@ -58,6 +63,18 @@ class Rollout(eqx.Module):
     def force_error(self):
         """$e_1 = F_a - F_d'$ with the true actuator force, N."""
         return self.states[..., 4] - self.signals["filtered_force_demand"]
+
+
+class LoopState(eqx.Module):
+    """The closed loop's whole state at one sample, before the sample's command acts: the
+    plant state (`plant`, the plant's `state_names`), the sensor lags' states (`lag`, one per
+    sensor channel; empty without lags) and the controller's explicit state (`controller`). A
+    `Rollout` of `simulate(..., record_loop_state=True)` holds them with a leading time axis
+    (`Rollout.loop_states`)."""
+
+    plant: Float[Array, " state"]
+    lag: Float[Array, " channel"]
+    controller: object
 
 
 def _closed_loop_vector_field(plant: AbstractPlant, sensor: SensorChain, t, y, args):
@@ -122,6 +139,7 @@ def simulate(
     integrator: AbstractIntegrator = FixedStep(),
     adjoint: AbstractAdjoint | None = None,
     validate: bool = True,
+    record_loop_state: bool = False,
 ) -> Rollout:
     """Run the sampled-data closed loop for `horizon` seconds.
 
@@ -152,6 +170,11 @@ def simulate(
       `FixedStep` with `FusedRK4`, else `AutodiffAdjoint()`. A `DiscreteAdjoint` with any other
       integrator is a `ValueError`.
 
+    - `record_loop_state`: also keep the whole loop's state at every sample
+      (`Rollout.loop_states`: plant, sensor lags and controller state before the sample acts)
+      with the held exogenous input and the reference samples, the operating points of
+      `jarc.extend.loop_jacobian` and the stability margins; off by default (no cost).
+
     Works under `jit`, `vmap` (over gains, plant parameters, roads, keys) and `grad`; under
     `jvp` with `jarc.FixedStep` and `adjoint=jarc.AutodiffAdjoint()`.
     Shapes (horizon, sample rate, substeps) and the options are static; all numbers are traced.
@@ -167,7 +190,6 @@ def simulate(
     sensor = SensorChain.quarter_car() if sensor is None else sensor
     driver = CurrentDriver() if driver is None else driver
     adjoint = resolve_adjoint(integrator, adjoint)
-    checkpoint = adjoint.checkpoint
     sample_period = controller.sample_period
     sample_rate = 1.0 / sample_period
     n = num_samples(horizon, sample_rate)
@@ -188,55 +210,16 @@ def simulate(
 
     y_plant0 = plant.equilibrium() if y0 is None else jnp.asarray(y0, dtype=float)
     lag0 = y_plant0[jnp.array(sensor.channels)] if sensor.lag else jnp.zeros(0)
-    term = _closed_loop_term(plant, sensor)
-    vjp_parts = _closed_loop_adjoint_parts(plant, sensor)
-
-    def measure(y, noise_k):
-        yp, z = y
-        return sensor.sample(yp, z, noise_k)
-
     ref0 = jtu.tree_map(lambda r: r[0], refs) if refs is not None else None
-    ctrl0 = controller.init(gains, measure((y_plant0, lag0), noise[0]), ref0)
-
-    def integrate(y, t0, args):
-        return adjoint.integrate(integrator, term, vjp_parts, t0, sample_period, y, args)
-
-    def control(y, ctrl, noise_k, ref_k, ctrl_key):
-        meas = measure(y, noise_k)
-        request, ctrl_new, signals = controller.step(gains, ctrl, meas, ref_k, ctrl_key)
-        return meas, request, ctrl_new, signals, driver(request)
-
-    # checkpoint="controller" (the discrete adjoint's default: its integration keeps O(state)
-    # residuals per sample itself): only the controller's many small intermediates are
-    # rematerialised.
-    control_fn = jax.checkpoint(control) if checkpoint == "controller" else control
-
-    def one_sample(carry, inputs):
-        y, ctrl, alive, failure_time = carry
-        k, noise_k, exo_m, ctrl_key, ref_k = inputs
-        t0 = k * sample_period
-        meas, request, ctrl_new, signals, command = control_fn(y, ctrl, noise_k, ref_k, ctrl_key)
-        u = jnp.concatenate([command, exo_m])
-        y_new = integrate(y, t0, (u, noise_k))
-        good = (
-            alive
-            & plant.envelope_ok(y_new[0])
-            & _tree_all_finite((y_new, ctrl_new, signals, command))
-        )
-        # A failed member keeps its last good state, so every later sample (and the backward
-        # pass) runs on finite numbers: no NaN reaches the batch's other members.
-        y_next = jtu.tree_map(lambda a, b: jnp.where(good, a, b), y_new, y)
-        ctrl_next = jtu.tree_map(lambda a, b: jnp.where(good, a, b), ctrl_new, ctrl)
-        failure_time = jnp.where(alive & ~good, t0, failure_time)
-        outputs = plant.outputs(t0, y[0], u)
-        record = (y[0], meas, command, request, signals, outputs)
-        return (y_next, ctrl_next, good, failure_time), record
-
-    step_fn = jax.checkpoint(one_sample) if checkpoint is True else one_sample
+    ctrl0 = controller.init(gains, sensor.sample(y_plant0, lag0, noise[0]), ref0)
+    one_sample = _sample_step(
+        plant, controller, gains, sensor, driver, integrator, adjoint, record_loop_state
+    )
+    step_fn = jax.checkpoint(one_sample) if adjoint.checkpoint is True else one_sample
     carry0 = ((y_plant0, lag0), ctrl0, jnp.array(True), jnp.array(jnp.inf))
     xs = (jnp.arange(n), noise, exo_mid, control_keys, refs)
     (y_final, _, alive, failure_time), record = jax.lax.scan(step_fn, carry0, xs)
-    states, meas, commands, requests, signals, outputs = record
+    states, meas, commands, requests, signals, outputs, loop_states = record
     return Rollout(
         ts=ts,
         states=states,
@@ -251,7 +234,56 @@ def simulate(
         failure_time=failure_time,
         sample_rate=sample_rate,
         command_limit=driver.limit if driver.saturate else float("inf"),
+        loop_states=loop_states,
+        exogenous_held=exo_mid if record_loop_state else None,
+        references=refs if record_loop_state else None,
     )
+
+
+def _sample_step(plant, controller, gains, sensor, driver, integrator, adjoint, record_loop_state):
+    """One controller sample of the closed loop as a `lax.scan` body: `(carry, inputs) ->
+    (carry, record)` with `carry = ((plant state, lag state), controller state, alive,
+    failure_time)` and `inputs = (k, noise sample, held exogenous input, controller key,
+    reference sample)`. `simulate` scans it; `jarc.extend.loop_jacobian` differentiates it at a
+    recorded loop state."""
+    sample_period = controller.sample_period
+    term = _closed_loop_term(plant, sensor)
+    vjp_parts = _closed_loop_adjoint_parts(plant, sensor)
+
+    def control(y, ctrl, noise_k, ref_k, ctrl_key):
+        yp, z = y
+        meas = sensor.sample(yp, z, noise_k)
+        request, ctrl_new, signals = controller.step(gains, ctrl, meas, ref_k, ctrl_key)
+        return meas, request, ctrl_new, signals, driver(request)
+
+    # checkpoint="controller" (the discrete adjoint's default: its integration keeps O(state)
+    # residuals per sample itself): only the controller's many small intermediates are
+    # rematerialised.
+    control_fn = jax.checkpoint(control) if adjoint.checkpoint == "controller" else control
+
+    def one_sample(carry, inputs):
+        y, ctrl, alive, failure_time = carry
+        k, noise_k, exo_m, ctrl_key, ref_k = inputs
+        t0 = k * sample_period
+        meas, request, ctrl_new, signals, command = control_fn(y, ctrl, noise_k, ref_k, ctrl_key)
+        u = jnp.concatenate([command, exo_m])
+        y_new = adjoint.integrate(integrator, term, vjp_parts, t0, sample_period, y, (u, noise_k))
+        good = (
+            alive
+            & plant.envelope_ok(y_new[0])
+            & _tree_all_finite((y_new, ctrl_new, signals, command))
+        )
+        # A failed member keeps its last good state, so every later sample (and the backward
+        # pass) runs on finite numbers: no NaN reaches the batch's other members.
+        y_next = jtu.tree_map(lambda a, b: jnp.where(good, a, b), y_new, y)
+        ctrl_next = jtu.tree_map(lambda a, b: jnp.where(good, a, b), ctrl_new, ctrl)
+        failure_time = jnp.where(alive & ~good, t0, failure_time)
+        outputs = plant.outputs(t0, y[0], u)
+        loop_state = LoopState(y[0], y[1], ctrl) if record_loop_state else None
+        record = (y[0], meas, command, request, signals, outputs, loop_state)
+        return (y_next, ctrl_next, good, failure_time), record
+
+    return one_sample
 
 
 def validate(

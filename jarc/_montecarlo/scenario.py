@@ -9,6 +9,7 @@ from .._control.base import AbstractController
 from .._core.custom_types import Array, Key
 from .._core.validation import check_positive, num_samples
 from .._engine.engine import Rollout, simulate, validate
+from .._engine.linearize import Margins
 from .._engine.options import AbstractIntegrator, FixedStep
 from .._metrics import (
     current_saturation_fraction,
@@ -122,6 +123,9 @@ class Scenario(eqx.Module):
     - `initial_state` (static): optional `fn(scenario) -> y0` used instead of `y0`, so a
       perturbed plant or load starts from its own equilibrium (the cylinder's pressures balance
       the load at $t = 0$).
+    - `margins`: optional `jarc.stability.Margins`: the rollout records its loop states and
+      `evaluate` adds the stability margins (`stability_margin`, `spectral_radius_max`,
+      `unstable_fraction`) to the metrics. None (default): no margins, no cost.
     - `name` (static): a label for reports.
     """
 
@@ -139,6 +143,7 @@ class Scenario(eqx.Module):
     controller_for: Callable | None = eqx.field(static=True, default=None)
     initial_state: Callable | None = eqx.field(static=True, default=None)
     name: str = eqx.field(static=True, default="scenario")
+    margins: Margins | None = None
 
     def __check_init__(self):
         check_positive("Scenario.horizon", self.horizon, "s")
@@ -203,12 +208,25 @@ class Scenario(eqx.Module):
             y0=self.initial_y0(),
             integrator=self.integrator,
             validate=False,
+            record_loop_state=self.margins is not None,
         )
 
     def evaluate(self, gains, key: Key) -> dict[str, Array]:
         """The metrics of one rollout plus `ok` and `failure_time` (s, inf when ok)."""
         r = self.rollout(gains, key)
         out = dict(self.metric_fn(self, r))
+        if self.margins is not None:
+            out.update(
+                self.margins(
+                    self.plant,
+                    self.controller,
+                    gains,
+                    r,
+                    sensor=self.sensor,
+                    driver=self.driver,
+                    integrator=self.integrator,
+                )
+            )
         out["ok"] = r.ok
         out["failure_time"] = r.failure_time
         return out

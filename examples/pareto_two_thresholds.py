@@ -25,7 +25,7 @@ heldout_horizon = min(30.0, 15 * args.horizon)  # the full Exp. 2 S-curve at the
 scenario, paper = tuning.cylinder_scenario("etarc", horizon=args.horizon)
 heldout, _ = tuning.cylinder_scenario("etarc", horizon=heldout_horizon)
 training = tuning.cylinder_training_uncertainty("etarc")  # plant, load, occupation, references
-space = tuning.GainSpace.from_bounds({"sigma": (1e-3, 0.9), "m": (1e-3, 1.0)})
+space = tuning.GainSpace.from_bounds({"trigger.sigma": (1e-3, 0.9), "trigger.m": (1e-3, 1.0)})
 
 
 def score(gains):
@@ -55,7 +55,7 @@ for weight in (0.0, 0.3, 3.0):
         key=0,
     )
     points.append(score(result.gains))
-    sigma, m = (float(tuning.get_gain(result.gains, n)) for n in ("sigma", "m"))
+    sigma, m = (float(tuning.get_gain(result.gains, n)) for n in ("trigger.sigma", "trigger.m"))
     print(f"{weight:7.3g} {sigma:8.4g} {m:8.4g} {points[-1][0]:11.4g} {points[-1][1]:18.4g}")
 print(f"{'paper':>7} {0.02:8.4g} {0.02:8.4g} {paper_xy[0]:11.4g} {paper_xy[1]:18.4g}")
 

@@ -20,6 +20,7 @@ from jarc import (  # noqa: E402
     SigmoidRelaxation,
     SingleRodCylinder,
     TimeTrigger,
+    TriggerGains,
     TriggerState,
     ValveDemand,
     alpha2,
@@ -38,6 +39,7 @@ from jarc import (  # noqa: E402
 
 
 GAINS = CylinderARCGains.exp2()
+TRIGGER = GAINS.trigger  # the triggers' own gains (sigma, m, xi0, static_epsilon)
 THETA = jnp.array([0.0131, 0.9, 1.2, -0.4, 1.1e9, 10.0, -5.0])
 POINTS = [
     # x1, x2, x3, (xd, xd1, xd2, xd3)
@@ -218,7 +220,7 @@ def test_adjustable_trigger_eq33_on_hand_made_numbers(target_mu, fires):
     g, z3 = 2e-4, 100.0
     fa = (target_mu + 0.01) * g / -n_xi  # -N Fa / g - sign(z3) m_j = target_mu
     decision, new = AdjustableTrigger().decide(
-        GAINS, _state(1.0, 0.5), _demand(fa, 0.0, z3), 20.0, 1e-3
+        TRIGGER, _state(1.0, 0.5), _demand(fa, 0.0, z3), 20.0, 1e-3
     )
     assert float(decision.threshold) == pytest.approx(0.01 * 1.0 + 0.01, rel=1e-12)
     assert float(decision.trigger_error) == pytest.approx(1.0 - target_mu, rel=1e-9)
@@ -243,7 +245,7 @@ def test_absolute_threshold_triggers_c1_c2():
     fa, fr, z3 = 1.0 * g, 0.2 * g, -30.0  # mu = 1.2 + m_j (z3 < 0)
     # C1, latched eps = 0.5 (m_j = 0.01 V): u = 1.205 is within 0.01 V of mu = 1.21
     decision, new = AbsoluteThresholdTrigger.c1().decide(
-        GAINS, _state(1.205, 0.5), _demand(fa, fr, z3), 80.0, 1e-3
+        TRIGGER, _state(1.205, 0.5), _demand(fa, fr, z3), 80.0, 1e-3
     )
     assert not bool(decision.transmit)
     assert float(decision.mu) == pytest.approx(1.21, rel=1e-12)
@@ -251,12 +253,12 @@ def test_absolute_threshold_triggers_c1_c2():
     assert float(decision.nussbaum_gain) == -1.0 and float(new.xi) == 1.86
     # u = 1.195: |e| = 0.015 > 0.01, fires and latches eps = 0.8 from p = 80 %
     decision, new = AbsoluteThresholdTrigger.c1().decide(
-        GAINS, _state(1.195, 0.5), _demand(fa, fr, z3), 80.0, 1e-3
+        TRIGGER, _state(1.195, 0.5), _demand(fa, fr, z3), 80.0, 1e-3
     )
     assert bool(decision.transmit) and float(new.epsilon) == pytest.approx(0.8)
     assert float(new.sent_command) == pytest.approx(1.2 + 0.8 * 0.02, rel=1e-12)
     # C2: static eps = gains.static_epsilon whatever the occupation, from the first sample on
-    gains = eqx.tree_at(lambda x: x.static_epsilon, GAINS, 0.4)
+    gains = eqx.tree_at(lambda x: x.static_epsilon, TRIGGER, 0.4)
     c2 = AbsoluteThresholdTrigger.c2()
     state = c2.init(gains)
     for p in (0.0, 20.0, 95.0):
@@ -274,11 +276,11 @@ def test_first_sample_always_transmits():
         AbsoluteThresholdTrigger.c2(),
         AdjustableTrigger(),
     ):
-        state = trigger.init(GAINS)
+        state = trigger.init(TRIGGER)
         assert int(state.num_transmissions) == 0 and float(state.sent_command) == 0.0
-        decision, state = trigger.decide(GAINS, state, rest, 50.0, 1e-3)
+        decision, state = trigger.decide(TRIGGER, state, rest, 50.0, 1e-3)
         assert bool(decision.transmit) and float(decision.trigger_error) == 0.0
-        decision, state = trigger.decide(GAINS, state, rest, 50.0, 1e-3)
+        decision, state = trigger.decide(TRIGGER, state, rest, 50.0, 1e-3)
         assert bool(decision.transmit) is isinstance(trigger, TimeTrigger)
 
 
@@ -288,7 +290,7 @@ def test_time_trigger_is_the_continuous_law():
     for fa, fr in [(3e-4, -1e-4), (-3e-4, 1e-4)]:
         d = fa + fr
         decision, new = TimeTrigger().decide(
-            GAINS, _state(0.3, 0.1), _demand(fa, fr, 10.0, gp, gm), 0.0, 1e-3
+            TRIGGER, _state(0.3, 0.1), _demand(fa, fr, 10.0, gp, gm), 0.0, 1e-3
         )
         expected = d / (gp if d >= 0 else gm)
         assert bool(decision.transmit) and float(new.sent_command) == pytest.approx(expected)
@@ -353,7 +355,7 @@ def _run_trigger(trigger, gains, demands, occupation, dt=1e-3):
 def test_adjustable_trigger_matches_a_numpy_rederivation():
     demands, occupation = _synthetic_demands()
     flags, sents = _numpy_adjustable(0.02, 0.02, 1.86, demands, occupation)
-    decisions, sent = _run_trigger(AdjustableTrigger(), GAINS, demands, occupation)
+    decisions, sent = _run_trigger(AdjustableTrigger(), TRIGGER, demands, occupation)
     assert 30 < flags.sum() < N_SYNTHETIC - 30  # the trigger is doing something
     np.testing.assert_array_equal(np.asarray(decisions.transmit), flags)
     np.testing.assert_allclose(np.asarray(sent), sents, rtol=1e-12, atol=1e-15)
@@ -364,17 +366,17 @@ def test_relaxed_decision_off_is_the_hard_decision():
     flags, sents = _numpy_adjustable(0.02, 0.02, 1.86, demands, occupation)
     assert AdjustableTrigger().relaxation is None
     assert AbsoluteThresholdTrigger.c1().relaxation is None
-    hard, hard_sent = _run_trigger(AdjustableTrigger(), GAINS, demands, occupation)
+    hard, hard_sent = _run_trigger(AdjustableTrigger(), TRIGGER, demands, occupation)
     np.testing.assert_array_equal(np.asarray(hard.transmit_weight), flags.astype(float))
     # straight-through: the forward pass is exactly the hard one
     st = AdjustableTrigger(relaxation=SigmoidRelaxation(5e-3, straight_through=True))
-    st_dec, st_sent = _run_trigger(st, GAINS, demands, occupation)
+    st_dec, st_sent = _run_trigger(st, TRIGGER, demands, occupation)
     np.testing.assert_array_equal(np.asarray(st_dec.transmit), np.asarray(hard.transmit))
     np.testing.assert_array_equal(np.asarray(st_dec.transmit_weight), flags.astype(float))
     np.testing.assert_array_equal(np.asarray(st_sent), np.asarray(hard_sent))
     # soft: weights strictly inside (0, 1) after t_0, their sum near the hard count
     soft = AdjustableTrigger(relaxation=SigmoidRelaxation(5e-3))
-    soft_dec, _ = _run_trigger(soft, GAINS, demands, occupation)
+    soft_dec, _ = _run_trigger(soft, TRIGGER, demands, occupation)
     w = np.asarray(soft_dec.transmit_weight)
     assert w[0] == 1.0 and np.all((w[1:] > 0) & (w[1:] < 1))
     assert abs(w.sum() - flags.sum()) < 0.5 * flags.sum()
@@ -387,7 +389,7 @@ def test_relaxed_count_has_a_gradient_in_sigma_and_m(straight_through):
     trigger = AdjustableTrigger(relaxation=SigmoidRelaxation(5e-3, straight_through))
 
     def count(sigma, m):
-        gains = eqx.tree_at(lambda g: (g.sigma, g.m), GAINS, (sigma, m))
+        gains = eqx.tree_at(lambda g: (g.sigma, g.m), TRIGGER, (sigma, m))
         return _run_trigger(trigger, gains, demands, occupation)[0].transmit_weight.sum()
 
     grads = jax.jit(jax.grad(count, argnums=(0, 1)))(0.02, 0.02)
@@ -396,7 +398,7 @@ def test_relaxed_count_has_a_gradient_in_sigma_and_m(straight_through):
     hard = eqx.tree_at(lambda c: c.relaxation, trigger, None)
     hard_grads = jax.grad(
         lambda s, m: _run_trigger(
-            hard, eqx.tree_at(lambda g: (g.sigma, g.m), GAINS, (s, m)), demands, occupation
+            hard, eqx.tree_at(lambda g: (g.sigma, g.m), TRIGGER, (s, m)), demands, occupation
         )[0].transmit_weight.sum(),
         argnums=(0, 1),
     )(0.02, 0.02)
@@ -422,7 +424,7 @@ def test_relaxation_swaps_into_a_built_controller():
     y0 = plant.equilibrium_state(ref(0.0)[0])
 
     def count(sigma, m):
-        gains = eqx.tree_at(lambda g: (g.sigma, g.m), GAINS, (sigma, m))
+        gains = eqx.tree_at(lambda g: (g.trigger.sigma, g.trigger.m), GAINS, (sigma, m))
         _, out = _closed_loop_weights(plant, ctrl, gains, ref, y0, 60)
         return out.sum()
 
@@ -571,6 +573,53 @@ def test_bad_inputs():
     assert float(CylinderARC().default_gains().k1) == 60.0
     with pytest.raises(ValueError, match="SigmoidRelaxation.temperature must be > 0"):
         SigmoidRelaxation(temperature=0.0)
+
+
+def test_the_trigger_gains_nest_in_the_arc_gains():
+    """sigma, m, xi0 and static_epsilon are the trigger's own gains (`gains.trigger`); the
+    experiments' constructors route a trigger field given by name into them."""
+    assert isinstance(GAINS.trigger, TriggerGains)
+    assert TriggerGains() == CylinderARCGains().trigger  # the paper's Exp. 2 thresholds
+    exp1 = CylinderARCGains.exp1()
+    assert (float(exp1.trigger.sigma), float(exp1.trigger.m)) == (0.0, 0.02)
+    assert (float(GAINS.trigger.sigma), float(GAINS.trigger.xi0)) == (0.02, 1.86)
+    routed = CylinderARCGains.exp2(K3=80.0, sigma=0.05, static_epsilon=0.3)
+    assert float(routed.K3) == 80.0 and float(routed.trigger.sigma) == 0.05
+    assert float(routed.trigger.static_epsilon) == 0.3 and float(routed.trigger.m) == 0.02
+    whole = CylinderARCGains.exp1(trigger=TriggerGains(m=0.1))
+    assert float(whole.trigger.m) == 0.1 and float(whole.trigger.sigma) == 0.02
+    with pytest.raises(ValueError, match=r"either trigger=TriggerGains\(...\) or .*\['m'\]"):
+        CylinderARCGains.exp2(trigger=TriggerGains(), m=0.1)
+    # the flattened leaves keep the order they had when the thresholds were fields of the gains
+    names = [jax.tree_util.keystr(p) for p, _ in jax.tree_util.tree_leaves_with_path(GAINS)]
+    assert names[8:14] == [
+        ".theta_hat0",
+        ".trigger.sigma",
+        ".trigger.m",
+        ".trigger.xi0",
+        ".trigger.static_epsilon",
+        ".eps1",
+    ]
+    with pytest.raises(ValueError, match=r"CylinderARCGains.trigger.m must be > 0, got 0.0 V"):
+        CylinderARCGains.exp2(m=0.0).validate()
+    with pytest.raises(ValueError, match=r"TriggerGains.sigma must lie in \[0, 1\)"):
+        TriggerGains(sigma=1.0).validate()
+
+
+def test_the_triggers_do_not_import_the_controller():
+    # the trigger family sits below the cylinder ARC: it annotates its own TriggerGains
+    import ast
+    import pathlib
+
+    import jarc
+
+    source = pathlib.Path(jarc.__file__).parent / "_control" / "triggers.py"
+    imported = [
+        node.module or ""
+        for node in ast.walk(ast.parse(source.read_text()))
+        if isinstance(node, ast.ImportFrom)
+    ]
+    assert not [m for m in imported if "cylinder_arc" in m], imported
 
 
 def test_no_retrace_and_vmap_over_gains():

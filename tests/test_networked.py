@@ -160,13 +160,15 @@ def test_bad_input_names_field_value_and_unit():
     et = jarc.CylinderARC(trigger=jarc.AdjustableTrigger())
     for sigma in (0.0, 1.0, 1.5):
         _raises(
-            lambda: et.validate(eqx.tree_at(lambda x: x.sigma, g, sigma)),
+            lambda: et.validate(eqx.tree_at(lambda x: x.trigger.sigma, g, sigma)),
             "sigma",
             repr(sigma),
             "dimensionless",
         )
-    _raises(lambda: eqx.tree_at(lambda x: x.m, g, 0.0).validate(), "m", "0", "V")
-    _raises(lambda: eqx.tree_at(lambda x: x.m, g, -0.1).validate(), "m", "-0.1", "V")
+    _raises(lambda: eqx.tree_at(lambda x: x.trigger.m, g, 0.0).validate(), "trigger.m", "0", "V")
+    _raises(
+        lambda: eqx.tree_at(lambda x: x.trigger.m, g, -0.1).validate(), "trigger.m", "-0.1", "V"
+    )
     bad_gamma = eqx.tree_at(lambda x: x.Gamma, g, g.Gamma.at[2].set(-1e-3))
     _raises(bad_gamma.validate, "Gamma", "-1.e-03", "theta/(s tau)")
     plant = jarc.SingleRodCylinder.true_plant()

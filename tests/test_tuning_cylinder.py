@@ -25,7 +25,7 @@ def problem():
 def test_the_space_resolves_on_the_paper_gains_inside_its_bounds(problem):
     _, gains, _ = problem
     space = tuning.cylinder_space("etarc")
-    assert space.names == ("k1", "K2", "K3", "sigma", "m")
+    assert space.names == ("k1", "K2", "K3", "trigger.sigma", "trigger.m")
     assert space.units == ("1/s", "1/s", "1/s", "-", "V")
     assert all(space.log)
     z = space.to_vector(gains)  # checks every name and bound
@@ -33,15 +33,15 @@ def test_the_space_resolves_on_the_paper_gains_inside_its_bounds(problem):
     lower, upper = space.coordinate_bounds()
     assert np.all(lower < np.asarray(z)) and np.all(np.asarray(z) < upper)
     # the trigger decides which thresholds are tuned
-    assert tuning.cylinder_space("c1").names == ("k1", "K2", "K3", "m")
+    assert tuning.cylinder_space("c1").names == ("k1", "K2", "K3", "trigger.m")
     assert tuning.cylinder_space("arc").names == ("k1", "K2", "K3")
-    narrow = tuning.cylinder_space("etarc", bounds={"sigma": (0.01, 0.1)})
+    narrow = tuning.cylinder_space("etarc", bounds={"trigger.sigma": (0.01, 0.1)})
     assert narrow.lows[3] == 0.01 and narrow.highs[3] == 0.1
 
 
 def test_the_scenario_starts_from_the_paper_experiment(problem):
     scenario, gains, _ = problem
-    assert gains.sigma == pytest.approx(0.02) and gains.m == pytest.approx(0.02)
+    assert gains.trigger.sigma == pytest.approx(0.02) and gains.trigger.m == pytest.approx(0.02)
     np.testing.assert_allclose(np.asarray(gains.Gamma), np.asarray(jarc.TAMED_GAMMA))
     # the family's nominal member is the paper's Exp. 2 S-curve, and the trigger sees 80 %
     t = jnp.linspace(0.0, 5.0, 501)
@@ -103,12 +103,16 @@ def test_bad_input_names_the_field_the_value_and_the_unit():
         tuning.cylinder_objective(drop_limit=1.5)
     with pytest.raises(ValueError, match=r"horizon .*\(s\), got 0"):
         tuning.cylinder_objective(horizon=0.0)
-    with pytest.raises(ValueError, match=r"sigma's bounds must lie in \(0, 1\) \(dimensionless\)"):
-        tuning.cylinder_space("etarc", bounds={"sigma": (0.01, 1.2)})
-    with pytest.raises(ValueError, match=r"sigma's bounds .*got \(0\.0, 0\.5\)"):
-        tuning.cylinder_space("etarc", bounds={"sigma": (0.0, 0.5)})
-    with pytest.raises(ValueError, match=r"bounds name 'sigma', not a gain of the c1 space"):
-        tuning.cylinder_space("c1", bounds={"sigma": (0.01, 0.5)})
+    with pytest.raises(
+        ValueError, match=r"trigger.sigma's bounds must lie in \(0, 1\) \(dimensionless\)"
+    ):
+        tuning.cylinder_space("etarc", bounds={"trigger.sigma": (0.01, 1.2)})
+    with pytest.raises(ValueError, match=r"trigger.sigma's bounds .*got \(0\.0, 0\.5\)"):
+        tuning.cylinder_space("etarc", bounds={"trigger.sigma": (0.0, 0.5)})
+    with pytest.raises(
+        ValueError, match=r"bounds name 'trigger.sigma', not a gain of the c1 space"
+    ):
+        tuning.cylinder_space("c1", bounds={"trigger.sigma": (0.01, 0.5)})
     for build in (
         tuning.cylinder_space,
         tuning.cylinder_training_uncertainty,
@@ -150,7 +154,7 @@ def test_a_straight_through_scenario_runs_the_hard_trigger_and_prices_the_rate(p
     )
     _, hard_grad = tuning.loss_and_grad(space, rate_only, scenario, uncertainty, gains, 3, 2)
     _, soft_grad = tuning.loss_and_grad(space, rate_only, relaxed, uncertainty, gains, 3, 2)
-    sigma = space.names.index("sigma")
+    sigma = space.names.index("trigger.sigma")
     assert float(hard_grad[sigma]) == 0.0
     assert float(soft_grad[sigma]) < 0.0  # a larger relative threshold sends less
 

@@ -69,8 +69,8 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
         "k1": 60.0,
         "K2": 60.0,
         "K3": 60.0,
-        "sigma": 0.02,
-        "m": 0.02,
+        "trigger.sigma": 0.02,
+        "trigger.m": 0.02,
     }
     # the Exp. 2 S-curve, the unseen sinusoid, the S-curve over RateCap(250), the printed Gamma
     held = 4 * 4
@@ -196,12 +196,19 @@ def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path):
         (["--rate-limit", "-250"], r"--rate-limit must be finite and > 0, got -250.0 trans"),
         (["--rate-limit", "fast"], r"--rate-limit must be a number of transmissions/s, paper"),
         (
-            ["--bounds", "sigma=0.01:1.5"],
-            r"--bounds sigma=0.01:1.5: sigma's bounds must lie in \(0, 1\) \(dimensionless\) for "
+            ["--bounds", "trigger.sigma=0.01:1.5"],
+            r"--bounds trigger.sigma=0.01:1.5: trigger.sigma's bounds must lie in \(0, 1\) "
+            r"\(dimensionless\) for "
             r"ET-ARC.*got \(0.01, 1.5\)",
         ),
-        (["--bounds", "sigma=0:0.5"], r"sigma's bounds must lie in \(0, 1\).*got \(0.0, 0.5\)"),
-        (["--trigger", "c1", "--bounds", "sigma=0.1:0.5"], r"bounds name 'sigma', not a gain"),
+        (
+            ["--bounds", "trigger.sigma=0:0.5"],
+            r"trigger.sigma's bounds must lie in \(0, 1\).*got \(0.0, 0.5\)",
+        ),
+        (
+            ["--trigger", "c1", "--bounds", "trigger.sigma=0.1:0.5"],
+            r"bounds name 'trigger.sigma', not a gain",
+        ),
         (
             ["--trigger", "etarc2"],
             r"--trigger: unknown 'etarc2'; choose from rc, arc, etarc, c1, c2",
@@ -295,9 +302,13 @@ def test_jarc_tune_cylinder_pareto_writes_the_front(tmp_path):
     assert (out / "pareto.png").stat().st_size > 10_000
     # the 2 x 2 (sigma, m) grid at the paper's k, on the same members
     grid = front["grid"]["points"]
-    assert len(grid) == 4 and front["grid"]["gains"] == ["sigma", "m"]
+    assert len(grid) == 4 and front["grid"]["gains"] == ["trigger.sigma", "trigger.m"]
     corners = sorted(
-        (round(np.log10(g["gains"]["sigma"]), 9), round(np.log10(g["gains"]["m"]), 9)) for g in grid
+        (
+            round(np.log10(g["gains"]["trigger.sigma"]), 9),
+            round(np.log10(g["gains"]["trigger.m"]), 9),
+        )
+        for g in grid
     )
     sigma_ends, m_ends = np.log10([1e-3, 0.9]), np.log10([1e-3, 1.0])
     assert np.allclose(corners, [(s, m) for s in sigma_ends for m in m_ends], atol=1e-9)

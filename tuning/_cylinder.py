@@ -19,9 +19,16 @@ from ._objective import Certification, Constraint, Objective
 #: time-triggered RC and ARC, the event-triggered ET-ARC, and Exp. 1's C1 and C2.
 CYLINDER_TRIGGERS = tuple(cylinder.MONTECARLO_CONTROLLERS)
 
-# The trigger thresholds each controller's law uses: ET-ARC sigma (-) and m (V), Eqs. (33)-(34);
-# C1 and C2 m alone (their sigma is 0 by construction); RC and ARC send every sample.
-_THRESHOLDS = {"rc": (), "arc": (), "etarc": ("sigma", "m"), "c1": ("m",), "c2": ("m",)}
+# The trigger thresholds each controller's law uses (`jarc.TriggerGains`, the gains' `trigger`):
+# ET-ARC sigma (-) and m (V), Eqs. (33)-(34); C1 and C2 m alone (their sigma is 0 by
+# construction); RC and ARC send every sample.
+_THRESHOLDS = {
+    "rc": (),
+    "arc": (),
+    "etarc": ("trigger.sigma", "trigger.m"),
+    "c1": ("trigger.m",),
+    "c2": ("trigger.m",),
+}
 # The triggers whose thresholds scale with the occupation through Eq. (37) (C2's is static).
 _OCCUPATION_SCALED = ("etarc", "c1")
 
@@ -30,8 +37,8 @@ CYLINDER_BOUNDS: dict[str, tuple[float, float]] = {
     "k1": (10.0, 300.0),
     "K2": (10.0, 1000.0),
     "K3": (10.0, 1000.0),
-    "sigma": (1e-3, 0.9),
-    "m": (1e-3, 1.0),
+    "trigger.sigma": (1e-3, 0.9),
+    "trigger.m": (1e-3, 1.0),
 }
 
 #: The tracking term's scale per second of horizon, mm^2 s/s (`cylinder_objective`): the
@@ -177,9 +184,10 @@ def cylinder_space(
     trigger: str = "etarc", *, bounds: Mapping[str, tuple[float, float]] | None = None
 ) -> GainSpace:
     """The gain space of the cylinder's `trigger`, every gain in log coordinates: $k_1$, $K_2$,
-    $K_3$ for every controller, plus the thresholds its trigger uses ($\\sigma$ and $m$ for
-    ET-ARC, $m$ for C1 and C2; none for the time-triggered RC and ARC). The default bounds
-    (`CYLINDER_BOUNDS`, each holding the paper's 60, 60, 60, 0.02, 0.02):
+    $K_3$ for every controller, plus the thresholds its trigger uses (`jarc.TriggerGains`, the
+    gains' `trigger`: $\\sigma$ and $m$ for ET-ARC, $m$ for C1 and C2; none for the
+    time-triggered RC and ARC). The default bounds (`CYLINDER_BOUNDS`, each holding the paper's
+    60, 60, 60, 0.02, 0.02):
 
     - `k1` in [10, 300] 1/s: the pole of $z_1 = z_2/(s + k_1)$. Below 10 1/s (a 100 ms time
       constant, the length of the Exp. 2 S-curve's jerk phase) the position error is left to
@@ -189,17 +197,19 @@ def cylinder_space(
     - `K2`, `K3` in [10, 1000] 1/s: the velocity and the force loops' pragmatic robust gains.
       Below 10 1/s they are slower than the position loop's slowest allowed pole; 1000 1/s is
       $K T_s = 1$, the dead-beat limit of the 1 kHz sampled loop.
-    - `sigma` in [0.001, 0.9] (-), ET-ARC only: the relative threshold of Eq. (33); Eq. (34)
-      needs $0 < \\sigma < 1$ (the law's robust term is scaled by $1 + \\sigma_j$ and the event
-      condition must leave a margin below the held value), 0.001 is 1/20 of the paper's.
-    - `m` in [0.001, 1] V: the absolute threshold; 1 mV is the order of a 14-bit converter's
-      step over +-10 V (a smaller hold error moves nothing), 1 V is 10 % of the command range.
+    - `trigger.sigma` in [0.001, 0.9] (-), ET-ARC only: the relative threshold of Eq. (33);
+      Eq. (34) needs $0 < \\sigma < 1$ (the law's robust term is scaled by $1 + \\sigma_j$ and
+      the event condition must leave a margin below the held value), 0.001 is 1/20 of the
+      paper's.
+    - `trigger.m` in [0.001, 1] V: the absolute threshold; 1 mV is the order of a 14-bit
+      converter's step over +-10 V (a smaller hold error moves nothing), 1 V is 10 % of the
+      command range.
 
     **Arguments:** `trigger` (a `CYLINDER_TRIGGERS` name), `bounds` (optional `{name: (low,
     high)}` replacing default bounds, in the gain's unit; only names of this trigger's space).
 
     **Raises:** `ValueError` for an unknown trigger, a bound for a gain outside the space, or
-    for ET-ARC a `sigma` bound outside (0, 1).
+    for ET-ARC a `trigger.sigma` bound outside (0, 1).
     """
     trigger = _check_trigger(trigger)
     names = ("k1", "K2", "K3") + _THRESHOLDS[trigger]
@@ -208,15 +218,15 @@ def cylinder_space(
         if name not in chosen:
             raise ValueError(
                 f"bounds name {name!r}, not a gain of the {trigger} space {names}; the "
-                "time-triggered rc and arc tune no threshold, c1 and c2 no sigma"
+                "time-triggered rc and arc tune no threshold, c1 and c2 no trigger.sigma"
             )
         chosen[name] = (float(value[0]), float(value[1]))
     if trigger == "etarc":
-        low, high = chosen["sigma"]
+        low, high = chosen["trigger.sigma"]
         if not (0.0 < low and high < 1.0):
             raise ValueError(
-                f"sigma's bounds must lie in (0, 1) (dimensionless) for ET-ARC, as Eq. (34) "
-                f"requires, got ({low!r}, {high!r})"
+                f"trigger.sigma's bounds must lie in (0, 1) (dimensionless) for ET-ARC, as "
+                f"Eq. (34) requires, got ({low!r}, {high!r})"
             )
     return GainSpace.from_bounds(chosen, log={name: True for name in names})
 

@@ -51,6 +51,7 @@ from .triggers import (
     SigmoidRelaxation as SigmoidRelaxation,
     TimeTrigger as TimeTrigger,
     TriggerDecision as TriggerDecision,
+    TriggerGains as TriggerGains,
     TriggerState as TriggerState,
     ValveDemand as ValveDemand,
     epsilon_from_occupation as epsilon_from_occupation,

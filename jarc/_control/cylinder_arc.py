@@ -10,6 +10,7 @@ state (`init` / `step`), composed with a trigger of `triggers.py` (Eqs. 33-37) t
 which command is sent and when.
 """
 
+import dataclasses
 from typing import Literal
 
 import equinox as eqx
@@ -26,6 +27,7 @@ from .triggers import (
     AbsoluteThresholdTrigger,
     AbstractTrigger,
     TimeTrigger,
+    TriggerGains,
     TriggerState,
     ValveDemand,
 )
@@ -57,7 +59,7 @@ class CylinderARCGains(eqx.Module):
 
     Defaults are the paper's Experiment 2 values (Sec. IV-B): $k_1 = K_2 = K_3 = 60$ 1/s,
     $w_2 = 10^8$, $w_3 = 1$, the printed $\\Gamma$, $\\theta_{\\min}$, $\\theta_{\\max}$,
-    $\\hat\\theta(0)$, $\\sigma = 0.02$, $m = 0.02$ V, $\\xi(0) = 1.86$.
+    $\\hat\\theta(0)$, and the trigger's $\\sigma = 0.02$, $m = 0.02$ V, $\\xi(0) = 1.86$.
 
     **Fields:**
 
@@ -71,9 +73,9 @@ class CylinderARCGains(eqx.Module):
       per unit of $\\tau_i$.
     - `theta_min`, `theta_max`, `theta_hat0` (7,): the bounds $\\Omega_\\theta$ and
       $\\hat\\theta(0)$, units `[1/kg, 1/s, m/s^2, m/s^2, Pa, Pa m^3/s, Pa m^3/s]`.
-    - `sigma` (-), `m` (V): trigger design parameters of Eqs. (33)-(34).
-    - `xi0` (-): $\\xi(0)$ of the Nussbaum gain, Eq. (35).
-    - `static_epsilon` (-): $\\bar\\epsilon$ of the static-threshold baseline C2 (sheet 2.7 [A]).
+    - `trigger`: the event trigger's `TriggerGains`: $\\sigma$ (-) and $m$ (V) of Eqs.
+      (33)-(34), $\\xi(0)$ (-) of Eq. (35) and C2's $\\bar\\epsilon$ (-, sheet 2.7 [A]); tuned
+      as `trigger.sigma`, `trigger.m`.
     - `eps1` (m^2/s^3), `eps2` (N^2/s), `delta1` (m/s^2), `delta2` (N/s), `young_d`,
       `young_d1`: $\\varepsilon_1, \\varepsilon_2, \\delta_1, \\delta_2, d, d_1$ of the full
       nonlinear robust terms, Eqs. (13), (17), (22), (27), (30); used only by
@@ -89,10 +91,8 @@ class CylinderARCGains(eqx.Module):
     theta_min: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_MIN)
     theta_max: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_MAX)
     theta_hat0: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_HAT0)
-    sigma: ScalarLike = leaf(0.02)
-    m: ScalarLike = leaf(0.02)
-    xi0: ScalarLike = leaf(1.86)
-    static_epsilon: ScalarLike = leaf(0.5)
+    # Here, where sigma, m, xi0 and static_epsilon were, so the flattened leaves keep their order.
+    trigger: TriggerGains = eqx.field(default_factory=TriggerGains)
     eps1: ScalarLike = leaf(1e-2)
     eps2: ScalarLike = leaf(1e8)
     delta1: ScalarLike = leaf(1.0)
@@ -103,28 +103,53 @@ class CylinderARCGains(eqx.Module):
     @classmethod
     def exp1(cls, gamma: Literal["paper", "tamed"] = "paper", **overrides) -> "CylinderARCGains":
         """Experiment 1 (Sec. IV-A): $k_1 = K_2 = K_3 = 50$, $\\sigma = 0$, $m = 0.02$ V
-        (the sheet's [A] values for C1, whose $\\sigma$ and $m$ the paper omits)."""
-        values = dict(k1=50.0, K2=50.0, K3=50.0, sigma=0.0, m=0.02, Gamma=_gamma(gamma))
-        values.update(overrides)
-        return cls(**values)
+        (the sheet's [A] values for C1, whose $\\sigma$ and $m$ the paper omits).
+
+        `overrides` replace fields by name: a field of these gains (`k1`, `Gamma`, ...,
+        `trigger=TriggerGains(...)`: the trigger's gains whole) or one of `TriggerGains`
+        (`sigma`, `m`, `xi0`, `static_epsilon`: routed into `trigger`, the others kept at
+        the experiment's values), e.g. `CylinderARCGains.exp1(m=0.05)`.
+        """
+        values = dict(k1=50.0, K2=50.0, K3=50.0, Gamma=_gamma(gamma))
+        return cls._experiment(values, dict(sigma=0.0, m=0.02), overrides)
 
     @classmethod
     def exp2(cls, gamma: Literal["paper", "tamed"] = "paper", **overrides) -> "CylinderARCGains":
         """Experiment 2 (Sec. IV-B): $k_1 = K_2 = K_3 = 60$, $\\sigma = m = 0.02$,
-        $\\xi(0) = 1.86$."""
-        values = dict(k1=60.0, K2=60.0, K3=60.0, sigma=0.02, m=0.02, xi0=1.86)
+        $\\xi(0) = 1.86$.
+
+        `overrides` as in `exp1`: fields of these gains, or of `TriggerGains` routed into
+        `trigger` (`CylinderARCGains.exp2(sigma=0.05)`), or `trigger=TriggerGains(...)`.
+        """
+        values = dict(k1=60.0, K2=60.0, K3=60.0)
         values["Gamma"] = _gamma(gamma)
-        values.update(overrides)
-        return cls(**values)
+        return cls._experiment(values, dict(sigma=0.02, m=0.02, xi0=1.86), overrides)
+
+    @classmethod
+    def _experiment(cls, values: dict, trigger_values: dict, overrides: dict):
+        """The gains of `values` and `TriggerGains(**trigger_values)`, with `overrides` routed:
+        a `TriggerGains` field name into the trigger's gains, any other name to these."""
+        trigger_names = {f.name for f in dataclasses.fields(TriggerGains)}
+        routed = {k: overrides.pop(k) for k in list(overrides) if k in trigger_names}
+        if "trigger" in overrides:
+            if routed:
+                raise ValueError(
+                    f"CylinderARCGains: pass either trigger=TriggerGains(...) or the trigger "
+                    f"gains {sorted(routed)} by name, not both"
+                )
+            trigger = overrides.pop("trigger")
+        else:
+            trigger = TriggerGains(**{**trigger_values, **routed})
+        return cls(**{**values, **overrides}, trigger=trigger)
 
     def validate(self) -> None:
         """Raise `ValueError` (naming field, value and unit) for: a non-positive `k1`, `K2`,
-        `K3`, `w2`, `w3`, `m`, `eps1`, `eps2`; a negative `Gamma` entry, `delta1`,
-        `delta2`, `young_d`, `young_d1`; `theta_min > theta_max` in any entry;
-        `theta_hat0` outside the bounds; `theta_min[0]` or `theta_min[4]` not > 0 (they
-        divide, and $\\hat\\theta_1, \\hat\\theta_5$ must stay positive); `sigma` outside
-        [0, 1); `static_epsilon` outside [0.1, 1]; a wrong vector shape. Skipped for
-        traced leaves."""
+        `K3`, `w2`, `w3`, `eps1`, `eps2`; a negative `Gamma` entry, `delta1`, `delta2`,
+        `young_d`, `young_d1`; `theta_min > theta_max` in any entry; `theta_hat0` outside the
+        bounds; `theta_min[0]` or `theta_min[4]` not > 0 (they divide, and
+        $\\hat\\theta_1, \\hat\\theta_5$ must stay positive); a wrong vector shape; and the
+        trigger's gains (`TriggerGains.validate`: a non-positive `m`, `sigma` outside [0, 1),
+        `static_epsilon` outside [0.1, 1]). Skipped for traced leaves."""
         name = "CylinderARCGains"
         for field, unit in [
             ("k1", "1/s"),
@@ -132,7 +157,6 @@ class CylinderARCGains(eqx.Module):
             ("K3", "1/s"),
             ("w2", ""),
             ("w3", ""),
-            ("m", "V"),
             ("eps1", "m^2/s^3"),
             ("eps2", "N^2/s"),
         ]:
@@ -173,12 +197,11 @@ class CylinderARCGains(eqx.Module):
         if low is not None:
             check_positive(f"{name}.theta_min[0]", low[0], "1/kg")
             check_positive(f"{name}.theta_min[4]", low[4], "Pa")
-        sigma = _concrete(self.sigma)
-        if sigma is not None and not (0.0 <= float(sigma) < 1.0):
-            raise ValueError(
-                f"{name}.sigma must lie in [0, 1) (dimensionless), got {float(sigma)!r}"
+        if not isinstance(self.trigger, TriggerGains):
+            raise TypeError(
+                f"{name}.trigger must be a jarc.TriggerGains, got {type(self.trigger).__name__}"
             )
-        check_in_range(f"{name}.static_epsilon", self.static_epsilon, 0.1, 1.0, "")
+        self.trigger.validate(f"{name}.trigger")
 
 
 def _gamma(which: str):
@@ -467,7 +490,7 @@ class CylinderARC(AbstractController):
         only."""
         gains.validate()
         self.model.validate()
-        self.trigger.validate(gains)
+        self.trigger.validate(gains.trigger)
 
     def init(self, gains: CylinderARCGains, measurement, reference) -> CylinderARCState:
         """The state before the first sample: $\\hat\\theta = \\hat\\theta(0)$ and the
@@ -478,7 +501,7 @@ class CylinderARC(AbstractController):
         self.validate(gains)
         return CylinderARCState(
             theta_hat=jnp.asarray(gains.theta_hat0, dtype=float),
-            trigger=self.trigger.init(gains),
+            trigger=self.trigger.init(gains.trigger),
             sample_index=jnp.zeros((), dtype=jnp.int32),
             last_transmit_index=jnp.zeros((), dtype=jnp.int32),
         )
@@ -615,7 +638,7 @@ class CylinderARC(AbstractController):
         th = state.theta_hat
         terms = self._arc_terms(gains, th, measurement, reference)
         decision, trigger_state = self.trigger.decide(
-            gains,
+            gains.trigger,
             state.trigger,
             terms.demand,
             occupation,

@@ -15,9 +15,11 @@ send it. The family:
 
 Each has explicit state: `init(gains) -> TriggerState` and
 `decide(gains, state, demand, occupation, sample_period, acknowledged) ->
-(TriggerDecision, TriggerState)`. The state carries the zero-order hold of Eq. (36): the last
-sent command and the counters, so a trigger is a self-contained swappable piece of a controller
-(`CylinderARC(trigger=...)`, or `eqx.tree_at` on a built one).
+(TriggerDecision, TriggerState)`, with `gains` the trigger's own `TriggerGains` ($\\sigma$, $m$,
+$\\xi(0)$, $\\bar\\epsilon$: the `trigger` field of `CylinderARCGains`). The state carries the
+zero-order hold of Eq. (36): the last sent command and the counters, so a trigger is a
+self-contained swappable piece of a controller (`CylinderARC(trigger=...)`, or `eqx.tree_at` on
+a built one).
 
 **Relaxed decision.** Eq. (33) is a hard comparison, so the number of transmissions is piecewise
 constant in $\\sigma$ and $m$ and its gradient is zero. The event triggers take an optional
@@ -35,7 +37,6 @@ gradient in the backward pass, so the rollout is exactly the hard one. The hard 
 """
 
 import abc
-from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax
@@ -43,11 +44,7 @@ import jax.numpy as jnp
 
 from .._core.custom_types import Array, Bool, Int, Scalar, ScalarLike
 from .._core.numerics import leaf
-from .._core.validation import _concrete, check_positive
-
-
-if TYPE_CHECKING:
-    from .cylinder_arc import CylinderARCGains
+from .._core.validation import _concrete, check_in_range, check_positive
 
 
 # --- the trigger math (Eqs. 33-37, sheet 2.4) ------------------------------------------------
@@ -99,6 +96,47 @@ def resolve_valve_branch(bracket, offset, g_plus, g_minus):
     minus_ok = u_minus < 0
     choose_plus = jnp.where(plus_ok != minus_ok, plus_ok, bracket >= 0)
     return jnp.where(choose_plus, u_plus, u_minus), jnp.where(choose_plus, g_plus, g_minus)
+
+
+# --- the gains -------------------------------------------------------------------------------
+
+
+class TriggerGains(eqx.Module):
+    """The tunable numbers of the event triggers (Eqs. 33-37): every field is a JAX leaf.
+
+    Defaults are the paper's Experiment 2 values (Sec. IV-B): $\\sigma = 0.02$, $m = 0.02$ V,
+    $\\xi(0) = 1.86$; $\\bar\\epsilon = 0.5$ is the sheet's [A] value for C2. The cylinder
+    ARC's gains hold them as their `trigger` field (`CylinderARCGains.trigger`), so a tuned
+    name reads `trigger.sigma`.
+
+    **Fields:**
+
+    - `sigma` (-): the relative threshold $\\sigma$ of Eqs. (33)-(34), scaled to
+      $\\sigma_j = \\epsilon_j\\sigma$ by Eq. (37); $0 \\le \\sigma < 1$ (ET-ARC needs
+      $\\sigma > 0$); C1 and C2 ignore it ($\\sigma = 0$ by construction).
+    - `m` (V): the absolute threshold $m$ of Eqs. (33)-(34), $m_j = \\epsilon_jm$; $m > 0$.
+    - `xi0` (-): $\\xi(0)$, the initial argument of the Nussbaum gain $N(\\xi)$, Eqs. (34)-(35).
+    - `static_epsilon` (-): $\\bar\\epsilon$ of the static-threshold baseline C2 (sheet 2.7 [A]),
+      in [0.1, 1] as Eq. (37)'s $\\epsilon_j$.
+    """
+
+    sigma: ScalarLike = leaf(0.02)
+    m: ScalarLike = leaf(0.02)
+    xi0: ScalarLike = leaf(1.86)
+    static_epsilon: ScalarLike = leaf(0.5)
+
+    def validate(self, name: str = "TriggerGains") -> None:
+        """Raise `ValueError` (naming the field, the value and the unit) for a non-positive
+        `m`, a `sigma` outside [0, 1) or a `static_epsilon` outside [0.1, 1]. `name` is the
+        prefix of the messages (`"CylinderARCGains.trigger"` from the cylinder ARC's gains).
+        Skipped for traced leaves."""
+        check_positive(f"{name}.m", self.m, "V")
+        sigma = _concrete(self.sigma)
+        if sigma is not None and not (0.0 <= float(sigma) < 1.0):
+            raise ValueError(
+                f"{name}.sigma must lie in [0, 1) (dimensionless), got {float(sigma)!r}"
+            )
+        check_in_range(f"{name}.static_epsilon", self.static_epsilon, 0.1, 1.0, "")
 
 
 # --- inputs, state, decision -----------------------------------------------------------------
@@ -211,7 +249,7 @@ def _hold(relaxation, transmit, first, margin, mu, sent, held):
     return weight, weight * mu + (1.0 - weight) * sent, weight * mu + (1.0 - weight) * held
 
 
-def _initial_state(gains: "CylinderARCGains") -> TriggerState:
+def _initial_state(gains: TriggerGains) -> TriggerState:
     zero = jnp.zeros(())
     return TriggerState(
         sent_command=zero,
@@ -241,14 +279,14 @@ class AbstractTrigger(eqx.Module):
     """
 
     @abc.abstractmethod
-    def init(self, gains: "CylinderARCGains") -> TriggerState:
+    def init(self, gains: TriggerGains) -> TriggerState:
         """The state before the first sample: no command sent yet (0 V), $\\epsilon = 0.1$,
         $\\xi = \\xi(0)$ (`gains.xi0`)."""
 
     @abc.abstractmethod
     def decide(
         self,
-        gains: "CylinderARCGains",
+        gains: TriggerGains,
         state: TriggerState,
         demand: ValveDemand,
         occupation: ScalarLike,
@@ -259,7 +297,7 @@ class AbstractTrigger(eqx.Module):
 
         **Arguments:**
 
-        - `gains`: `CylinderARCGains` ($\\sigma$, $m$, `static_epsilon` are read).
+        - `gains`: the `TriggerGains` ($\\sigma$, $m$, `static_epsilon` are read).
         - `state`: the `TriggerState` from `init` or the previous sample.
         - `demand`: the `ValveDemand` of this sample.
         - `occupation`: the bandwidth occupation $p$ (%) of Eq. (37) at this sample.
@@ -271,8 +309,9 @@ class AbstractTrigger(eqx.Module):
         """
 
     @abc.abstractmethod
-    def validate(self, gains: "CylinderARCGains") -> None:
-        """Raise `ValueError` for gains this trigger cannot use."""
+    def validate(self, gains: TriggerGains) -> None:
+        """Raise `ValueError` for trigger gains this trigger cannot use (beyond
+        `TriggerGains.validate`, which the cylinder ARC's gains run)."""
 
 
 class TimeTrigger(AbstractTrigger):
@@ -280,7 +319,7 @@ class TimeTrigger(AbstractTrigger):
     the sign of $g$ resolved exactly, $u = D/g_{\\mathrm{sign}(D)}$ for
     $D = g\\alpha_{3a} + g\\alpha_{3s}$ (sheet 2.4). Neither $\\epsilon$ nor $\\xi$ changes."""
 
-    def init(self, gains: "CylinderARCGains") -> TriggerState:
+    def init(self, gains: TriggerGains) -> TriggerState:
         return _initial_state(gains)
 
     def decide(self, gains, state, demand, occupation, sample_period, acknowledged=None):
@@ -314,7 +353,7 @@ class TimeTrigger(AbstractTrigger):
         )
         return decision, new_state
 
-    def validate(self, gains: "CylinderARCGains") -> None:
+    def validate(self, gains: TriggerGains) -> None:
         del gains
 
 
@@ -372,7 +411,7 @@ class AbsoluteThresholdTrigger(AbstractTrigger):
       each event, $m_j = \\epsilon_jm$.
     - C2 (`occupation_scaled=False`, `AbsoluteThresholdTrigger.c2()`): the "fixed threshold"
       of ref. [11] as the sheet defines it (2.7 [A]): $\\epsilon \\equiv$
-      `gains.static_epsilon`, so $m_j = \\bar\\epsilon m$ whatever the occupation.
+      `gains.static_epsilon` (`TriggerGains`), so $m_j = \\bar\\epsilon m$ whatever the occupation.
 
     **Fields:**
 
@@ -393,7 +432,7 @@ class AbsoluteThresholdTrigger(AbstractTrigger):
         """C2: static $\\epsilon$ = `gains.static_epsilon`."""
         return cls(occupation_scaled=False, relaxation=relaxation)
 
-    def init(self, gains: "CylinderARCGains") -> TriggerState:
+    def init(self, gains: TriggerGains) -> TriggerState:
         return _initial_state(gains)
 
     def decide(self, gains, state, demand, occupation, sample_period, acknowledged=None):
@@ -422,7 +461,7 @@ class AbsoluteThresholdTrigger(AbstractTrigger):
         )
         return decision, new_state
 
-    def validate(self, gains: "CylinderARCGains") -> None:
+    def validate(self, gains: TriggerGains) -> None:
         del gains
 
 
@@ -443,7 +482,7 @@ class AdjustableTrigger(AbstractTrigger):
 
     relaxation: SigmoidRelaxation | None = None
 
-    def init(self, gains: "CylinderARCGains") -> TriggerState:
+    def init(self, gains: TriggerGains) -> TriggerState:
         return _initial_state(gains)
 
     def decide(self, gains, state, demand, occupation, sample_period, acknowledged=None):
@@ -467,12 +506,12 @@ class AdjustableTrigger(AbstractTrigger):
         )
         return decision, new_state
 
-    def validate(self, gains: "CylinderARCGains") -> None:
+    def validate(self, gains: TriggerGains) -> None:
         """$0 < \\sigma < 1$, as Eq. (34) requires."""
         sigma = _concrete(gains.sigma)
         if sigma is not None and not (0.0 < float(sigma) < 1.0):
             raise ValueError(
-                f"CylinderARCGains.sigma must lie in (0, 1) (dimensionless) for the "
+                f"TriggerGains.sigma must lie in (0, 1) (dimensionless) for the "
                 f"AdjustableTrigger (ET-ARC, Eq. 34), got {float(sigma)!r}"
             )
 
@@ -484,6 +523,7 @@ __all__ = [
     "SigmoidRelaxation",
     "TimeTrigger",
     "TriggerDecision",
+    "TriggerGains",
     "TriggerState",
     "ValveDemand",
     "epsilon_from_occupation",

@@ -324,7 +324,7 @@ def exp1_batch(
     network = CongestionDropout(sample_period=setup.sample_period, occupation_schedule=schedule)
     controller = make_controller(kind, setup, network)
     gains0 = gains_for(1, setup.gamma)
-    gains0 = eqx.tree_at(lambda g: g.static_epsilon, gains0, setup.static_epsilon)
+    gains0 = eqx.tree_at(lambda g: g.trigger.static_epsilon, gains0, setup.static_epsilon)
     y0 = initial_state(plant, reference, load)
     _validate(plant, controller, gains0, load, reference, setup, y0)
     substeps = substeps_for(setup.sample_period, setup.plant_step)
@@ -616,7 +616,7 @@ def make_scenario(
     controller = make_controller(kind, setup, net, occupation=occupation)
     gains = gains_for(experiment, setup.gamma if gamma is None else gamma)
     if kind == "c2":
-        gains = eqx.tree_at(lambda g: g.static_epsilon, gains, setup.static_epsilon)
+        gains = eqx.tree_at(lambda g: g.trigger.static_epsilon, gains, setup.static_epsilon)
     scenario = Scenario(
         plant=make_plant(setup),
         controller=controller,

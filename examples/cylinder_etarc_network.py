@@ -1,7 +1,8 @@
 """The seed-2 cylinder under ET-ARC (Chen et al. 2025, Exp. 2) over a 250 updates/s network.
 
 The adjustable event trigger (Eqs. 33-37) sees an 80 % occupied bus (epsilon_j = 0.8) and sends
-its valve command through a `RateCap` that drops packets above 250 updates/s.
+its valve command through a `RateCap` that drops packets above 250 updates/s. The plant brings
+its own sensors and driver (`SingleRodCylinder.default_sensor`: ideal, `default_driver`: +-10 V).
 Run: `python examples/cylinder_etarc_network.py [--horizon 2.0]`.
 """
 
@@ -33,8 +34,6 @@ rollout = jarc.simulate(
     load,
     horizon=horizon,
     key=jax.random.key(0),
-    sensor=cylinder.make_sensor(setup),
-    driver=cylinder.make_driver(),
     reference=reference,
     y0=cylinder.initial_state(plant, reference, load),
     substeps=cylinder.substeps_for(setup.sample_period, setup.plant_step),

@@ -372,3 +372,69 @@ def test_validation_message_names_unit_and_skips_tracers():
     SingleRodCylinder().validate()
     SingleRodCylinder.true_plant().validate()
     jax.jit(lambda m: (SingleRodCylinder(mass=m).validate(), m)[1])(-1.0)  # traced: skipped
+
+
+def _leaves_equal(a, b) -> bool:
+    """Every leaf of two pytrees of the same structure equal, bit for bit."""
+    leaves_a, leaves_b = jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)
+    return len(leaves_a) == len(leaves_b) and all(
+        np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
+        for x, y in zip(leaves_a, leaves_b)
+    )
+
+
+def test_a_plant_brings_its_own_sensor_and_driver():
+    """`jarc.simulate` without a sensor or a driver runs the plant's own: for the cylinder the
+    ideal 4-channel sensors and the +-10 V saturation its study uses, for the quarter car
+    `SensorChain.quarter_car()` and `CurrentDriver()`, bit for bit."""
+    import jarc
+    from jarc.studies import cylinder
+
+    plant, load = SingleRodCylinder.true_plant(), LoadForce()
+    reference = jarc.SCurveReference.exp2()
+    controller = jarc.CylinderARC(trigger=jarc.AdjustableTrigger())
+    gains = jarc.CylinderARCGains.exp2()
+    y0 = cylinder.initial_state(plant, reference, load)
+    run = lambda **kw: jarc.simulate(
+        plant,
+        controller,
+        gains,
+        load,
+        horizon=0.05,
+        key=jax.random.key(0),
+        reference=reference,
+        y0=y0,
+        substeps=4,
+        **kw,
+    )
+    default = run()
+    assert _leaves_equal(default, run(sensor=plant.default_sensor(), driver=plant.default_driver()))
+    setup = cylinder.CylinderSetup()
+    assert eqx.tree_equal(plant.default_sensor(), cylinder.make_sensor(setup))
+    assert eqx.tree_equal(plant.default_driver(), cylinder.make_driver())
+    assert _leaves_equal(
+        default, run(sensor=cylinder.make_sensor(setup), driver=cylinder.make_driver())
+    )
+    assert float(default.command_limit) == 10.0  # V, not the quarter car's 30 mA
+    scenario = jarc.Scenario(
+        plant=plant, controller=controller, exogenous=load, horizon=0.05, settle=0.0
+    )
+    assert eqx.tree_equal(scenario.sensor, plant.default_sensor())
+    assert eqx.tree_equal(scenario.driver, plant.default_driver())
+
+    car = jarc.QuarterCar()
+    assert eqx.tree_equal(car.default_sensor(), jarc.SensorChain.quarter_car())
+    assert eqx.tree_equal(car.default_driver(), jarc.CurrentDriver())
+    one_state = jarc.OneStateARC.from_plant(car)
+    quarter = lambda **kw: jarc.simulate(
+        car,
+        one_state,
+        one_state.default_gains(),
+        jarc.SineRoad(),
+        horizon=0.05,
+        key=jax.random.key(1),
+        **kw,
+    )
+    assert _leaves_equal(
+        quarter(), quarter(sensor=jarc.SensorChain.quarter_car(), driver=jarc.CurrentDriver())
+    )

@@ -146,7 +146,9 @@ def simulate(
       n_exo)` fills the plant inputs after the commands.
     - `horizon`: s; must be a whole number of sample periods.
     - `key`: the only source of randomness (sensor noise and the controller's keys).
-    - `sensor`, `driver`: default `SensorChain.quarter_car()` and `CurrentDriver()`.
+    - `sensor`, `driver`: default the plant's own, `plant.default_sensor()` and
+      `plant.default_driver()` (the quarter car: `SensorChain.quarter_car()` and
+      `CurrentDriver()`; the cylinder: ideal sensors and a +-10 V saturation).
     - `reference`: optional callable `reference(ts)` returning a pytree whose leaves have a leading
       time axis; element $k$ is passed to the controller at sample $k$.
     - `y0`: initial plant state (default `plant.equilibrium()`).
@@ -181,8 +183,8 @@ def simulate(
 
     **Returns:** a `jarc.Rollout`.
     """
-    sensor = SensorChain.quarter_car() if sensor is None else sensor
-    driver = CurrentDriver() if driver is None else driver
+    sensor = plant.default_sensor() if sensor is None else sensor
+    driver = plant.default_driver() if driver is None else driver
     solver = FusedRK4() if solver is None else solver
     sample_period = controller.sample_period
     sample_rate = 1.0 / sample_period
@@ -330,8 +332,8 @@ def validate(
     CLI and the seed studies do). `sensor`/`driver` default as in `simulate`; a `reference`
     that is a `jarc.AbstractReference` is validated, a plain callable is not.
     """
-    sensor = SensorChain.quarter_car() if sensor is None else sensor
-    driver = CurrentDriver() if driver is None else driver
+    sensor = plant.default_sensor() if sensor is None else sensor
+    driver = plant.default_driver() if driver is None else driver
     _validate(plant, controller, gains, exogenous, sensor, driver, reference, y0)
 
 

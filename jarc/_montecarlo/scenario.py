@@ -107,7 +107,8 @@ class Scenario(eqx.Module):
     - `controller`: the controller with its *nominal* model.
     - `exogenous`: road or load force (`jarc.AbstractExogenous`).
     - `horizon` (s, static): a whole number of controller samples.
-    - `sensor`, `driver`: default `SensorChain.quarter_car()` and `CurrentDriver()`.
+    - `sensor`, `driver`: default (`None`) the plant's own, `plant.default_sensor()` and
+      `plant.default_driver()`, set at construction.
     - `reference`: optional reference (the cylinder's S-curve).
     - `y0`: initial plant state (default `plant.equilibrium()`).
     - `substeps` (static): RK4 steps per sample.
@@ -126,8 +127,8 @@ class Scenario(eqx.Module):
     controller: AbstractController
     exogenous: AbstractExogenous
     horizon: float = eqx.field(static=True)
-    sensor: SensorChain = eqx.field(default_factory=SensorChain.quarter_car)
-    driver: CurrentDriver = eqx.field(default_factory=CurrentDriver)
+    sensor: SensorChain | None = None
+    driver: CurrentDriver | None = None
     reference: object = None
     y0: Array | None = None
     substeps: int = eqx.field(static=True, default=10)
@@ -136,6 +137,13 @@ class Scenario(eqx.Module):
     controller_for: Callable | None = eqx.field(static=True, default=None)
     initial_state: Callable | None = eqx.field(static=True, default=None)
     name: str = eqx.field(static=True, default="scenario")
+
+    def __post_init__(self):
+        # The plant names its own sensor and driver (`AbstractPlant.default_sensor`, ...).
+        if self.sensor is None:
+            self.sensor = self.plant.default_sensor()
+        if self.driver is None:
+            self.driver = self.plant.default_driver()
 
     def __check_init__(self):
         check_positive("Scenario.horizon", self.horizon, "s")

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.custom_types import Array, Float, Input, State
+from .._signals.hardware import CurrentDriver, SensorChain
 
 
 class AbstractPlant(eqx.Module):
@@ -22,6 +23,10 @@ class AbstractPlant(eqx.Module):
     The vector field is a drop-in `diffrax.ODETerm` vector field,
     `diffrax.ODETerm(lambda t, y, u: plant.vector_field(t, y, u))`, and
     `numpy_vector_field(u)` gives a `scipy.integrate.solve_ivp` right-hand side.
+
+    A plant also names the sensor chain and the driver a closed loop runs with unless told
+    otherwise (`default_sensor`, `default_driver`: what `jarc.simulate`, `jarc.validate` and
+    `jarc.Scenario` use when given none).
     """
 
     state_names: ClassVar[tuple[str, ...]]
@@ -51,6 +56,26 @@ class AbstractPlant(eqx.Module):
     def check_state(self, y: State) -> None:
         """Raise `ValueError` naming the entry, value and unit unless `y` is a physical
         initial state. Skipped for traced values."""
+
+    def default_sensor(self) -> SensorChain:
+        """The sensor chain of a closed-loop run that is given none (`jarc.simulate`,
+        `jarc.validate`, `jarc.Scenario`).
+
+        This default samples every state ideally (no lag, noise or quantisation), the channels
+        named as `state_names` without their units; jarc's plants override it with their
+        papers' sensors.
+        """
+        names = tuple(name.split(" [")[0] for name in self.state_names)
+        return SensorChain.ideal(tuple(range(len(names))), names)
+
+    def default_driver(self) -> CurrentDriver:
+        """The driver (saturation, DAC) between controller and plant of a closed-loop run that
+        is given none (`jarc.simulate`, `jarc.validate`, `jarc.Scenario`).
+
+        This default passes the command through unchanged (no saturation, no DAC); jarc's
+        plants override it with their papers' drivers.
+        """
+        return CurrentDriver(saturate=False, dac=False)
 
     def vector_field_vjp(self, t, y: State, u: Input, cotangent: State) -> tuple[State, Input]:
         """$(\\bar y, \\bar u) = (v^\\top\\partial f/\\partial y, v^\\top\\partial f/\\partial u)$ for the

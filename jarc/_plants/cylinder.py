@@ -11,6 +11,7 @@ import numpy as np
 from .._core.custom_types import Array, Input, ScalarLike, State
 from .._core.numerics import leaf, safe_sqrt
 from .._core.validation import check_finite, check_nonnegative, check_positive
+from .._signals.hardware import CurrentDriver, SensorChain
 from .base import AbstractPlant
 
 
@@ -378,6 +379,17 @@ class SingleRodCylinder(AbstractPlant):
                         f"SingleRodCylinder initial {label} must lie in [Pr, Ps] = "
                         f"[{pr!r}, {ps!r}] Pa, got {values[i]!r} Pa"
                     )
+
+    def default_sensor(self) -> SensorChain:
+        """Ideal sensors of the four states the ARC measures, $[x, v, P_1, P_2]$ (m, m/s, Pa,
+        Pa), named `position`, `velocity`, `p1`, `p2`: no lag, no noise, no ADC (the sheet's
+        [A] choice; the paper describes none). The valve lag state, if any, is not measured."""
+        return SensorChain.ideal((0, 1, 2, 3), ("position", "velocity", "p1", "p2"))
+
+    def default_driver(self) -> CurrentDriver:
+        """A hard saturation of the valve command at $\\pm$`command_limit` (10 V, sheet 1.2),
+        no DAC. (`CurrentDriver` names the seed 1 driver; here its limit is in V.)"""
+        return CurrentDriver(limit=self.command_limit, dac=False)
 
     # --- helpers ----------------------------------------------------------------------------
     def equilibrium_state(self, position: ScalarLike = 0.0, external_force: ScalarLike = 0.0):

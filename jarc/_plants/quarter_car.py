@@ -9,6 +9,7 @@ import numpy as np
 from .._core.custom_types import Array, Input, ScalarLike, State
 from .._core.numerics import leaf, safe_sqrt
 from .._core.validation import check_nonnegative, check_positive
+from .._signals.hardware import CurrentDriver, SensorChain
 from .base import AbstractPlant
 
 
@@ -226,6 +227,17 @@ class QuarterCar(AbstractPlant):
             ("leakage_coefficient", "m^5/(N s)"),
         ]:
             check_nonnegative(f"QuarterCar.{name}", getattr(self, name), unit)
+
+    def default_sensor(self) -> SensorChain:
+        """`SensorChain.quarter_car()`: the five measured channels $X$ (4 states) and $F_a$
+        through the 500 Hz first-order lag of seed 1, Section 3, with the sheet's noise and
+        12-bit ADC (section 7)."""
+        return SensorChain.quarter_car()
+
+    def default_driver(self) -> CurrentDriver:
+        """`CurrentDriver()`: the valve current saturated at $\\pm 30$ mA (seed 1, Section 3)
+        through a 12-bit DAC (sheet section 7)."""
+        return CurrentDriver()
 
     def equilibrium(self) -> State:
         """The static equilibrium on a flat road: all zero (the state is measured from it)."""

@@ -161,13 +161,14 @@ def make_reference(experiment: int) -> SCurveReference:
 
 
 def make_sensor(setup: CylinderSetup) -> SensorChain:
-    """Ideal 4-channel sensors, or with white noise of `setup.noise_std` (no lag, no ADC)."""
-    names = ("position", "velocity", "p1", "p2")
+    """The plant's sensors (`SingleRodCylinder.default_sensor`: ideal, 4 channels), or with
+    white noise of `setup.noise_std` (m, m/s, Pa, Pa) on the same channels (no lag, no ADC)."""
+    sensor = make_plant(setup).default_sensor()
     if not setup.sensor_noise:
-        return SensorChain.ideal((0, 1, 2, 3), names)
+        return sensor
     return SensorChain(
-        channels=(0, 1, 2, 3),
-        names=names,
+        channels=sensor.channels,
+        names=sensor.names,
         noise_std=jnp.asarray(setup.noise_std),
         full_scale=jnp.full(4, jnp.inf),
         lag=False,
@@ -177,8 +178,9 @@ def make_sensor(setup: CylinderSetup) -> SensorChain:
 
 
 def make_driver() -> CurrentDriver:
-    """$\\pm 10$ V hard saturation, no DAC (sheet 1.2)."""
-    return CurrentDriver(limit=10.0, dac=False)
+    """The plant's driver (`SingleRodCylinder.default_driver`): $\\pm 10$ V hard saturation,
+    no DAC (sheet 1.2)."""
+    return SingleRodCylinder().default_driver()
 
 
 def initial_state(plant: SingleRodCylinder, reference: SCurveReference, load: LoadForce):

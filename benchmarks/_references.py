@@ -13,7 +13,7 @@ sensor modules, no per-sample dictionaries of signals):
   `(batch, state)` and a Python loop over time (samples and substeps).
 
 Both return the force error $e_1 = F_a - F_d'$ (true actuator force) at every sample, which is
-what `jarc.Rollout.force_error` holds. The plant, controller model and sensor/driver constants
+what `jarc.force_error(rollout)` gives. The plant, controller model and sensor/driver constants
 are read from the jarc objects once, as Python floats (they are compile-time constants in the
 jarc run too, since the benchmark closes over them); the gains are traced.
 """

@@ -76,7 +76,7 @@ def _jarc_e1(
             checkpoint=checkpoint,
             adjoint=adjoint,
         )
-        return r.force_error
+        return jarc.force_error(r)
 
     return f
 

@@ -51,7 +51,7 @@ def main(argv=None):
         )
         # a diverged run is frozen at its last good sample: finite, but no result; make it
         # expensive instead of letting its frozen error look good
-        return jnp.where(rollout.ok, jnp.mean(rollout.force_error**2), jnp.inf)
+        return jnp.where(rollout.ok, jnp.mean(jarc.force_error(rollout) ** 2), jnp.inf)
 
     log_params = {"log_p1": jnp.log(initial.p1), "log_eps": jnp.log(initial.eps11)}
     optimiser = optax.adam(args.learning_rate)

@@ -37,11 +37,42 @@ def masked_rms(x, mask):
     return jnp.sqrt(jnp.sum(jnp.where(mask, x**2, 0.0), axis=-1) / jnp.sum(mask, axis=-1))
 
 
+# --- the quarter car's force tracking (seed 1) ---------------------------------------------
+
+#: The actuator force $F_a$ (N) in the quarter car's state `[x_w - x_r, dx_w/dt, x_c - x_w,
+#: dx_c/dt, F_a, x_sp]` (`jarc.QuarterCar.state_names`).
+_ACTUATOR_FORCE = 4
+
+
+def force_demand(rollout: Rollout) -> Float[Array, "*batch time"]:
+    """The LQ outer loop's desired actuator force $F_d = -KX$ (sheet section 1, seed 1
+    Section 3) at every sample, N: the quarter-car ARC's signal `"force_demand"`, computed
+    from the measured $X$. Any batch axes of `rollout` lead."""
+    return rollout.signals["force_demand"]
+
+
+def filtered_force_demand(rollout: Rollout) -> Float[Array, "*batch time"]:
+    """$F_d'$, N: $F_d$ through the desired-force filter $\\omega_f^2/(s^2 + 2\\zeta\\omega_fs +
+    \\omega_f^2)$ (30 Hz, $\\zeta = 1/\\sqrt2$; sheet section 3), the force the ARC tracks
+    ("the ARC will instead track a filtered $F_d$", seed 1 Section 3.1); the quarter-car
+    ARC's signal `"filtered_force_demand"`."""
+    return rollout.signals["filtered_force_demand"]
+
+
+def force_error(rollout: Rollout) -> Float[Array, "*batch time"]:
+    """The force-tracking error $e_1 = F_a - F_d'$ of seed 1, Section 3.1 (the error that
+    Eqs. (3.3)-(3.8) drive to a ball of radius $\\sqrt{(\\varepsilon_{11} +
+    \\varepsilon_{12})/p_1}$), N, with the *true* actuator force $F_a$ (the quarter car's
+    state 4) where the controller's own signal `"force_error"` uses the measured one."""
+    return rollout.states[..., _ACTUATOR_FORCE] - filtered_force_demand(rollout)
+
+
 def force_error_std(rollout: Rollout, final_window: float | None = None):
-    """Standard deviation (ddof 0) of the force-tracking error $F_a - F_d'$ (true force), N,
-    over the whole run or its last `final_window` seconds (seed 1 reports the last 1 s:
-    26.2 N with $\\varepsilon$ adaptation, 35.7 N with constant $\\varepsilon = 60000$)."""
-    return masked_std(rollout.force_error, _window_mask(rollout, final_window))
+    """Standard deviation (ddof 0) of the force-tracking error $F_a - F_d'$ (true force,
+    `force_error`), N, over the whole run or its last `final_window` seconds (seed 1 reports
+    the last 1 s: 26.2 N with $\\varepsilon$ adaptation, 35.7 N with constant
+    $\\varepsilon = 60000$)."""
+    return masked_std(force_error(rollout), _window_mask(rollout, final_window))
 
 
 def instability_indicator(
@@ -61,7 +92,7 @@ def instability_indicator(
     indicator can use); `False` uses the true force.
     """
     sos = design_bandpass(low, high, rollout.sample_rate, order)
-    e1 = rollout.signals["force_error"] if measured else rollout.force_error
+    e1 = rollout.signals["force_error"] if measured else force_error(rollout)
     filtered = sos_filter(jnp.asarray(sos), e1)
     return rolling_std(filtered, window)
 

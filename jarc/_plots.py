@@ -4,7 +4,7 @@ imported when a figure is drawn, never by `import jarc`."""
 import numpy as np
 
 from ._engine.engine import Rollout
-from ._metrics import instability_indicator
+from ._metrics import filtered_force_demand, force_error, instability_indicator
 
 
 def plot_force_tracking(rollout: Rollout, title: str = "Force tracking"):
@@ -14,12 +14,12 @@ def plot_force_tracking(rollout: Rollout, title: str = "Force tracking"):
 
     t = np.asarray(rollout.ts)
     fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True, constrained_layout=True)
-    axes[0].plot(t, np.asarray(rollout.filtered_force_demand), label="$F_d'$ (desired, filtered)")
+    axes[0].plot(t, np.asarray(filtered_force_demand(rollout)), label="$F_d'$ (desired, filtered)")
     axes[0].plot(t, np.asarray(rollout.states[:, 4]), label="$F_a$ (actual)", lw=0.8)
     axes[0].set_ylabel("force [N]")
     axes[0].legend(loc="upper right")
     axes[0].set_title(title)
-    axes[1].plot(t, np.asarray(rollout.force_error), lw=0.8)
+    axes[1].plot(t, np.asarray(force_error(rollout)), lw=0.8)
     axes[1].set_ylabel("$e_1 = F_a - F_d'$ [N]")
     axes[2].plot(t, 1e3 * np.asarray(rollout.commands[:, 0]), lw=0.8)
     axes[2].set_ylabel("$i_{sv}$ [mA]")

@@ -231,7 +231,7 @@ def _cost(controller, gains, plant, sensor, adjoint, horizon=0.05):
         sensor=sensor,
         adjoint=adjoint,
     )
-    return jnp.mean(r.force_error**2)
+    return jnp.mean(jarc.force_error(r) ** 2)
 
 
 def test_simulate_discrete_adjoint_equals_autodiff():
@@ -333,7 +333,7 @@ def test_plant_without_hand_written_vjp_takes_the_discrete_adjoint():
             y0=y0,
             adjoint=adjoint,
         )
-        return jnp.mean(r.force_error**2)
+        return jnp.mean(jarc.force_error(r) ** 2)
 
     batched = jax.jit(jax.vmap(jax.grad(lambda y: cost_y0(y, "auto"))))(y0s)
     single = jax.jit(jax.grad(lambda y: cost_y0(y, "autodiff")))

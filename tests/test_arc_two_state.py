@@ -98,8 +98,8 @@ def test_closed_loop_stable_and_tracks(rollouts):
         "z2",
     ]:
         assert r2.signals[name].shape == r2.ts.shape
-    std1 = float(jnp.std(r1.force_error))
-    std2 = float(jnp.std(r2.force_error))
+    std1 = float(jnp.std(jarc.force_error(r1)))
+    std2 = float(jnp.std(jarc.force_error(r2)))
     print(f"force error std: one-state {std1:.1f} N, two-state {std2:.1f} N")
     assert std2 < std1
 
@@ -125,7 +125,7 @@ def test_grad_finite_and_no_retrace(plant):
     @eqx.debug.assert_max_traces(max_traces=1)
     def loss(gains):
         r = jarc.simulate(plant, ctrl, gains, road, horizon=0.01, key=jax.random.key(1))
-        return jnp.mean(r.force_error**2)
+        return jnp.mean(jarc.force_error(r) ** 2)
 
     g = jax.tree_util.tree_map(jnp.asarray, ctrl.default_gains())
     grads = jax.grad(loss)(g)

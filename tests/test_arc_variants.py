@@ -160,7 +160,7 @@ def test_grad_finite_and_no_retrace(plant, one, wrapper):
     @eqx.debug.assert_max_traces(max_traces=1)
     def loss(gains):
         r = jarc.simulate(plant, ctrl, gains, road, horizon=0.01, key=jax.random.key(1))
-        return jnp.mean(r.force_error**2)
+        return jnp.mean(jarc.force_error(r) ** 2)
 
     g = jax.tree_util.tree_map(jnp.asarray, ctrl.default_gains())
     grads = jax.grad(loss)(g)

@@ -57,7 +57,7 @@ def rollout(gains, plant, road=ROAD, key=KEY, adjoint="auto"):
 
 
 def cost(gains, plant, adjoint="auto"):
-    return jnp.mean(rollout(gains, plant, adjoint=adjoint).force_error ** 2)
+    return jnp.mean(jarc.force_error(rollout(gains, plant, adjoint=adjoint)) ** 2)
 
 
 cost_jit = jax.jit(cost)
@@ -172,7 +172,7 @@ def test_no_recompilation_when_numbers_change():
     @jax.jit
     @eqx.debug.assert_max_traces(max_traces=1)
     def run(gains, road, plant):
-        return jnp.mean(rollout(gains, plant, road).force_error ** 2)
+        return jnp.mean(jarc.force_error(rollout(gains, plant, road)) ** 2)
 
     values = [
         run(GAINS, ROAD, PLANT),

@@ -194,3 +194,20 @@ def test_bad_input_names_field_value_and_unit():
     )
     _raises(lambda: CylinderSetup(rate_cap=0.0), "rate_cap", "updates/s")
     _raises(lambda: CylinderSetup(exp2_occupation=150.0), "exp2_occupation", "150", "%")
+
+
+def test_the_controller_says_whether_its_events_are_differentiable():
+    # what the scenario's metrics ask (the rate's derivative) instead of looking into the wrapper
+    relaxed = jarc.AdjustableTrigger(relaxation=jarc.SigmoidRelaxation(5e-3))
+    for trigger, expected in [
+        (jarc.TimeTrigger(), False),
+        (jarc.AdjustableTrigger(), False),
+        (jarc.AbsoluteThresholdTrigger.c1(), False),
+        (relaxed, True),
+        (jarc.AbsoluteThresholdTrigger.c2(jarc.SigmoidRelaxation(5e-3)), True),
+    ]:
+        assert trigger.differentiable_events is expected
+        inner = jarc.CylinderARC(trigger=trigger)
+        assert inner.differentiable_events is expected
+        assert jarc.NetworkedController(inner).differentiable_events is expected
+    assert jarc.OneStateARC.from_plant(jarc.QuarterCar()).differentiable_events is False

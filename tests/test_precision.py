@@ -70,7 +70,7 @@ SCRIPT = textwrap.dedent(
             )
             out[name] = dict(
                 states=np.asarray(r.states),
-                std_e1=float(jnp.std(r.force_error)),
+                std_e1=float(jnp.std(jarc.force_error(r))),
                 ok=bool(r.ok),
                 dtype=str(r.states.dtype),
             )

@@ -188,7 +188,7 @@ def _rollout(eps, driver, lq_gain=None):
 
 
 def _metrics(r):
-    e1 = r.force_error
+    e1 = jarc.force_error(r)
     return {
         "std_e1": jnp.std(e1),
         "mean_sq_e1": jnp.mean(e1**2),
@@ -203,7 +203,7 @@ def test_absurd_eps_with_default_hardware_is_bounded_by_saturation():
     driver = jarc.CurrentDriver()
     rollouts = jax.jit(jax.vmap(lambda e: _rollout(e, driver)))(eps)
     ok = np.asarray(rollouts.ok)
-    std = np.asarray(jnp.std(rollouts.force_error, axis=-1))
+    std = np.asarray(jnp.std(jarc.force_error(rollouts), axis=-1))
     peak_request = np.asarray(jnp.max(jnp.abs(rollouts.requested_commands), axis=(1, 2)))
     peak_command = np.asarray(jnp.max(jnp.abs(rollouts.commands), axis=(1, 2)))
     print(
@@ -265,7 +265,7 @@ def test_masked_gradient_is_finite_and_ignores_bad_members():
 
     def member_cost(lq_gain, eps):
         r = _rollout(eps, FREE_DRIVER, lq_gain)
-        return jnp.mean(r.force_error**2), r.ok
+        return jnp.mean(jarc.force_error(r) ** 2), r.ok
 
     def masked_mean(lq_gain, eps):
         costs, ok = jax.vmap(member_cost, in_axes=(None, 0))(lq_gain, eps)

@@ -32,8 +32,8 @@ plant = jarc.QuarterCar()
 controller = jarc.OneStateARC.from_plant(plant)
 keys = jax.random.split(jax.random.PRNGKey(3), 4)
 def cost(gains):
-    e1 = jax.vmap(lambda key: jarc.simulate(
-        plant, controller, gains, jarc.SineRoad(), horizon=0.05, key=key).force_error)(keys)
+    e1 = jax.vmap(lambda key: jarc.force_error(jarc.simulate(
+        plant, controller, gains, jarc.SineRoad(), horizon=0.05, key=key)))(keys)
     return jnp.mean(e1**2)
 loss, grad = jax.jit(jax.value_and_grad(cost))(controller.default_gains())
 result = [float(loss)] + [float(x) for x in jax.tree_util.tree_leaves(grad)[1:]]
@@ -109,7 +109,9 @@ controller = jarc.OneStateARC.from_plant(plant)
 gains = controller.default_gains()
 keys = jax.random.split(jax.random.PRNGKey(3), 4)
 def e1(g, key):
-    return jarc.simulate(plant, controller, g, jarc.SineRoad(), horizon=0.05, key=key).force_error
+    return jarc.force_error(
+        jarc.simulate(plant, controller, g, jarc.SineRoad(), horizon=0.05, key=key)
+    )
 def loss(g, k):  # one device: the plain vmap runs where its inputs are, on the first
     e = jax.vmap(e1, in_axes=(None, 0))(g, k)
     return jnp.mean(e**2), e

@@ -115,7 +115,7 @@ def plot_before_after(rollouts: dict, title: str):
     )
     for ax, (panel, runs) in zip(axes[:, 0], rollouts.items()):
         for design, rollout in runs.items():
-            error = np.asarray(rollout.force_error)
+            error = np.asarray(jarc.force_error(rollout))
             std = float(np.std(error))
             ax.plot(np.asarray(rollout.ts), error, lw=0.8, label=f"{design} (std {std:.1f} N)")
         ax.set_title(panel)

@@ -17,6 +17,8 @@ class AbstractController(eqx.Module):
     - `init(gains, measurement, reference) -> state`
     - `step(gains, state, measurement, reference, key) -> (command, state, signals)`
     - `validate(gains)`: the trace-time checks of the gains and the controller's model
+    - `differentiable_events`: whether its event decisions carry a derivative (False unless a
+      controller says otherwise)
 
     `command` is a 1-D array in the plant's command units (before the driver's saturation),
     `signals` a dict of scalar diagnostics recorded every sample.
@@ -35,6 +37,15 @@ class AbstractController(eqx.Module):
     @abc.abstractmethod
     def step(self, gains, state, measurement: Array, reference, key: Key):
         """One sample: `(command, new_state, signals)`."""
+
+    @property
+    def differentiable_events(self) -> bool:
+        """Whether the controller's event decisions (when a command is sent) carry a
+        derivative: a relaxed event trigger's transmit weights (`signals["transmit_weight"]`).
+        A Python bool fixed by the structure; metrics of the events, such as the transmission
+        rate of `jarc.cylinder_metrics(differentiable_rate=...)`, follow it. False here: a
+        controller without events, or with hard ones."""
+        return False
 
     @abc.abstractmethod
     def validate(self, gains) -> None:

@@ -476,6 +476,12 @@ class CylinderARC(AbstractController):
         if not self.sample_period > 0:
             raise ValueError(f"CylinderARC.sample_period must be > 0, got {self.sample_period!r} s")
 
+    @property
+    def differentiable_events(self) -> bool:
+        """Whether the trigger's decision carries a derivative (a relaxed trigger,
+        `AbstractTrigger.differentiable_events`)."""
+        return self.trigger.differentiable_events
+
     def default_gains(self) -> CylinderARCGains:
         """The paper's gains: Experiment 1 (`CylinderARCGains.exp1()`) for the C1/C2
         triggers (`AbsoluteThresholdTrigger`), Experiment 2 (`CylinderARCGains.exp2()`)

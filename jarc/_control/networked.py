@@ -93,6 +93,12 @@ class NetworkedController(AbstractController):
         """$T_s$ of the wrapped controller, s."""
         return self.inner.sample_period
 
+    @property
+    def differentiable_events(self) -> bool:
+        """The inner controller's (its trigger's relaxation): the network decides only whether
+        a sent packet arrives."""
+        return self.inner.differentiable_events
+
     def default_gains(self) -> CylinderARCGains:
         """The inner controller's default gains."""
         return self.inner.default_gains()

@@ -276,7 +276,14 @@ class AbstractTrigger(eqx.Module):
     - `decide(gains, state, demand, occupation, sample_period, acknowledged=None) ->
       (TriggerDecision, TriggerState)`: one controller sample.
     - `validate(gains)`: the trigger's checks of the gains (concrete values only).
+    - `differentiable_events`: whether its decision carries a derivative (a `relaxation`).
     """
+
+    @property
+    def differentiable_events(self) -> bool:
+        """Whether the decision carries a derivative: a relaxed trigger's transmit weight
+        (`TriggerDecision.transmit_weight`). False here: a hard decision, or none."""
+        return False
 
     @abc.abstractmethod
     def init(self, gains: TriggerGains) -> TriggerState:
@@ -422,6 +429,11 @@ class AbsoluteThresholdTrigger(AbstractTrigger):
     occupation_scaled: bool = eqx.field(static=True, default=True)
     relaxation: SigmoidRelaxation | None = None
 
+    @property
+    def differentiable_events(self) -> bool:
+        """True under a `relaxation` (the transmit weight is a sigmoid of the margin)."""
+        return self.relaxation is not None
+
     @classmethod
     def c1(cls, relaxation: SigmoidRelaxation | None = None) -> "AbsoluteThresholdTrigger":
         """C1: $\\epsilon_j$ from the occupation (Eq. 37)."""
@@ -481,6 +493,11 @@ class AdjustableTrigger(AbstractTrigger):
     """
 
     relaxation: SigmoidRelaxation | None = None
+
+    @property
+    def differentiable_events(self) -> bool:
+        """True under a `relaxation` (the transmit weight is a sigmoid of the margin)."""
+        return self.relaxation is not None
 
     def init(self, gains: TriggerGains) -> TriggerState:
         return _initial_state(gains)

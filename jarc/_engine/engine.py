@@ -24,8 +24,9 @@ class Rollout(eqx.Module):
     `requested_commands[k]` the controller's output before it. `signals` holds the controller's
     diagnostics (for the quarter-car ARC: `force_demand` $F_d$, `filtered_force_demand` $F_d'$,
     `filtered_force_demand_rate` $\\dot F_d'$, `force_error` $e_1$ as the controller sees it,
-    ...) and `outputs` the plant's named outputs. `ok` is False when the run diverged: a state
-    left the plant's envelope or a value became non-finite. From the failing sample on, the
+    ...) and `outputs` the plant's named outputs; what they mean for one plant is read by that
+    plant's metrics (`jarc.force_error(rollout)`: the quarter car's $F_a - F_d'$). `ok` is False
+    when the run diverged: a state left the plant's envelope or a value became non-finite. From the failing sample on, the
     stored trajectory is frozen at the last good sample (so metrics and gradients of a failed
     member stay finite) and `failure_time` says when; it is `inf` for a good run.
     """
@@ -43,22 +44,6 @@ class Rollout(eqx.Module):
     failure_time: Float[Array, ""]
     sample_rate: float = eqx.field(static=True)
     command_limit: Float[Array, ""] | float = float("inf")
-
-    # --- quarter-car conveniences --------------------------------------------------------------
-    @property
-    def force_demand(self):
-        """$F_d$, N."""
-        return self.signals["force_demand"]
-
-    @property
-    def filtered_force_demand(self):
-        """$F_d'$, N."""
-        return self.signals["filtered_force_demand"]
-
-    @property
-    def force_error(self):
-        """$e_1 = F_a - F_d'$ with the true actuator force, N."""
-        return self.states[..., 4] - self.signals["filtered_force_demand"]
 
 
 def _closed_loop_vector_field(plant: AbstractPlant, sensor: SensorChain, t, y, args):

@@ -62,21 +62,15 @@ def quarter_car_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict
     }
 
 
-def _relaxed_trigger(controller) -> bool:
-    """Whether the controller (or the one a network wrapper holds) has an event trigger with a
-    relaxation: a Python bool, fixed by the scenario's structure."""
-    inner = getattr(controller, "inner", controller)
-    return getattr(getattr(inner, "trigger", None), "relaxation", None) is not None
-
-
 def cylinder_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict[str, Array]:
     """The cylinder's robustness metrics over the whole run (`jarc.cylinder_metrics`):
     `l1_mm_s` ($\\int|z_1|dt$), `l2sq_mm2_s` ($\\int z_1^2dt$), `max_mm` ($\\max|z_1|$),
     `transmissions_per_s` and `drop_fraction` (of the sent packets). Under a relaxed event
-    trigger (a `SigmoidRelaxation` on the controller's trigger) the rate is differentiable
+    trigger (a `SigmoidRelaxation` on the controller's trigger: the controller's
+    `differentiable_events`) the rate is differentiable
     (`cylinder_metrics(differentiable_rate=True)`)."""
     full = cylinder_metrics(
-        rollout, scenario.reference, differentiable_rate=_relaxed_trigger(scenario.controller)
+        rollout, scenario.reference, differentiable_rate=scenario.controller.differentiable_events
     )
     return {name: full[name] for name in CYLINDER_METRICS}
 

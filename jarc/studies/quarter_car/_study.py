@@ -37,6 +37,8 @@ from jarc import (
     ValveCancellation,
     batch_map,
     check_positive,
+    force_demand,
+    force_error,
     force_error_std,
     instability_indicator,
     iso8608_class_mix,
@@ -338,7 +340,7 @@ def scenario_metrics(rollout: Rollout, setup: QuarterCarSetup) -> dict[str, floa
     after_ind = _after(rollout, setup.indicator_settle)
     horizon = rollout.ts.shape[0] / rollout.sample_rate
     final = _after(rollout, horizon - setup.final_window)
-    e = rollout.force_error
+    e = force_error(rollout)
     out = {
         "force_error_std": float(jnp.std(e[np.asarray(settled)])),
         "force_error_std_final": float(force_error_std(rollout, setup.final_window)),
@@ -358,7 +360,7 @@ def scenario_metrics(rollout: Rollout, setup: QuarterCarSetup) -> dict[str, floa
         ),
         "ok": bool(rollout.ok),
         "max_current_mA": float(1e3 * jnp.max(jnp.abs(rollout.commands))),
-        "force_demand_amplitude": float(jnp.max(jnp.abs(rollout.force_demand[settled]))),
+        "force_demand_amplitude": float(jnp.max(jnp.abs(force_demand(rollout)[settled]))),
     }
     if "epsilon" in rollout.signals:
         eps = np.asarray(rollout.signals["epsilon"])
@@ -588,7 +590,7 @@ def evaluate_designs(
             stat = jnp.max(jnp.where(mask, ind, 0.0))
         else:
             stat = masked_mean(ind, mask)
-        return masked_std(r.force_error, mask), stat, r.ok
+        return masked_std(force_error(r), mask), stat, r.ok
 
     n = designs["p1"].shape[0]
     chunk = n if chunk is None else int(chunk)

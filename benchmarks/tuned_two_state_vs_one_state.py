@@ -140,7 +140,7 @@ def main():
         print("  grad norms: " + ", ".join(f"{r['grad_norm']:.2g}" for r in result.history))
         for name, value in tuned.items():
             paper_value = float(tuning.get_gain(paper, name))
-            unit = tuning.unit_of(name)
+            unit = jarc.unit_of(paper, name)
             print(f"  {name:<16s} {paper_value:>11.5g} -> {value:<11.5g} {unit}")
         designs = {"paper": paper, "tuned": result.gains}
         smooth = sine_road(controller, designs, args.noise_keys)

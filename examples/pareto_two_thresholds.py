@@ -25,7 +25,9 @@ heldout_horizon = min(30.0, 15 * args.horizon)  # the full Exp. 2 S-curve at the
 scenario, paper = tuning.cylinder_scenario("etarc", horizon=args.horizon)
 heldout, _ = tuning.cylinder_scenario("etarc", horizon=heldout_horizon)
 training = tuning.cylinder_training_uncertainty("etarc")  # plant, load, occupation, references
-space = tuning.GainSpace.from_bounds({"trigger.sigma": (1e-3, 0.9), "trigger.m": (1e-3, 1.0)})
+space = tuning.GainSpace.from_bounds(
+    {"trigger.sigma": (1e-3, 0.9), "trigger.m": (1e-3, 1.0)}, like=paper
+)
 
 
 def score(gains):

@@ -20,7 +20,7 @@ parser.add_argument("--steps", type=int, default=20, help="gradient steps")
 args = parser.parse_args()
 
 scenario, paper = quarter_car.make_scenario("one-state", horizon=args.horizon)
-space = tuning.GainSpace.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6)})
+space = tuning.GainSpace.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6)}, like=paper)
 objective = tuning.quarter_car_objective(horizon=args.horizon)  # tracking + the paper's test
 result = tuning.tune(
     space,
@@ -37,8 +37,8 @@ print(
     f"validation loss {result.start_val_loss:.4g} -> {result.best_val_loss:.4g} "
     f"(step {result.best_step} of {len(result.history)}, {result.wall_time:.0f} s)"
 )
-for name in space.names:
+for name, unit in zip(space.names, space.units):  # each unit as its gain's field declares it
     print(
         f"{name}: {float(tuning.get_gain(paper, name)):.5g} -> "
-        f"{float(tuning.get_gain(result.gains, name)):.5g} {tuning.unit_of(name)}"
+        f"{float(tuning.get_gain(result.gains, name)):.5g} {unit}"
     )

@@ -58,6 +58,7 @@ from ._control import (
     valve_current as valve_current,
     valve_gain_branches as valve_gain_branches,
 )
+from ._core.units import unit_of as unit_of
 from ._engine import (
     FusedRK4 as FusedRK4,
     Rollout as Rollout,
@@ -284,6 +285,7 @@ __all__ = [
     "sos_filter",
     "summarize",
     "trigger_thresholds",
+    "unit_of",
     "usable_cores",
     "use_cpu_cores",
     "use_cpu_devices",

@@ -170,7 +170,7 @@ def test_bad_input_names_field_value_and_unit():
         lambda: eqx.tree_at(lambda x: x.trigger.m, g, -0.1).validate(), "trigger.m", "-0.1", "V"
     )
     bad_gamma = eqx.tree_at(lambda x: x.Gamma, g, g.Gamma.at[2].set(-1e-3))
-    _raises(bad_gamma.validate, "Gamma", "-1.e-03", "theta/(s tau)")
+    _raises(bad_gamma.validate, "Gamma", "-1.e-03", "theta_i/(s tau_i)")
     plant = jarc.SingleRodCylinder.true_plant()
     _raises(lambda: plant.check_state(jnp.array([0.3, 0.0, 1e6, 1e6])), "position", "0.3", "m")
     _raises(

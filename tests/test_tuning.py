@@ -27,10 +27,10 @@ def setup():
 def test_gain_space_round_trip_and_projection(setup):
     _, gains, _ = setup
     space = tuning.GainSpace.from_bounds(
-        {"p1": (20.0, 600.0), "eps11": (1e3, 1e6), "lq_gain[3]": (-1e4, 1e4)}
+        {"p1": (20.0, 600.0), "eps11": (1e3, 1e6), "lq_gain[3]": (-1e4, 1e4)}, like=gains
     )
     assert space.log == (True, True, False)
-    assert space.units == ("1/s", "N^2/s", "N s/m")
+    assert space.units == ("1/s", "N^2/s", "N s/m")  # as the gains' fields declare them
     z = space.to_vector(gains)
     np.testing.assert_allclose(z, [np.log(140.0), np.log(15000.0), 3e3], rtol=1e-12)
     moved = jax.jit(space.from_vector)(z + jnp.array([0.1, -0.2, 5.0]), gains)
@@ -51,8 +51,10 @@ def test_gain_space_bad_input(setup):
     _, gains, _ = setup
     with pytest.raises(ValueError, match="unknown gain 'p9'"):
         tuning.GainSpace.from_bounds({"p9": (1.0, 2.0)}).to_vector(gains)
+    with pytest.raises(ValueError, match=r"unknown gain 'p9': the gains \(ARCGains\) has no"):
+        tuning.GainSpace.from_bounds({"p9": (1.0, 2.0)}, like=gains)
     with pytest.raises(ValueError, match=r"'p1'.*low = 600.0 1/s >= high = 20.0 1/s"):
-        tuning.GainSpace.from_bounds({"p1": (600.0, 20.0)})
+        tuning.GainSpace.from_bounds({"p1": (600.0, 20.0)}, like=gains)
     with pytest.raises(ValueError, match=r"'p1' starts at 140 1/s, outside .*\[200, 600\] 1/s"):
         tuning.GainSpace.from_bounds({"p1": (200.0, 600.0)}).to_vector(gains)
     with pytest.raises(ValueError, match="log coordinates need positive bounds"):

@@ -32,13 +32,7 @@ from ._estimators import (
     loss_and_grad as loss_and_grad,
     make_loss as make_loss,
 )
-from ._gains import (
-    GAIN_UNITS as GAIN_UNITS,
-    GainSpace as GainSpace,
-    get_gain as get_gain,
-    set_gain as set_gain,
-    unit_of as unit_of,
-)
+from ._gains import GainSpace as GainSpace, get_gain as get_gain, set_gain as set_gain
 from ._io import load_gains as load_gains, save_gains as save_gains
 from ._loop import (
     TuneResult as TuneResult,
@@ -92,7 +86,6 @@ __all__ = [
     "RATE_SCALE",
     "SATURATION_LIMIT",
     "Certification",
-    "GAIN_UNITS",
     "Constraint",
     "GainSpace",
     "Objective",
@@ -131,6 +124,5 @@ __all__ = [
     "set_gain",
     "smoothed_loss_and_grad",
     "tune",
-    "unit_of",
     "validation_loss",
 ]

@@ -228,7 +228,9 @@ def cylinder_space(
                 f"trigger.sigma's bounds must lie in (0, 1) (dimensionless) for ET-ARC, as "
                 f"Eq. (34) requires, got ({low!r}, {high!r})"
             )
-    return GainSpace.from_bounds(chosen, log={name: True for name in names})
+    return GainSpace.from_bounds(
+        chosen, log={name: True for name in names}, like=jarc.CylinderARCGains()
+    )
 
 
 def cylinder_objective(

@@ -8,35 +8,8 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+import jarc
 
-# Units of the gain fields jarc's controllers use, by field name (the last attribute of a dotted
-# name); an entry of an array field by `name[i]`. Unknown fields report no unit.
-GAIN_UNITS: dict[str, str] = {
-    "p1": "1/s",
-    "p2": "1/s",
-    "eps0": "N^2/s",
-    "eps11": "N^2/s",
-    "eps12": "N^2/s",
-    "eps2": "N^2/s",
-    "delta": "N",
-    "eta1": "1/s^2",
-    "eta2": "1/s^2",
-    "force_offset": "N",
-    "eps_min": "N^2/s",
-    "eps_max": "N^2/s",
-    "lq_gain[0]": "N/m",
-    "lq_gain[1]": "N s/m",
-    "lq_gain[2]": "N/m",
-    "lq_gain[3]": "N s/m",
-    "filter_frequency": "Hz",
-    "filter_damping": "-",
-    "theta1_hat0": "N/m^5",
-    "k1": "1/s",
-    "K2": "1/s",
-    "K3": "1/s",
-    "sigma": "-",
-    "m": "V",
-}
 
 # Relative slack of `GainSpace.check` on the bounds, far below any physical tolerance and far
 # above the few ulps of exp(log(bound)).
@@ -61,12 +34,6 @@ def _parse(name: str) -> tuple[tuple[str, ...], tuple[int, ...]]:
         attributes.append(match.group(1))
         index = tuple(int(i) for i in re.findall(r"\[(\d+)\]", match.group(2)))
     return tuple(attributes), index
-
-
-def unit_of(name: str) -> str:
-    """The unit of gain `name` (a dotted name as in `GainSpace`), or `""` where unknown."""
-    last = name.split(".")[-1]
-    return GAIN_UNITS.get(last, GAIN_UNITS.get(re.sub(r"\[\d+\]$", "", last), ""))
 
 
 def _field(gains, attributes: tuple[str, ...], name: str):
@@ -125,10 +92,12 @@ class GainSpace(eqx.Module):
         `[i]`).
     - `lows`, `highs`: the bounds of each gain, in the gain's own unit (`units`).
     - `log`: per gain, whether it moves in log coordinates.
-    - `units`: per gain, its unit where known (`""` otherwise).
+    - `units`: per gain, its unit as the gains the space is built for declare it
+      (`jarc.unit_of`: every jarc gain's field carries its unit); `""` for a space built
+      without them.
 
-    Build one with `GainSpace.from_bounds({name: (low, high)}, log={name: bool})` or
-    `GainSpace.default_one_state()` (also `default_two_state()`, `default_eps_adaptive()`).
+    Build one with `GainSpace.from_bounds({name: (low, high)}, log={name: bool}, like=gains)`
+    or `GainSpace.default_one_state()` (also `default_two_state()`, `default_eps_adaptive()`).
     """
 
     names: tuple[str, ...] = eqx.field(static=True)
@@ -168,11 +137,18 @@ class GainSpace(eqx.Module):
         bounds: Mapping[str, tuple[float, float]],
         *,
         log: Mapping[str, bool] | None = None,
+        like=None,
     ) -> "GainSpace":
         """A space from `{name: (low, high)}` (bounds in the gain's unit), in that order.
 
         `log` overrides the coordinates per name; by default a gain with a positive lower
         bound moves in log coordinates, any other in its own unit.
+
+        `like`: the gains the space is for (e.g. the controller's `default_gains()`): each
+        name's unit is read from the field it names (`jarc.unit_of(like, name)`), and a name
+        that reaches no field of `like` is a `ValueError` here. Without it the units are
+        unknown (`""`); `check` and `tuning.save_gains` still read them from the gains they
+        are given.
         """
         log = dict(log or {})
         unknown = sorted(set(log) - set(bounds))
@@ -182,7 +158,13 @@ class GainSpace(eqx.Module):
         lows = tuple(float(bounds[n][0]) for n in names)
         highs = tuple(float(bounds[n][1]) for n in names)
         flags = tuple(bool(log.get(n, low > 0)) for n, low in zip(names, lows))
-        return cls(names, lows, highs, flags, tuple(unit_of(n) for n in names))
+        if like is None:
+            units = ("",) * len(names)
+        else:
+            for name in names:
+                get_gain(like, name)  # names one number of `like`, or says why not
+            units = tuple(jarc.unit_of(like, name) for name in names)
+        return cls(names, lows, highs, flags, units)
 
     @classmethod
     def default_one_state(cls) -> "GainSpace":
@@ -207,7 +189,10 @@ class GainSpace(eqx.Module):
         The LQ gain is left out on purpose: with force tracking as the loss, shrinking $K$
         shrinks the demanded force and the "best" gains are no suspension at all.
         """
-        return cls.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6), "eps12": (1e3, 1e6)})
+        return cls.from_bounds(
+            {"p1": (20.0, 2000.0), "eps11": (1e3, 1e6), "eps12": (1e3, 1e6)},
+            like=jarc.ARCGains(),
+        )
 
     @classmethod
     def default_two_state(cls) -> "GainSpace":
@@ -252,7 +237,8 @@ class GainSpace(eqx.Module):
                 "p2": (20.0, 2000.0),
                 "delta": (2e4, 1e8),
                 "eps2": (1e3, 1e6),
-            }
+            },
+            like=jarc.TwoStateARCGains(),
         )
 
     @classmethod
@@ -293,7 +279,8 @@ class GainSpace(eqx.Module):
                 "eta2": (30.0, 3e4),
                 "force_offset": (2.0, 40.0),
                 "eps0": (15000.0, 60000.0),
-            }
+            },
+            like=jarc.EpsilonAdaptationGains(inner=jarc.ARCGains()),
         )
 
     @property
@@ -309,12 +296,20 @@ class GainSpace(eqx.Module):
         return lower, upper
 
     def check(self, gains) -> None:
-        """ValueError unless every name reaches one number of `gains` and every value lies
-        within its bounds (the message names the gain, its value, its unit and the bounds).
-        The bounds hold to 1e-12 of their size: the round trip through log coordinates lands a
-        gain at a bound up to an ulp outside it (`exp(log(20.0))` is 19.999999999999996)."""
-        for name, low, high, unit in zip(self.names, self.lows, self.highs, self.units):
+        """ValueError unless every name reaches one number of `gains`, in the unit the space
+        holds for it, and every value lies within its bounds (the message names the gain, its
+        value, its unit as `gains` declare it, and the bounds). The bounds hold to 1e-12 of
+        their size: the round trip through log coordinates lands a gain at a bound up to an ulp
+        outside it (`exp(log(20.0))` is 19.999999999999996)."""
+        for name, low, high, expected in zip(self.names, self.lows, self.highs, self.units):
             value = float(get_gain(gains, name))
+            unit = jarc.unit_of(gains, name)
+            if expected and unit and unit != expected:
+                raise ValueError(
+                    f"gain {name!r}: the space's bounds are in {expected}, but the field it "
+                    f"names in these gains ({type(gains).__name__}) is in {unit}; build the "
+                    "space for these gains (GainSpace.from_bounds(..., like=gains))"
+                )
             unit_text = f" {unit}" if unit else ""
             slack = _ROUNDING * max(abs(low), abs(high))
             if not low - slack <= value <= high + slack:

@@ -6,6 +6,8 @@ import pathlib
 
 import jax.numpy as jnp
 
+import jarc
+
 from ._gains import get_gain, set_gain
 
 
@@ -22,19 +24,18 @@ def save_gains(path, gains, space, paper_gains) -> pathlib.Path:
     ```
 
     **Arguments:** `path` (the file), `gains` (the tuned gains pytree), `space` (the
-    `GainSpace` that was tuned), `paper_gains` (the start, e.g. the paper's gains).
+    `GainSpace` that was tuned), `paper_gains` (the start, e.g. the paper's gains). Each gain's
+    `unit` is the one its field declares (`jarc.unit_of(gains, name)`).
 
     **Returns:** the path written.
     """
     path = pathlib.Path(path)
     entries = {}
-    for name, low, high, log, unit in zip(
-        space.names, space.lows, space.highs, space.log, space.units
-    ):
+    for name, low, high, log in zip(space.names, space.lows, space.highs, space.log):
         entries[name] = {
             "value": float(get_gain(gains, name)),
             "paper": float(get_gain(paper_gains, name)),
-            "unit": unit,
+            "unit": jarc.unit_of(gains, name),
             "low": low,
             "high": high,
             "log": log,
@@ -54,7 +55,9 @@ def load_gains(path, like):
     """The gains pytree of a file written by `save_gains`: `like` (a gains pytree of the same
     controller, e.g. the paper's) with every gain of the file set to its tuned value.
 
-    **Raises:** `ValueError` for a file of another format or a gain `like` does not have.
+    **Raises:** `ValueError` for a file of another format, a gain `like` does not have, or a
+    gain whose unit in the file differs from the one its field in `like` declares
+    (`jarc.unit_of`: a file of another controller whose gain is named alike).
     """
     document = json.loads(pathlib.Path(path).read_text())
     if not isinstance(document, dict) or document.get("format") != FORMAT:
@@ -66,5 +69,12 @@ def load_gains(path, like):
     gains = like
     for name, entry in document["gains"].items():
         reference = get_gain(like, name)
+        unit, stored = jarc.unit_of(like, name), entry.get("unit", "")
+        if unit and stored and unit != stored:
+            raise ValueError(
+                f"{path}: gain {name!r} is in {stored} in the file but in {unit} in the gains "
+                f"it is loaded into ({type(like).__name__}); load it into the gains of the "
+                "controller it was tuned for"
+            )
         gains = set_gain(gains, name, jnp.asarray(entry["value"], dtype=reference.dtype))
     return gains

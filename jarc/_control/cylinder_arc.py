@@ -19,7 +19,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.custom_types import Array, Key, Scalar, ScalarLike
-from .._core.numerics import leaf, safe_sqrt
+from .._core.numerics import leaf, safe_sqrt, unit_field
+from .._core.units import unit_text
 from .._core.validation import _concrete, check_in_range, check_nonnegative, check_positive
 from .._plants.cylinder import SingleRodCylinder, smooth_sign
 from .base import AbstractController
@@ -61,44 +62,50 @@ class CylinderARCGains(eqx.Module):
     $w_2 = 10^8$, $w_3 = 1$, the printed $\\Gamma$, $\\theta_{\\min}$, $\\theta_{\\max}$,
     $\\hat\\theta(0)$, and the trigger's $\\sigma = 0.02$, $m = 0.02$ V, $\\xi(0) = 1.86$.
 
-    **Fields:**
+    **Fields** (each field's unit is also its metadata, `jarc.unit_of(gains, name)`):
 
     - `k1` (1/s): $z_2 = \\dot z_1 + k_1 z_1$, Eq. (11).
     - `K2` (1/s): pragmatic $\\alpha_{2s} = -K_2 z_2/\\theta_{1\\min}$ (Sec. IV-A); in the full
       robust form it is $k_2$ of Eq. (13).
     - `K3` (1/s): pragmatic $\\alpha_{3s} = -K_3 z_3/(g\\theta_{5\\min})$; $k_3$ of Eq. (22)
       in the full form.
-    - `w2` (N^2 s^2/m^2 relative to `w3`), `w3`: Lyapunov weights of Eqs. (19), (29).
+    - `w2` (N^2 s^2/m^2 relative to `w3`), `w3` (-): Lyapunov weights of Eqs. (19), (29).
     - `Gamma` (7,): adaptation rates $\\gamma_i$ of Eq. (25), in units of $\\theta_i$ per s
-      per unit of $\\tau_i$.
+      per unit of $\\tau_i$ (`"theta_i/(s tau_i)"`).
     - `theta_min`, `theta_max`, `theta_hat0` (7,): the bounds $\\Omega_\\theta$ and
       $\\hat\\theta(0)$, units `[1/kg, 1/s, m/s^2, m/s^2, Pa, Pa m^3/s, Pa m^3/s]`.
     - `trigger`: the event trigger's `TriggerGains`: $\\sigma$ (-) and $m$ (V) of Eqs.
       (33)-(34), $\\xi(0)$ (-) of Eq. (35) and C2's $\\bar\\epsilon$ (-, sheet 2.7 [A]); tuned
       as `trigger.sigma`, `trigger.m`.
-    - `eps1` (m^2/s^3), `eps2` (N^2/s), `delta1` (m/s^2), `delta2` (N/s), `young_d`,
-      `young_d1`: $\\varepsilon_1, \\varepsilon_2, \\delta_1, \\delta_2, d, d_1$ of the full
+    - `eps1` (m^2/s^3), `eps2` (N^2/s), `delta1` (m/s^2), `delta2` (N/s), `young_d` (-),
+      `young_d1` (-): $\\varepsilon_1, \\varepsilon_2, \\delta_1, \\delta_2, d, d_1$ of the full
       nonlinear robust terms, Eqs. (13), (17), (22), (27), (30); used only by
       `robust="full"`. Their defaults are not tuned (the paper does not run that form).
     """
 
-    k1: ScalarLike = leaf(60.0)
-    K2: ScalarLike = leaf(60.0)
-    K3: ScalarLike = leaf(60.0)
-    w2: ScalarLike = leaf(1e8)
-    w3: ScalarLike = leaf(1.0)
-    Gamma: Array = eqx.field(converter=_as_float_array, default=PAPER_GAMMA)
-    theta_min: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_MIN)
-    theta_max: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_MAX)
-    theta_hat0: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_HAT0)
+    k1: ScalarLike = leaf(60.0, unit="1/s")
+    K2: ScalarLike = leaf(60.0, unit="1/s")
+    K3: ScalarLike = leaf(60.0, unit="1/s")
+    w2: ScalarLike = leaf(1e8, unit="N^2 s^2/m^2")
+    w3: ScalarLike = leaf(1.0, unit="-")
+    Gamma: Array = unit_field("theta_i/(s tau_i)", converter=_as_float_array, default=PAPER_GAMMA)
+    theta_min: Array = unit_field(
+        _THETA_UNIT_LIST, converter=_as_float_array, default=PAPER_THETA_MIN
+    )
+    theta_max: Array = unit_field(
+        _THETA_UNIT_LIST, converter=_as_float_array, default=PAPER_THETA_MAX
+    )
+    theta_hat0: Array = unit_field(
+        _THETA_UNIT_LIST, converter=_as_float_array, default=PAPER_THETA_HAT0
+    )
     # Here, where sigma, m, xi0 and static_epsilon were, so the flattened leaves keep their order.
     trigger: TriggerGains = eqx.field(default_factory=TriggerGains)
-    eps1: ScalarLike = leaf(1e-2)
-    eps2: ScalarLike = leaf(1e8)
-    delta1: ScalarLike = leaf(1.0)
-    delta2: ScalarLike = leaf(1e4)
-    young_d: ScalarLike = leaf(1.0)
-    young_d1: ScalarLike = leaf(0.6)
+    eps1: ScalarLike = leaf(1e-2, unit="m^2/s^3")
+    eps2: ScalarLike = leaf(1e8, unit="N^2/s")
+    delta1: ScalarLike = leaf(1.0, unit="m/s^2")
+    delta2: ScalarLike = leaf(1e4, unit="N/s")
+    young_d: ScalarLike = leaf(1.0, unit="-")
+    young_d1: ScalarLike = leaf(0.6, unit="-")
 
     @classmethod
     def exp1(cls, gamma: Literal["paper", "tamed"] = "paper", **overrides) -> "CylinderARCGains":
@@ -151,24 +158,10 @@ class CylinderARCGains(eqx.Module):
         trigger's gains (`TriggerGains.validate`: a non-positive `m`, `sigma` outside [0, 1),
         `static_epsilon` outside [0.1, 1]). Skipped for traced leaves."""
         name = "CylinderARCGains"
-        for field, unit in [
-            ("k1", "1/s"),
-            ("K2", "1/s"),
-            ("K3", "1/s"),
-            ("w2", ""),
-            ("w3", ""),
-            ("eps1", "m^2/s^3"),
-            ("eps2", "N^2/s"),
-        ]:
-            check_positive(f"{name}.{field}", getattr(self, field), unit)
-        for field, unit in [
-            ("Gamma", "(per-entry units of theta/(s tau))"),
-            ("delta1", "m/s^2"),
-            ("delta2", "N/s"),
-            ("young_d", ""),
-            ("young_d1", ""),
-        ]:
-            check_nonnegative(f"{name}.{field}", getattr(self, field), unit)
+        for field in ("k1", "K2", "K3", "w2", "w3", "eps1", "eps2"):
+            check_positive(f"{name}.{field}", getattr(self, field), unit_text(self, field))
+        for field in ("Gamma", "delta1", "delta2", "young_d", "young_d1"):
+            check_nonnegative(f"{name}.{field}", getattr(self, field), unit_text(self, field))
         for field in ("Gamma", "theta_min", "theta_max", "theta_hat0"):
             shape = np.shape(getattr(self, field))
             if shape != (NUM_PARAMETERS,):
@@ -178,7 +171,7 @@ class CylinderARCGains(eqx.Module):
             bad = np.nonzero(low > high)[0]
             if bad.size:
                 i = int(bad[0])
-                unit = _THETA_UNIT_LIST[i]
+                unit = unit_text(self, f"theta_min[{i}]")
                 raise ValueError(
                     f"{name}.theta_min must be <= theta_max entrywise; entry {i}: "
                     f"theta_min[{i}] = {float(low[i])!r} {unit} > "
@@ -188,15 +181,16 @@ class CylinderARCGains(eqx.Module):
                 bad = np.nonzero((hat0 < low) | (hat0 > high))[0]
                 if bad.size:
                     i = int(bad[0])
-                    unit = _THETA_UNIT_LIST[i]
+                    unit = unit_text(self, f"theta_hat0[{i}]")
                     raise ValueError(
                         f"{name}.theta_hat0 must lie in [theta_min, theta_max]; entry {i}: "
                         f"theta_hat0[{i}] = {float(hat0[i])!r} {unit} not in "
                         f"[{float(low[i])!r}, {float(high[i])!r}] {unit}"
                     )
         if low is not None:
-            check_positive(f"{name}.theta_min[0]", low[0], "1/kg")
-            check_positive(f"{name}.theta_min[4]", low[4], "Pa")
+            for i in (0, 4):
+                unit = unit_text(self, f"theta_min[{i}]")
+                check_positive(f"{name}.theta_min[{i}]", low[i], unit)
         if not isinstance(self.trigger, TriggerGains):
             raise TypeError(
                 f"{name}.trigger must be a jarc.TriggerGains, got {type(self.trigger).__name__}"

@@ -4,7 +4,8 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._core.custom_types import Array, Float, Scalar, ScalarLike
-from .._core.numerics import leaf, safe_sqrt
+from .._core.numerics import leaf, safe_sqrt, unit_field
+from .._core.units import unit_text
 from .._core.validation import check_finite, check_nonnegative, check_positive, check_tree_finite
 from .._plants.quarter_car import QuarterCar
 from .base import AbstractController
@@ -26,31 +27,40 @@ class ARCGains(eqx.Module):
     (30 Hz, $\\zeta = 1/\\sqrt2$) is the sheet's choice (the paper gives none). $\\hat\\theta_1(0)$
     defaults to $0.95\\,\\theta_1$ of the default plant and the adaptation rate to 0 ("we will not
     activate the adaptation of $\\theta$").
+
+    **Fields** (each field's unit is also its metadata, `jarc.unit_of(gains, name)`):
+
+    - `lq_gain` (4,): $K$ of the LQ outer loop $F_d = -KX$ (sheet section 1), in N/m, N s/m,
+      N/m, N s/m for $X = [x_w - x_r, \\dot x_w, x_c - x_w, \\dot x_c]$.
+    - `p1` (1/s): the pole of the force-error dynamics $\\dot e_1 = -p_1e_1 + \\dots$, Eq. (3.4).
+    - `eps11`, `eps12` (N^2/s): the robust term's $\\varepsilon_{11}$, $\\varepsilon_{12}$ of
+      Eq. (3.6).
+    - `filter_frequency` (Hz), `filter_damping` (-): the $F_d'$ low-pass corner and damping.
+    - `theta1_hat0` (N/m^5): $\\hat\\theta_1(0)$.
+    - `adaptation_rate` (1/m^10): $\\gamma_\\theta$ of Eq. (3.5), (N/m^5)/s per
+      $\\phi_1e_1$ (N m^5/s).
     """
 
-    lq_gain: Float[Array, " 4"] = eqx.field(
-        default_factory=lambda: jnp.asarray(PAPER_LQ_GAIN), converter=jnp.asarray
+    lq_gain: Float[Array, " 4"] = unit_field(
+        ("N/m", "N s/m", "N/m", "N s/m"),
+        default_factory=lambda: jnp.asarray(PAPER_LQ_GAIN),
+        converter=jnp.asarray,
     )
-    p1: ScalarLike = leaf(140.0)  # 1/s
-    eps11: ScalarLike = leaf(15000.0)  # N^2/s
-    eps12: ScalarLike = leaf(15000.0)  # N^2/s
-    filter_frequency: ScalarLike = leaf(30.0)  # Hz
-    filter_damping: ScalarLike = leaf(2**-0.5)
-    theta1_hat0: ScalarLike = leaf(0.95 * 4.4e7 / 1.16e-4)  # N/m^5
-    # gamma_theta of Eq. (3.5), m^-10: (N/m^5)/s per phi1*e1 (N m^5/s)
-    adaptation_rate: ScalarLike = leaf(0.0)
+    p1: ScalarLike = leaf(140.0, unit="1/s")
+    eps11: ScalarLike = leaf(15000.0, unit="N^2/s")
+    eps12: ScalarLike = leaf(15000.0, unit="N^2/s")
+    filter_frequency: ScalarLike = leaf(30.0, unit="Hz")
+    filter_damping: ScalarLike = leaf(2**-0.5, unit="-")
+    theta1_hat0: ScalarLike = leaf(0.95 * 4.4e7 / 1.16e-4, unit="N/m^5")
+    adaptation_rate: ScalarLike = leaf(0.0, unit="1/m^10")
 
     def validate(self) -> None:
         # per-field checks first, so a NaN/inf is reported with its unit
-        check_finite("ARCGains.lq_gain", self.lq_gain, "(N/m, N s/m, N/m, N s/m)")
-        check_positive("ARCGains.p1", self.p1, "1/s")
-        check_positive("ARCGains.eps11", self.eps11, "N^2/s")
-        check_positive("ARCGains.eps12", self.eps12, "N^2/s")
-        check_positive("ARCGains.filter_frequency", self.filter_frequency, "Hz")
-        check_positive("ARCGains.filter_damping", self.filter_damping, "")
-        check_positive("ARCGains.theta1_hat0", self.theta1_hat0, "N/m^5")
+        check_finite("ARCGains.lq_gain", self.lq_gain, unit_text(self, "lq_gain"))
+        for field in ("p1", "eps11", "eps12", "filter_frequency", "filter_damping", "theta1_hat0"):
+            check_positive(f"ARCGains.{field}", getattr(self, field), unit_text(self, field))
         check_nonnegative(
-            "ARCGains.adaptation_rate", self.adaptation_rate, "(theta1 units)/(N^2/s)"
+            "ARCGains.adaptation_rate", self.adaptation_rate, unit_text(self, "adaptation_rate")
         )
         check_tree_finite("ARCGains", self)
 
@@ -70,18 +80,17 @@ class ForceModel(eqx.Module):
     """The controller's knowledge of Eq. (3.1): $k_1, k_2, k_3$, the $\\theta_1$ bounds and the
     $|d|$ bound, plus what Eq. (3.9) needs. All leaves (a user can study model error)."""
 
-    k1: ScalarLike = leaf()  # m^4
-    k2: ScalarLike = leaf()  # m^5/(N s)
-    k3: ScalarLike = leaf()  # m^5/(s N^0.5)
-    theta1_min: ScalarLike = leaf()  # N/m^5
-    theta1_max: ScalarLike = leaf()  # N/m^5
-    disturbance_bound: ScalarLike = leaf()  # N/s, d_M
-    piston_area: ScalarLike = leaf()  # m^2
-    supply_pressure: ScalarLike = leaf()  # Pa
-    servo_valve_gain: ScalarLike = leaf()  # m/A
-    theta1_initial: ScalarLike = (
-        leaf()
-    )  # N/m^5, the paper's starting estimate (default gains use it)
+    k1: ScalarLike = leaf(unit="m^4")
+    k2: ScalarLike = leaf(unit="m^5/(N s)")
+    k3: ScalarLike = leaf(unit="m^5/(s N^0.5)")
+    theta1_min: ScalarLike = leaf(unit="N/m^5")
+    theta1_max: ScalarLike = leaf(unit="N/m^5")
+    disturbance_bound: ScalarLike = leaf(unit="N/s")  # d_M
+    piston_area: ScalarLike = leaf(unit="m^2")
+    supply_pressure: ScalarLike = leaf(unit="Pa")
+    servo_valve_gain: ScalarLike = leaf(unit="m/A")
+    # the paper's starting estimate (the default gains use it)
+    theta1_initial: ScalarLike = leaf(unit="N/m^5")
 
     @classmethod
     def from_plant(
@@ -112,19 +121,19 @@ class ForceModel(eqx.Module):
         )
 
     def validate(self) -> None:
-        for name, unit in [
-            ("k1", "m^4"),
-            ("k3", "m^5/(s N^0.5)"),
-            ("theta1_min", "N/m^5"),
-            ("theta1_max", "N/m^5"),
-            ("piston_area", "m^2"),
-            ("supply_pressure", "Pa"),
-            ("servo_valve_gain", "m/A"),
-        ]:
-            check_positive(f"ForceModel.{name}", getattr(self, name), unit)
-        check_nonnegative("ForceModel.k2", self.k2, "m^5/(N s)")
-        check_nonnegative("ForceModel.disturbance_bound", self.disturbance_bound, "N/s")
-        check_finite("ForceModel.theta1_max", self.theta1_max, "N/m^5")
+        for name in (
+            "k1",
+            "k3",
+            "theta1_min",
+            "theta1_max",
+            "piston_area",
+            "supply_pressure",
+            "servo_valve_gain",
+        ):
+            check_positive(f"ForceModel.{name}", getattr(self, name), unit_text(self, name))
+        for name in ("k2", "disturbance_bound"):
+            check_nonnegative(f"ForceModel.{name}", getattr(self, name), unit_text(self, name))
+        check_finite("ForceModel.theta1_max", self.theta1_max, unit_text(self, "theta1_max"))
 
 
 def one_state_arc_law(

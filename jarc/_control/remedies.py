@@ -7,6 +7,7 @@ import numpy as np
 
 from .._core.custom_types import Array, Float, Int, Scalar, ScalarLike
 from .._core.numerics import leaf, safe_sqrt
+from .._core.units import unit_text
 from .._core.validation import (
     _concrete,
     check_finite,
@@ -124,11 +125,14 @@ class ValveCancellation(AbstractController):
 class EpsilonAdaptationGains(eqx.Module):
     """Gains of the epsilon adaptation (seed 1, Section 4.4; law of sheet section 9).
 
+    **Fields** (each field's unit is also its metadata, `jarc.unit_of(gains, name)`):
+
     - `inner`: the wrapped controller's gains, `jarc.ARCGains` or `jarc.TwoStateARCGains`. The
       adaptation drives their $\\varepsilon_{11}$, $\\varepsilon_{12}$ (`eps11`, `eps12`, or
       `one_state.eps11`, `one_state.eps12`): both are replaced by $\\varepsilon_k$ every sample,
       so those two leaves have no effect and get a zero gradient. Every other inner leaf is used.
-    - `eta1`, `eta2` ((N^2/s)/(N^2 s)): rates of increase / decrease.
+    - `eta1`, `eta2` (1/s^2, i.e. (N^2/s)/(N^2 s)): the rates of increase / decrease of
+      $\\dot\\varepsilon = \\pm\\eta s_k^2$ (sheet section 9), $s_k$ in N.
     - `force_offset` (N): $F_{offset}$.
     - `eps_min`, `eps_max` (N^2/s): the clip of $\\varepsilon$.
     - `eps0` (N^2/s): the initial $\\varepsilon$.
@@ -138,33 +142,31 @@ class EpsilonAdaptationGains(eqx.Module):
     """
 
     inner: eqx.Module
-    eta1: ScalarLike = leaf(1000.0)
-    eta2: ScalarLike = leaf(1000.0)
-    force_offset: ScalarLike = leaf(10.0)  # N
-    eps_min: ScalarLike = leaf(15000.0)  # N^2/s
-    eps_max: ScalarLike = leaf(100000.0)  # N^2/s
-    eps0: ScalarLike = leaf(15000.0)  # N^2/s
+    eta1: ScalarLike = leaf(1000.0, unit="1/s^2")
+    eta2: ScalarLike = leaf(1000.0, unit="1/s^2")
+    force_offset: ScalarLike = leaf(10.0, unit="N")
+    eps_min: ScalarLike = leaf(15000.0, unit="N^2/s")
+    eps_max: ScalarLike = leaf(100000.0, unit="N^2/s")
+    eps0: ScalarLike = leaf(15000.0, unit="N^2/s")
 
     def validate(self) -> None:
-        check_tree_finite("EpsilonAdaptationGains", self)
-        check_nonnegative("EpsilonAdaptationGains.eta1", self.eta1, "1/s")
-        check_nonnegative("EpsilonAdaptationGains.eta2", self.eta2, "1/s")
-        check_nonnegative("EpsilonAdaptationGains.force_offset", self.force_offset, "N")
-        check_positive("EpsilonAdaptationGains.eps_min", self.eps_min, "N^2/s")
-        check_positive("EpsilonAdaptationGains.eps_max", self.eps_max, "N^2/s")
-        check_positive("EpsilonAdaptationGains.eps0", self.eps0, "N^2/s")
+        name = "EpsilonAdaptationGains"
+        check_tree_finite(name, self)
+        for field in ("eta1", "eta2", "force_offset"):
+            check_nonnegative(f"{name}.{field}", getattr(self, field), unit_text(self, field))
+        for field in ("eps_min", "eps_max", "eps0"):
+            check_positive(f"{name}.{field}", getattr(self, field), unit_text(self, field))
         lo, hi, e0 = (_concrete(v) for v in (self.eps_min, self.eps_max, self.eps0))
         if lo is None or hi is None or e0 is None:
             return  # traced: no checks inside jit/vmap/grad
+        unit = unit_text(self, "eps0")  # eps_min, eps_max and eps0 share it
         if np.any(lo > hi):
             raise ValueError(
-                f"EpsilonAdaptationGains.eps_min must be <= eps_max, got eps_min={lo} N^2/s, "
-                f"eps_max={hi} N^2/s"
+                f"{name}.eps_min must be <= eps_max, got eps_min={lo} {unit}, eps_max={hi} {unit}"
             )
         if np.any((e0 < lo) | (e0 > hi)):
             raise ValueError(
-                f"EpsilonAdaptationGains.eps0 must lie in [eps_min, eps_max] = [{lo}, {hi}] "
-                f"N^2/s, got {e0} N^2/s"
+                f"{name}.eps0 must lie in [eps_min, eps_max] = [{lo}, {hi}] {unit}, got {e0} {unit}"
             )
 
 

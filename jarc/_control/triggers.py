@@ -44,6 +44,7 @@ import jax.numpy as jnp
 
 from .._core.custom_types import Array, Bool, Int, Scalar, ScalarLike
 from .._core.numerics import leaf
+from .._core.units import unit_text
 from .._core.validation import _concrete, check_in_range, check_positive
 
 
@@ -109,7 +110,7 @@ class TriggerGains(eqx.Module):
     ARC's gains hold them as their `trigger` field (`CylinderARCGains.trigger`), so a tuned
     name reads `trigger.sigma`.
 
-    **Fields:**
+    **Fields** (each field's unit is also its metadata, `jarc.unit_of(gains, name)`):
 
     - `sigma` (-): the relative threshold $\\sigma$ of Eqs. (33)-(34), scaled to
       $\\sigma_j = \\epsilon_j\\sigma$ by Eq. (37); $0 \\le \\sigma < 1$ (ET-ARC needs
@@ -120,23 +121,29 @@ class TriggerGains(eqx.Module):
       in [0.1, 1] as Eq. (37)'s $\\epsilon_j$.
     """
 
-    sigma: ScalarLike = leaf(0.02)
-    m: ScalarLike = leaf(0.02)
-    xi0: ScalarLike = leaf(1.86)
-    static_epsilon: ScalarLike = leaf(0.5)
+    sigma: ScalarLike = leaf(0.02, unit="-")
+    m: ScalarLike = leaf(0.02, unit="V")
+    xi0: ScalarLike = leaf(1.86, unit="-")
+    static_epsilon: ScalarLike = leaf(0.5, unit="-")
 
     def validate(self, name: str = "TriggerGains") -> None:
         """Raise `ValueError` (naming the field, the value and the unit) for a non-positive
         `m`, a `sigma` outside [0, 1) or a `static_epsilon` outside [0.1, 1]. `name` is the
         prefix of the messages (`"CylinderARCGains.trigger"` from the cylinder ARC's gains).
         Skipped for traced leaves."""
-        check_positive(f"{name}.m", self.m, "V")
+        check_positive(f"{name}.m", self.m, unit_text(self, "m"))
         sigma = _concrete(self.sigma)
         if sigma is not None and not (0.0 <= float(sigma) < 1.0):
             raise ValueError(
-                f"{name}.sigma must lie in [0, 1) (dimensionless), got {float(sigma)!r}"
+                f"{name}.sigma must lie in [0, 1) {unit_text(self, 'sigma')}, got {float(sigma)!r}"
             )
-        check_in_range(f"{name}.static_epsilon", self.static_epsilon, 0.1, 1.0, "")
+        check_in_range(
+            f"{name}.static_epsilon",
+            self.static_epsilon,
+            0.1,
+            1.0,
+            unit_text(self, "static_epsilon"),
+        )
 
 
 # --- inputs, state, decision -----------------------------------------------------------------
@@ -224,11 +231,13 @@ class SigmoidRelaxation(eqx.Module):
       hard one), backward pass with the sigmoid's gradient.
     """
 
-    temperature: ScalarLike = leaf(5e-3)
+    temperature: ScalarLike = leaf(5e-3, unit="V")
     straight_through: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
-        check_positive("SigmoidRelaxation.temperature", self.temperature, "V")
+        check_positive(
+            "SigmoidRelaxation.temperature", self.temperature, unit_text(self, "temperature")
+        )
 
     def weight(self, margin, transmit) -> Scalar:
         """$w \\in [0, 1]$ for the margin `margin` (V) and the hard flag `transmit`."""
@@ -528,7 +537,7 @@ class AdjustableTrigger(AbstractTrigger):
         sigma = _concrete(gains.sigma)
         if sigma is not None and not (0.0 < float(sigma) < 1.0):
             raise ValueError(
-                f"TriggerGains.sigma must lie in (0, 1) (dimensionless) for the "
+                f"TriggerGains.sigma must lie in (0, 1) {unit_text(gains, 'sigma')} for the "
                 f"AdjustableTrigger (ET-ARC, Eq. 34), got {float(sigma)!r}"
             )
 

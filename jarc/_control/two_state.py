@@ -6,6 +6,7 @@ import jax.numpy as jnp
 
 from .._core.custom_types import Array, Float, Scalar, ScalarLike
 from .._core.numerics import leaf, safe_sqrt
+from .._core.units import unit_text
 from .._core.validation import check_nonnegative, check_positive, check_tree_finite
 from .._plants.quarter_car import QuarterCar
 from .base import AbstractController
@@ -16,6 +17,8 @@ from .one_state import ARCGains, ForceModel, one_state_arc_law, project_theta1, 
 
 class TwoStateARCGains(eqx.Module):
     """Tunable numbers of the two-state ARC (all traced leaves).
+
+    **Fields** (each field's unit is also its metadata, `jarc.unit_of(gains, name)`):
 
     - `one_state`: the gains of the first backstepping step ($\\alpha_1$ is the one-state law,
       `jarc.ARCGains`: $p_1$, $\\varepsilon_{11}$, $\\varepsilon_{12}$, LQ gain, $F_d'$ filter,
@@ -32,18 +35,18 @@ class TwoStateARCGains(eqx.Module):
     """
 
     one_state: ARCGains = eqx.field(default_factory=ARCGains)
-    p2: ScalarLike = leaf(400.0)  # 1/s
-    delta: ScalarLike = leaf(1e6)  # N
-    eps2: ScalarLike = leaf(15000.0)  # N^2/s
-    valve_time_constant: ScalarLike = leaf(0.0046)  # s
+    p2: ScalarLike = leaf(400.0, unit="1/s")
+    delta: ScalarLike = leaf(1e6, unit="N")
+    eps2: ScalarLike = leaf(15000.0, unit="N^2/s")
+    valve_time_constant: ScalarLike = leaf(0.0046, unit="s")
 
     def validate(self) -> None:
         self.one_state.validate()
         check_tree_finite("TwoStateARCGains", self)
-        check_positive("TwoStateARCGains.p2", self.p2, "1/s")
-        check_positive("TwoStateARCGains.delta", self.delta, "N")
-        check_positive("TwoStateARCGains.eps2", self.eps2, "N^2/s")
-        check_positive("TwoStateARCGains.valve_time_constant", self.valve_time_constant, "s")
+        for field in ("p2", "delta", "eps2", "valve_time_constant"):
+            check_positive(
+                f"TwoStateARCGains.{field}", getattr(self, field), unit_text(self, field)
+            )
 
 
 class TwoStateModel(eqx.Module):
@@ -54,8 +57,10 @@ class TwoStateModel(eqx.Module):
 
     force: ForceModel
     mechanics: QuarterCar
-    current_limit: ScalarLike = leaf(0.030)  # A, used in the valve-state estimate (saturation)
-    rel_acceleration_bound: ScalarLike = leaf(3.25)  # m/s^2, Delta v_M = c_us |dx_r/dt|_max / m_us
+    # used in the valve-state estimate (saturation)
+    current_limit: ScalarLike = leaf(0.030, unit="A")
+    # Delta v_M = c_us |dx_r/dt|_max / m_us
+    rel_acceleration_bound: ScalarLike = leaf(3.25, unit="m/s^2")
 
     @classmethod
     def from_plant(
@@ -91,9 +96,13 @@ class TwoStateModel(eqx.Module):
     def validate(self) -> None:
         self.force.validate()
         self.mechanics.validate()
-        check_positive("TwoStateModel.current_limit", self.current_limit, "A")
+        check_positive(
+            "TwoStateModel.current_limit", self.current_limit, unit_text(self, "current_limit")
+        )
         check_nonnegative(
-            "TwoStateModel.rel_acceleration_bound", self.rel_acceleration_bound, "m/s^2"
+            "TwoStateModel.rel_acceleration_bound",
+            self.rel_acceleration_bound,
+            unit_text(self, "rel_acceleration_bound"),
         )
 
 

@@ -1,4 +1,5 @@
-"""Gradient-safe elementary functions (the "double where" pattern)."""
+"""Gradient-safe elementary functions (the "double where" pattern) and the leaf fields with their
+units."""
 
 import dataclasses
 
@@ -6,6 +7,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from .units import UNIT
 
 
 def safe_sqrt(x):
@@ -68,8 +71,21 @@ def as_leaf(value):
     return value
 
 
-def leaf(default=dataclasses.MISSING):
-    """A numeric `eqx.Module` field that is always an array leaf (see `as_leaf`)."""
+def leaf(default=dataclasses.MISSING, *, unit: str | tuple[str, ...] | None = None):
+    """A numeric `eqx.Module` field that is always an array leaf (see `as_leaf`).
+
+    `unit` declares the field's unit once, in the field's metadata, where `jarc.unit_of` reads
+    it (and the tuner, the gains' files and the checks' messages from it): SI text such as
+    `"N^2/s"`, `"-"` for a dimensionless number, or one unit per entry of an array field.
+    """
+    metadata = {} if unit is None else {UNIT: unit}
     if default is dataclasses.MISSING:
-        return eqx.field(converter=as_leaf)
-    return eqx.field(default=default, converter=as_leaf)
+        return eqx.field(converter=as_leaf, metadata=metadata)
+    return eqx.field(default=default, converter=as_leaf, metadata=metadata)
+
+
+def unit_field(unit: str | tuple[str, ...], **kwargs):
+    """`eqx.field(**kwargs)` with `unit` in the field's metadata, as `leaf(unit=...)` stores it,
+    for a field `leaf` does not fit (an array field with its own converter or default
+    factory)."""
+    return eqx.field(metadata={UNIT: unit}, **kwargs)

@@ -26,9 +26,10 @@ class Rollout(eqx.Module):
     `filtered_force_demand_rate` $\\dot F_d'$, `force_error` $e_1$ as the controller sees it,
     ...) and `outputs` the plant's named outputs; what they mean for one plant is read by that
     plant's metrics (`jarc.force_error(rollout)`: the quarter car's $F_a - F_d'$). `ok` is False
-    when the run diverged: a state left the plant's envelope or a value became non-finite. From the failing sample on, the
-    stored trajectory is frozen at the last good sample (so metrics and gradients of a failed
-    member stay finite) and `failure_time` says when; it is `inf` for a good run.
+    when the run diverged: a state left the plant's envelope or a value became non-finite. From
+    the failing sample on, the stored trajectory is frozen at the last good sample (so metrics
+    and gradients of a failed member stay finite) and `failure_time` says when; it is `inf` for
+    a good run.
     """
 
     ts: Float[Array, " time"]

@@ -17,7 +17,8 @@ class AbstractPlant(eqx.Module):
     """A continuous-time plant: $\\dot y = f(t, y, u)$ on a flat state vector.
 
     Every numeric field is an ordinary JAX leaf, so `jax.grad`, `jax.vmap` and `jax.jvp` reach
-    the physical parameters. `u` holds the held actuator command(s) followed by the exogenous
+    the physical parameters, and declares its unit in its metadata (`jarc.unit_of(plant,
+    "bulk_modulus")`: `"Pa"`), where the plant's `validate` messages read it. `u` holds the held actuator command(s) followed by the exogenous
     inputs (road, load), in the order of `input_names`.
 
     The vector field is a drop-in `diffrax.ODETerm` vector field,

@@ -10,6 +10,7 @@ import numpy as np
 
 from .._core.custom_types import Array, Input, ScalarLike, State
 from .._core.numerics import leaf, safe_sqrt
+from .._core.units import unit_text
 from .._core.validation import check_finite, check_nonnegative, check_positive
 from .._signals.hardware import CurrentDriver, SensorChain
 from .base import AbstractPlant
@@ -73,26 +74,28 @@ class SingleRodCylinder(AbstractPlant):
     keep a diverging run finite; `envelope_ok` flags such runs long before.
     """
 
-    bore_diameter: ScalarLike = leaf(0.040)  # m, D
-    rod_diameter: ScalarLike = leaf(0.025)  # m, d
-    stroke: ScalarLike = leaf(0.5)  # m, L (x in [-L/2, L/2])
-    supply_pressure: ScalarLike = leaf(4.0e6)  # Pa, Ps
-    return_pressure: ScalarLike = leaf(0.0)  # Pa, Pr (gauge)
-    mass: ScalarLike = leaf(70.0)  # kg, M
-    viscous_friction_coefficient: ScalarLike = leaf(50.0)  # N s/m, Bf
-    coulomb_friction_coefficient: ScalarLike = leaf(98.0)  # N, Af
-    friction_sharpness: ScalarLike = leaf(1000.0)  # s/m, k in S(v) = (2/pi) atan(k v)
-    bulk_modulus: ScalarLike = leaf(1.0e9)  # Pa, beta_e
-    dead_volume_1: ScalarLike = leaf(4.14e-4)  # m^3, V01
-    dead_volume_2: ScalarLike = leaf(2.91e-4)  # m^3, V02
-    valve_flow_gain_1: ScalarLike = leaf(2.7e-8)  # m^3/(s V Pa^0.5), kq1 kv
-    valve_flow_gain_2: ScalarLike = leaf(2.7e-8)  # m^3/(s V Pa^0.5), kq2 kv
-    leakage_flow_1: ScalarLike = leaf(0.0)  # m^3/s, D1 (into chamber 1)
-    leakage_flow_2: ScalarLike = leaf(0.0)  # m^3/s, D2 (out of chamber 2)
-    leakage_ripple_fraction: ScalarLike = leaf(0.0)  # -, D_i(t) = D_i (1 + r sin(2 pi f t))
-    leakage_ripple_frequency: ScalarLike = leaf(1.0)  # Hz, f of the leakage ripple
-    command_limit: ScalarLike = leaf(10.0)  # V, hard valve saturation
-    valve_time_constant: ScalarLike = leaf(1.0 / (2.0 * math.pi * 35.0))  # s, tau_v (if valve_lag)
+    bore_diameter: ScalarLike = leaf(0.040, unit="m")  # D
+    rod_diameter: ScalarLike = leaf(0.025, unit="m")  # d
+    stroke: ScalarLike = leaf(0.5, unit="m")  # L (x in [-L/2, L/2])
+    supply_pressure: ScalarLike = leaf(4.0e6, unit="Pa")  # Ps
+    return_pressure: ScalarLike = leaf(0.0, unit="Pa")  # Pr (gauge)
+    mass: ScalarLike = leaf(70.0, unit="kg")  # M
+    viscous_friction_coefficient: ScalarLike = leaf(50.0, unit="N s/m")  # Bf
+    coulomb_friction_coefficient: ScalarLike = leaf(98.0, unit="N")  # Af
+    friction_sharpness: ScalarLike = leaf(1000.0, unit="s/m")  # k in S(v) = (2/pi) atan(k v)
+    bulk_modulus: ScalarLike = leaf(1.0e9, unit="Pa")  # beta_e
+    dead_volume_1: ScalarLike = leaf(4.14e-4, unit="m^3")  # V01
+    dead_volume_2: ScalarLike = leaf(2.91e-4, unit="m^3")  # V02
+    valve_flow_gain_1: ScalarLike = leaf(2.7e-8, unit="m^3/(s V Pa^0.5)")  # kq1 kv
+    valve_flow_gain_2: ScalarLike = leaf(2.7e-8, unit="m^3/(s V Pa^0.5)")  # kq2 kv
+    leakage_flow_1: ScalarLike = leaf(0.0, unit="m^3/s")  # D1 (into chamber 1)
+    leakage_flow_2: ScalarLike = leaf(0.0, unit="m^3/s")  # D2 (out of chamber 2)
+    # the ripple of D_i(t) = D_i (1 + r sin(2 pi f t)): r (fraction, -) and f (Hz)
+    leakage_ripple_fraction: ScalarLike = leaf(0.0, unit="-")
+    leakage_ripple_frequency: ScalarLike = leaf(1.0, unit="Hz")
+    command_limit: ScalarLike = leaf(10.0, unit="V")  # hard valve saturation
+    # tau_v of the valve lag (with valve_lag only)
+    valve_time_constant: ScalarLike = leaf(1.0 / (2.0 * math.pi * 35.0), unit="s")
     valve_lag: bool = eqx.field(static=True, default=False)
 
     input_names: ClassVar[tuple[str, ...]] = ("valve_command [V]", "external_force [N]")
@@ -290,32 +293,32 @@ class SingleRodCylinder(AbstractPlant):
         rod diameter not below the bore; a return pressure negative or not below the supply;
         negative friction; non-finite leakage; a dead volume that empties inside the stroke."""
         name = "SingleRodCylinder"
-        for field, unit in [
-            ("bore_diameter", "m"),
-            ("rod_diameter", "m"),
-            ("stroke", "m"),
-            ("supply_pressure", "Pa"),
-            ("mass", "kg"),
-            ("bulk_modulus", "Pa"),
-            ("dead_volume_1", "m^3"),
-            ("dead_volume_2", "m^3"),
-            ("valve_flow_gain_1", "m^3/(s V Pa^0.5)"),
-            ("valve_flow_gain_2", "m^3/(s V Pa^0.5)"),
-            ("command_limit", "V"),
-            ("valve_time_constant", "s"),
-            ("friction_sharpness", "s/m"),
-        ]:
-            check_positive(f"{name}.{field}", getattr(self, field), unit)
-        for field, unit in [
-            ("viscous_friction_coefficient", "N s/m"),
-            ("coulomb_friction_coefficient", "N"),
-            ("return_pressure", "Pa"),
-            ("leakage_ripple_fraction", ""),
-            ("leakage_ripple_frequency", "Hz"),
-        ]:
-            check_nonnegative(f"{name}.{field}", getattr(self, field), unit)
+        for field in (
+            "bore_diameter",
+            "rod_diameter",
+            "stroke",
+            "supply_pressure",
+            "mass",
+            "bulk_modulus",
+            "dead_volume_1",
+            "dead_volume_2",
+            "valve_flow_gain_1",
+            "valve_flow_gain_2",
+            "command_limit",
+            "valve_time_constant",
+            "friction_sharpness",
+        ):
+            check_positive(f"{name}.{field}", getattr(self, field), unit_text(self, field))
+        for field in (
+            "viscous_friction_coefficient",
+            "coulomb_friction_coefficient",
+            "return_pressure",
+            "leakage_ripple_fraction",
+            "leakage_ripple_frequency",
+        ):
+            check_nonnegative(f"{name}.{field}", getattr(self, field), unit_text(self, field))
         for field in ("leakage_flow_1", "leakage_flow_2"):
-            check_finite(f"{name}.{field}", getattr(self, field), "m^3/s")
+            check_finite(f"{name}.{field}", getattr(self, field), unit_text(self, field))
         bore, rod = _concrete_float(self.bore_diameter), _concrete_float(self.rod_diameter)
         if bore is not None and rod is not None and rod >= bore:
             raise ValueError(

@@ -8,6 +8,7 @@ import numpy as np
 
 from .._core.custom_types import Array, Input, ScalarLike, State
 from .._core.numerics import leaf, safe_sqrt
+from .._core.units import unit_text
 from .._core.validation import check_nonnegative, check_positive
 from .._signals.hardware import CurrentDriver, SensorChain
 from .base import AbstractPlant
@@ -43,21 +44,21 @@ class QuarterCar(AbstractPlant):
     after Alleyne & Hedrick 1995) since the paper gives no value; pass 0 to remove it.
     """
 
-    sprung_mass: ScalarLike = leaf(243.0)  # kg
-    unsprung_mass: ScalarLike = leaf(40.0)  # kg
-    suspension_damping: ScalarLike = leaf(370.0)  # N s/m
-    tyre_damping: ScalarLike = leaf(414.0)  # N s/m
-    suspension_stiffness: ScalarLike = leaf(14671.0)  # N/m
-    tyre_stiffness: ScalarLike = leaf(124660.0)  # N/m
-    servo_valve_time_constant: ScalarLike = leaf(0.0046)  # s
-    piston_area: ScalarLike = leaf(0.0011)  # m^2
-    orifice_coefficient: ScalarLike = leaf(0.0011)  # m^3/(s N^0.5), K_xd
-    chamber_volume: ScalarLike = leaf(1.16e-4)  # m^3
-    bulk_modulus: ScalarLike = leaf(4.4e7)  # Pa
-    servo_valve_gain: ScalarLike = leaf(0.0157)  # m/A, K_sv
-    supply_pressure: ScalarLike = leaf(1000.0 * PSI)  # Pa
-    leakage_coefficient: ScalarLike = leaf(1.16e-4 / 4.4e7)  # m^5/(N s), k2
-    force_rate_disturbance: ScalarLike = leaf(0.0)  # N/s, d in Eq. (3.1)
+    sprung_mass: ScalarLike = leaf(243.0, unit="kg")
+    unsprung_mass: ScalarLike = leaf(40.0, unit="kg")
+    suspension_damping: ScalarLike = leaf(370.0, unit="N s/m")
+    tyre_damping: ScalarLike = leaf(414.0, unit="N s/m")
+    suspension_stiffness: ScalarLike = leaf(14671.0, unit="N/m")
+    tyre_stiffness: ScalarLike = leaf(124660.0, unit="N/m")
+    servo_valve_time_constant: ScalarLike = leaf(0.0046, unit="s")
+    piston_area: ScalarLike = leaf(0.0011, unit="m^2")
+    orifice_coefficient: ScalarLike = leaf(0.0011, unit="m^3/(s N^0.5)")  # K_xd
+    chamber_volume: ScalarLike = leaf(1.16e-4, unit="m^3")
+    bulk_modulus: ScalarLike = leaf(4.4e7, unit="Pa")
+    servo_valve_gain: ScalarLike = leaf(0.0157, unit="m/A")  # K_sv
+    supply_pressure: ScalarLike = leaf(1000.0 * PSI, unit="Pa")
+    leakage_coefficient: ScalarLike = leaf(1.16e-4 / 4.4e7, unit="m^5/(N s)")  # k2
+    force_rate_disturbance: ScalarLike = leaf(0.0, unit="N/s")  # d in Eq. (3.1)
 
     state_names: ClassVar[tuple[str, ...]] = (
         "tyre_deflection [m]",
@@ -207,26 +208,22 @@ class QuarterCar(AbstractPlant):
     def validate(self) -> None:
         """Raise `ValueError` for a non-positive mass, stiffness, area, volume, bulk modulus, time
         constant, supply pressure, valve gain or orifice coefficient, or negative damping/leakage."""
-        for name, unit in [
-            ("sprung_mass", "kg"),
-            ("unsprung_mass", "kg"),
-            ("suspension_stiffness", "N/m"),
-            ("tyre_stiffness", "N/m"),
-            ("servo_valve_time_constant", "s"),
-            ("piston_area", "m^2"),
-            ("orifice_coefficient", "m^3/(s N^0.5)"),
-            ("chamber_volume", "m^3"),
-            ("bulk_modulus", "Pa"),
-            ("servo_valve_gain", "m/A"),
-            ("supply_pressure", "Pa"),
-        ]:
-            check_positive(f"QuarterCar.{name}", getattr(self, name), unit)
-        for name, unit in [
-            ("suspension_damping", "N s/m"),
-            ("tyre_damping", "N s/m"),
-            ("leakage_coefficient", "m^5/(N s)"),
-        ]:
-            check_nonnegative(f"QuarterCar.{name}", getattr(self, name), unit)
+        for name in (
+            "sprung_mass",
+            "unsprung_mass",
+            "suspension_stiffness",
+            "tyre_stiffness",
+            "servo_valve_time_constant",
+            "piston_area",
+            "orifice_coefficient",
+            "chamber_volume",
+            "bulk_modulus",
+            "servo_valve_gain",
+            "supply_pressure",
+        ):
+            check_positive(f"QuarterCar.{name}", getattr(self, name), unit_text(self, name))
+        for name in ("suspension_damping", "tyre_damping", "leakage_coefficient"):
+            check_nonnegative(f"QuarterCar.{name}", getattr(self, name), unit_text(self, name))
 
     def default_sensor(self) -> SensorChain:
         """`SensorChain.quarter_car()`: the five measured channels $X$ (4 states) and $F_a$

@@ -18,8 +18,9 @@ class AbstractPlant(eqx.Module):
 
     Every numeric field is an ordinary JAX leaf, so `jax.grad`, `jax.vmap` and `jax.jvp` reach
     the physical parameters, and declares its unit in its metadata (`jarc.unit_of(plant,
-    "bulk_modulus")`: `"Pa"`), where the plant's `validate` messages read it. `u` holds the held actuator command(s) followed by the exogenous
-    inputs (road, load), in the order of `input_names`.
+    "bulk_modulus")`: `"Pa"`), where the plant's `validate` messages read it. `u` holds the held
+    actuator command(s) followed by the exogenous inputs (road, load), in the order of
+    `input_names`.
 
     The vector field is a drop-in `diffrax.ODETerm` vector field,
     `diffrax.ODETerm(lambda t, y, u: plant.vector_field(t, y, u))`, and

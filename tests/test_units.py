@@ -3,6 +3,8 @@ field's metadata, `jarc.unit_of` reads it by dotted name, and the tuner's spaces
 messages take it from there (no table of units by bare field name)."""
 
 import json
+import subprocess
+import sys
 
 import jax
 import numpy as np
@@ -76,6 +78,38 @@ def test_unit_of_reads_dotted_names_and_entries():
     scenario, _ = cylinder.make_scenario("etarc", horizon=0.1)
     assert jarc.unit_of(scenario, "plant.mass") == "kg"
     assert jarc.unit_of(scenario, "controller.inner.model.bulk_modulus") == "Pa"
+
+
+def test_a_class_is_enough_to_read_units():
+    # the units are the class's: reading them builds no array (a space before JAX starts)
+    assert jarc.unit_of(jarc.CylinderARCGains, "trigger.m") == "V"
+    assert jarc.unit_of(jarc.ARCGains, "lq_gain[2]") == "N/m"
+    assert jarc.unit_of(jarc.TwoStateARCGains, "one_state.p1") == "1/s"
+    # through a union annotation, the module that has the field
+    assert jarc.unit_of(jarc.EpsilonAdaptationGains, "inner.p1") == "1/s"
+    assert jarc.unit_of(jarc.EpsilonAdaptationGains, "inner.one_state.eps12") == "N^2/s"
+    with pytest.raises(ValueError, match=r"unknown name 'inner.q'"):
+        jarc.unit_of(jarc.EpsilonAdaptationGains, "inner.q")
+    with pytest.raises(ValueError, match=r"reaches a TriggerGains, not a number"):
+        jarc.unit_of(jarc.CylinderARCGains, "trigger")
+
+
+def test_the_default_spaces_start_no_jax_computation():
+    # `jarc tune ... --devices N` builds its space before it sets the CPU devices up
+    code = (
+        "import tuning, jarc\n"
+        "from jarc.studies import quarter_car\n"
+        "for c in quarter_car.MONTECARLO_CONTROLLERS:\n"
+        "    tuning.quarter_car_space(c)\n"
+        "for t in tuning.CYLINDER_TRIGGERS:\n"
+        "    tuning.cylinder_space(t)\n"
+        "jarc.use_cpu_devices(2)\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True
+    )
+    assert out.stdout.strip().splitlines()[-1] == "ok"
 
 
 def test_two_fields_named_alike_keep_their_own_units():

@@ -229,7 +229,7 @@ def cylinder_space(
                 f"Eq. (34) requires, got ({low!r}, {high!r})"
             )
     return GainSpace.from_bounds(
-        chosen, log={name: True for name in names}, like=jarc.CylinderARCGains()
+        chosen, log={name: True for name in names}, like=jarc.CylinderARCGains
     )
 
 

@@ -144,11 +144,12 @@ class GainSpace(eqx.Module):
         `log` overrides the coordinates per name; by default a gain with a positive lower
         bound moves in log coordinates, any other in its own unit.
 
-        `like`: the gains the space is for (e.g. the controller's `default_gains()`): each
-        name's unit is read from the field it names (`jarc.unit_of(like, name)`), and a name
-        that reaches no field of `like` is a `ValueError` here. Without it the units are
-        unknown (`""`); `check` and `tuning.save_gains` still read them from the gains they
-        are given.
+        `like`: the gains the space is for (e.g. the controller's `default_gains()`), or their
+        class (`jarc.ARCGains`: the units are the class's, and reading them builds no array,
+        so a space can be made before JAX starts): each name's unit is read from the field it
+        names (`jarc.unit_of(like, name)`), and a name that reaches no field of `like` is a
+        `ValueError` here. Without it the units are unknown (`""`); `check` and
+        `tuning.save_gains` still read them from the gains they are given.
         """
         log = dict(log or {})
         unknown = sorted(set(log) - set(bounds))
@@ -161,8 +162,9 @@ class GainSpace(eqx.Module):
         if like is None:
             units = ("",) * len(names)
         else:
-            for name in names:
-                get_gain(like, name)  # names one number of `like`, or says why not
+            if not isinstance(like, type):
+                for name in names:
+                    get_gain(like, name)  # names one number of `like`, or says why not
             units = tuple(jarc.unit_of(like, name) for name in names)
         return cls(names, lows, highs, flags, units)
 
@@ -191,7 +193,7 @@ class GainSpace(eqx.Module):
         """
         return cls.from_bounds(
             {"p1": (20.0, 2000.0), "eps11": (1e3, 1e6), "eps12": (1e3, 1e6)},
-            like=jarc.ARCGains(),
+            like=jarc.ARCGains,
         )
 
     @classmethod
@@ -238,7 +240,7 @@ class GainSpace(eqx.Module):
                 "delta": (2e4, 1e8),
                 "eps2": (1e3, 1e6),
             },
-            like=jarc.TwoStateARCGains(),
+            like=jarc.TwoStateARCGains,
         )
 
     @classmethod
@@ -280,7 +282,7 @@ class GainSpace(eqx.Module):
                 "force_offset": (2.0, 40.0),
                 "eps0": (15000.0, 60000.0),
             },
-            like=jarc.EpsilonAdaptationGains(inner=jarc.ARCGains()),
+            like=jarc.EpsilonAdaptationGains,
         )
 
     @property

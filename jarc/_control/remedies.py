@@ -141,7 +141,7 @@ class EpsilonAdaptationGains(eqx.Module):
     tunables are these six; $\\varepsilon$ is tuned through them, not through the inner gains.
     """
 
-    inner: eqx.Module
+    inner: ARCGains | TwoStateARCGains
     eta1: ScalarLike = leaf(1000.0, unit="1/s^2")
     eta2: ScalarLike = leaf(1000.0, unit="1/s^2")
     force_offset: ScalarLike = leaf(10.0, unit="N")

@@ -9,6 +9,8 @@ tuple with one unit per entry of an array field (the LQ gain's `("N/m", "N s/m",
 
 import dataclasses
 import re
+import types
+import typing
 
 
 #: The metadata key of a field's unit.
@@ -16,6 +18,7 @@ UNIT = "unit"
 #: The unit of a dimensionless number.
 DIMENSIONLESS = "-"
 
+_UNIONS = (typing.Union, types.UnionType)
 _PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
 
 
@@ -46,12 +49,67 @@ def _fields(node) -> dict[str, dataclasses.Field]:
     return {f.name: f for f in dataclasses.fields(node)}
 
 
+def _annotated_modules(field: dataclasses.Field) -> tuple[type, ...]:
+    """The module classes a field's annotation admits: `TriggerGains`, or each of a union's
+    (`ARCGains | TwoStateARCGains`); none for a number."""
+    annotation = field.type
+    members = typing.get_args(annotation) if typing.get_origin(annotation) in _UNIONS else ()
+    candidates = members or (annotation,)
+    return tuple(c for c in candidates if isinstance(c, type) and dataclasses.is_dataclass(c))
+
+
+def _lookup(node, attributes: tuple[str, ...], name: str, depth: int = 0):
+    """The field that `attributes[depth:]` reach from `node` (a module or a module class) and
+    the value there (the class of a nested module when walking classes, None for a number)."""
+    attribute = attributes[depth]
+    fields = _fields(node)
+    if attribute not in fields:
+        where = ".".join(attributes[:depth]) or "the tree"
+        kind = node.__name__ if isinstance(node, type) else type(node).__name__
+        raise ValueError(
+            f"unknown name {name!r}: {where} ({kind}) has no field {attribute!r}; its fields "
+            f"are {list(fields)}"
+        )
+    field = fields[attribute]
+    last = depth + 1 == len(attributes)
+    if not isinstance(node, type):
+        value = getattr(node, attribute)
+        return (field, value) if last else _lookup(value, attributes, name, depth + 1)
+    # A class: nested modules by the field's annotation, without building anything.
+    candidates = _annotated_modules(field)
+    if last:
+        return field, (candidates[0] if candidates else None)
+    if not candidates:
+        raise ValueError(
+            f"unknown name {name!r}: {'.'.join(attributes[: depth + 1])} of {node.__name__} is "
+            "not a module with fields"
+        )
+    found, errors = [], []
+    for candidate in candidates:
+        try:
+            found.append(_lookup(candidate, attributes, name, depth + 1))
+        except ValueError as error:
+            errors.append(error)
+    if not found:
+        raise errors[0]
+    if len({f.metadata.get(UNIT, "") for f, _ in found}) > 1:
+        raise ValueError(
+            f"name {name!r}: {attribute!r} of {node.__name__} may be any of "
+            f"{[c.__name__ for c in candidates]}, whose units differ; pass the gains themselves "
+            "rather than their class"
+        )
+    return found[0]
+
+
 def unit_of(tree, name: str) -> str:
     """The unit of the number `name` names in `tree`, as its field declares it.
 
     **Arguments:**
 
-    - `tree`: an `eqx.Module` of leaves (gains, a plant, ...), nested modules allowed.
+    - `tree`: an `eqx.Module` of leaves (gains, a plant, ...), nested modules allowed, or its
+      class: the units are the class's, so `jarc.unit_of(jarc.CylinderARCGains, "k1")` builds
+      nothing (no array, no JAX computation); through a class, nested modules are found by
+      their fields' annotations (`ARCGains | TwoStateARCGains`: the one that has the field).
     - `name`: a dotted name into it, e.g. `"p1"`, `"inner.p1"`, `"trigger.sigma"`, with an entry
       of an array field by `[i]` (`"lq_gain[1]"`, `"Gamma[1]"`).
 
@@ -65,21 +123,12 @@ def unit_of(tree, name: str) -> str:
     unit tuple.
     """
     attributes, index = parse_name(name)
-    node = tree
-    for depth, attribute in enumerate(attributes):
-        fields = _fields(node)
-        if attribute not in fields:
-            where = ".".join(attributes[:depth]) or "the tree"
-            raise ValueError(
-                f"unknown name {name!r}: {where} ({type(node).__name__}) has no field "
-                f"{attribute!r}; its fields are {list(fields)}"
-            )
-        field = fields[attribute]
-        node = getattr(node, attribute)
-    if dataclasses.is_dataclass(node):
+    field, value = _lookup(tree, attributes, name)
+    if dataclasses.is_dataclass(value):
+        kind = value.__name__ if isinstance(value, type) else type(value).__name__
         raise ValueError(
-            f"name {name!r} reaches a {type(node).__name__}, not a number: name one of its "
-            f"fields, {list(_fields(node))}"
+            f"name {name!r} reaches a {kind}, not a number: name one of its fields, "
+            f"{list(_fields(value))}"
         )
     unit = field.metadata.get(UNIT, "")
     if isinstance(unit, tuple):

@@ -74,7 +74,7 @@ def _jarc_e1(
             integrator=jarc.FixedStep(substeps=SUBSTEPS),
             adjoint=adjoint,
         )
-        return r.force_error
+        return jarc.force_error(r)
 
     return f
 

@@ -33,10 +33,12 @@ from ._control import (
     NetworkedController as NetworkedController,
     OneStateARC as OneStateARC,
     TimeTrigger as TimeTrigger,
+    TriggerGains as TriggerGains,
     TwoStateARC as TwoStateARC,
     TwoStateARCGains as TwoStateARCGains,
     ValveCancellation as ValveCancellation,
 )
+from ._core.units import unit_of as unit_of
 from ._engine import (
     Adaptive as Adaptive,
     AutodiffAdjoint as AutodiffAdjoint,
@@ -51,6 +53,7 @@ from ._engine import (
 )
 from ._metrics import (
     cylinder_metrics as cylinder_metrics,
+    force_error as force_error,
     quarter_car_metrics as quarter_car_metrics,
 )
 from ._montecarlo import (
@@ -99,6 +102,7 @@ __all__ = [
     "SineRoad",
     "SingleRodCylinder",
     "TimeTrigger",
+    "TriggerGains",
     "TwoStateARC",
     "TwoStateARCGains",
     "Uncertainty",
@@ -108,6 +112,7 @@ __all__ = [
     "cylinder_metrics",
     "distributions",
     "extend",
+    "force_error",
     "io",
     "metrics",
     "montecarlo",

@@ -16,6 +16,7 @@ from ._control import (
     ValveCancellationState as ValveCancellationState,
     ValveDemand as ValveDemand,
 )
+from ._core.units import unit_of as unit_of
 from ._core.validation import (
     check_finite as check_finite,
     check_in_range as check_in_range,
@@ -80,4 +81,5 @@ __all__ = [
     "montecarlo_member",
     "num_samples",
     "rk4_adjoint_integrate",
+    "unit_of",
 ]

@@ -162,15 +162,17 @@ def test_bad_input_names_field_value_and_unit():
     et = jarc.CylinderARC(trigger=jarc.AdjustableTrigger())
     for sigma in (0.0, 1.0, 1.5):
         _raises(
-            lambda: et.validate(eqx.tree_at(lambda x: x.sigma, g, sigma)),
+            lambda: et.validate(eqx.tree_at(lambda x: x.trigger.sigma, g, sigma)),
             "sigma",
             repr(sigma),
             "dimensionless",
         )
-    _raises(lambda: eqx.tree_at(lambda x: x.m, g, 0.0).validate(), "m", "0", "V")
-    _raises(lambda: eqx.tree_at(lambda x: x.m, g, -0.1).validate(), "m", "-0.1", "V")
+    _raises(lambda: eqx.tree_at(lambda x: x.trigger.m, g, 0.0).validate(), "trigger.m", "0", "V")
+    _raises(
+        lambda: eqx.tree_at(lambda x: x.trigger.m, g, -0.1).validate(), "trigger.m", "-0.1", "V"
+    )
     bad_gamma = eqx.tree_at(lambda x: x.Gamma, g, g.Gamma.at[2].set(-1e-3))
-    _raises(bad_gamma.validate, "Gamma", "-1.e-03", "theta/(s tau)")
+    _raises(bad_gamma.validate, "Gamma", "-1.e-03", "theta_i/(s tau_i)")
     plant = jarc.SingleRodCylinder.true_plant()
     _raises(lambda: plant.check_state(jnp.array([0.3, 0.0, 1e6, 1e6])), "position", "0.3", "m")
     _raises(
@@ -194,3 +196,20 @@ def test_bad_input_names_field_value_and_unit():
     )
     _raises(lambda: CylinderSetup(rate_cap=0.0), "rate_cap", "updates/s")
     _raises(lambda: CylinderSetup(exp2_occupation=150.0), "exp2_occupation", "150", "%")
+
+
+def test_the_controller_says_whether_its_events_are_differentiable():
+    # what the scenario's metrics ask (the rate's derivative) instead of looking into the wrapper
+    relaxed = jarc.AdjustableTrigger(relaxation=jarc.control.SigmoidRelaxation(5e-3))
+    for trigger, expected in [
+        (jarc.TimeTrigger(), False),
+        (jarc.AdjustableTrigger(), False),
+        (jarc.AbsoluteThresholdTrigger.c1(), False),
+        (relaxed, True),
+        (jarc.AbsoluteThresholdTrigger.c2(jarc.control.SigmoidRelaxation(5e-3)), True),
+    ]:
+        assert trigger.differentiable_events is expected
+        inner = jarc.CylinderARC(trigger=trigger)
+        assert inner.differentiable_events is expected
+        assert jarc.NetworkedController(inner).differentiable_events is expected
+    assert jarc.OneStateARC.from_plant(jarc.QuarterCar()).differentiable_events is False

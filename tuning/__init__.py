@@ -52,13 +52,7 @@ from ._estimators import (
     loss_and_grad as loss_and_grad,
     make_loss as make_loss,
 )
-from ._gains import (
-    GAIN_UNITS as GAIN_UNITS,
-    GainSpace as GainSpace,
-    get_gain as get_gain,
-    set_gain as set_gain,
-    unit_of as unit_of,
-)
+from ._gains import GainSpace as GainSpace, get_gain as get_gain, set_gain as set_gain
 from ._io import load_gains as load_gains, save_gains as save_gains
 from ._loop import (
     Checkpoints as Checkpoints,
@@ -189,6 +183,5 @@ __all__ = [
     "set_gain",
     "smoothed_loss_and_grad",
     "tune",
-    "unit_of",
     "validation_loss",
 ]

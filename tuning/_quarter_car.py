@@ -133,18 +133,10 @@ def quarter_car_problem(
             f"{', '.join(quarter_car.MONTECARLO_CONTROLLERS)}"
         )
     full = quarter_car_space(controller)
-    names = full.names if gains is None else tuple(gains)
-    unknown = [n for n in names if n not in full.names]
-    if not names or unknown:
-        raise ValueError(
-            f"gains: unknown gain(s) {unknown or list(names)} for {controller}; choose from "
-            f"{', '.join(full.names)}"
-        )
-    if len(set(names)) != len(names):
-        raise ValueError(f"gains: a gain is named twice in {list(names)}")
-    space = GainSpace.from_bounds(
-        {n: (full.lows[full.names.index(n)], full.highs[full.names.index(n)]) for n in names}
-    )
+    try:
+        space = full if gains is None else full.select(gains)
+    except ValueError as err:
+        raise ValueError(f"gains for {controller}: {err}") from None
     kind = quarter_car.MONTECARLO_CONTROLLERS[controller]
     scenario, paper_gains = quarter_car.make_scenario(kind, horizon=horizon)
     objective = quarter_car_objective(

@@ -10,6 +10,7 @@ state (`init` / `step`), composed with a trigger of `triggers.py` (Eqs. 33-37) t
 which command is sent and when.
 """
 
+import dataclasses
 from typing import Literal
 
 import equinox as eqx
@@ -18,7 +19,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.custom_types import Array, Key, Scalar, ScalarLike
-from .._core.numerics import leaf, safe_sqrt
+from .._core.numerics import leaf, safe_sqrt, unit_field
+from .._core.units import unit_text
 from .._core.validation import _concrete, check_in_range, check_nonnegative, check_positive
 from .._plants.cylinder import SingleRodCylinder, smooth_sign
 from .base import AbstractController
@@ -26,6 +28,7 @@ from .triggers import (
     AbsoluteThresholdTrigger,
     AbstractTrigger,
     TimeTrigger,
+    TriggerGains,
     TriggerState,
     ValveDemand,
 )
@@ -58,96 +61,109 @@ class CylinderARCGains(eqx.Module):
 
     Defaults are the paper's Experiment 2 values (Sec. IV-B): $k_1 = K_2 = K_3 = 60$ 1/s,
     $w_2 = 10^8$, $w_3 = 1$, the printed $\\Gamma$, $\\theta_{\\min}$, $\\theta_{\\max}$,
-    $\\hat\\theta(0)$, $\\sigma = 0.02$, $m = 0.02$ V, $\\xi(0) = 1.86$.
+    $\\hat\\theta(0)$, and the trigger's $\\sigma = 0.02$, $m = 0.02$ V, $\\xi(0) = 1.86$.
 
-    **Fields:**
+    **Fields** (each field's unit is also its metadata, `jarc.extend.unit_of(gains, name)`):
 
     - `k1` (1/s): $z_2 = \\dot z_1 + k_1 z_1$, Eq. (11).
     - `K2` (1/s): pragmatic $\\alpha_{2s} = -K_2 z_2/\\theta_{1\\min}$ (Sec. IV-A); in the full
       robust form it is $k_2$ of Eq. (13).
     - `K3` (1/s): pragmatic $\\alpha_{3s} = -K_3 z_3/(g\\theta_{5\\min})$; $k_3$ of Eq. (22)
       in the full form.
-    - `w2` (N^2 s^2/m^2 relative to `w3`), `w3`: Lyapunov weights of Eqs. (19), (29).
+    - `w2` (N^2 s^2/m^2 relative to `w3`), `w3` (-): Lyapunov weights of Eqs. (19), (29).
     - `Gamma` (7,): adaptation rates $\\gamma_i$ of Eq. (25), in units of $\\theta_i$ per s
-      per unit of $\\tau_i$.
+      per unit of $\\tau_i$ (`"theta_i/(s tau_i)"`).
     - `theta_min`, `theta_max`, `theta_hat0` (7,): the bounds $\\Omega_\\theta$ and
       $\\hat\\theta(0)$, units `[1/kg, 1/s, m/s^2, m/s^2, Pa, Pa m^3/s, Pa m^3/s]`.
-    - `sigma` (-), `m` (V): trigger design parameters of Eqs. (33)-(34).
-    - `xi0` (-): $\\xi(0)$ of the Nussbaum gain, Eq. (35).
-    - `static_epsilon` (-): $\\bar\\epsilon$ of the static-threshold baseline C2 ([A],
-      `docs/models/cylinder.md#27-baselines`).
-    - `eps1` (m^2/s^3), `eps2` (N^2/s), `delta1` (m/s^2), `delta2` (N/s), `young_d`,
-      `young_d1`: $\\varepsilon_1, \\varepsilon_2, \\delta_1, \\delta_2, d, d_1$ of the full
+    - `trigger`: the event trigger's `TriggerGains`: $\\sigma$ (-) and $m$ (V) of Eqs.
+      (33)-(34), $\\xi(0)$ (-) of Eq. (35) and C2's $\\bar\\epsilon$ (-, [A], `docs/models/cylinder.md#27-baselines`); tuned
+      as `trigger.sigma`, `trigger.m`.
+    - `eps1` (m^2/s^3), `eps2` (N^2/s), `delta1` (m/s^2), `delta2` (N/s), `young_d` (-),
+      `young_d1` (-): $\\varepsilon_1, \\varepsilon_2, \\delta_1, \\delta_2, d, d_1$ of the full
       nonlinear robust terms, Eqs. (13), (17), (22), (27), (30); used only by
       `robust="full"`. Their defaults are not tuned (the paper does not run that form).
     """
 
-    k1: ScalarLike = leaf(60.0)
-    K2: ScalarLike = leaf(60.0)
-    K3: ScalarLike = leaf(60.0)
-    w2: ScalarLike = leaf(1e8)
-    w3: ScalarLike = leaf(1.0)
-    Gamma: Array = eqx.field(converter=_as_float_array, default=PAPER_GAMMA)
-    theta_min: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_MIN)
-    theta_max: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_MAX)
-    theta_hat0: Array = eqx.field(converter=_as_float_array, default=PAPER_THETA_HAT0)
-    sigma: ScalarLike = leaf(0.02)
-    m: ScalarLike = leaf(0.02)
-    xi0: ScalarLike = leaf(1.86)
-    static_epsilon: ScalarLike = leaf(0.5)
-    eps1: ScalarLike = leaf(1e-2)
-    eps2: ScalarLike = leaf(1e8)
-    delta1: ScalarLike = leaf(1.0)
-    delta2: ScalarLike = leaf(1e4)
-    young_d: ScalarLike = leaf(1.0)
-    young_d1: ScalarLike = leaf(0.6)
+    k1: ScalarLike = leaf(60.0, unit="1/s")
+    K2: ScalarLike = leaf(60.0, unit="1/s")
+    K3: ScalarLike = leaf(60.0, unit="1/s")
+    w2: ScalarLike = leaf(1e8, unit="N^2 s^2/m^2")
+    w3: ScalarLike = leaf(1.0, unit="-")
+    Gamma: Array = unit_field("theta_i/(s tau_i)", converter=_as_float_array, default=PAPER_GAMMA)
+    theta_min: Array = unit_field(
+        _THETA_UNIT_LIST, converter=_as_float_array, default=PAPER_THETA_MIN
+    )
+    theta_max: Array = unit_field(
+        _THETA_UNIT_LIST, converter=_as_float_array, default=PAPER_THETA_MAX
+    )
+    theta_hat0: Array = unit_field(
+        _THETA_UNIT_LIST, converter=_as_float_array, default=PAPER_THETA_HAT0
+    )
+    # Here, where sigma, m, xi0 and static_epsilon were, so the flattened leaves keep their order.
+    trigger: TriggerGains = eqx.field(default_factory=TriggerGains)
+    eps1: ScalarLike = leaf(1e-2, unit="m^2/s^3")
+    eps2: ScalarLike = leaf(1e8, unit="N^2/s")
+    delta1: ScalarLike = leaf(1.0, unit="m/s^2")
+    delta2: ScalarLike = leaf(1e4, unit="N/s")
+    young_d: ScalarLike = leaf(1.0, unit="-")
+    young_d1: ScalarLike = leaf(0.6, unit="-")
 
     @classmethod
     def exp1(cls, gamma: Literal["paper", "tamed"] = "paper", **overrides) -> "CylinderARCGains":
         """Experiment 1 (Sec. IV-A): $k_1 = K_2 = K_3 = 50$, $\\sigma = 0$, $m = 0.02$ V
         ([A] values for C1, whose $\\sigma$ and $m$ the paper omits;
-        `docs/models/cylinder.md#27-baselines`)."""
-        values = dict(k1=50.0, K2=50.0, K3=50.0, sigma=0.0, m=0.02, Gamma=_gamma(gamma))
-        values.update(overrides)
-        return cls(**values)
+        `docs/models/cylinder.md#27-baselines`).
+
+        `overrides` replace fields by name: a field of these gains (`k1`, `Gamma`, ...,
+        `trigger=TriggerGains(...)`: the trigger's gains whole) or one of `TriggerGains`
+        (`sigma`, `m`, `xi0`, `static_epsilon`: routed into `trigger`, the others kept at
+        the experiment's values), e.g. `CylinderARCGains.exp1(m=0.05)`.
+        """
+        values = dict(k1=50.0, K2=50.0, K3=50.0, Gamma=_gamma(gamma))
+        return cls._experiment(values, dict(sigma=0.0, m=0.02), overrides)
 
     @classmethod
     def exp2(cls, gamma: Literal["paper", "tamed"] = "paper", **overrides) -> "CylinderARCGains":
         """Experiment 2 (Sec. IV-B): $k_1 = K_2 = K_3 = 60$, $\\sigma = m = 0.02$,
-        $\\xi(0) = 1.86$."""
-        values = dict(k1=60.0, K2=60.0, K3=60.0, sigma=0.02, m=0.02, xi0=1.86)
+        $\\xi(0) = 1.86$.
+
+        `overrides` as in `exp1`: fields of these gains, or of `TriggerGains` routed into
+        `trigger` (`CylinderARCGains.exp2(sigma=0.05)`), or `trigger=TriggerGains(...)`.
+        """
+        values = dict(k1=60.0, K2=60.0, K3=60.0)
         values["Gamma"] = _gamma(gamma)
-        values.update(overrides)
-        return cls(**values)
+        return cls._experiment(values, dict(sigma=0.02, m=0.02, xi0=1.86), overrides)
+
+    @classmethod
+    def _experiment(cls, values: dict, trigger_values: dict, overrides: dict):
+        """The gains of `values` and `TriggerGains(**trigger_values)`, with `overrides` routed:
+        a `TriggerGains` field name into the trigger's gains, any other name to these."""
+        trigger_names = {f.name for f in dataclasses.fields(TriggerGains)}
+        routed = {k: overrides.pop(k) for k in list(overrides) if k in trigger_names}
+        if "trigger" in overrides:
+            if routed:
+                raise ValueError(
+                    f"CylinderARCGains: pass either trigger=TriggerGains(...) or the trigger "
+                    f"gains {sorted(routed)} by name, not both"
+                )
+            trigger = overrides.pop("trigger")
+        else:
+            trigger = TriggerGains(**{**trigger_values, **routed})
+        return cls(**{**values, **overrides}, trigger=trigger)
 
     def validate(self) -> None:
         """Raise `ValueError` (naming field, value and unit) for: a non-positive `k1`, `K2`,
-        `K3`, `w2`, `w3`, `m`, `eps1`, `eps2`; a negative `Gamma` entry, `delta1`,
-        `delta2`, `young_d`, `young_d1`; `theta_min > theta_max` in any entry;
-        `theta_hat0` outside the bounds; `theta_min[0]` or `theta_min[4]` not > 0 (they
-        divide, and $\\hat\\theta_1, \\hat\\theta_5$ must stay positive); `sigma` outside
-        [0, 1); `static_epsilon` outside [0.1, 1]; a wrong vector shape. Skipped for
-        traced leaves."""
+        `K3`, `w2`, `w3`, `eps1`, `eps2`; a negative `Gamma` entry, `delta1`, `delta2`,
+        `young_d`, `young_d1`; `theta_min > theta_max` in any entry; `theta_hat0` outside the
+        bounds; `theta_min[0]` or `theta_min[4]` not > 0 (they divide, and
+        $\\hat\\theta_1, \\hat\\theta_5$ must stay positive); a wrong vector shape; and the
+        trigger's gains (`TriggerGains.validate`: a non-positive `m`, `sigma` outside [0, 1),
+        `static_epsilon` outside [0.1, 1]). Skipped for traced leaves."""
         name = "CylinderARCGains"
-        for field, unit in [
-            ("k1", "1/s"),
-            ("K2", "1/s"),
-            ("K3", "1/s"),
-            ("w2", ""),
-            ("w3", ""),
-            ("m", "V"),
-            ("eps1", "m^2/s^3"),
-            ("eps2", "N^2/s"),
-        ]:
-            check_positive(f"{name}.{field}", getattr(self, field), unit)
-        for field, unit in [
-            ("Gamma", "(per-entry units of theta/(s tau))"),
-            ("delta1", "m/s^2"),
-            ("delta2", "N/s"),
-            ("young_d", ""),
-            ("young_d1", ""),
-        ]:
-            check_nonnegative(f"{name}.{field}", getattr(self, field), unit)
+        for field in ("k1", "K2", "K3", "w2", "w3", "eps1", "eps2"):
+            check_positive(f"{name}.{field}", getattr(self, field), unit_text(self, field))
+        for field in ("Gamma", "delta1", "delta2", "young_d", "young_d1"):
+            check_nonnegative(f"{name}.{field}", getattr(self, field), unit_text(self, field))
         for field in ("Gamma", "theta_min", "theta_max", "theta_hat0"):
             shape = np.shape(getattr(self, field))
             if shape != (NUM_PARAMETERS,):
@@ -157,7 +173,7 @@ class CylinderARCGains(eqx.Module):
             bad = np.nonzero(low > high)[0]
             if bad.size:
                 i = int(bad[0])
-                unit = _THETA_UNIT_LIST[i]
+                unit = unit_text(self, f"theta_min[{i}]")
                 raise ValueError(
                     f"{name}.theta_min must be <= theta_max entrywise; entry {i}: "
                     f"theta_min[{i}] = {float(low[i])!r} {unit} > "
@@ -167,21 +183,21 @@ class CylinderARCGains(eqx.Module):
                 bad = np.nonzero((hat0 < low) | (hat0 > high))[0]
                 if bad.size:
                     i = int(bad[0])
-                    unit = _THETA_UNIT_LIST[i]
+                    unit = unit_text(self, f"theta_hat0[{i}]")
                     raise ValueError(
                         f"{name}.theta_hat0 must lie in [theta_min, theta_max]; entry {i}: "
                         f"theta_hat0[{i}] = {float(hat0[i])!r} {unit} not in "
                         f"[{float(low[i])!r}, {float(high[i])!r}] {unit}"
                     )
         if low is not None:
-            check_positive(f"{name}.theta_min[0]", low[0], "1/kg")
-            check_positive(f"{name}.theta_min[4]", low[4], "Pa")
-        sigma = _concrete(self.sigma)
-        if sigma is not None and not (0.0 <= float(sigma) < 1.0):
-            raise ValueError(
-                f"{name}.sigma must lie in [0, 1) (dimensionless), got {float(sigma)!r}"
+            for i in (0, 4):
+                unit = unit_text(self, f"theta_min[{i}]")
+                check_positive(f"{name}.theta_min[{i}]", low[i], unit)
+        if not isinstance(self.trigger, TriggerGains):
+            raise TypeError(
+                f"{name}.trigger must be a jarc.TriggerGains, got {type(self.trigger).__name__}"
             )
-        check_in_range(f"{name}.static_epsilon", self.static_epsilon, 0.1, 1.0, "")
+        self.trigger.validate(f"{name}.trigger")
 
 
 def _gamma(which: str):
@@ -460,6 +476,25 @@ class CylinderARC(AbstractController):
         if not self.sample_period > 0:
             raise ValueError(f"CylinderARC.sample_period must be > 0, got {self.sample_period!r} s")
 
+    @property
+    def differentiable_events(self) -> bool:
+        """Whether the trigger's decision carries a derivative (a relaxed trigger,
+        `AbstractTrigger.differentiable_events`)."""
+        return self.trigger.differentiable_events
+
+    def linearisation_obstacle(self) -> str | None:
+        """None for the time-triggered ARC and for a relaxed event trigger; for a hard event
+        trigger, the sentence naming it (its send-or-hold decision of Eq. 33 has no
+        derivative)."""
+        if isinstance(self.trigger, TimeTrigger) or self.trigger.differentiable_events:
+            return None
+        return (
+            f"the cylinder ARC's {type(self.trigger).__name__} sends or holds the command by "
+            "the hard comparison of Eq. (33), which has no derivative; linearise the "
+            "time-triggered loop (trigger=jarc.TimeTrigger()) or give the trigger a "
+            "jarc.control.SigmoidRelaxation"
+        )
+
     def default_gains(self) -> CylinderARCGains:
         """The paper's gains: Experiment 1 (`CylinderARCGains.exp1()`) for the C1/C2
         triggers (`AbsoluteThresholdTrigger`), Experiment 2 (`CylinderARCGains.exp2()`)
@@ -474,7 +509,7 @@ class CylinderARC(AbstractController):
         only."""
         gains.validate()
         self.model.validate()
-        self.trigger.validate(gains)
+        self.trigger.validate(gains.trigger)
 
     def init(self, gains: CylinderARCGains, measurement, reference) -> CylinderARCState:
         """The state before the first sample: $\\hat\\theta = \\hat\\theta(0)$ and the
@@ -485,7 +520,7 @@ class CylinderARC(AbstractController):
         self.validate(gains)
         return CylinderARCState(
             theta_hat=jnp.asarray(gains.theta_hat0, dtype=float),
-            trigger=self.trigger.init(gains),
+            trigger=self.trigger.init(gains.trigger),
             sample_index=jnp.zeros((), dtype=jnp.int32),
             last_transmit_index=jnp.zeros((), dtype=jnp.int32),
         )
@@ -622,7 +657,7 @@ class CylinderARC(AbstractController):
         th = state.theta_hat
         terms = self._arc_terms(gains, th, measurement, reference)
         decision, trigger_state = self.trigger.decide(
-            gains,
+            gains.trigger,
             state.trigger,
             terms.demand,
             occupation,

@@ -94,6 +94,25 @@ class NetworkedController(AbstractController):
         """$T_s$ of the wrapped controller, s."""
         return self.inner.sample_period
 
+    @property
+    def differentiable_events(self) -> bool:
+        """The inner controller's (its trigger's relaxation): the network decides only whether
+        a sent packet arrives."""
+        return self.inner.differentiable_events
+
+    def linearisation_obstacle(self) -> str | None:
+        """The inner controller's obstacle, else the network's: a network that drops packets
+        (`RateCap`, `CongestionDropout`) decides by a hard count or draw."""
+        inner = self.inner.linearisation_obstacle()
+        if inner is not None:
+            return inner
+        if not isinstance(self.network, IdealNetwork):
+            return (
+                f"the {type(self.network).__name__} network delivers or drops each packet by a "
+                "hard decision, which has no derivative; linearise over jarc.IdealNetwork()"
+            )
+        return None
+
     def default_gains(self) -> CylinderARCGains:
         """The inner controller's default gains."""
         return self.inner.default_gains()

@@ -17,9 +17,11 @@ send it. The family:
 
 Each has explicit state: `init(gains) -> TriggerState` and
 `decide(gains, state, demand, occupation, sample_period, acknowledged) ->
-(TriggerDecision, TriggerState)`. The state carries the zero-order hold of Eq. (36): the last
-sent command and the counters, so a trigger is a self-contained swappable piece of a controller
-(`CylinderARC(trigger=...)`, or `eqx.tree_at` on a built one).
+(TriggerDecision, TriggerState)`, with `gains` the trigger's own `TriggerGains` ($\\sigma$, $m$,
+$\\xi(0)$, $\\bar\\epsilon$: the `trigger` field of `CylinderARCGains`). The state carries the
+zero-order hold of Eq. (36): the last sent command and the counters, so a trigger is a
+self-contained swappable piece of a controller (`CylinderARC(trigger=...)`, or `eqx.tree_at` on
+a built one).
 
 **Relaxed decision.** Eq. (33) is a hard comparison, so the number of transmissions is piecewise
 constant in $\\sigma$ and $m$ and its gradient is zero. The event triggers take an optional
@@ -37,7 +39,6 @@ gradient in the backward pass, so the rollout is exactly the hard one. The hard 
 """
 
 import abc
-from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax
@@ -45,11 +46,8 @@ import jax.numpy as jnp
 
 from .._core.custom_types import Array, Bool, Int, Scalar, ScalarLike
 from .._core.numerics import leaf
-from .._core.validation import _concrete, check_positive
-
-
-if TYPE_CHECKING:
-    from .cylinder_arc import CylinderARCGains
+from .._core.units import unit_text
+from .._core.validation import _concrete, check_in_range, check_positive
 
 
 # --- the trigger math (Eqs. 33-37, `docs/models/cylinder.md#26-event-trigger`) ----------------
@@ -102,6 +100,53 @@ def resolve_valve_branch(bracket, offset, g_plus, g_minus):
     minus_ok = u_minus < 0
     choose_plus = jnp.where(plus_ok != minus_ok, plus_ok, bracket >= 0)
     return jnp.where(choose_plus, u_plus, u_minus), jnp.where(choose_plus, g_plus, g_minus)
+
+
+# --- the gains -------------------------------------------------------------------------------
+
+
+class TriggerGains(eqx.Module):
+    """The tunable numbers of the event triggers (Eqs. 33-37): every field is a JAX leaf.
+
+    Defaults are the paper's Experiment 2 values (Sec. IV-B): $\\sigma = 0.02$, $m = 0.02$ V,
+    $\\xi(0) = 1.86$; $\\bar\\epsilon = 0.5$ is the [A] value for C2 (`docs/models/cylinder.md#27-baselines`). The cylinder
+    ARC's gains hold them as their `trigger` field (`CylinderARCGains.trigger`), so a tuned
+    name reads `trigger.sigma`.
+
+    **Fields** (each field's unit is also its metadata, `jarc.extend.unit_of(gains, name)`):
+
+    - `sigma` (-): the relative threshold $\\sigma$ of Eqs. (33)-(34), scaled to
+      $\\sigma_j = \\epsilon_j\\sigma$ by Eq. (37); $0 \\le \\sigma < 1$ (ET-ARC needs
+      $\\sigma > 0$); C1 and C2 ignore it ($\\sigma = 0$ by construction).
+    - `m` (V): the absolute threshold $m$ of Eqs. (33)-(34), $m_j = \\epsilon_jm$; $m > 0$.
+    - `xi0` (-): $\\xi(0)$, the initial argument of the Nussbaum gain $N(\\xi)$, Eqs. (34)-(35).
+    - `static_epsilon` (-): $\\bar\\epsilon$ of the static-threshold baseline C2 ([A], `docs/models/cylinder.md#27-baselines`),
+      in [0.1, 1] as Eq. (37)'s $\\epsilon_j$.
+    """
+
+    sigma: ScalarLike = leaf(0.02, unit="-")
+    m: ScalarLike = leaf(0.02, unit="V")
+    xi0: ScalarLike = leaf(1.86, unit="-")
+    static_epsilon: ScalarLike = leaf(0.5, unit="-")
+
+    def validate(self, name: str = "TriggerGains") -> None:
+        """Raise `ValueError` (naming the field, the value and the unit) for a non-positive
+        `m`, a `sigma` outside [0, 1) or a `static_epsilon` outside [0.1, 1]. `name` is the
+        prefix of the messages (`"CylinderARCGains.trigger"` from the cylinder ARC's gains).
+        Skipped for traced leaves."""
+        check_positive(f"{name}.m", self.m, unit_text(self, "m"))
+        sigma = _concrete(self.sigma)
+        if sigma is not None and not (0.0 <= float(sigma) < 1.0):
+            raise ValueError(
+                f"{name}.sigma must lie in [0, 1) {unit_text(self, 'sigma')}, got {float(sigma)!r}"
+            )
+        check_in_range(
+            f"{name}.static_epsilon",
+            self.static_epsilon,
+            0.1,
+            1.0,
+            unit_text(self, "static_epsilon"),
+        )
 
 
 # --- inputs, state, decision -----------------------------------------------------------------
@@ -189,11 +234,13 @@ class SigmoidRelaxation(eqx.Module):
       hard one), backward pass with the sigmoid's gradient.
     """
 
-    temperature: ScalarLike = leaf(5e-3)
+    temperature: ScalarLike = leaf(5e-3, unit="V")
     straight_through: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
-        check_positive("SigmoidRelaxation.temperature", self.temperature, "V")
+        check_positive(
+            "SigmoidRelaxation.temperature", self.temperature, unit_text(self, "temperature")
+        )
 
     def weight(self, margin, transmit) -> Scalar:
         """$w \\in [0, 1]$ for the margin `margin` (V) and the hard flag `transmit`."""
@@ -214,7 +261,7 @@ def _hold(relaxation, transmit, first, margin, mu, sent, held):
     return weight, weight * mu + (1.0 - weight) * sent, weight * mu + (1.0 - weight) * held
 
 
-def _initial_state(gains: "CylinderARCGains") -> TriggerState:
+def _initial_state(gains: TriggerGains) -> TriggerState:
     zero = jnp.zeros(())
     return TriggerState(
         sent_command=zero,
@@ -241,17 +288,24 @@ class AbstractTrigger(eqx.Module):
     - `decide(gains, state, demand, occupation, sample_period, acknowledged=None) ->
       (TriggerDecision, TriggerState)`: one controller sample.
     - `validate(gains)`: the trigger's checks of the gains (concrete values only).
+    - `differentiable_events`: whether its decision carries a derivative (a `relaxation`).
     """
 
+    @property
+    def differentiable_events(self) -> bool:
+        """Whether the decision carries a derivative: a relaxed trigger's transmit weight
+        (`TriggerDecision.transmit_weight`). False here: a hard decision, or none."""
+        return False
+
     @abc.abstractmethod
-    def init(self, gains: "CylinderARCGains") -> TriggerState:
+    def init(self, gains: TriggerGains) -> TriggerState:
         """The state before the first sample: no command sent yet (0 V), $\\epsilon = 0.1$,
         $\\xi = \\xi(0)$ (`gains.xi0`)."""
 
     @abc.abstractmethod
     def decide(
         self,
-        gains: "CylinderARCGains",
+        gains: TriggerGains,
         state: TriggerState,
         demand: ValveDemand,
         occupation: ScalarLike,
@@ -262,7 +316,7 @@ class AbstractTrigger(eqx.Module):
 
         **Arguments:**
 
-        - `gains`: `CylinderARCGains` ($\\sigma$, $m$, `static_epsilon` are read).
+        - `gains`: the `TriggerGains` ($\\sigma$, $m$, `static_epsilon` are read).
         - `state`: the `TriggerState` from `init` or the previous sample.
         - `demand`: the `ValveDemand` of this sample.
         - `occupation`: the bandwidth occupation $p$ (%) of Eq. (37) at this sample.
@@ -274,8 +328,9 @@ class AbstractTrigger(eqx.Module):
         """
 
     @abc.abstractmethod
-    def validate(self, gains: "CylinderARCGains") -> None:
-        """Raise `ValueError` for gains this trigger cannot use."""
+    def validate(self, gains: TriggerGains) -> None:
+        """Raise `ValueError` for trigger gains this trigger cannot use (beyond
+        `TriggerGains.validate`, which the cylinder ARC's gains run)."""
 
 
 class TimeTrigger(AbstractTrigger):
@@ -285,7 +340,7 @@ class TimeTrigger(AbstractTrigger):
     (`docs/models/cylinder.md#24-valve-command-and-the-sign-of-g`). Neither $\\epsilon$ nor $\\xi$
     changes."""
 
-    def init(self, gains: "CylinderARCGains") -> TriggerState:
+    def init(self, gains: TriggerGains) -> TriggerState:
         return _initial_state(gains)
 
     def decide(self, gains, state, demand, occupation, sample_period, acknowledged=None):
@@ -319,7 +374,7 @@ class TimeTrigger(AbstractTrigger):
         )
         return decision, new_state
 
-    def validate(self, gains: "CylinderARCGains") -> None:
+    def validate(self, gains: TriggerGains) -> None:
         del gains
 
 
@@ -378,7 +433,7 @@ class AbsoluteThresholdTrigger(AbstractTrigger):
       each event, $m_j = \\epsilon_jm$.
     - C2 (`occupation_scaled=False`, `AbsoluteThresholdTrigger.c2()`): the "fixed threshold"
       of ref. [11] as `docs/models/cylinder.md#27-baselines` defines it ([A]): $\\epsilon \\equiv$
-      `gains.static_epsilon`, so $m_j = \\bar\\epsilon m$ whatever the occupation.
+      `gains.static_epsilon` (`TriggerGains`), so $m_j = \\bar\\epsilon m$ whatever the occupation.
 
     **Fields:**
 
@@ -388,6 +443,11 @@ class AbsoluteThresholdTrigger(AbstractTrigger):
 
     occupation_scaled: bool = eqx.field(static=True, default=True)
     relaxation: SigmoidRelaxation | None = None
+
+    @property
+    def differentiable_events(self) -> bool:
+        """True under a `relaxation` (the transmit weight is a sigmoid of the margin)."""
+        return self.relaxation is not None
 
     @classmethod
     def c1(cls, relaxation: SigmoidRelaxation | None = None) -> "AbsoluteThresholdTrigger":
@@ -399,7 +459,7 @@ class AbsoluteThresholdTrigger(AbstractTrigger):
         """C2: static $\\epsilon$ = `gains.static_epsilon`."""
         return cls(occupation_scaled=False, relaxation=relaxation)
 
-    def init(self, gains: "CylinderARCGains") -> TriggerState:
+    def init(self, gains: TriggerGains) -> TriggerState:
         return _initial_state(gains)
 
     def decide(self, gains, state, demand, occupation, sample_period, acknowledged=None):
@@ -428,7 +488,7 @@ class AbsoluteThresholdTrigger(AbstractTrigger):
         )
         return decision, new_state
 
-    def validate(self, gains: "CylinderARCGains") -> None:
+    def validate(self, gains: TriggerGains) -> None:
         del gains
 
 
@@ -449,7 +509,12 @@ class AdjustableTrigger(AbstractTrigger):
 
     relaxation: SigmoidRelaxation | None = None
 
-    def init(self, gains: "CylinderARCGains") -> TriggerState:
+    @property
+    def differentiable_events(self) -> bool:
+        """True under a `relaxation` (the transmit weight is a sigmoid of the margin)."""
+        return self.relaxation is not None
+
+    def init(self, gains: TriggerGains) -> TriggerState:
         return _initial_state(gains)
 
     def decide(self, gains, state, demand, occupation, sample_period, acknowledged=None):
@@ -473,12 +538,12 @@ class AdjustableTrigger(AbstractTrigger):
         )
         return decision, new_state
 
-    def validate(self, gains: "CylinderARCGains") -> None:
+    def validate(self, gains: TriggerGains) -> None:
         """$0 < \\sigma < 1$, as Eq. (34) requires."""
         sigma = _concrete(gains.sigma)
         if sigma is not None and not (0.0 < float(sigma) < 1.0):
             raise ValueError(
-                f"CylinderARCGains.sigma must lie in (0, 1) (dimensionless) for the "
+                f"TriggerGains.sigma must lie in (0, 1) {unit_text(gains, 'sigma')} for the "
                 f"AdjustableTrigger (ET-ARC, Eq. 34), got {float(sigma)!r}"
             )
 
@@ -490,6 +555,7 @@ __all__ = [
     "SigmoidRelaxation",
     "TimeTrigger",
     "TriggerDecision",
+    "TriggerGains",
     "TriggerState",
     "ValveDemand",
     "epsilon_from_occupation",

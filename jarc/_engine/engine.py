@@ -23,12 +23,14 @@ class Rollout(eqx.Module):
     `requested_commands[k]` the controller's output before it. `signals` holds the controller's
     diagnostics (for the quarter-car ARC: `force_demand` $F_d$, `filtered_force_demand` $F_d'$,
     `filtered_force_demand_rate` $\\dot F_d'$, `force_error` $e_1$ as the controller sees it,
-    ...) and `outputs` the plant's named outputs. With `simulate(..., record_loop_state=True)`,
-    `loop_states` holds the whole loop's state at every sample (a `LoopState` with a time axis)
-    and `exogenous_held`, `references` the inputs each sample held (else all three are None). `ok` is False when the run diverged: a state
-    left the plant's envelope or a value became non-finite. From the failing sample on, the
-    stored trajectory is frozen at the last good sample (so metrics and gradients of a failed
-    member stay finite) and `failure_time` says when; it is `inf` for a good run.
+    ...) and `outputs` the plant's named outputs; what they mean for one plant is read by that
+    plant's metrics (`jarc.force_error(rollout)`: the quarter car's $F_a - F_d'$). With
+    `simulate(..., record_loop_state=True)`, `loop_states` holds the whole loop's state at every
+    sample (a `LoopState` with a time axis) and `exogenous_held`, `references` the inputs each
+    sample held (else all three are None). `ok` is False when the run diverged: a state left the plant's envelope or a value became non-finite. From
+    the failing sample on, the stored trajectory is frozen at the last good sample (so metrics
+    and gradients of a failed member stay finite) and `failure_time` says when; it is `inf` for
+    a good run.
     """
 
     ts: Float[Array, " time"]
@@ -47,22 +49,6 @@ class Rollout(eqx.Module):
     loop_states: "LoopState | None" = None
     exogenous_held: Float[Array, "time exo"] | None = None
     references: object = None
-
-    # --- quarter-car conveniences --------------------------------------------------------------
-    @property
-    def force_demand(self):
-        """$F_d$, N."""
-        return self.signals["force_demand"]
-
-    @property
-    def filtered_force_demand(self):
-        """$F_d'$, N."""
-        return self.signals["filtered_force_demand"]
-
-    @property
-    def force_error(self):
-        """$e_1 = F_a - F_d'$ with the true actuator force, N."""
-        return self.states[..., 4] - self.signals["filtered_force_demand"]
 
 
 class LoopState(eqx.Module):
@@ -156,7 +142,9 @@ def simulate(
       n_exo)` fills the plant inputs after the commands.
     - `horizon`: s; must be a whole number of sample periods.
     - `key`: the only source of randomness (sensor noise and the controller's keys).
-    - `sensor`, `driver`: default `SensorChain.quarter_car()` and `CurrentDriver()`.
+    - `sensor`, `driver`: default the plant's own, `plant.default_sensor()` and
+      `plant.default_driver()` (the quarter car: `SensorChain.quarter_car()` and
+      `CurrentDriver()`; the cylinder: ideal sensors and a +-10 V saturation).
     - `reference`: optional callable `reference(ts)` returning a pytree whose leaves have a leading
       time axis; element $k$ is passed to the controller at sample $k$.
     - `y0`: initial plant state (default `plant.equilibrium()`).
@@ -187,8 +175,8 @@ def simulate(
 
     **Returns:** a `jarc.Rollout`.
     """
-    sensor = SensorChain.quarter_car() if sensor is None else sensor
-    driver = CurrentDriver() if driver is None else driver
+    sensor = plant.default_sensor() if sensor is None else sensor
+    driver = plant.default_driver() if driver is None else driver
     adjoint = resolve_adjoint(integrator, adjoint)
     sample_period = controller.sample_period
     sample_rate = 1.0 / sample_period
@@ -307,8 +295,8 @@ def validate(
     CLI and the seed studies do). `sensor`/`driver` default as in `simulate`; a `reference`
     that is a `jarc.extend.AbstractReference` is validated, a plain callable is not.
     """
-    sensor = SensorChain.quarter_car() if sensor is None else sensor
-    driver = CurrentDriver() if driver is None else driver
+    sensor = plant.default_sensor() if sensor is None else sensor
+    driver = plant.default_driver() if driver is None else driver
     _validate(plant, controller, gains, exogenous, sensor, driver, reference, y0)
 
 

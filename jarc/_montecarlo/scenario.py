@@ -64,21 +64,15 @@ def quarter_car_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict
     }
 
 
-def _relaxed_trigger(controller) -> bool:
-    """Whether the controller (or the one a network wrapper holds) has an event trigger with a
-    relaxation: a Python bool, fixed by the scenario's structure."""
-    inner = getattr(controller, "inner", controller)
-    return getattr(getattr(inner, "trigger", None), "relaxation", None) is not None
-
-
 def cylinder_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict[str, Array]:
     """The cylinder's robustness metrics over the whole run (`jarc.cylinder_metrics`):
     `l1_mm_s` ($\\int|z_1|dt$), `l2sq_mm2_s` ($\\int z_1^2dt$), `max_mm` ($\\max|z_1|$),
     `transmissions_per_s` and `drop_fraction` (of the sent packets). Under a relaxed event
-    trigger (a `SigmoidRelaxation` on the controller's trigger) the rate is differentiable
+    trigger (a `SigmoidRelaxation` on the controller's trigger: the controller's
+    `differentiable_events`) the rate is differentiable
     (`cylinder_metrics(differentiable_rate=True)`)."""
     full = cylinder_metrics(
-        rollout, scenario.reference, differentiable_rate=_relaxed_trigger(scenario.controller)
+        rollout, scenario.reference, differentiable_rate=scenario.controller.differentiable_events
     )
     return {name: full[name] for name in CYLINDER_METRICS}
 
@@ -109,7 +103,8 @@ class Scenario(eqx.Module):
     - `controller`: the controller with its *nominal* model.
     - `exogenous`: road or load force (`jarc.extend.AbstractExogenous`).
     - `horizon` (s, static): a whole number of controller samples.
-    - `sensor`, `driver`: default `SensorChain.quarter_car()` and `CurrentDriver()`.
+    - `sensor`, `driver`: default (`None`) the plant's own, `plant.default_sensor()` and
+      `plant.default_driver()`, set at construction.
     - `reference`: optional reference (the cylinder's S-curve).
     - `y0`: initial plant state (default `plant.equilibrium()`).
     - `integrator`: how `jarc.simulate` integrates each sample interval; default
@@ -133,8 +128,8 @@ class Scenario(eqx.Module):
     controller: AbstractController
     exogenous: AbstractExogenous
     horizon: float = eqx.field(static=True)
-    sensor: SensorChain = eqx.field(default_factory=SensorChain.quarter_car)
-    driver: CurrentDriver = eqx.field(default_factory=CurrentDriver)
+    sensor: SensorChain | None = None
+    driver: CurrentDriver | None = None
     reference: object = None
     y0: Array | None = None
     integrator: AbstractIntegrator = FixedStep()
@@ -144,6 +139,13 @@ class Scenario(eqx.Module):
     initial_state: Callable | None = eqx.field(static=True, default=None)
     name: str = eqx.field(static=True, default="scenario")
     margins: Margins | None = None
+
+    def __post_init__(self):
+        # The plant names its own sensor and driver (`AbstractPlant.default_sensor`, ...).
+        if self.sensor is None:
+            self.sensor = self.plant.default_sensor()
+        if self.driver is None:
+            self.driver = self.plant.default_driver()
 
     def __check_init__(self):
         check_positive("Scenario.horizon", self.horizon, "s")

@@ -110,7 +110,8 @@ def register(subparsers, summary: str) -> None:
     c.add_argument(
         "--trigger",
         default="etarc",
-        help="etarc (k1, K2, K3, sigma, m), c1 or c2 (k1, K2, K3, m), arc or rc (k1, K2, K3)",
+        help="etarc (k1, K2, K3, trigger.sigma, trigger.m), c1 or c2 (k1, K2, K3, trigger.m), "
+        "arc or rc (k1, K2, K3)",
     )
     c.add_argument(
         "--network",
@@ -364,9 +365,7 @@ def _check_quarter_car(args):
         )
     if len(set(names)) != len(names):
         raise ValueError(f"--gains: a gain is named twice in {args.gains!r}")
-    space = tuning.GainSpace.from_bounds(
-        {n: (full.lows[full.names.index(n)], full.highs[full.names.index(n)]) for n in names}
-    )
+    space = full.select(names)
     if args.estimator is None:
         args.estimator = "pathwise" if args.controller == "one-state" else "auto"
     baselines = _check_common(
@@ -582,7 +581,7 @@ def _parse_bounds(text):
         except ValueError:
             raise ValueError(
                 f"--bounds: {item!r} is not NAME=LOW:HIGH (in the gain's unit: k1, K2, K3 1/s, "
-                "sigma -, m V)"
+                "trigger.sigma -, trigger.m V)"
             ) from None
         if not (bounds[name.strip()][0] < bounds[name.strip()][1]):
             raise ValueError(f"--bounds: {item!r}: LOW must be below HIGH")

@@ -12,7 +12,13 @@ import scipy.signal
 from jarc import Rollout
 from jarc.control import sos_filter
 from jarc.extend import check_positive
-from jarc.metrics import force_error_std, instability_indicator, masked_rms
+from jarc.metrics import (
+    force_demand,
+    force_error,
+    force_error_std,
+    instability_indicator,
+    masked_rms,
+)
 
 from ._setup import QuarterCarSetup
 
@@ -61,7 +67,7 @@ def scenario_metrics(rollout: Rollout, setup: QuarterCarSetup) -> dict[str, floa
     after_ind = _after(rollout, setup.indicator_settle)
     horizon = rollout.ts.shape[0] / rollout.sample_rate
     final = _after(rollout, horizon - setup.final_window)
-    e = rollout.force_error
+    e = force_error(rollout)
     out = {
         "force_error_std": float(jnp.std(e[np.asarray(settled)])),
         "force_error_std_final": float(force_error_std(rollout, setup.final_window)),
@@ -81,7 +87,7 @@ def scenario_metrics(rollout: Rollout, setup: QuarterCarSetup) -> dict[str, floa
         ),
         "ok": bool(rollout.ok),
         "max_current_mA": float(1e3 * jnp.max(jnp.abs(rollout.commands))),
-        "force_demand_amplitude": float(jnp.max(jnp.abs(rollout.force_demand[settled]))),
+        "force_demand_amplitude": float(jnp.max(jnp.abs(force_demand(rollout)[settled]))),
     }
     if "epsilon" in rollout.signals:
         eps = np.asarray(rollout.signals["epsilon"])

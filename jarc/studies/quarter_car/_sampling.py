@@ -13,7 +13,7 @@ import numpy as np
 
 from jarc import FixedStep, SineRoad, batch_map, simulate, validate
 from jarc.extend import num_samples
-from jarc.metrics import instability_indicator, masked_mean, masked_std
+from jarc.metrics import force_error, instability_indicator, masked_mean, masked_std
 
 from ._claims import _claim
 from ._measures import _after
@@ -129,7 +129,7 @@ def evaluate_designs(
             stat = jnp.max(jnp.where(mask, ind, 0.0))
         else:
             stat = masked_mean(ind, mask)
-        return masked_std(r.force_error, mask), stat, r.ok
+        return masked_std(force_error(r), mask), stat, r.ok
 
     n = designs["p1"].shape[0]
     chunk = n if chunk is None else int(chunk)

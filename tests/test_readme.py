@@ -7,6 +7,7 @@ import pathlib
 import re
 import subprocess
 import sys
+import types
 
 
 README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
@@ -60,13 +61,25 @@ def _listed_names(section: str) -> set[str]:
 
 
 def test_readme_lists_exactly_the_public_api():
+    """One line per namespace, `- `jarc.<ns>` (...): `A`, `B`.`, equal to its `__all__`."""
+    import importlib
+
     import jarc
 
-    listed = _listed_names("The public API") - {"jarc", "__all__"}
-    assert listed == set(jarc.__all__), (
-        f"missing from the README: {sorted(set(jarc.__all__) - listed)}; "
-        f"not in jarc.__all__: {sorted(listed - set(jarc.__all__))}"
-    )
+    text = README.read_text()
+    body = text.split("## The public API\n", 1)[1].split("\n## ", 1)[0]
+    lines = {
+        m.group(1): set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)`", m.group(2)))
+        for m in re.finditer(r"^- `(jarc(?:\.[a-z]+)?)`[^:]*:(.*)$", body, flags=re.M)
+    }
+    modules = [n for n in jarc.__all__ if isinstance(getattr(jarc, n), types.ModuleType)]
+    namespaces = {"jarc"} | {f"jarc.{n}" for n in modules}
+    assert set(lines) == namespaces, set(lines) ^ namespaces
+    for name, listed in lines.items():
+        exported = set(importlib.import_module(name).__all__)
+        if name == "jarc":
+            exported -= set(modules)
+        assert listed == exported, (name, sorted(listed ^ exported))
 
 
 def test_readme_lists_exactly_the_tuning_api():

@@ -121,7 +121,6 @@ __all__ = [
     "DEFAULT_CONSTRAINTS",
     "DROP_NETWORK",
     "Design",
-    "GAIN_UNITS",
     "GainSpace",
     "HeldoutSet",
     "INDICATOR_LIMIT",

@@ -103,9 +103,26 @@ def rms(x, rollout: Rollout, final_window: float | None = None):
     return masked_rms(x, _window_mask(rollout, final_window))
 
 
-def current_saturation_fraction(rollout: Rollout):
-    """Fraction of samples at which the requested command reached the driver limit."""
-    return jnp.mean(jnp.any(jnp.abs(rollout.requested_commands) >= rollout.command_limit, axis=-1))
+def current_saturation_fraction(rollout: Rollout, *, temperature: float | None = 0.05):
+    """Fraction of samples at which the requested command reached the driver limit $L$.
+
+    The value is the hard count. Its gradient, which a count does not have, is by default
+    that of the smooth surrogate $\overline{\tau\,\mathrm{softplus}((|i| - L)/(\tau L))}$,
+    the mean demanded command above the limit relative to it ($\tau$ = `temperature`, 5 % of
+    the limit: the softplus's knee; a straight-through estimate: value of the count, gradient
+    of the surrogate), so a tuner sees how far over the limit a design asks the driver to go
+    and which way lowers it. `temperature=None`: the count alone (zero gradient everywhere).
+    """
+    demand = jnp.abs(rollout.requested_commands)
+    limit = rollout.command_limit
+    hard = jnp.mean(jnp.any(demand >= limit, axis=-1))
+    if temperature is None or (isinstance(limit, float) and math.isinf(limit)):
+        return hard
+    finite = jnp.isfinite(limit)
+    safe_limit = jnp.where(finite, limit, 1.0)  # the double where: no inf reaches a gradient
+    excess = jnp.where(finite, jnp.max((demand - safe_limit) / safe_limit, axis=-1), -jnp.inf)
+    soft = jnp.mean(temperature * jax.nn.softplus(excess / temperature))
+    return hard + (soft - jax.lax.stop_gradient(soft))
 
 
 def quarter_car_metrics(

@@ -64,6 +64,7 @@ from ._loop import (
 from ._objective import (
     CERTIFICATION_STREAM as CERTIFICATION_STREAM,
     DEFAULT_CONSTRAINTS as DEFAULT_CONSTRAINTS,
+    Barrier as Barrier,
     Certification as Certification,
     Constraint as Constraint,
     Objective as Objective,
@@ -82,12 +83,19 @@ from ._problem import Problem as Problem
 from ._quarter_car import (
     INDICATOR_LIMIT as INDICATOR_LIMIT,
     SATURATION_LIMIT as SATURATION_LIMIT,
+    STABILITY_MARGIN_LIMIT as STABILITY_MARGIN_LIMIT,
     quarter_car_heldout_sets as quarter_car_heldout_sets,
     quarter_car_objective as quarter_car_objective,
     quarter_car_problem as quarter_car_problem,
     quarter_car_shifted_uncertainty as quarter_car_shifted_uncertainty,
     quarter_car_space as quarter_car_space,
+    quarter_car_stress_uncertainty as quarter_car_stress_uncertainty,
     quarter_car_test_uncertainty as quarter_car_test_uncertainty,
+)
+from ._refine import (
+    LevenbergMarquardt as LevenbergMarquardt,
+    TrustRegion as TrustRegion,
+    refine as refine,
 )
 from ._report import (
     paired_difference as paired_difference,
@@ -110,6 +118,7 @@ from ._smoothing import (
 __all__ = [
     "Auto",
     "BASELINES",
+    "Barrier",
     "CERTIFICATION_STREAM",
     "CYLINDER_BOUNDS",
     "CYLINDER_HELDOUT_METRICS",
@@ -125,6 +134,7 @@ __all__ = [
     "HeldoutSet",
     "INDICATOR_LIMIT",
     "L2_SCALE_PER_S",
+    "LevenbergMarquardt",
     "Objective",
     "ParetoResult",
     "Pathwise",
@@ -132,8 +142,10 @@ __all__ = [
     "Problem",
     "RATE_SCALE",
     "SATURATION_LIMIT",
+    "STABILITY_MARGIN_LIMIT",
     "SearchResult",
     "Smoothed",
+    "TrustRegion",
     "TuneResult",
     "UNSEEN_REFERENCE",
     "check_estimators",
@@ -173,8 +185,10 @@ __all__ = [
     "quarter_car_problem",
     "quarter_car_shifted_uncertainty",
     "quarter_car_space",
+    "quarter_car_stress_uncertainty",
     "quarter_car_test_uncertainty",
     "random_search",
+    "refine",
     "risk_statistic",
     "save_comparison",
     "save_gains",

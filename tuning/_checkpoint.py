@@ -58,17 +58,18 @@ def problem_fingerprint(
     optimiser."""
     space, objective = problem.space, problem.objective
     constraints = [[c.metric, c.limit, c.risk, c.weight] for c in objective.constraints]
-    test = objective.certification
-    certification = (
-        None
-        if test is None
-        else {
+    tests = [
+        {
             "scenario": tree_fingerprint(test.scenario),
             "uncertainty": test.uncertainty.fingerprint(),
             "members": test.members,
             "constraints": [[c.metric, c.limit, c.risk, c.weight] for c in test.constraints],
+            "barriers": [[b.metric, b.limit, b.weight, b.temperature] for b in test.barriers],
+            "failure_penalty": test.failure_penalty,
         }
-    )
+        for test in objective.certifications
+    ]
+    certification = None if not tests else tests[0] if len(tests) == 1 else tests
     return {
         "space.names": list(space.names),
         "space.lows": list(space.lows),
@@ -79,6 +80,9 @@ def problem_fingerprint(
         "objective.constraints": constraints,
         "objective.failure_penalty": objective.failure_penalty,
         "objective.certification": certification,
+        "objective.barriers": [
+            [b.metric, b.limit, b.weight, b.temperature] for b in objective.barriers
+        ],
         "scenario": tree_fingerprint(problem.scenario),
         "base_gains": tree_fingerprint(problem.base_gains),
         "uncertainty": problem.uncertainty.fingerprint(),

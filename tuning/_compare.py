@@ -373,8 +373,7 @@ def compare_designs(
     processes = jax.process_count()
     space = problem.space
     tuning_key, _ = experiment_keys(seed)
-    certification = problem.objective.certification
-    per_evaluation = 0 if certification is None else certification.members
+    per_evaluation = sum(t.members for t in problem.objective.certifications)
     val_loss = validation_loss(problem, key=tuning_key, validation_members=validation_members)
     z0 = np.asarray(problem.start)
     members_per_evaluation = validation_members + per_evaluation

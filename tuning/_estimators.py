@@ -41,7 +41,7 @@ def make_loss(problem):
         _, values = jarc.batch_map(member, gains, members)
         if objective.certification is None:
             return objective(values), values
-        certified = objective.certification.values(gains, key)
+        certified = objective.certification_values(gains, key)
         return objective(values, certified), {**values, "certification": certified}
 
     return loss

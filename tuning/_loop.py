@@ -52,8 +52,10 @@ class TuneResult:
     - `wall_time`: seconds of this call, compilation included.
     - `resumed_from`: the checkpoint step this call resumed from (None: it started afresh).
     - `estimator`: the gradient estimator of each coordinate (`"pathwise"` / `"smoothed"`).
-    - `estimator_report`: with `estimator="auto"`, the `check_estimators` report it chose by
+    - `estimator_report`: with `tuning.Auto()`, the `check_estimators` report it chose by
         (None otherwise).
+    - `starts`: with several starts (`tuning.refine`), one summary per start (its start and
+        best points, validation losses, accepted steps); None for one.
     """
 
     gains: object
@@ -69,6 +71,7 @@ class TuneResult:
     resumed_from: int | None = None
     estimator: tuple[str, ...] = ()
     estimator_report: dict | None = None
+    starts: list | None = None
 
 
 def default_optimizer(steps: int, learning_rate: float = 0.05) -> optax.GradientTransformation:

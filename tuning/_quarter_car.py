@@ -16,6 +16,9 @@ from ._problem import Problem
 INDICATOR_LIMIT = 2.5
 #: The largest fraction of samples at which the valve current may saturate.
 SATURATION_LIMIT = 0.01
+#: The stability margin's limit (`jarc.stability.Margins`: the largest log trace of the
+#: truncated Stein solution over a member's operating points), where its barrier starts.
+STABILITY_MARGIN_LIMIT = 9.0
 
 
 def quarter_car_test_uncertainty() -> jarc.Uncertainty:
@@ -39,6 +42,26 @@ def quarter_car_shifted_uncertainty() -> jarc.Uncertainty:
     parameters["road.roughness"] = jarc.distributions.iso8608_class_mix(("C", "D"))
     parameters["plant.servo_valve_time_constant"] = jarc.distributions.Uniform(1.2 * tau, 1.6 * tau)
     return jarc.Uncertainty(parameters, label="seed1 shifted: ISO C-D roads, slower valve")
+
+
+def quarter_car_stress_uncertainty() -> jarc.Uncertainty:
+    """The stress set a tuned quarter-car design must survive, outside the training
+    distribution and at the instability edge measured on the tuned designs: rough roads (ISO
+    8608 classes C and D at 15-30 m/s), stiff oil (the bulk modulus 20-30 % above nominal, the
+    corner of the default spread where the valve-lag instability of a high p1 appears) and a
+    valve 20-60 % slower than nominal (the lag itself), with the rest of the plant's spread of
+    `quarter_car.default_uncertainty`. Scored over 3 s, longer than the 1 s training horizon,
+    since the instability grows over more than a second."""
+    parameters = dict(quarter_car.default_uncertainty().parameters)
+    plant = quarter_car.make_plant(quarter_car.QuarterCarSetup())
+    tau, beta = float(plant.servo_valve_time_constant), float(plant.bulk_modulus)
+    parameters["road.roughness"] = jarc.distributions.iso8608_class_mix(("C", "D"))
+    parameters["road.speed"] = jarc.distributions.Uniform(15.0, 30.0)
+    parameters["plant.bulk_modulus"] = jarc.distributions.Uniform(1.2 * beta, 1.3 * beta)
+    parameters["plant.servo_valve_time_constant"] = jarc.distributions.Uniform(1.2 * tau, 1.6 * tau)
+    return jarc.Uncertainty(
+        parameters, label="quarter car stress: ISO C-D roads, stiff oil, a slower valve"
+    )
 
 
 def quarter_car_objective(

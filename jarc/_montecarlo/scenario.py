@@ -10,7 +10,7 @@ from .._core.custom_types import Array, Key
 from .._core.validation import check_positive, num_samples
 from .._engine.engine import Rollout, simulate, validate
 from .._engine.linearize import Margins
-from .._engine.options import AbstractIntegrator, FixedStep
+from .._engine.options import AbstractAdjoint, AbstractIntegrator, FixedStep
 from .._metrics import (
     current_saturation_fraction,
     cylinder_metrics,
@@ -121,6 +121,9 @@ class Scenario(eqx.Module):
     - `margins`: optional `jarc.stability.Margins`: the rollout records its loop states and
       `evaluate` adds the stability margins (`stability_margin`, `spectral_radius_max`,
       `unstable_fraction`) to the metrics. None (default): no margins, no cost.
+    - `adjoint`: the `jarc.simulate` adjoint (None: its default rule; `jarc.AutodiffAdjoint()`
+      for forward-mode derivatives through the rollouts, as a Gauss-Newton tuner's Jacobian
+      needs).
     - `name` (static): a label for reports.
     """
 
@@ -139,6 +142,7 @@ class Scenario(eqx.Module):
     initial_state: Callable | None = eqx.field(static=True, default=None)
     name: str = eqx.field(static=True, default="scenario")
     margins: Margins | None = None
+    adjoint: AbstractAdjoint | None = None
 
     def __post_init__(self):
         # The plant names its own sensor and driver (`AbstractPlant.default_sensor`, ...).
@@ -209,6 +213,7 @@ class Scenario(eqx.Module):
             reference=self.reference,
             y0=self.initial_y0(),
             integrator=self.integrator,
+            adjoint=self.adjoint,
             validate=False,
             record_loop_state=self.margins is not None,
         )

@@ -107,8 +107,8 @@ def current_saturation_fraction(rollout: Rollout, *, temperature: float | None =
     """Fraction of samples at which the requested command reached the driver limit $L$.
 
     The value is the hard count. Its gradient, which a count does not have, is by default
-    that of the smooth surrogate $\overline{\tau\,\mathrm{softplus}((|i| - L)/(\tau L))}$,
-    the mean demanded command above the limit relative to it ($\tau$ = `temperature`, 5 % of
+    that of the smooth surrogate $\\overline{\\tau\\,\\mathrm{softplus}((|i| - L)/(\\tau L))}$,
+    the mean demanded command above the limit relative to it ($\\tau$ = `temperature`, 5 % of
     the limit: the softplus's knee; a straight-through estimate: value of the count, gradient
     of the surrogate), so a tuner sees how far over the limit a design asks the driver to go
     and which way lowers it. `temperature=None`: the count alone (zero gradient everywhere).

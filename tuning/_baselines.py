@@ -26,7 +26,9 @@ class SearchResult:
         compare with a gradient method's).
     - `seconds`: wall time of the search, `val_loss`'s compilation included.
     - `history`: one dict per evaluation, in order: `evaluation` (0, 1, ...), `z` (list of
-        floats), `loss` (float; non-finite where `val_loss` was), `best_loss` (the best so far).
+        floats), `loss` (float; non-finite where `val_loss` was), `best_loss` (the best so far),
+        `seconds` (wall time since the search started when its value was known: the anytime
+        curve).
     """
 
     best_z: np.ndarray
@@ -88,7 +90,15 @@ class _Counter:
 
     def __call__(self, z) -> float:
         z = np.array(z, dtype=float)
-        loss = float(self.val_loss(z))
+        return self._record(z, float(self.val_loss(z)))
+
+    def batch(self, val_losses, Z) -> list[float]:
+        """Score the rows of `Z` in one call of the batched `val_losses`."""
+        Z = np.asarray(Z, dtype=float)
+        losses = np.asarray(val_losses(Z), dtype=float)
+        return [self._record(z, float(loss)) for z, loss in zip(Z, losses)]
+
+    def _record(self, z, loss: float) -> float:
         # a non-finite loss (a diverged design) is never the best
         if math.isfinite(loss) and (self.best_z is None or loss < self.best_loss):
             self.best_z, self.best_loss = z, loss
@@ -98,6 +108,7 @@ class _Counter:
                 "z": z.tolist(),
                 "loss": loss,
                 "best_loss": self.best_loss,
+                "seconds": time.perf_counter() - self.start,
             }
         )
         return loss
@@ -117,7 +128,16 @@ class _Counter:
 
 
 def random_search(
-    val_loss, space, *, candidates: int, key, z0=None, members: int = 1, max_seconds=None
+    val_loss,
+    space,
+    *,
+    candidates: int,
+    key,
+    z0=None,
+    members: int = 1,
+    max_seconds=None,
+    val_losses=None,
+    batch: int = 1,
 ):
     """Random search: `candidates` points drawn uniformly in the box of `space`'s bounds, in its
     coordinates (log-uniform for a gain in log coordinates), each scored by `val_loss`; with
@@ -145,10 +165,17 @@ def random_search(
     if z0 is not None:
         points = np.concatenate([_check_inside(space, z0, "z0")[None, :], points])
     counter = _Counter(val_loss, max_seconds)
-    for z in points:
+    if val_losses is None:
+        for z in points:
+            if counter.out_of_time():
+                break
+            counter(z)
+        return counter.result(members)
+    _check_count("batch", batch, 1, "candidates per call")
+    for start in range(0, len(points), batch):
         if counter.out_of_time():
             break
-        counter(z)
+        counter.batch(val_losses, points[start : start + batch])
     return counter.result(members)
 
 
@@ -162,21 +189,34 @@ def cma_search(
     seed: int,
     members: int = 1,
     max_seconds=None,
+    val_losses=None,
+    restarts: int = 0,
+    popsize: int | None = None,
 ):
     """CMA-ES (Hansen's pycma, `cma.CMAEvolutionStrategy`) from `z0` within `space`'s box, by
-    ask and tell, for at most `budget_evaluations` calls of `val_loss`.
+    ask and tell, for at most `budget_evaluations` evaluations of the validation loss.
 
     The search runs in the space's coordinates with pycma's bound handling (`"bounds"`: the
     box, so every evaluated point lies inside it). The generation that would overrun the budget
     is evaluated only up to it (those points count for the best, not for the strategy), so a
     search that pycma does not stop early uses exactly `budget_evaluations`.
 
+    At its strongest (`val_losses` and `restarts`): each generation's population is scored as
+    one batch (`val_losses`, the batched validation loss of `tuning.validation_loss(...,
+    batch=...)`: the population's members in a few wide calls), and when a run stops (pycma's
+    own termination: tolerances, stagnation, a flat fitness) it restarts with a population
+    twice as large from a uniformly random point in the box (IPOP-CMA-ES, Auger & Hansen
+    2005), up to `restarts` times, while budget and time last; the best point over all runs is
+    the result.
+
     **Arguments:** `val_loss` and `members` as in `random_search`; `space` (a `GainSpace`),
-    `z0` (the start, inside the bounds, shape `(space.size,)`), `budget_evaluations` (>= 1),
-    `sigma0` (> 0: the initial step size in units of $z$; 0.3 is a ~35 % change of a gain in
-    log coordinates), `seed` (>= 1: pycma's seed; it takes 0 to mean the clock),
-    `max_seconds` (a wall-time budget in s, as in `random_search`: the search stops at the
-    first evaluation that would start after it).
+    `z0` (the first run's start, inside the bounds, shape `(space.size,)`),
+    `budget_evaluations` (>= 1), `sigma0` (> 0: the initial step size in units of $z$; 0.3 is
+    a ~35 % change of a gain in log coordinates), `seed` (>= 1: pycma's seed; it takes 0 to
+    mean the clock; restart $r$ uses `seed + r` and draws its start from it), `max_seconds` (a
+    wall-time budget in s, as in `random_search`: no generation starts after it is spent),
+    `val_losses` (None: one point per call of `val_loss`), `restarts` (>= 0), `popsize`
+    (the first run's population; default pycma's $4 + \\lfloor 3\\ln n\\rfloor$).
 
     **Returns:** a `SearchResult`.
     """
@@ -185,37 +225,63 @@ def cma_search(
     _check_count("budget_evaluations", budget_evaluations, 1, "evaluations of val_loss")
     _check_count("members", members, 1, "rollouts per evaluation")
     _check_count("seed", seed, 1, "pycma's random seed; 0 would mean the clock")
+    if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 0:
+        raise ValueError(f"restarts must be an integer >= 0 (IPOP restarts), got {restarts!r}")
+    if popsize is not None:
+        _check_count("popsize", popsize, 2, "candidates per generation")
     _check_seconds(max_seconds)
     if not (isinstance(sigma0, (int, float)) and math.isfinite(sigma0) and sigma0 > 0):
         raise ValueError(f"sigma0 must be > 0 (step size in units of z), got {sigma0!r}")
     z0 = _check_inside(space, z0, "z0")
     lower, upper = space.coordinate_bounds()
-    options = {
-        "bounds": [lower.tolist(), upper.tolist()],
-        "seed": seed,
-        "maxfevals": budget_evaluations,
-        "verbose": -9,
-    }
     counter = _Counter(val_loss, max_seconds)
-    with warnings.catch_warnings():
-        # pycma warns about one-dimensional problems and about its own restarts
-        warnings.simplefilter("ignore")
-        strategy = cma.CMAEvolutionStrategy(z0.tolist(), sigma0, options)
-        while not strategy.stop():
-            solutions = strategy.ask()
-            left = budget_evaluations - len(counter.history)
+    start, population = z0, popsize
+    for run in range(restarts + 1):
+        left = budget_evaluations - len(counter.history)
+        if left <= 0 or counter.out_of_time():
+            break
+        options = {
+            "bounds": [lower.tolist(), upper.tolist()],
+            "seed": seed + run,
+            "maxfevals": left,
+            "verbose": -9,
+        }
+        if population is not None:
+            options["popsize"] = population
+        with warnings.catch_warnings():
+            # pycma warns about one-dimensional problems and about its own restarts
+            warnings.simplefilter("ignore")
+            strategy = cma.CMAEvolutionStrategy(start.tolist(), sigma0, options)
+            population = strategy.popsize
+            _generations(strategy, counter, val_losses, budget_evaluations)
+        # IPOP: the next run twice as wide, from a random point of the box
+        population = 2 * population
+        rng = np.random.default_rng(seed + run + 1)
+        start = lower + rng.uniform(size=space.size) * (upper - lower)
+    return counter.result(members)
+
+
+def _generations(strategy, counter, val_losses, budget_evaluations) -> None:
+    """Ask and tell until pycma stops, the budget is spent or the time is up."""
+    while not strategy.stop():
+        if counter.out_of_time():
+            break
+        solutions = strategy.ask()
+        left = budget_evaluations - len(counter.history)
+        if val_losses is not None:
+            losses = counter.batch(val_losses, np.asarray(solutions[:left]))
+        else:
             losses = []
             for z in solutions[:left]:
                 if counter.out_of_time():
                     break
                 losses.append(counter(z))
-            if len(losses) < len(solutions):  # out of budget mid-generation: not told
-                break
-            # pycma ranks the losses: a diverged design is just the worst
-            strategy.tell(solutions, [f if math.isfinite(f) else 1e300 for f in losses])
-            if len(counter.history) >= budget_evaluations:
-                break
-    return counter.result(members)
+        if len(losses) < len(solutions):  # out of budget mid-generation: not told
+            break
+        # pycma ranks the losses: a diverged design is just the worst
+        strategy.tell(solutions, [f if math.isfinite(f) else 1e300 for f in losses])
+        if len(counter.history) >= budget_evaluations:
+            break
 
 
 def grid_search(val_loss, space, *, points_per_axis: int, members: int = 1):

@@ -388,11 +388,20 @@ def _one_step(arrays, loop, train_step, validation_loss, patience, max_skipped):
     return arrays, loop
 
 
-def validation_loss(problem, *, key=0, validation_members: int = 16) -> Callable:
+def validation_loss(
+    problem, *, key=0, validation_members: int = 16, batch: int | None = None
+) -> Callable:
     """The validation loss `tune(..., key=key, validation_members=...)` selects by, as a
     compiled function `val_loss(z) -> float` of the tuning vector: the baselines
     (`random_search`, `cma_search`, `grid_search`) given it select on the same members as the
-    gradient run of the same key, so their validation losses compare directly."""
+    gradient run of the same key, so their validation losses compare directly.
+
+    With `batch` (>= 1), a function `val_losses(Z) -> np.ndarray` of a block of points (shape
+    `(k, size)`, any k): the block is scored in compiled calls of `batch` points at once (the
+    last one padded), one `jax.vmap` over the points of the validation members' batch, so a
+    search that asks for a population at a time (CMA-ES, a random search) gets it in a few
+    wide calls. Equal to the one-point function's values to round-off (the batch width changes
+    how XLA vectorises the members, not what they compute)."""
     if (
         isinstance(validation_members, bool)
         or not isinstance(validation_members, int)
@@ -403,5 +412,21 @@ def validation_loss(problem, *, key=0, validation_members: int = 16) -> Callable
     _, validation_key = jax.random.split(key)
     loss = make_loss(problem)
     indices = _member_indices(validation_members)
-    compiled = jax.jit(lambda z: loss(z, validation_key, indices)[0])
-    return lambda z: float(compiled(np.asarray(z, dtype=float)))
+    one = lambda z: loss(z, validation_key, indices)[0]
+    if batch is None:
+        compiled = jax.jit(one)
+        return lambda z: float(compiled(np.asarray(z, dtype=float)))
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise ValueError(f"batch must be None or an integer >= 1 (points per call), got {batch!r}")
+    block = jax.jit(jax.vmap(one))
+
+    def val_losses(Z):
+        Z = np.atleast_2d(np.asarray(Z, dtype=float))
+        out = []
+        for start in range(0, Z.shape[0], batch):
+            chunk = Z[start : start + batch]
+            padded = np.concatenate([chunk, np.repeat(chunk[-1:], batch - len(chunk), axis=0)])
+            out.append(np.asarray(block(padded))[: len(chunk)])
+        return np.concatenate(out)
+
+    return val_losses

@@ -50,9 +50,9 @@ def parse_risk(spec: str) -> tuple[float, float | None]:
 
 
 def risk_weights(x, spec: str):
-    """The weights $w_i$ with $\sum_i w_i x_i$ = `risk_statistic(x, spec)` at `x` (shape
-    `(n,)`): $1/n$ for the mean; for the CVaR of a tail of $m = (1 - \alpha) n$ members,
-    $1/m$ on the $\lfloor m \rfloor$ largest and $(m - \lfloor m \rfloor)/m$ on the next;
+    """The weights $w_i$ with $\\sum_i w_i x_i$ = `risk_statistic(x, spec)` at `x` (shape
+    `(n,)`): $1/n$ for the mean; for the CVaR of a tail of $m = (1 - \\alpha) n$ members,
+    $1/m$ on the $\\lfloor m \\rfloor$ largest and $(m - \\lfloor m \\rfloor)/m$ on the next;
     the blend's mix of the two. The tail is the current one (ties broken by `jax.lax.top_k`)."""
     weight, alpha = parse_risk(spec)
     n = x.shape[0]
@@ -120,7 +120,7 @@ class Constraint(eqx.Module):
         return self.weight * violation**2
 
     def residual(self, values):
-        """$\sqrt{w}\max(0, (s - L)/L)$: the penalty is its square."""
+        """$\\sqrt{w}\\max(0, (s - L)/L)$: the penalty is its square."""
         violation = jnp.maximum(0.0, (self.statistic(values) - self.limit) / self.limit)
         return jnp.sqrt(self.weight) * violation
 
@@ -136,13 +136,13 @@ CERTIFICATION_STREAM = zlib.crc32(b"tuning.certification")
 
 
 class Barrier(eqx.Module):
-    """A per-member barrier on a metric: $w\,T\,\mathrm{softplus}((m_i - L)/T)$ added to
+    """A per-member barrier on a metric: $w\\,T\\,\\mathrm{softplus}((m_i - L)/T)$ added to
     member $i$'s loss, a failed member's included (its metric is computed on its trajectory up
     to the failure, which the engine keeps finite), so the gradient points away from the limit
     for every member, before and after it crosses: about 0 well below $L$, growing linearly by
     $w$ per unit of the metric above it, with a knee of width $T$.
 
-    For the stability margin (`jarc.stability.Margins`: $\max_k \log\mathrm{tr}P_N$ over the
+    For the stability margin (`jarc.stability.Margins`: $\\max_k \\log\\mathrm{tr}P_N$ over the
     member's operating points) it is the barrier that lets the tuner see the instability edge:
     the margin grows smoothly as any mode of the linearised loop nears the unit circle.
 
@@ -407,9 +407,9 @@ class Objective(eqx.Module):
 
     def residuals(self, values, certification_values=None):
         """The loss as a sum of squares, `loss == sum(residuals**2)` (JAX, differentiable): per
-        member $\sqrt{w_i \ell_i}$ ($\ell_i$ its member loss, $w_i$ its weight in the risk:
+        member $\\sqrt{w_i \\ell_i}$ ($\\ell_i$ its member loss, $w_i$ its weight in the risk:
         $1/n$ for the mean, the tail's weights for the CVaR, their blend), then per constraint
-        (a certification's included) $\sqrt{W}\max(0, (s - L)/L)$. The residual vector of a
+        (a certification's included) $\\sqrt{W}\\max(0, (s - L)/L)$. The residual vector of a
         Gauss-Newton / Levenberg-Marquardt step (`tuning.LevenbergMarquardt`); the tail's
         weights are held at the current point (the CVaR is piecewise linear in the members)."""
         losses = self.member_losses(values)

@@ -208,9 +208,7 @@ def refine(
                 for t in objective.certifications
             )
             single = isinstance(objective.certification, type(tests[0]))
-            objective = dataclasses.replace(
-                objective, certification=tests[0] if single else tests
-            )
+            objective = dataclasses.replace(objective, certification=tests[0] if single else tests)
         problem = problem.replace(
             scenario=dataclasses.replace(problem.scenario, adjoint=forward), objective=objective
         )

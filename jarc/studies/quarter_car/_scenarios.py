@@ -132,7 +132,7 @@ def scenarios(setup: QuarterCarSetup = QuarterCarSetup()) -> dict[str, FigureRun
 
 def run_scenario(scenario: FigureRun, setup: QuarterCarSetup, key) -> Rollout:
     """Simulate one figure's run through its `jarc.Scenario` (`make_scenario`), jit-compiled
-    once per call, with the figure's constant $\varepsilon$."""
+    once per call, with the figure's constant $\\varepsilon$."""
     num_samples(scenario.horizon, scenario.sample_rate)
     base, _ = make_scenario(
         scenario.kind,

@@ -99,6 +99,7 @@ from ._refine import (
 )
 from ._report import (
     paired_difference as paired_difference,
+    plot_anytime as plot_anytime,
     plot_before_after as plot_before_after,
     plot_loss as plot_loss,
     save_comparison as save_comparison,
@@ -176,6 +177,7 @@ __all__ = [
     "pareto_front",
     "pareto_sweep",
     "parse_risk",
+    "plot_anytime",
     "plot_before_after",
     "plot_front",
     "plot_loss",

@@ -16,6 +16,7 @@ from ._baselines import SearchResult, cma_search, grid_search, random_search
 from ._gains import get_gain
 from ._loop import Checkpoints, TuneResult, tune, validation_loss
 from ._problem import Problem
+from ._refine import LevenbergMarquardt, refine
 from ._report import paired_difference
 from ._smoothing import AbstractEstimator, Pathwise
 
@@ -113,6 +114,9 @@ class Comparison:
     - `tuning_rollouts`: the tuner's forward rollouts (screen, steps, validations).
     - `timing`: wall seconds of the tuner (screen included), each baseline, the held-out sets
         and the whole call.
+    - `anytime`: per search (`"tuned"`: the screen then the gradient run; each baseline) its
+        best validation loss against its wall seconds, `[[seconds, best], ...]` (the tuner's
+        from the start of its screen, compilation included).
     """
 
     problem: Problem
@@ -127,6 +131,7 @@ class Comparison:
     settings: dict
     tuning_rollouts: int
     timing: dict
+    anytime: dict = dataclasses.field(default_factory=dict)
 
     def record(self) -> dict:
         """The tuning run as JSON values: the settings and what the run did."""
@@ -169,6 +174,7 @@ class Comparison:
             **rows,
             "paired": self.paired,
             "timing": self.timing,
+            "anytime": self.anytime,
         }
 
 
@@ -232,12 +238,13 @@ def design_summary(gains, names, sets, runs, **extra) -> dict:
             for metric, limit in s.limits.items():
                 within &= np.where(ok, run.metrics[metric], np.inf) <= limit
             row[f"{p}within_limits"] = float(np.mean(within))
-    main = runs[sets[0].name].summary
-    row.update(
-        failure_ci_low=main["failure_ci_low"],
-        failure_ci_high=main["failure_ci_high"],
-        heldout_members=int(main["n"]),
-    )
+    if sets:
+        main = runs[sets[0].name].summary
+        row.update(
+            failure_ci_low=main["failure_ci_low"],
+            failure_ci_high=main["failure_ci_high"],
+            heldout_members=int(main["n"]),
+        )
     row.update(extra)
     return row
 
@@ -293,6 +300,44 @@ def probe_means(scenario, uncertainty, gains, metrics, *, n: int, key, out=None)
     return {m: float(v) for m, v in zip(metrics, values)}
 
 
+def _best_points(screened, z0, count: int):
+    """The `count` best distinct points of the screen (the paper's design among them), best
+    first; the start alone without a screen."""
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise ValueError(f"starts must be an integer >= 1 (points), got {count!r}")
+    if screened is None:
+        return np.asarray(z0)[None, :]
+    ranked = sorted(
+        (h for h in screened.history if math.isfinite(h["loss"])), key=lambda h: h["loss"]
+    )
+    points = []
+    for h in ranked:
+        if not any(np.allclose(h["z"], p) for p in points):
+            points.append(np.asarray(h["z"]))
+        if len(points) == count:
+            break
+    return np.stack(points) if points else np.asarray(z0)[None, :]
+
+
+def _search_curve(search) -> list:
+    return [[h["seconds"], h["best_loss"]] for h in search.history]
+
+
+def _tuner_curve(screened, result) -> list:
+    """The tuner's best validation loss against its wall time: the screen's, then the gradient
+    run's per step (offset by the screen's seconds)."""
+    curve = [] if screened is None else _search_curve(screened)
+    offset = 0.0 if screened is None else screened.seconds
+    best = min([result.start_val_loss] + [c[1] for c in curve])
+    for record, seconds in zip(result.history, result.times or []):
+        if record["val_loss"] is not None and (
+            record.get("accepted", True) or "accepted" not in record
+        ):
+            best = min(best, record["val_loss"])
+        curve.append([offset + seconds, best])
+    return curve
+
+
 def _forwards_per_member(estimator: tuple[str, ...], pairs: int) -> int:
     """Rollouts per training member and step: one reverse pass for pathwise coordinates, 2
     pairs + 1 forwards for smoothed ones."""
@@ -310,9 +355,13 @@ def compare_designs(
     learning_rate: float = 0.2,
     estimator: AbstractEstimator = Pathwise(),
     patience: int = 10,
+    method=None,
+    starts: int = 1,
     screen: int = 32,
     baselines: Sequence[str] = ("random", "cma"),
     baseline_evaluations: int | None = None,
+    baseline_batch: int | None = None,
+    cma_restarts: int = 0,
     checkpoints: Checkpoints | None = None,
     heldout_dir=None,
     callback: Callable[[dict], None] | None = None,
@@ -324,16 +373,22 @@ def compare_designs(
     1. **The screen**: the paper's gains and `screen` random candidates (`random_search`, key
        `seed + 2`) on the validation set; the best starts the gradient (0: the paper's).
     2. **The gradient run**: `tune` from there (`steps`, `members`, `validation_members`,
-       `learning_rate`, `estimator`, `patience`, `checkpoints`; key: `experiment_keys(seed)[0]`).
+       `learning_rate`, `estimator`, `patience`, `checkpoints`; key: `experiment_keys(seed)[0]`;
+       Adam), or with `method` (a `tuning.TrustRegion` or `tuning.LevenbergMarquardt`)
+       `refine` from the screen's best `starts` points at once (step control on the
+       validation loss and the stability margins).
     3. **The baselines** on the same validation loss (`validation_loss`): `"random"`
        (`random_search`, key `seed + 1`), `"cma"` (`cma_search`, seed `seed + 1`), `"grid"`
        (`grid_search`, 2 gains), each for the tuner's wall time, screen and compilation
        included (the validation loss is compiled before any search's clock starts), or for
        `baseline_evaluations` evaluations each. Over several processes the budget is the
-       tuner's rollouts in evaluations (wall clocks differ between hosts).
+       tuner's rollouts in evaluations (wall clocks differ between hosts). With
+       `baseline_batch`, random search and CMA-ES score `baseline_batch` points per call (a
+       population at a time); `cma_restarts` IPOP restarts (CMA-ES at its strongest).
     4. **Held out**: every design on every set of `heldout` (`score_design`), a summary row per
        design (`design_summary`) and the paired differences of tuned minus each other design
-       (`paired_differences`, bootstrap seed `seed`).
+       (`paired_differences`, bootstrap seed `seed`). An empty `heldout` compares the searches
+       alone (their validation losses and anytime curves).
 
     An evaluation's rollouts count the certification's members (`Objective.certification`)
     beside the validation members. No printing and no files: `log` receives one line per
@@ -344,7 +399,7 @@ def compare_designs(
     **Returns:** a `Comparison`.
 
     **Raises:** `ValueError` for an unknown baseline, a grid on a space that is not 2 gains, a
-    screen < 0, or held-out sets without members; and those of `tune`.
+    screen < 0; and those of `tune` / `refine`.
     """
     began = time.perf_counter()
     baselines = tuple(baselines)
@@ -367,8 +422,6 @@ def compare_designs(
             f"baseline_evaluations must be None or an integer >= 1, got {baseline_evaluations!r}"
         )
     heldout = tuple(heldout)
-    if not heldout:
-        raise ValueError("heldout needs at least one HeldoutSet (the main set first)")
     log = log or (lambda line: None)
     processes = jax.process_count()
     space = problem.space
@@ -396,18 +449,33 @@ def compare_designs(
         log(
             f"screened {screened.evaluations} candidates in {screened.seconds:.1f} s: start at {start}"
         )
-    result = tune(
-        start_problem,
-        steps=steps,
-        members=members,
-        validation_members=validation_members,
-        key=tuning_key,
-        learning_rate=learning_rate,
-        estimator=estimator,
-        patience=patience,
-        checkpoints=checkpoints,
-        callback=callback,
-    )
+    if method is None:
+        result = tune(
+            start_problem,
+            steps=steps,
+            members=members,
+            validation_members=validation_members,
+            key=tuning_key,
+            learning_rate=learning_rate,
+            estimator=estimator,
+            patience=patience,
+            checkpoints=checkpoints,
+            callback=callback,
+        )
+    else:
+        result = refine(
+            problem,
+            method=method,
+            starts=_best_points(screened, z0, starts),
+            steps=steps,
+            members=members,
+            validation_members=validation_members,
+            key=tuning_key,
+            estimator=estimator,
+            patience=patience,
+            checkpoints=checkpoints,
+            callback=callback,
+        )
     if result.resumed_from is not None:
         log(f"resumed from the checkpoint of step {result.resumed_from}")
     if result.estimator_report is not None:
@@ -417,9 +485,16 @@ def compare_designs(
         )
     validated = sum(r["val_loss"] is not None for r in result.history)
     pairs = getattr(estimator, "pairs", 8)
-    tuning_rollouts = len(result.history) * (members + per_evaluation) * _forwards_per_member(
-        result.estimator, pairs
-    ) + (validated + 1) * (validation_members + per_evaluation)
+    width = 1 if method is None else len(result.starts)
+    forwards = (
+        _forwards_per_member(result.estimator, pairs)
+        if method is None or not isinstance(method, LevenbergMarquardt)
+        else 1 + problem.space.size  # the residuals and one tangent per gain
+    )
+    tuning_rollouts = width * (
+        len(result.history) * (members + per_evaluation) * forwards
+        + (validated + 1) * (validation_members + per_evaluation)
+    )
     tuner_seconds = result.wall_time + (screened.seconds if screened else 0.0)
     if screened:
         tuning_rollouts += screened.rollouts
@@ -433,10 +508,17 @@ def compare_designs(
     if processes > 1 and baseline_evaluations is None:
         # every process must take the same evaluations: equal rollouts, not equal wall time
         cap, budget = max(1, tuning_rollouts // members_per_evaluation), None
+    val_losses = None
+    if baseline_batch is not None:
+        val_losses = validation_loss(
+            problem, key=tuning_key, validation_members=validation_members, batch=baseline_batch
+        )
     if baselines:
         # compiled before any search's clock starts: each search gets the tuner's whole wall
         # time (which includes the tuner's own compilation) for evaluations alone
         val_loss(z0)
+        if val_losses is not None:
+            val_losses(z0[None, :])
     for name in baselines:
         log(
             f"baseline {name}: "
@@ -452,6 +534,8 @@ def compare_designs(
                 z0=z0,
                 members=members_per_evaluation,
                 max_seconds=budget,
+                val_losses=val_losses,
+                batch=baseline_batch or 1,
             )
         elif name == "cma":
             search = cma_search(
@@ -462,6 +546,8 @@ def compare_designs(
                 seed=seed + 1,
                 members=members_per_evaluation,
                 max_seconds=budget,
+                val_losses=val_losses,
+                restarts=cma_restarts,
             )
         else:
             side = max(2, int(math.isqrt(cap))) if baseline_evaluations else 8
@@ -493,6 +579,8 @@ def compare_designs(
             seconds=float(design.seconds + spent),
         )
     paired = paired_differences(heldout, runs, seed=seed)
+    anytime = {"tuned": _tuner_curve(screened, result)}
+    anytime.update({name: _search_curve(search) for name, search in searches.items()})
     timing = {
         "tuner_s": tuner_seconds,
         **{f"{name}_s": designs[name].seconds for name in baselines},
@@ -510,6 +598,10 @@ def compare_designs(
         "processes": processes,
         "baselines": list(baselines),
         "baseline_evaluations": baseline_evaluations,
+        "baseline_batch": baseline_batch,
+        "cma_restarts": cma_restarts,
+        "method": "adam" if method is None else type(method).__name__,
+        "starts": 1 if method is None else len(result.starts),
     }
     return Comparison(
         problem=problem,
@@ -524,4 +616,5 @@ def compare_designs(
         settings=settings,
         tuning_rollouts=tuning_rollouts,
         timing=timing,
+        anytime=anytime,
     )

@@ -56,6 +56,9 @@ class TuneResult:
         (None otherwise).
     - `starts`: with several starts (`tuning.refine`), one summary per start (its start and
         best points, validation losses, accepted steps); None for one.
+    - `times`: wall seconds since the call began when each step of this call ended (its
+        validation included), for the anytime curve (not in the checkpoints: a resumed call
+        times its own steps).
     """
 
     gains: object
@@ -72,6 +75,7 @@ class TuneResult:
     estimator: tuple[str, ...] = ()
     estimator_report: dict | None = None
     starts: list | None = None
+    times: list | None = None
 
 
 def default_optimizer(steps: int, learning_rate: float = 0.05) -> optax.GradientTransformation:
@@ -306,11 +310,13 @@ def tune(
             save_checkpoint(directory, loop["step"], arrays, loop, fingerprint)
 
     saved_at = resumed_from
+    times = []
     try:
         while loop["stopped"] is None and loop["step"] < steps:
             arrays, loop = _one_step(
                 arrays, loop, train_step, validation_loss, patience, max_skipped
             )
+            times.append(time.perf_counter() - start_time)
             if callback is not None:
                 callback(loop["history"][-1])
             if loop["step"] % checkpoint_every == 0:
@@ -340,6 +346,7 @@ def tune(
         resumed_from=resumed_from,
         estimator=choice,
         estimator_report=report,
+        times=times,
     )
 
 

@@ -352,11 +352,13 @@ def refine(
             save_checkpoint(directory, loop["step"], arrays, loop, fingerprint)
 
     saved_at = resumed_from
+    times = []
     try:
         while loop["stopped"] is None and loop["step"] < steps:
             arrays, loop = _one_step(
                 arrays, loop, propose, validate, method, levenberg, patience, margin
             )
+            times.append(time.perf_counter() - began)
             if callback is not None:
                 callback(_best_record(loop))
             if loop["step"] % every == 0:
@@ -412,6 +414,7 @@ def refine(
         estimator=choice if not levenberg else ("levenberg-marquardt",) * space.size,
         estimator_report=report,
         starts=summaries,
+        times=times,
     )
 
 

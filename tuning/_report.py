@@ -88,21 +88,83 @@ def plot_loss(history: list, start_val_loss: float, searches: dict | None = None
     finite = [v for _, v in validation if math.isfinite(v)]
     if finite and max(finite) > 20 * min(finite) > 0:
         ax.set_yscale("log")
+    handles, labels = ax.get_legend_handles_labels()
     if searches:
         twin = ax.twiny()
-        for name, search in searches.items():
+        for i, (name, search) in enumerate(searches.items()):
             best = [
                 (h["evaluation"], h["best_loss"])
                 for h in search.history
                 if math.isfinite(h["best_loss"])
             ]
             if best:
-                twin.step(*zip(*best), where="post", ls="--", label=f"{name}: best validation")
+                twin.step(
+                    *zip(*best),
+                    where="post",
+                    ls="--",
+                    color=f"C{i + 2}",
+                    label=f"{name}: best validation (top axis: evaluations)",
+                )
         twin.set_xlabel("baseline evaluation")
-        twin.legend(loc="upper center")
+        more_handles, more_labels = twin.get_legend_handles_labels()
+        handles, labels = handles + more_handles, labels + more_labels
     ax.set_title("jarc tune: loss")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right")
+    # one legend for both axes, where it hides the fewest points
+    ax.legend(handles, labels, loc="best", fontsize=8, framealpha=0.85)
+    return fig, ax
+
+
+def plot_anytime(curves: dict, *, title: str = "best validation loss against wall time"):
+    """Anytime curves: each search's best validation loss against wall seconds.
+
+    **Arguments:** `curves`: `{search: [[seconds, best], ...]}` (one run, e.g.
+    `Comparison.anytime`) or `{search: [curve, curve, ...]}` (several seeds: each seed's curve
+    drawn thin and their median on a common time grid thick). Returns `(fig, ax)`."""
+    import matplotlib.pyplot as plt
+
+    def runs_of(value):
+        if value and isinstance(value[0][0], int | float):
+            return [np.asarray(value, dtype=float)]
+        return [np.asarray(r, dtype=float) for r in value if len(r)]
+
+    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    finite = []
+    for i, (name, value) in enumerate(curves.items()):
+        runs = runs_of(value)
+        if not runs:
+            continue
+        color, many = f"C{i}", len(runs) > 1
+        for r in runs:
+            ax.step(
+                r[:, 0],
+                r[:, 1],
+                where="post",
+                color=color,
+                alpha=0.3 if many else 1.0,
+                lw=0.8 if many else 1.5,
+                label=None if many else name,
+            )
+            finite += [v for v in r[:, 1] if np.isfinite(v)]
+        if many:
+            start = max(min(r[0, 0] for r in runs), 1e-3)
+            grid = np.geomspace(start, max(r[-1, 0] for r in runs), 200)
+            values = np.array([np.interp(grid, r[:, 0], r[:, 1], left=np.nan) for r in runs])
+            ax.plot(
+                grid,
+                np.nanmedian(values, axis=0),
+                color=color,
+                lw=2.2,
+                label=f"{name} (median of {len(runs)} seeds)",
+            )
+    ax.set_xscale("log")
+    if finite and max(finite) > 20 * min(finite) > 0:
+        ax.set_yscale("log")
+    ax.set_xlabel("wall seconds (compilation included)")
+    ax.set_ylabel("best validation loss so far")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title)
     return fig, ax
 
 
@@ -137,8 +199,9 @@ def save_comparison(out, comparison, *, metric: str, unit: str, extra: dict | No
     - `summary.json`: `extra` (the problem's own description) then `Comparison.to_json()`;
     - `samples.npz`: every member of every held-out set of every design
       (`baseline/...` for the paper's design, `<design>/<set>/...` beyond the main set);
-    - `loss.png` (`plot_loss`) and `heldout_ecdf.png` (the ECDF of `metric`, in `unit`, on the
-      main held-out set, `jarc.plots.plot_ecdf`).
+    - `loss.png` (`plot_loss`), `anytime.png` (`plot_anytime` of the comparison's curves) and
+      `heldout_ecdf.png` (the ECDF of `metric`, in `unit`, on the main held-out set,
+      `jarc.plots.plot_ecdf`).
 
     **Returns:** the paths written.
     """
@@ -154,7 +217,7 @@ def save_comparison(out, comparison, *, metric: str, unit: str, extra: dict | No
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     result, problem = comparison.result, comparison.problem
-    main = comparison.sets[0].name
+    main = comparison.sets[0].name if comparison.sets else None
     written = [save_gains(out / "gains.json", result.gains, problem.space, problem.base_gains)]
     with open(out / "history.jsonl", "w") as f:
         for record in result.history:
@@ -175,15 +238,20 @@ def save_comparison(out, comparison, *, metric: str, unit: str, extra: dict | No
     fig.savefig(out / "loss.png", dpi=110)
     plt.close(fig)
     written.append(out / "loss.png")
-    fig, _ = plot_ecdf(
-        {
-            f"{label} gains": {"ok": sets[main].ok, **sets[main].metrics}
-            for label, sets in comparison.runs.items()
-        },
-        metric,
-        unit=unit,
-    )
-    fig.savefig(out / "heldout_ecdf.png", dpi=110)
+    fig, _ = plot_anytime(comparison.anytime)
+    fig.savefig(out / "anytime.png", dpi=110)
     plt.close(fig)
-    written.append(out / "heldout_ecdf.png")
+    written.append(out / "anytime.png")
+    if comparison.sets:
+        fig, _ = plot_ecdf(
+            {
+                f"{label} gains": {"ok": sets[main].ok, **sets[main].metrics}
+                for label, sets in comparison.runs.items()
+            },
+            metric,
+            unit=unit,
+        )
+        fig.savefig(out / "heldout_ecdf.png", dpi=110)
+        plt.close(fig)
+        written.append(out / "heldout_ecdf.png")
     return written

@@ -36,6 +36,8 @@ QUARTER_CAR_METRICS = (
     "tyre_load_rms",
     "current_saturation_fraction",
 )
+#: The stability margins a scenario with `margins` adds (`jarc.stability.Margins`).
+MARGIN_METRICS = ("stability_margin", "spectral_radius_max", "unstable_fraction")
 #: The cylinder's Monte Carlo metrics (`cylinder_scenario_metrics`), larger is worse.
 CYLINDER_METRICS = ("l1_mm_s", "l2sq_mm2_s", "max_mm", "transmissions_per_s", "drop_fraction")
 
@@ -174,10 +176,11 @@ class Scenario(eqx.Module):
         """The metric names in report order for the default metrics (None for a custom `metrics`
         function: its names are then reported sorted)."""
         fn = self.metric_fn
+        margins = () if self.margins is None else MARGIN_METRICS
         if fn is quarter_car_scenario_metrics:
-            return QUARTER_CAR_METRICS
+            return QUARTER_CAR_METRICS + margins
         if fn is cylinder_scenario_metrics:
-            return CYLINDER_METRICS
+            return CYLINDER_METRICS + margins
         return None
 
     def initial_y0(self):

@@ -578,6 +578,15 @@ def compare_designs(
             rollouts=int(design.rollouts + held),
             seconds=float(design.seconds + spent),
         )
+    if "paper" in runs:
+        # the rule of a stress set: a design may not fail where the paper's design holds
+        for label in runs:
+            for s in heldout:
+                held = np.asarray(runs["paper"][s.name].ok)
+                failed = ~np.asarray(runs[label][s.name].ok)
+                summaries[label][f"{s.prefix}failures_where_paper_holds"] = int(
+                    np.sum(failed & held)
+                )
     paired = paired_differences(heldout, runs, seed=seed)
     anytime = {"tuned": _tuner_curve(screened, result)}
     anytime.update({name: _search_curve(search) for name, search in searches.items()})

@@ -1,6 +1,8 @@
 """Seed 1's tuning problem, ready to run: the quarter car's scenario, uncertainty, gain space,
 objective and held-out sets, as `jarc tune quarter-car` uses them."""
 
+import dataclasses
+
 import jax
 
 import jarc
@@ -8,7 +10,7 @@ from jarc.studies import quarter_car
 
 from ._compare import HeldoutSet
 from ._gains import GainSpace
-from ._objective import Certification, Constraint, Objective
+from ._objective import Barrier, Certification, Constraint, Objective
 from ._problem import Problem
 
 
@@ -19,6 +21,10 @@ SATURATION_LIMIT = 0.01
 #: The stability margin's limit (`jarc.stability.Margins`: the largest log trace of the
 #: truncated Stein solution over a member's operating points), where its barrier starts.
 STABILITY_MARGIN_LIMIT = 9.0
+#: The barrier's weight per unit of the margin above its limit, and its knee's width.
+MARGIN_WEIGHT, MARGIN_TEMPERATURE = 0.1, 0.5
+#: Samples between the operating points of the margin (25 ms at 2 kHz).
+MARGIN_EVERY = 50
 
 
 def quarter_car_test_uncertainty() -> jarc.Uncertainty:
@@ -72,6 +78,10 @@ def quarter_car_objective(
     test_members: int = 4,
     indicator_limit: float = INDICATOR_LIMIT,
     saturation_limit: float = SATURATION_LIMIT,
+    margin: bool = False,
+    margin_limit: float = STABILITY_MARGIN_LIMIT,
+    margin_weight: float = MARGIN_WEIGHT,
+    stress_members: int = 0,
 ) -> Objective:
     """Seed 1's tuning objective for `controller` (a `quarter_car.MONTECARLO_CONTROLLERS` name):
 
@@ -81,7 +91,13 @@ def quarter_car_objective(
     - a `Certification` on the paper's test: `test_members` members of the sine road of
       `quarter_car.make_scenario` (`horizon` s) under `quarter_car_test_uncertainty`, whose
       `indicator_mean` must average at most `indicator_limit` (2.5 N, the paper's Fig. 16
-      criterion).
+      criterion);
+    - with `margin`: a `Barrier` on every training member's `stability_margin`
+      (`jarc.stability.Margins`) at `margin_limit`, weight `margin_weight` per unit of the
+      margin above it (the scenario must carry `Margins`: `quarter_car_problem(margin=True)`);
+    - with `stress_members` > 0: a second `Certification` of that many members of the stress
+      set (`quarter_car_stress_uncertainty`, `horizon` s) per evaluation: the saturation
+      limit, the margin's barrier and a failure price of 10 per failed fraction.
 
     Why the indicator is checked on the sine road and not on the training roads: the paper set
     2.5 N where sensor noise alone gives ~0.8 N, on a 5 Hz road with nothing in the indicator's
@@ -101,12 +117,32 @@ def quarter_car_objective(
         members=test_members,
         constraints=(Constraint("indicator_mean", indicator_limit),),
     )
+    barriers = ()
+    if margin:
+        barriers = (Barrier("stability_margin", margin_limit, margin_weight, MARGIN_TEMPERATURE),)
+    certification = test
+    if stress_members:
+        stress = Certification(
+            scenario=_with_margins(scenario) if margin else scenario,
+            uncertainty=quarter_car_stress_uncertainty(),
+            members=stress_members,
+            constraints=(Constraint("current_saturation_fraction", saturation_limit),),
+            barriers=barriers,
+            failure_penalty=10.0,
+        )
+        certification = (test, stress)
     return Objective(
         terms=(("force_error_std", 100.0, 1.0),),
         risk=risk,
         constraints=(Constraint("current_saturation_fraction", saturation_limit),),
-        certification=test,
+        certification=certification,
+        barriers=barriers,
     )
+
+
+def _with_margins(scenario):
+    """The scenario with the stability margins among its metrics."""
+    return dataclasses.replace(scenario, margins=jarc.stability.Margins(every=MARGIN_EVERY))
 
 
 def quarter_car_space(controller: str = "one-state") -> GainSpace:
@@ -138,6 +174,8 @@ def quarter_car_problem(
     horizon: float = 1.0,
     risk: str = "cvar:0.75",
     test_members: int = 4,
+    margin: bool = False,
+    stress_members: int = 0,
 ) -> Problem:
     """Seed 1's tuning problem for `controller` (a `quarter_car.MONTECARLO_CONTROLLERS` name):
     the scenario of `quarter_car.make_scenario` over `horizon` s with the paper's gains as the
@@ -145,7 +183,8 @@ def quarter_car_problem(
     roads at 10-30 m/s, the plant's spread, sensor noise), the controller's default space
     (`quarter_car_space`) or the gains of it named in `gains`, and `quarter_car_objective`
     (force tracking under `risk`, the saturation limit, the paper's sine-road test with
-    `test_members` members per evaluation).
+    `test_members` members per evaluation; with `margin`, the stability margin's barrier, the
+    scenario carrying `jarc.stability.Margins`; with `stress_members`, the stress set).
 
     **Raises:** `ValueError` naming the controller or the gain: an unknown controller, one
     without a default space, a gain outside the space or named twice.
@@ -163,8 +202,15 @@ def quarter_car_problem(
     kind = quarter_car.MONTECARLO_CONTROLLERS[controller]
     scenario, paper_gains = quarter_car.make_scenario(kind, horizon=horizon)
     objective = quarter_car_objective(
-        controller, horizon=horizon, risk=risk, test_members=test_members
+        controller,
+        horizon=horizon,
+        risk=risk,
+        test_members=test_members,
+        margin=margin,
+        stress_members=stress_members,
     )
+    if margin:
+        scenario = _with_margins(scenario)
     return Problem(space, objective, scenario, quarter_car.default_uncertainty(), paper_gains)
 
 
@@ -175,6 +221,7 @@ def quarter_car_heldout_sets(
     horizon: float = 3.0,
     members: int = 512,
     test_members: int = 32,
+    stress_members: int = 0,
 ) -> tuple[HeldoutSet, ...]:
     """The held-out sets `jarc tune quarter-car` scores every design on, each with its own
     key from `key` (`tuning.experiment_keys(seed)[1]`), over `horizon` s:
@@ -188,7 +235,11 @@ def quarter_car_heldout_sets(
       (`quarter_car_test_uncertainty`), `test_indicator_mean_*` and `test_within_limits` (the
       indicator's time-mean at most `INDICATOR_LIMIT`);
     - `shifted`: `members` members of a harsher world (`quarter_car_shifted_uncertainty`: ISO
-      C-D roads, a valve 20-60 % slower), `shifted_force_error_std_*`; reported, never a gate.
+      C-D roads, a valve 20-60 % slower), `shifted_force_error_std_*`; reported, never a gate;
+    - `stress` (with `stress_members` > 0): members of the stress set
+      (`quarter_car_stress_uncertainty`: rough roads, stiff oil, a slower valve), with the
+      stability margins (`stress_stability_margin_*`, `stress_spectral_radius_max_*`), the
+      paired differences in `force_error_std`, and `stress_failures_where_paper_holds`.
     """
     kind = quarter_car.MONTECARLO_CONTROLLERS.get(controller, controller)
     scenario, _ = quarter_car.make_scenario(kind, horizon=horizon)
@@ -225,4 +276,27 @@ def quarter_car_heldout_sets(
             prefix="shifted_",
             description=quarter_car_shifted_uncertainty().label,
         ),
+    ) + (
+        (
+            HeldoutSet(
+                "stress",
+                _with_margins(scenario),
+                quarter_car_stress_uncertainty(),
+                stress_members,
+                jax.random.fold_in(key, 3),
+                metrics=(
+                    "force_error_std",
+                    "current_saturation_fraction",
+                    "stability_margin",
+                    "spectral_radius_max",
+                    "unstable_fraction",
+                ),
+                prefix="stress_",
+                paired=("force_error_std",),
+                limits={"current_saturation_fraction": SATURATION_LIMIT},
+                description=quarter_car_stress_uncertainty().label,
+            ),
+        )
+        if stress_members
+        else ()
     )

@@ -32,6 +32,13 @@ QUARTER_CAR_ROWS = (
     ("shifted: force_error_std mean (N)", "shifted_force_error_std_mean", "{:.4g}"),
     ("shifted: CVaR0.9 (N)", "shifted_force_error_std_cvar90", "{:.4g}"),
     ("shifted: failure fraction", "shifted_failure_fraction", "{:.4g}"),
+    ("stress: force_error_std mean (N)", "stress_force_error_std_mean", "{:.4g}"),
+    ("stress: CVaR0.9 (N)", "stress_force_error_std_cvar90", "{:.4g}"),
+    ("stress: max (N)", "stress_force_error_std_max", "{:.4g}"),
+    ("stress: failure fraction", "stress_failure_fraction", "{:.4g}"),
+    ("stress: failed where paper holds", "stress_failures_where_paper_holds", "{:d}"),
+    ("stress: saturation <= 1% (members)", "stress_within_limits", "{:.4g}"),
+    ("stress: max spectral radius (p90)", "stress_spectral_radius_max_p90", "{:.4g}"),
     ("validation loss", "validation_loss", "{:.4g}"),
     ("rollouts", "rollouts", "{:d}"),
     ("wall seconds", "seconds", "{:.1f}"),
@@ -45,6 +52,8 @@ CYLINDER_UNITS = {
     "drop_fraction": "-",
 }
 _GAMMAS = ("tamed", "paper")
+#: The gradient run's step rules (`--method`).
+METHODS = ("lm", "trust", "adam")
 #: The steps and the patience of each front point's run (`--pareto`) unless given.
 PARETO_STEPS, PARETO_PATIENCE = 80, 25
 #: The controllers a front is drawn beside, each with the paper's design on the same held-out
@@ -97,6 +106,24 @@ def register(subparsers, summary: str) -> None:
         default="random,cma",
         help="comma-separated searches on the same validation set: random, cma, grid (2 "
         "gains), or none",
+    )
+    t.add_argument(
+        "--no-margin",
+        action="store_true",
+        help="no stability margin: neither its barrier in the loss nor its check in the steps",
+    )
+    t.add_argument(
+        "--stress-members",
+        type=int,
+        default=4,
+        help="stress-set members (rough roads, stiff oil, a slow valve) in every evaluation "
+        "(0: none)",
+    )
+    t.add_argument(
+        "--stress-heldout",
+        type=int,
+        default=256,
+        help="held-out stress-set members (3 s, the margins reported; 0: none)",
     )
     _add_search_flags(t, risk="cvar:0.75", screen=32, learning_rate=0.2, out="out/tune")
     add_runtime_flags(t)
@@ -213,12 +240,29 @@ def register(subparsers, summary: str) -> None:
         default="random,cma",
         help="comma-separated searches on the same validation set: random, cma, or none",
     )
-    _add_search_flags(c, risk="mean", screen=16, learning_rate=0.3, out="out/tune-cylinder")
+    _add_search_flags(
+        c,
+        risk="mean",
+        screen=16,
+        learning_rate=0.3,
+        out="out/tune-cylinder",
+        method="adam",
+        starts=1,
+    )
     add_runtime_flags(c)
     c.set_defaults(run=run_cylinder)
 
 
-def _add_search_flags(parser, *, risk: str, screen: int, learning_rate: float, out: str) -> None:
+def _add_search_flags(
+    parser,
+    *,
+    risk: str,
+    screen: int,
+    learning_rate: float,
+    out: str,
+    method: str | None = None,
+    starts: int = 4,
+) -> None:
     """The flags both systems share: the batch sizes, the risk, the smoothed estimator's
     pairs, the screen, the Adam rate, the baselines' budget, the seed, the output and the
     checkpoints; the defaults that differ are arguments."""
@@ -248,6 +292,32 @@ def _add_search_flags(parser, *, risk: str, screen: int, learning_rate: float, o
         type=int,
         default=None,
         help="evaluations per baseline (default: the tuner's wall time instead)",
+    )
+    parser.add_argument(
+        "--method",
+        default=method,
+        help="the gradient run's steps: lm (Levenberg-Marquardt on the residuals, forward-mode "
+        "Jacobian, step control on validation and margins), trust (steepest descent in a "
+        "trust region) or adam (optax Adam, the best iterate by validation); default "
+        + (method or "lm with the pathwise estimator, trust with the others"),
+    )
+    parser.add_argument(
+        "--starts",
+        type=int,
+        default=starts,
+        help="the screen's best points refined at once (lm, trust)",
+    )
+    parser.add_argument(
+        "--cma-restarts",
+        type=int,
+        default=9,
+        help="IPOP restarts of CMA-ES (each with a population twice as large)",
+    )
+    parser.add_argument(
+        "--baseline-batch",
+        type=int,
+        default=16,
+        help="points random search and CMA-ES score per call (a population at a time; 0: one)",
     )
     parser.add_argument(
         "--seed", type=int, default=0, help="root key of training, validation, held-out"
@@ -293,6 +363,24 @@ def _check_common(args, space, held_sets) -> list:
     positive_float(args.horizon, "--horizon", "s")
     positive_float(args.heldout_horizon, "--heldout-horizon", "s")
     _estimator(args.estimator, 8)
+    if args.method is None:
+        args.method = "lm" if args.estimator == "pathwise" else "trust"
+    if args.method not in METHODS:
+        raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {args.method!r}")
+    positive_int(args.starts, "--starts", "points")
+    if args.method == "adam" and args.starts != 1:
+        raise ValueError("--starts: adam refines one start; use --method lm or trust for several")
+    if args.method == "lm" and args.estimator != "pathwise":
+        raise ValueError(
+            f"--method lm takes the residuals' forward-mode Jacobian (the pathwise derivative); "
+            f"--estimator {args.estimator} needs --method trust or adam"
+        )
+    if args.screen == 0 and args.starts > 1:
+        raise ValueError("--starts > 1 needs a screen to take them from (--screen >= 1)")
+    if args.cma_restarts < 0:
+        raise ValueError(f"--cma-restarts must be an integer >= 0, got {args.cma_restarts}")
+    if args.baseline_batch < 0:
+        raise ValueError(f"--baseline-batch must be an integer >= 0, got {args.baseline_batch}")
     baselines = [b.strip() for b in args.baselines.split(",") if b.strip()]
     baselines = [] if baselines == ["none"] else baselines
     wrong = [b for b in baselines if b not in tuning.BASELINES]
@@ -368,9 +456,15 @@ def _check_quarter_car(args):
     space = full.select(names)
     if args.estimator is None:
         args.estimator = "pathwise" if args.controller == "one-state" else "auto"
-    baselines = _check_common(
-        args, space, (("--heldout", args.heldout), ("--test-members", args.test_members))
-    )
+    if args.stress_members < 0 or args.stress_heldout < 0:
+        raise ValueError(
+            f"--stress-members and --stress-heldout must be integers >= 0, got "
+            f"{args.stress_members} and {args.stress_heldout} members"
+        )
+    held = (("--heldout", args.heldout), ("--test-members", args.test_members))
+    if args.stress_heldout:
+        held += (("--stress-heldout", args.stress_heldout),)
+    baselines = _check_common(args, space, held)
     return list(names), baselines
 
 
@@ -405,6 +499,11 @@ def _compare(args, problem, heldout, baselines, out, lead: bool):
 
     bar, callback = _progress(args, lead)
     try:
+        method = {
+            "lm": tuning.LevenbergMarquardt(),
+            "trust": tuning.TrustRegion(radius=args.learning_rate),
+            "adam": None,
+        }[args.method]
         return tuning.compare_designs(
             problem,
             heldout,
@@ -415,9 +514,13 @@ def _compare(args, problem, heldout, baselines, out, lead: bool):
             learning_rate=args.learning_rate,
             estimator=_estimator(args.estimator, args.pairs),
             patience=getattr(args, "patience", None) or 10,
+            method=method,
+            starts=args.starts,
             screen=args.screen,
             baselines=baselines,
             baseline_evaluations=args.baseline_evaluations,
+            baseline_batch=args.baseline_batch or None,
+            cma_restarts=args.cma_restarts,
             checkpoints=tuning.Checkpoints(
                 out / "checkpoints", every=args.checkpoint_every, resume=args.resume
             ),
@@ -460,7 +563,12 @@ def run_quarter_car(args) -> dict:
 
     lead = jax.process_index() == 0
     problem = tuning.quarter_car_problem(
-        args.controller, gains=names, horizon=args.horizon, risk=args.risk
+        args.controller,
+        gains=names,
+        horizon=args.horizon,
+        risk=args.risk,
+        margin=not args.no_margin,
+        stress_members=args.stress_members,
     )
     _, heldout_key = tuning.experiment_keys(args.seed)
     heldout = tuning.quarter_car_heldout_sets(
@@ -469,6 +577,7 @@ def run_quarter_car(args) -> dict:
         horizon=args.heldout_horizon,
         members=args.heldout,
         test_members=args.test_members,
+        stress_members=args.stress_heldout,
     )
     if lead:
         print(

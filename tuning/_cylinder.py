@@ -325,6 +325,7 @@ CYLINDER_HELDOUT_METRICS = (
     "max_mm",
     "transmissions_per_s",
     "drop_fraction",
+    "command_saturation_fraction",
 )
 #: The reference the training never saw (the `unseen` held-out set): a sinusoid of 0.4 Hz at
 #: amplitude 0.7 (0.21 m of travel, peak 0.26 m/s, inside the valve's 0.3 m/s). The training
@@ -332,9 +333,35 @@ CYLINDER_HELDOUT_METRICS = (
 UNSEEN_REFERENCE = {"shape": 2.0, "sine_frequency": 0.4, "amplitude": 0.7}
 #: The network of the drop-fraction set (`ratecap250_*`): Table I's 250 updates/s cap.
 DROP_NETWORK = "ratecap:250"
+#: The stress references' horizon, s: the tuned designs that break do so after about 5 s.
+STRESS_HORIZON = 10.0
 #: The key streams of the budget probes, folded into the tuning key: the paper design's rate
 #: (and drop fraction) on training draws, and its rate on the Exp. 2 S-curve.
 _TRAINING_PROBE, _EXP2_PROBE = 7, 8
+
+
+def cylinder_stress_uncertainty() -> jarc.Uncertainty:
+    """The stress set a tuned cylinder design must survive: sinusoids up to and past the valve's
+    saturation speed, with the plant and load spread of `cylinder.default_uncertainty`.
+
+    The reference is `jarc.signals.ReferenceFamily`'s sinusoid (`shape` 2) of travel 0.075-0.15
+    m (`amplitude` 0.25-0.5 of the 0.30 m stroke) at 0.6-1.6 Hz: peak speeds $\pi f L$ from
+    0.14 to 0.75 m/s, from well inside to well past the valve's no-load 0.30-0.39 m/s, where
+    the command sits at its $\pm$10 V limit and, over a rate-limited network, a held command
+    goes stale (measured, the nominal plant at 0.1 m and 1 Hz: the command saturated 16 % of
+    the time for the paper's and for a design tuned on the training family alike). The
+    training family's references stay within the valve's speed."""
+    parameters = dict(cylinder.default_uncertainty().parameters)
+    parameters.update(
+        {
+            "reference.shape": jarc.distributions.Fixed(2.0),
+            "reference.amplitude": jarc.distributions.Uniform(0.25, 0.5),
+            "reference.sine_frequency": jarc.distributions.Uniform(0.6, 1.6),
+        }
+    )
+    return jarc.Uncertainty(
+        parameters, label="cylinder stress: sinusoids up to and past the valve's speed"
+    )
 
 
 def _other_gamma(gamma: str) -> str:
@@ -490,6 +517,7 @@ def cylinder_heldout_sets(
     gamma: str = "tamed",
     horizon: float = 30.0,
     members: int = 256,
+    stress_members: int = 0,
 ) -> tuple[HeldoutSet, ...]:
     """The held-out sets `jarc tune cylinder` scores every design on, all over the plant and
     load spread of `cylinder.default_uncertainty` (the reference fixed per set), `members`
@@ -503,7 +531,11 @@ def cylinder_heldout_sets(
       fraction; left out when `network` is that one);
     - `other_gamma` (`printed_gamma_*` or `tamed_gamma_*`): the Exp. 2 S-curve with the other
       $\\Gamma$ than `gamma` put into each design's gains (tuned on the tamed one, reported on
-      the printed one: the paper's design as printed).
+      the printed one: the paper's design as printed);
+    - with `stress_members` > 0, `stress` (`stress_*`) and `stress_ratecap250`
+      (`stress_ratecap250_*`): the stress references (`cylinder_stress_uncertainty`, sinusoids
+      up to and past the valve's speed) for `STRESS_HORIZON` s over the ideal network and over
+      RateCap(250), paired in `l2sq_mm2_s`, with `<prefix>failures_where_paper_holds`.
     """
 
     def scenario_on(net):
@@ -573,4 +605,22 @@ def cylinder_heldout_sets(
             description=f"the Exp. 2 S-curve with the {label} Gamma in the design",
         )
     )
+    if stress_members:
+        for j, (name, net) in enumerate((("stress", "ideal"), ("stress_ratecap250", DROP_NETWORK))):
+            stressed = cylinder_scenario(trigger, network=net, horizon=STRESS_HORIZON, gamma=gamma)[
+                0
+            ]
+            sets.append(
+                HeldoutSet(
+                    name,
+                    stressed,
+                    cylinder_stress_uncertainty(),
+                    stress_members,
+                    jax.random.fold_in(key, 4 + j),
+                    metrics=metrics,
+                    prefix=f"{name}_",
+                    paired=("l2sq_mm2_s",),
+                    description=f"sinusoids up to and past the valve's speed over {net}",
+                )
+            )
     return tuple(sets)

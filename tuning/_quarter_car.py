@@ -19,8 +19,13 @@ INDICATOR_LIMIT = 2.5
 #: The largest fraction of samples at which the valve current may saturate.
 SATURATION_LIMIT = 0.01
 #: The stability margin's limit (`jarc.stability.Margins`: the largest log trace of the
-#: truncated Stein solution over a member's operating points), where its barrier starts.
-STABILITY_MARGIN_LIMIT = 9.0
+#: truncated Stein solution over a member's operating points, N = 256 samples, every 50th
+#: sample), where its barrier starts. Measured (`benchmarks/margin_agreement.py`: 28 one-state
+#: designs x 36 members of the default and the stress sets, 1008 in all): a member of a stable
+#: design sits at 7.4-7.8; the margin on the 1 s training horizon above 8 agrees with what a 3 s
+#: rollout does (fail, or saturate the current more than 1 % of the time) for 92 % of the
+#: members, 2 of 486 bad ones missed (the best limit, 20, agrees for 96 %).
+STABILITY_MARGIN_LIMIT = 8.0
 #: The barrier's weight per unit of the margin above its limit, and its knee's width.
 MARGIN_WEIGHT, MARGIN_TEMPERATURE = 0.1, 0.5
 #: Samples between the operating points of the margin (25 ms at 2 kHz).

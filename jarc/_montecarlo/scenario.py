@@ -39,7 +39,14 @@ QUARTER_CAR_METRICS = (
 #: The stability margins a scenario with `margins` adds (`jarc.stability.Margins`).
 MARGIN_METRICS = ("stability_margin", "spectral_radius_max", "unstable_fraction")
 #: The cylinder's Monte Carlo metrics (`cylinder_scenario_metrics`), larger is worse.
-CYLINDER_METRICS = ("l1_mm_s", "l2sq_mm2_s", "max_mm", "transmissions_per_s", "drop_fraction")
+CYLINDER_METRICS = (
+    "l1_mm_s",
+    "l2sq_mm2_s",
+    "max_mm",
+    "transmissions_per_s",
+    "drop_fraction",
+    "command_saturation_fraction",
+)
 
 
 def quarter_car_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict[str, Array]:
@@ -69,14 +76,19 @@ def quarter_car_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict
 def cylinder_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict[str, Array]:
     """The cylinder's robustness metrics over the whole run (`jarc.cylinder_metrics`):
     `l1_mm_s` ($\\int|z_1|dt$), `l2sq_mm2_s` ($\\int z_1^2dt$), `max_mm` ($\\max|z_1|$),
-    `transmissions_per_s` and `drop_fraction` (of the sent packets). Under a relaxed event
+    `transmissions_per_s`, `drop_fraction` (of the sent packets) and
+    `command_saturation_fraction` (of the samples at which the requested valve command reached
+    the driver's limit, `jarc.metrics.current_saturation_fraction`: the valve's edge, where a
+    stale held command over a rate-limited network can run away). Under a relaxed event
     trigger (a `SigmoidRelaxation` on the controller's trigger: the controller's
     `differentiable_events`) the rate is differentiable
     (`cylinder_metrics(differentiable_rate=True)`)."""
     full = cylinder_metrics(
         rollout, scenario.reference, differentiable_rate=scenario.controller.differentiable_events
     )
-    return {name: full[name] for name in CYLINDER_METRICS}
+    out = {name: full[name] for name in CYLINDER_METRICS if name in full}
+    out["command_saturation_fraction"] = current_saturation_fraction(rollout)
+    return out
 
 
 def _default_metrics(plant) -> Callable:

@@ -50,6 +50,7 @@ CYLINDER_UNITS = {
     "max_mm": "mm",
     "transmissions_per_s": "1/s",
     "drop_fraction": "-",
+    "command_saturation_fraction": "-",
 }
 _GAMMAS = ("tamed", "paper")
 #: The gradient run's step rules (`--method`).

@@ -207,6 +207,7 @@ def score_design(sets: Sequence[HeldoutSet], gains, *, out=None) -> dict:
             progress=False,
             chunk=heldout_chunk(s.members, processes, f"held-out set {s.name!r}"),
             out=None if out is None else out / s.name,
+            overwrite=out is not None,  # the comparison's own scratch: a rerun replaces it
         )
     return runs
 
@@ -282,6 +283,7 @@ def probe_means(scenario, uncertainty, gains, metrics, *, n: int, key, out=None)
         progress=False,
         chunk=heldout_chunk(n, processes, "probe"),
         out=None if processes == 1 else out,
+        overwrite=processes > 1,  # the probe's own scratch: a rerun replaces it
     )
     values = np.array(
         [np.nanmean(run.metrics[m]) if jax.process_index() == 0 else 0.0 for m in metrics]

@@ -2,11 +2,18 @@
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 
 from .._core.custom_types import Array, Float, Scalar, ScalarLike
 from .._core.numerics import leaf, safe_sqrt, unit_field
 from .._core.units import unit_text
-from .._core.validation import check_finite, check_nonnegative, check_positive, check_tree_finite
+from .._core.validation import (
+    _concrete,
+    check_finite,
+    check_nonnegative,
+    check_positive,
+    check_tree_finite,
+)
 from .._plants.quarter_car import QuarterCar
 from .base import AbstractController
 from .filters import DesiredForceFilter
@@ -136,6 +143,14 @@ class ForceModel(eqx.Module):
         for name in ("k2", "disturbance_bound"):
             check_nonnegative(f"ForceModel.{name}", getattr(self, name), unit_text(self, name))
         check_finite("ForceModel.theta1_max", self.theta1_max, unit_text(self, "theta1_max"))
+        low, high = _concrete(self.theta1_min), _concrete(self.theta1_max)
+        if low is not None and high is not None and np.any(low > high):
+            unit = unit_text(self, "theta1_min")
+            raise ValueError(
+                f"ForceModel.theta1_min must be <= theta1_max (the bounds of the projection, "
+                f"Eq. (3.5)), got theta1_min = {float(np.max(low))!r} {unit} > theta1_max = "
+                f"{float(np.min(high))!r} {unit}"
+            )
 
 
 def one_state_arc_law(

@@ -5,6 +5,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import re
 import zlib
 from typing import ClassVar
@@ -15,7 +16,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.custom_types import Array, Key
-from .._signals.roads import ISO8608_CLASSES
+from .._core.files import read_json
+from .._core.units import unit_of
+from .._signals.roads import ISO8608_CLASSES, AbstractRoad
 from .scenario import Scenario
 
 
@@ -50,9 +53,39 @@ class AbstractDistribution(eqx.Module):
         return out
 
 
-def _finite(name: str, field: str, value) -> None:
-    if not all(math.isfinite(float(v)) for v in np.atleast_1d(value)):
-        raise ValueError(f"{name}: {field} must be finite, got {value!r}")
+def _is_number(value) -> bool:
+    """A real number as a file or a user gives one: int, float, a NumPy / JAX scalar; not a
+    bool, not a string."""
+    if isinstance(value, bool | np.bool_ | str | bytes) or value is None:
+        return False
+    try:
+        arr = np.asarray(value)
+    except Exception:  # noqa: BLE001 - anything numpy cannot read is not a number
+        return False
+    return arr.ndim == 0 and arr.dtype.kind in "fiu"
+
+
+def _number(name: str, kind: str, field: str, value, unit: str) -> float:
+    """`value` as a finite float, or a `ValueError` naming the parameter, the distribution's
+    field, the value and the unit."""
+    if not _is_number(value):
+        raise ValueError(
+            f"{name}: {kind}.{field} must be a number ({unit}), got {value!r} "
+            f"({type(value).__name__})"
+        )
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name}: {kind}.{field} must be finite ({unit}), got {value!r}")
+    return value
+
+
+def _in_units(name: str) -> str:
+    return f"in the units of {name}"
+
+
+#: The largest LogNormal sigma (dimensionless): a factor e^10 per standard deviation is far
+#: beyond any physical spread, and e^(6 sigma) stays a float.
+MAX_LOG_SIGMA = 10.0
 
 
 class Uniform(AbstractDistribution):
@@ -70,8 +103,8 @@ class Uniform(AbstractDistribution):
         return float(self.low), float(self.high)
 
     def check(self, name):
-        _finite(name, "low", self.low)
-        _finite(name, "high", self.high)
+        _number(name, "Uniform", "low", self.low, _in_units(name))
+        _number(name, "Uniform", "high", self.high, _in_units(name))
         if not self.low < self.high:
             raise ValueError(
                 f"{name}: Uniform needs low < high, got low = {self.low!r} >= high = "
@@ -94,7 +127,7 @@ class RelativeUniform(AbstractDistribution):
         return min(a, b), max(a, b)
 
     def check(self, name):
-        _finite(name, "spread", self.spread)
+        _number(name, "RelativeUniform", "spread", self.spread, "dimensionless")
         if self.spread < 0:
             raise ValueError(
                 f"{name}: RelativeUniform spread must be >= 0 (dimensionless), got {self.spread!r}"
@@ -116,8 +149,8 @@ class Normal(AbstractDistribution):
         return self.mean - 6.0 * self.std, self.mean + 6.0 * self.std
 
     def check(self, name):
-        _finite(name, "mean", self.mean)
-        _finite(name, "std", self.std)
+        _number(name, "Normal", "mean", self.mean, _in_units(name))
+        _number(name, "Normal", "std", self.std, _in_units(name))
         if self.std < 0:
             raise ValueError(
                 f"{name}: Normal std must be >= 0 (in the units of {name}), got {self.std!r}"
@@ -139,8 +172,8 @@ class LogNormal(AbstractDistribution):
         return self.median * math.exp(-6.0 * self.sigma), self.median * math.exp(6.0 * self.sigma)
 
     def check(self, name):
-        _finite(name, "median", self.median)
-        _finite(name, "sigma", self.sigma)
+        _number(name, "LogNormal", "median", self.median, _in_units(name))
+        _number(name, "LogNormal", "sigma", self.sigma, "dimensionless")
         if not self.median > 0:
             raise ValueError(
                 f"{name}: LogNormal median must be > 0 (in the units of {name}), got "
@@ -149,6 +182,12 @@ class LogNormal(AbstractDistribution):
         if self.sigma < 0:
             raise ValueError(
                 f"{name}: LogNormal sigma must be >= 0 (dimensionless), got {self.sigma!r}"
+            )
+        if self.sigma > MAX_LOG_SIGMA:
+            raise ValueError(
+                f"{name}: LogNormal sigma must be <= {MAX_LOG_SIGMA:g} (dimensionless: a "
+                f"factor e^{MAX_LOG_SIGMA:g} = {math.exp(MAX_LOG_SIGMA):.3g} per standard "
+                f"deviation), got {self.sigma!r}"
             )
 
 
@@ -160,8 +199,10 @@ class Choice(AbstractDistribution):
     kind: ClassVar[str] = "choice"
 
     def __init__(self, values, weights=None):
-        self.values = tuple(float(v) for v in values)
-        self.weights = None if weights is None else tuple(float(w) for w in weights)
+        # kept as given (numbers become floats) so `check` can name a value that is not one
+        as_float = lambda v: float(v) if _is_number(v) else v
+        self.values = tuple(as_float(v) for v in values)
+        self.weights = None if weights is None else tuple(as_float(w) for w in weights)
 
     def _probabilities(self):
         w = np.ones(len(self.values)) if self.weights is None else np.asarray(self.weights)
@@ -178,14 +219,16 @@ class Choice(AbstractDistribution):
     def check(self, name):
         if not self.values:
             raise ValueError(f"{name}: Choice needs at least one value")
-        _finite(name, "values", self.values)
+        for i, v in enumerate(self.values):
+            _number(name, "Choice", f"values[{i}]", v, _in_units(name))
         if self.weights is not None:
             if len(self.weights) != len(self.values):
                 raise ValueError(
                     f"{name}: Choice needs one weight per value, got {len(self.weights)} "
                     f"weights for {len(self.values)} values"
                 )
-            _finite(name, "weights", self.weights)
+            for i, w in enumerate(self.weights):
+                _number(name, "Choice", f"weights[{i}]", w, "dimensionless")
             if min(self.weights) < 0 or sum(self.weights) <= 0:
                 raise ValueError(
                     f"{name}: Choice weights must be >= 0 with a positive sum, got {self.weights}"
@@ -206,7 +249,7 @@ class Fixed(AbstractDistribution):
         return float(self.value), float(self.value)
 
     def check(self, name):
-        _finite(name, "value", self.value)
+        _number(name, "Fixed", "value", self.value, _in_units(name))
 
 
 def iso8608_class_mix(classes=("B", "C", "D"), weights=None) -> Choice:
@@ -221,16 +264,61 @@ def iso8608_class_mix(classes=("B", "C", "D"), weights=None) -> Choice:
 _KINDS = {cls.kind: cls for cls in (Uniform, RelativeUniform, Normal, LogNormal, Choice, Fixed)}
 
 
-def distribution_from_json(data: dict) -> AbstractDistribution:
-    """The distribution written by `to_json`."""
+def _fields_of(cls) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """A distribution class's JSON fields: `(required, optional)`."""
+    fields = [f for f in dataclasses.fields(cls) if f.name != "kind"]
+    required = tuple(
+        f.name
+        for f in fields
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    )
+    return required, tuple(f.name for f in fields if f.name not in required)
+
+
+def distribution_from_json(data: dict, name: str = "distribution") -> AbstractDistribution:
+    """The distribution written by `to_json`; a `ValueError` naming `name` (the parameter) and
+    the field for anything else: not an object, an unknown kind, a missing or unknown field, a
+    value that is not a number (a list of numbers for `Choice`)."""
+    if not isinstance(data, dict):
+        raise ValueError(
+            f'{name}: a distribution must be an object like {{"kind": "uniform", "low": '
+            f'..., "high": ...}}, got {data!r} ({type(data).__name__})'
+        )
     data = dict(data)
     kind = data.pop("kind", None)
-    if kind not in _KINDS:
-        raise ValueError(f"distribution kind must be one of {sorted(_KINDS)}, got {kind!r}")
-    return _KINDS[kind](**data)
+    if not isinstance(kind, str) or kind not in _KINDS:
+        raise ValueError(f"{name}: distribution kind must be one of {sorted(_KINDS)}, got {kind!r}")
+    cls = _KINDS[kind]
+    required, optional = _fields_of(cls)
+    unknown = sorted(set(data) - set(required) - set(optional))
+    if unknown:
+        raise ValueError(
+            f"{name}: unknown field(s) {unknown} of a {kind} distribution; its fields are "
+            f"{list(required + optional)}"
+        )
+    missing = [f for f in required if f not in data]
+    if missing:
+        raise ValueError(
+            f"{name}: a {kind} distribution needs {missing} (in the units of {name}), got "
+            f"only {sorted(data)}"
+        )
+    if cls is Choice:
+        for field in ("values", "weights"):
+            value = data.get(field)
+            if field in data and not (
+                isinstance(value, list) or (field == "weights" and value is None)
+            ):
+                raise ValueError(f"{name}: Choice.{field} must be a list of numbers, got {value!r}")
+    dist = cls(**data)
+    dist.check(name)
+    return dist
 
 
 # --- parameter paths -------------------------------------------------------------------------
+
+#: How far a draw may reach, relative to the parameter's nominal value (when that is not 0):
+#: a range beyond a million times the nominal is a unit mistake or a typo, not a spread.
+MAX_RELATIVE_RANGE = 1e6
 
 #: Parameters that do not name one scenario leaf: `road.roughness` (m^3, $G_d(n_0)$) and
 #: `road.speed` (m/s) make the exogenous input a spectral ISO 8608 road drawn per member;
@@ -265,6 +353,42 @@ def _resolve(scenario, path: str):
     return get, index
 
 
+def _with_y0(scenario):
+    """The scenario with its initial state as an array (`y0` None means the plant's
+    equilibrium), so an entry `y0[i]` can be drawn."""
+    if scenario.y0 is not None:
+        return scenario
+    return eqx.tree_at(
+        lambda s: s.y0, scenario, scenario.plant.equilibrium(), is_leaf=lambda x: x is None
+    )
+
+
+def _static_step(scenario, path: str):
+    """The first attribute of `path` that is a static field (structure, not data: shapes,
+    flags, the sample period that sets the compiled loop) as `(prefix, owner type)`; None
+    when every step is a data field."""
+    node, walked = scenario, []
+    for step in _steps(path):
+        if step.startswith("["):
+            walked.append(step)
+            try:
+                node = node[int(step[1:-1])]
+            except (IndexError, KeyError, TypeError):
+                return None
+            continue
+        fields = (
+            {f.name: f for f in dataclasses.fields(node)} if dataclasses.is_dataclass(node) else {}
+        )
+        field = fields.get(step)
+        walked.append(("." if walked else "") + step)
+        if field is not None and field.metadata.get("static", False):
+            return "".join(walked), type(node).__name__
+        if not hasattr(node, step):
+            return None
+        node = getattr(node, step)
+    return None
+
+
 def _nominal(scenario, name: str):
     if name == "road.roughness":
         return float(ISO8608_CLASSES["C"])
@@ -272,11 +396,23 @@ def _nominal(scenario, name: str):
         return 20.0
     if name == "sensor.noise_scale":
         return 1.0
+    if _steps(name)[0] == "y0":
+        scenario = _with_y0(scenario)
     get, index = _resolve(scenario, name)
     leaf = get(scenario)
     if leaf is None:
         raise ValueError(f"{name}: the scenario has no value there (None)")
-    arr = np.asarray(leaf, dtype=float)
+    if not isinstance(leaf, jax.Array | np.ndarray | float | int) or isinstance(leaf, bool):
+        raise ValueError(
+            f"{name} names a {type(leaf).__name__}, not a number: name one of its numeric "
+            f"fields, e.g. {name}.<field>"
+        )
+    if isinstance(leaf, jax.core.Tracer):  # inside the Monte Carlo's vmap: a traced nominal
+        return leaf if index is None else leaf[index]
+    arr = np.asarray(leaf)
+    if arr.dtype.kind not in "fiu":
+        raise ValueError(f"{name} is a field of {arr.dtype} values, not of numbers to draw")
+    arr = arr.astype(float)
     if index is None:
         if arr.ndim != 0:
             raise ValueError(
@@ -333,9 +469,24 @@ class Uncertainty(eqx.Module):
     label: str = eqx.field(static=True, default="")
 
     def __init__(self, parameters: dict, *, perturb_model: bool = False, label: str = ""):
+        if not isinstance(parameters, dict):
+            raise ValueError(
+                f"Uncertainty.parameters must be a dict {{name: distribution}}, got "
+                f"{type(parameters).__name__}"
+            )
+        wrong = [n for n in parameters if not isinstance(n, str)]
+        if wrong:
+            raise ValueError(f"Uncertainty.parameters: names must be strings, got {wrong!r}")
+        if not isinstance(perturb_model, bool | np.bool_):
+            raise ValueError(
+                f"Uncertainty.perturb_model must be true or false, got {perturb_model!r} "
+                f"({type(perturb_model).__name__})"
+            )
+        if not isinstance(label, str):
+            raise ValueError(f"Uncertainty.label must be a string, got {label!r}")
         self.parameters = dict(sorted(parameters.items()))
         self.perturb_model = bool(perturb_model)
-        self.label = str(label)
+        self.label = label
 
     @classmethod
     def nominal(cls) -> "Uncertainty":
@@ -348,9 +499,14 @@ class Uncertainty(eqx.Module):
         return tuple(self.parameters)
 
     def validate(self, scenario: Scenario) -> None:
-        """Raise `ValueError` naming the parameter, the value and what to do: an unknown path, a
-        bad distribution setting, or a draw range the scenario's own checks reject (so a relative
-        spread that can make a positive parameter non-positive fails here, before any run)."""
+        """Raise `ValueError` naming the parameter, the value, its unit and what to do, before
+        any run: an unknown path, a static field (structure: a sample period, a bit count), a
+        path that is not a number, a parameter that does not apply to the scenario (a random
+        road on a plant without a road, an initial state the scenario computes itself), a bad
+        distribution setting, a draw range that is not finite or reaches beyond
+        `MAX_RELATIVE_RANGE` times the nominal value (a unit mistake, not a spread), or a draw
+        range the scenario's own checks reject (so a relative spread that can make a positive
+        parameter non-positive, or a bound beyond its opposite bound, fails here)."""
         for name, dist in self.parameters.items():
             if not isinstance(dist, AbstractDistribution):
                 raise TypeError(f"{name}: expected a jarc distribution, got {type(dist).__name__}")
@@ -362,7 +518,16 @@ class Uncertainty(eqx.Module):
                     f"(e.g. plant.sprung_mass, exogenous.amplitude, y0[2]) or one of "
                     f"{sorted(SPECIAL_PARAMETERS)}"
                 )
+            _check_applies(scenario, name)
             dist.check(name)
+            static = None if name in SPECIAL_PARAMETERS else _static_step(scenario, name)
+            if static is not None:
+                where = static[0] if static[0] == name else f"{name}: {static[0]}"
+                raise ValueError(
+                    f"{where} is a static field of {static[1]} (structure, not "
+                    "data: it sets shapes or the compiled loop), so it cannot be drawn per "
+                    "member; run one Monte Carlo per value instead"
+                )
             try:
                 nominal = _nominal(scenario, name)
             except (AttributeError, IndexError, TypeError) as err:
@@ -370,8 +535,23 @@ class Uncertainty(eqx.Module):
                 raise ValueError(
                     f"unknown parameter {name!r} for this scenario ({err}); fields there: {fields}"
                 ) from None
-            low, high = dist.support(nominal)
-            unit = SPECIAL_PARAMETERS.get(name, f"in the units of {name}")
+            unit = _unit(scenario, name)
+            try:
+                low, high = (float(v) for v in dist.support(nominal))
+            except OverflowError:
+                low = high = math.inf
+            if not (math.isfinite(low) and math.isfinite(high) and math.isfinite(high - low)):
+                raise ValueError(
+                    f"{name}: the distribution {dist.to_json()} draws from [{low!r}, {high!r}] "
+                    f"({unit}), which is not a finite range of floats: narrow it"
+                )
+            reach = MAX_RELATIVE_RANGE * abs(nominal)
+            if nominal != 0.0 and max(abs(low), abs(high)) > reach:
+                raise ValueError(
+                    f"{name}: the distribution {dist.to_json()} reaches "
+                    f"{max(abs(low), abs(high))!r} ({unit}), more than {MAX_RELATIVE_RANGE:g} "
+                    f"times the nominal {nominal!r} ({unit}): check its unit, or narrow it"
+                )
             if name in SPECIAL_PARAMETERS and not low > 0:
                 raise ValueError(
                     f"{name} must stay > 0 ({unit}); its distribution reaches {low!r}: narrow it"
@@ -416,6 +596,8 @@ class Uncertainty(eqx.Module):
         """The scenario with one member's draw in place (traceable). `member_key` seeds the
         random road's phases when `road.roughness`/`road.speed` are drawn."""
         plant_changed = False
+        if any(name.startswith("y0") for name in draw):
+            scenario = _with_y0(scenario)
         for name, value in draw.items():
             if name in SPECIAL_PARAMETERS:
                 continue
@@ -451,25 +633,87 @@ class Uncertainty(eqx.Module):
         }
 
     @classmethod
-    def from_json(cls, data: dict) -> "Uncertainty":
-        """The inverse of `to_json` (a dict, or the path of a JSON file)."""
+    def from_json(cls, data) -> "Uncertainty":
+        """The inverse of `to_json`: a dict, or the path of a JSON file.
+
+        **Raises:** `ValueError` naming the file (or "Uncertainty JSON"), the field and the
+        value for anything `to_json` does not write: an empty or malformed file, a key
+        repeated within an object, a document that is not an object, unknown keys,
+        `perturb_model` that is not true/false, `parameters` that is not an object, a
+        distribution that is not one (`distribution_from_json`)."""
+        where = "Uncertainty JSON"
         if not isinstance(data, dict):
-            with open(data) as f:
-                data = json.load(f)
+            if not isinstance(data, str | os.PathLike):
+                raise ValueError(
+                    f"{where} must be an object (a dict) or the path of a JSON file, got "
+                    f"{type(data).__name__}"
+                )
+            where = str(data)
+            data = read_json(data, "uncertainty file")
+        if not isinstance(data, dict):
+            raise ValueError(
+                f'{where}: an uncertainty must be a JSON object like {{"parameters": {{...}}}}, '
+                f"got {data!r} ({type(data).__name__})"
+            )
         unknown = set(data) - {"label", "perturb_model", "parameters"}
         if unknown:
-            raise ValueError(f"Uncertainty JSON: unknown keys {sorted(unknown)}")
-        parameters = {n: distribution_from_json(d) for n, d in data.get("parameters", {}).items()}
-        return cls(
-            parameters,
-            perturb_model=bool(data.get("perturb_model", False)),
-            label=str(data.get("label", "")),
-        )
+            raise ValueError(
+                f"{where}: unknown keys {sorted(unknown)}; an uncertainty has label, "
+                "perturb_model and parameters"
+            )
+        perturb = data.get("perturb_model", False)
+        if not isinstance(perturb, bool):
+            raise ValueError(
+                f"{where}: perturb_model must be true or false (a JSON boolean), got {perturb!r}"
+            )
+        label = data.get("label", "")
+        if not isinstance(label, str):
+            raise ValueError(f"{where}: label must be a string, got {label!r}")
+        parameters = data.get("parameters", {})
+        if not isinstance(parameters, dict):
+            raise ValueError(
+                f"{where}: parameters must be an object {{name: distribution}}, got "
+                f"{parameters!r} ({type(parameters).__name__})"
+            )
+        try:
+            parsed = {n: distribution_from_json(d, n) for n, d in parameters.items()}
+        except ValueError as err:
+            raise ValueError(f"{where}: parameters: {err}") from None
+        return cls(parsed, perturb_model=perturb, label=label)
 
     def fingerprint(self) -> str:
         """A short hash of the canonical JSON: equal specifications, equal fingerprints."""
         text = json.dumps(self.to_json(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _check_applies(scenario, name: str) -> None:
+    """A `ValueError` when parameter `name` exists in general but not for this scenario."""
+    if name in ("road.roughness", "road.speed") and not isinstance(
+        scenario.exogenous, AbstractRoad
+    ):
+        raise ValueError(
+            f"{name} does not apply to this scenario: it draws a random ISO 8608 road, and "
+            f"the scenario's exogenous input is a {type(scenario.exogenous).__name__}, not a "
+            "road (the quarter car runs on roads; the cylinder's input is its load force)"
+        )
+    if _steps(name)[0] == "y0" and scenario.initial_state is not None:
+        raise ValueError(
+            f"{name} does not apply to this scenario: it computes each member's initial state "
+            "itself (Scenario.initial_state, e.g. the cylinder's pressures balancing the load), "
+            "so a drawn y0 would be ignored"
+        )
+
+
+def _unit(scenario, name: str) -> str:
+    """The unit of parameter `name` as its field declares it, else "in the units of name"."""
+    if name in SPECIAL_PARAMETERS:
+        return SPECIAL_PARAMETERS[name]
+    try:
+        unit = unit_of(scenario, name)
+    except (ValueError, AttributeError, TypeError, IndexError):
+        unit = ""
+    return unit or f"in the units of {name}"
 
 
 def _field_names(scenario, name: str):
@@ -487,6 +731,8 @@ def _field_names(scenario, name: str):
 
 def _check_value(scenario, name: str, value: float) -> None:
     """Run the scenario's own checks with `value` in place of the parameter."""
+    if _steps(name)[0] == "y0":
+        scenario = _with_y0(scenario)
     s = _replace(scenario, name, value)
     root = _steps(name)[0]
     if root == "plant":

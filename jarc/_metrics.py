@@ -19,6 +19,19 @@ def _window_mask(rollout: Rollout, final_window: float | None):
     return rollout.ts >= horizon - final_window - 0.5 / rollout.sample_rate
 
 
+def unless_failed(metrics: dict, rollout: Rollout, keep=("ok", "failure_time")) -> dict:
+    """`metrics` with every entry but `keep` NaN where the rollout failed (`rollout.ok`
+    False): from the failing sample on the trajectory is frozen, so its statistics are not
+    results, and a NaN can never be read as a good one (a frozen force error has std 0).
+    Works under `vmap`; the gradient of a kept member's metric is unchanged and a failed
+    member's is 0."""
+    ok = rollout.ok
+    return {
+        name: value if name in keep else jnp.where(ok, value, jnp.nan)
+        for name, value in metrics.items()
+    }
+
+
 def masked_mean(x, mask):
     """Mean of `x` over the last axis where `mask` is True (NaN where no entry is)."""
     return jnp.sum(jnp.where(mask, x, 0.0), axis=-1) / jnp.sum(mask, axis=-1)
@@ -120,13 +133,15 @@ def quarter_car_metrics(
     - `body_acceleration_rms` (m/s^2), `suspension_travel_max` and `_rms` (m),
       `tyre_load_rms` (N, dynamic), `current_saturation_fraction`, `max_current` (A);
     - `ok` (1.0 or 0.0) and `failure_time` (s, inf when ok).
+
+    A failed rollout's metrics (all but `ok` and `failure_time`) are NaN (`unless_failed`).
     """
     ind = instability_indicator(rollout)
     settled = rollout.ts >= indicator_settle
     final = _window_mask(rollout, final_window)
     out = rollout.outputs
     everywhere = jnp.ones(rollout.ts.shape, dtype=bool)
-    return {
+    metrics = {
         "force_error_std": force_error_std(rollout),
         "force_error_std_final": force_error_std(rollout, final_window),
         "indicator_max": jnp.max(jnp.where(settled, ind, 0.0)),
@@ -140,6 +155,7 @@ def quarter_car_metrics(
         "ok": rollout.ok.astype(float),
         "failure_time": rollout.failure_time,
     }
+    return unless_failed(metrics, rollout)
 
 
 def inter_event_times(
@@ -225,6 +241,8 @@ def cylinder_metrics(
       `network_summary` `weight`), its value unchanged; off by default, as only a relaxed
       trigger's weights have one and recording them costs a forward pass ~10 %;
     - `ok` of the rollout.
+
+    A failed rollout's metrics (all but `ok`) are NaN (`unless_failed`).
     """
     ts = rollout.ts
     dt = 1.0 / rollout.sample_rate
@@ -251,4 +269,4 @@ def cylinder_metrics(
     sig = rollout.signals
     weight = sig.get("transmit_weight") if differentiable_rate else None
     out.update(network_summary(sig["transmit"], sig.get("delivered"), dt, mask, weight))
-    return out
+    return unless_failed(out, rollout, keep=("ok",))

@@ -16,6 +16,7 @@ from ._metrics import (
     network_summary as network_summary,
     quarter_car_metrics as quarter_car_metrics,
     rms as rms,
+    unless_failed as unless_failed,
 )
 from ._montecarlo import (
     CYLINDER_METRICS as CYLINDER_METRICS,
@@ -44,4 +45,5 @@ __all__ = [
     "quarter_car_metrics",
     "quarter_car_scenario_metrics",
     "rms",
+    "unless_failed",
 ]

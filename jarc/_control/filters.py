@@ -125,7 +125,11 @@ def rolling_std(x: Float[Array, " time"], window: int) -> Float[Array, " time"]:
     valid = idx >= 0
     # column j is x delayed by j samples (zeros before the start): static slices, not a gather
     # of x[idx] (a gather under vmap cost as much as the quarter car's rollout itself)
-    shifted = [x] + [jnp.concatenate([jnp.zeros(j, x.dtype), x[: n - j]]) for j in range(1, window)]
+    # (a series shorter than the window: the delayed copies are all zeros past its length)
+    shifted = [x] + [
+        jnp.concatenate([jnp.zeros(min(j, n), x.dtype), x[: max(n - j, 0)]])
+        for j in range(1, window)
+    ]
     vals = jnp.where(valid, jnp.stack(shifted, axis=1), 0.0)
     count = jnp.sum(valid, axis=1)
     mean = jnp.sum(vals, axis=1) / count

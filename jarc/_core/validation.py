@@ -73,12 +73,23 @@ def check_tree_finite(name: str, tree, unit: str = "") -> None:
             raise ValueError(f"{field} must be finite, got {_describe(arr)} {unit}".rstrip())
 
 
+#: The most controller samples one rollout may have: 2^31 - 1, the largest loop length and
+#: array index XLA takes (a 12-day run at 2 kHz; far beyond any memory the record needs).
+MAX_SAMPLES = 2**31 - 1
+
+
 def num_samples(horizon: float, sample_rate: float) -> int:
     """Number of controller samples in `horizon` (s) at `sample_rate` (Hz); raise `ValueError`
     unless it is a whole number (to 1e-9)."""
     check_positive("sample_rate", sample_rate, "Hz")
     check_positive("horizon", horizon, "s")
-    n = horizon * sample_rate
+    n = float(horizon) * float(sample_rate)
+    if not n <= MAX_SAMPLES:
+        raise ValueError(
+            f"horizon x sample_rate must be at most {MAX_SAMPLES:.0e} samples (a rollout's "
+            f"time axis), got horizon={horizon} s at sample_rate={sample_rate} Hz: {n:.3g} "
+            "samples"
+        )
     if not math.isclose(n, round(n), rel_tol=0.0, abs_tol=1e-9 * max(1.0, n)):
         raise ValueError(
             f"horizon must be a whole number of sample periods: horizon={horizon} s at "

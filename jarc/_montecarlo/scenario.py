@@ -18,6 +18,7 @@ from .._metrics import (
     instability_indicator,
     masked_mean,
     rms,
+    unless_failed,
 )
 from .._plants.base import AbstractPlant
 from .._plants.cylinder import SingleRodCylinder
@@ -49,11 +50,13 @@ def quarter_car_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict
       max is noise-dominated at about 2.5 N on a quiet run);
     - `body_acceleration_rms` (m/s^2), `suspension_travel_max` (m), `tyre_load_rms` (N,
       dynamic), `current_saturation_fraction` (-).
+
+    NaN where the rollout failed (`jarc.metrics.unless_failed`).
     """
     ind = instability_indicator(rollout)  # computed once for both statistics
     settled = rollout.ts >= scenario.settle - 0.5 / rollout.sample_rate
     out = rollout.outputs
-    return {
+    metrics = {
         "force_error_std": force_error_std(rollout),
         "indicator_mean": masked_mean(ind, settled),
         "indicator_max": jnp.max(jnp.where(settled, ind, 0.0)),
@@ -62,6 +65,7 @@ def quarter_car_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict
         "tyre_load_rms": rms(out["tyre_load"], rollout),
         "current_saturation_fraction": current_saturation_fraction(rollout),
     }
+    return unless_failed(metrics, rollout)
 
 
 def cylinder_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict[str, Array]:
@@ -70,7 +74,7 @@ def cylinder_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict[st
     `transmissions_per_s` and `drop_fraction` (of the sent packets). Under a relaxed event
     trigger (a `SigmoidRelaxation` on the controller's trigger: the controller's
     `differentiable_events`) the rate is differentiable
-    (`cylinder_metrics(differentiable_rate=True)`)."""
+    (`cylinder_metrics(differentiable_rate=True)`). NaN where the rollout failed."""
     full = cylinder_metrics(
         rollout, scenario.reference, differentiable_rate=scenario.controller.differentiable_events
     )
@@ -214,7 +218,9 @@ class Scenario(eqx.Module):
         )
 
     def evaluate(self, gains, key: Key) -> dict[str, Array]:
-        """The metrics of one rollout plus `ok` and `failure_time` (s, inf when ok)."""
+        """The metrics of one rollout plus `ok` and `failure_time` (s, inf when ok); a failed
+        rollout's metrics are NaN (`jarc.metrics.unless_failed`, whatever `metrics` returns),
+        so none can pass for a result (a consumer such as a tuning loss selects by `ok`)."""
         r = self.rollout(gains, key)
         out = dict(self.metric_fn(self, r))
         if self.margins is not None:
@@ -229,6 +235,7 @@ class Scenario(eqx.Module):
                     integrator=self.integrator,
                 )
             )
+        out = unless_failed(out, r, keep=())
         out["ok"] = r.ok
         out["failure_time"] = r.failure_time
         return out

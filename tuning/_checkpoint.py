@@ -21,6 +21,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import jarc
+
 
 FORMAT = "jarc-tuning-checkpoint/1"
 KEEP = 2
@@ -97,12 +99,9 @@ def _json_sha256(value) -> str:
 
 
 def _write_atomically(path: pathlib.Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    """`jarc.io.atomic_write`: on a full disk no temporary file is left and the `OSError`
+    names `path`."""
+    jarc.io.atomic_write(path, lambda f: f.write(data))
 
 
 def _fsync_directory(directory: pathlib.Path) -> None:
@@ -222,8 +221,8 @@ def load_checkpoint(directory, like, fingerprint: dict):
             raise ValueError(
                 f"{directory} holds a checkpoint of a different tuning problem: "
                 + "; ".join(differences)
-                + ". Resume with the same arguments, use another checkpoint_dir, or start "
-                "afresh with resume=False"
+                + ". Resume with the same settings, or start afresh in another directory "
+                "(jarc tune: another --out, or --overwrite)"
             )
         try:
             arrays = eqx.tree_deserialise_leaves(io.BytesIO(payload), like)

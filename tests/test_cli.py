@@ -30,7 +30,7 @@ def test_simulate_writes_metrics_and_figure(tmp_path, capsys):
     [
         (["--eps", "nan"], r"ARCGains.eps11 must be finite, got nan N\^2/s"),
         (["--amplitude", "inf"], r"SineRoad.amplitude must be finite, got inf m"),
-        (["--fs", "-5"], r"sample_rate must be > 0, got -5.0 Hz"),
+        (["--fs", "-5"], r"--fs must be finite and > 0, got -5.0 Hz"),
         (["--horizon", "1.0003"], r"whole number of sample periods"),
         (["--p1", "0"], r"ARCGains.p1 must be > 0, got 0.0 1/s"),
         (["--substeps", "0"], r"FixedStep.substeps must be an integer >= 1, got 0 substeps"),

@@ -273,7 +273,7 @@ def test_jarc_tune_bad_input_is_exit_2_before_any_work(tmp_path, capsys, args, m
     err = capsys.readouterr().err
     assert code == 2
     assert err.startswith("jarc: error: ") and re.search(message, err), err
-    assert sorted(out.iterdir()) == []  # nothing ran: no checkpoint, no file
+    assert not out.exists()  # nothing ran: no checkpoint, no file, not even --out
 
 
 def _summary_numbers(path) -> dict:

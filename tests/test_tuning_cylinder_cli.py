@@ -252,7 +252,7 @@ def test_jarc_tune_cylinder_bad_input_is_exit_2_before_any_work(tmp_path, capsys
     err = capsys.readouterr().err
     assert code == 2
     assert err.startswith("jarc: error: ") and re.search(message, err), err
-    assert sorted(out.iterdir()) == []  # nothing ran: no checkpoint, no file
+    assert not out.exists()  # nothing ran: no checkpoint, no file, not even --out
 
 
 def test_jarc_tune_cylinder_pareto_writes_the_front(tmp_path):
@@ -349,4 +349,4 @@ def test_jarc_tune_cylinder_pareto_bad_weights(tmp_path, capsys, weights, messag
     assert main(["tune", "cylinder", *TINY, "--pareto", weights, "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("jarc: error: ") and re.search(message, err), err
-    assert sorted(out.iterdir()) == []
+    assert not out.exists()

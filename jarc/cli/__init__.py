@@ -8,8 +8,11 @@ value and the unit), calls the library, prints a table and writes its files into
 
 Exit status: 0 done; 1 the simulated rollout diverged (`jarc simulate`: the figure and
 metrics.json are written, with `ok: false`, `failure_time_s` and null metrics); 2 bad input
-(a parameter, or an `--out` that cannot be written: checked before anything runs); 130
-interrupted (`jarc tune` has written a checkpoint: run it again with `--resume`)."""
+(a flag, an input file, a used `--out` without `--resume` or `--overwrite`, an `--out` that
+cannot be written or that another run holds: checked before anything runs) or a file that
+could not be written during the run (a full disk: no temporary file is left, and `--resume`
+continues from what was written); 130 interrupted (`jarc tune` has written a checkpoint: run
+it again with `--resume`)."""
 
 import argparse
 import importlib
@@ -43,8 +46,9 @@ _EPILOG = (
     + "; ".join(f"{name}: {call}" for name, (_, _, call) in COMMANDS.items())
     + ". Layers: jarc (plants, signals, control, engine, metrics, Monte Carlo) -> "
     "jarc.studies -> tuning -> jarc.cli. Exit status: 0 done; 1 the simulated rollout "
-    "diverged (files written, metrics null); 2 bad input, an unwritable --out included "
-    "(checked before anything runs); 130 interrupted (jarc tune: rerun with --resume)"
+    "diverged (files written, metrics null); 2 bad input, an unwritable or used --out "
+    "included (checked before anything runs), or a file that could not be written (a full "
+    "disk); 130 interrupted (jarc tune: rerun with --resume)"
 )
 
 
@@ -103,6 +107,14 @@ def main(argv=None) -> int:
     except RolloutDiverged as err:
         print(f"jarc: error: {err}", file=sys.stderr)
         return EXIT_DIVERGED
+    except OSError as err:  # a full disk, a file size limit, a directory gone mid-run
+        where = f" {err.filename}" if err.filename else ""
+        print(
+            f"jarc: error: cannot write{where}: {err.strerror or err} (no partial file is "
+            "left; free space and rerun with --resume where the command has it)",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("jarc: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

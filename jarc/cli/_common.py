@@ -1,6 +1,7 @@
-"""What every command shares: exit codes, the `--out` check, the JAX runtime of batch work,
-x64, tables, and the flag checks that turn a bad value into one line naming the flag, the
-value and the unit."""
+"""What every command shares: exit codes, the `--out` checks (never created before the flags
+pass, never reused without `--resume` or `--overwrite`, locked against a second writer), the
+JAX runtime of batch work and its checks, x64, tables, and the flag checks that turn a bad
+value into one line naming the flag, the value and the unit."""
 
 import math
 import os
@@ -21,6 +22,65 @@ def enable_x64() -> None:
     import jax
 
     jax.config.update("jax_enable_x64", True)
+
+
+#: Entries of an `--out` directory that are not an earlier run's files: `writable_out`'s probe
+#: and the run's lock (`jarc.io.DirectoryLock`).
+_NOT_A_RUN = (".jarc-write-probe-", ".jarc-lock")
+
+
+def check_out(path: str, *, resume: bool = False, overwrite: bool = False) -> pathlib.Path:
+    """Check `--out` before any work, creating nothing: it must be a directory or not exist,
+    and a directory that holds files already is reused only with `--resume` (continue the run
+    there) or `--overwrite` (replace it): nothing is deleted or overwritten unasked."""
+    out = check_writable(path)
+    if resume and overwrite:
+        raise ValueError(
+            "--resume and --overwrite contradict each other: --resume continues the run in "
+            "--out, --overwrite replaces it"
+        )
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {path}: exists and is not a directory")
+    if out.is_dir() and not (resume or overwrite):
+        held = sorted(p.name for p in out.iterdir() if not p.name.startswith(_NOT_A_RUN))
+        if held:
+            shown = ", ".join(held[:4]) + (f" and {len(held) - 4} more" if len(held) > 4 else "")
+            raise ValueError(
+                f"--out {path}: holds the files of an earlier run ({shown}); --resume continues "
+                "it, --overwrite replaces it, or choose another --out"
+            )
+    return out
+
+
+def check_writable(path: str) -> pathlib.Path:
+    """An `--out` that can be written, checked before any work and creating nothing: an
+    existing directory (or, when it does not exist yet, its nearest existing parent) that
+    this process may write; `writable_out` creates it once every other check has passed."""
+    out = pathlib.Path(path)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {path}: exists and is not a directory")
+    parent = out
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"--out {path}: {parent} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {path}: cannot write there ({parent}: permission denied)")
+    return out
+
+
+def lock_out(out: pathlib.Path):
+    """Lock `--out` for this command (`jarc.io.DirectoryLock`, in process 0 of a
+    multi-process run; the others write under its lock): a second command writing into the
+    same directory is refused, naming the process that holds it. Returns the lock (release it
+    when done) or None."""
+    import jax
+
+    import jarc
+
+    if jax.process_index() != 0:
+        return None
+    return jarc.io.DirectoryLock(out).acquire()
 
 
 def writable_out(path: str) -> pathlib.Path:
@@ -94,9 +154,23 @@ def print_paired(paired: dict, unit: str) -> None:
         )
 
 
-def positive_int(value, flag: str, unit: str) -> int:
-    if value < 1:
-        raise ValueError(f"{flag} must be an integer >= 1, got {value} {unit}")
+def positive_int(value, flag: str, unit: str, minimum: int = 1) -> int:
+    if value < minimum:
+        raise ValueError(f"{flag} must be an integer >= {minimum}, got {value} {unit}")
+    return value
+
+
+#: JAX's integer seeds: a signed 64-bit integer (`jax.random.key`); the commands take the
+#: non-negative ones.
+MAX_SEED = 2**63 - 1
+
+
+def check_seed(value: int, flag: str = "--seed") -> int:
+    if not 0 <= value <= MAX_SEED:
+        raise ValueError(
+            f"{flag} must be an integer in [0, 2^63 - 1 = {MAX_SEED}] (a JAX key's seed), got "
+            f"{value}"
+        )
     return value
 
 
@@ -123,6 +197,126 @@ def add_runtime_flags(parser) -> None:
     parser.add_argument("--num-processes", type=int, default=None, help="processes in the run")
     parser.add_argument("--process-id", type=int, default=None, help="this process's number")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def check_runtime(args) -> None:
+    """The runtime flags, before any JAX work: `--devices` between 1 and the CPU cores this
+    process may use (more devices than cores measured no faster, and thousands make XLA's
+    start hang), `--num-processes` >= 1, `--process-id` in [0, --num-processes), and a
+    `--coordinator` as host:port."""
+    import jarc
+
+    cores = jarc.runtime.usable_cores()
+    if args.devices is not None and not 1 <= args.devices <= cores:
+        raise ValueError(
+            f"--devices must be an integer in [1, {cores}] (the CPU cores this process may "
+            f"use), got {args.devices} devices"
+        )
+    if args.num_processes is not None:
+        positive_int(args.num_processes, "--num-processes", "processes")
+    if args.process_id is not None:
+        if args.process_id < 0 or (
+            args.num_processes is not None and args.process_id >= args.num_processes
+        ):
+            raise ValueError(
+                f"--process-id must be an integer in [0, --num-processes), got "
+                f"{args.process_id} (with --num-processes {args.num_processes})"
+            )
+    if args.coordinator:
+        host, _, port = args.coordinator.rpartition(":")
+        if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+            raise ValueError(
+                f"--coordinator must be host:port (process 0's host and a free port in "
+                f"[1, 65535]), got {args.coordinator!r}"
+            )
+
+
+def physical_memory() -> int | None:
+    """This machine's memory, bytes (None where the OS does not say)."""
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def shape_bytes(fn, *args) -> int:
+    """The bytes of `fn(*args)`'s outputs, from the shapes alone (`jax.eval_shape`: nothing is
+    compiled or run)."""
+    import math
+
+    import jax
+
+    shape = jax.eval_shape(fn, *args)
+    return sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree_util.tree_leaves(shape))
+
+
+def record_bytes(scenario, gains) -> int:
+    """The bytes of one rollout's record of `scenario` (its states, measurements, commands
+    and signals at every sample), from the shapes alone (`shape_bytes`)."""
+    import jax
+
+    return shape_bytes(lambda g: scenario.rollout(g, jax.random.key(0)), gains)
+
+
+def check_memory(flags: str, what: str, needed: float) -> None:
+    """Refuse a run whose records alone (`needed` bytes: a lower bound of what it holds at
+    once) exceed this machine's memory: one line naming the flags, before any compile."""
+    total = physical_memory()
+    if total is not None and needed > total:
+        raise ValueError(
+            f"{flags}: {what} needs at least {needed / 1e9:.3g} GB for its records, more than "
+            f"this machine's {total / 1e9:.3g} GB of memory; shorten the horizon or use fewer "
+            "members per call"
+        )
+
+
+def parse_network(spec: str, sample_period: float) -> str:
+    """`--network`: `ideal`, `ratecap:R` (R updates/s) or `congestion`, optionally followed by
+    `@T`, the network's sample period in s, which must equal the controller's. Returns the
+    name without the period (`jarc.studies.cylinder.make_network`'s)."""
+    from jarc.studies import cylinder
+
+    name, _, period = spec.partition("@")
+    if period:
+        try:
+            value = float(period)
+        except ValueError:
+            raise ValueError(
+                f"--network {spec}: the sample period after '@' must be a number of s, got "
+                f"{period!r}"
+            ) from None
+        if not math.isclose(value, sample_period, rel_tol=1e-9, abs_tol=0.0):
+            raise ValueError(
+                f"--network {spec}: the network's sample period {value:g} s differs from the "
+                f"controller's {sample_period:g} s (the trigger and the network run at the "
+                "controller's rate)"
+            )
+    if name.startswith("ratecap:"):
+        rate = name.split(":", 1)[1]
+        try:
+            float(rate)
+        except ValueError:
+            raise ValueError(
+                f"--network {spec}: the rate cap must be a number of updates/s, got {rate!r}"
+            ) from None
+    try:
+        cylinder.make_network(name, sample_period)
+    except ValueError as err:
+        raise ValueError(f"--network {spec}: {err}") from err
+    return name
+
+
+def whole_samples(horizon: float, flag: str, sample_period: float) -> float:
+    """`horizon` (s) as `--horizon`-like flag `flag`: finite, > 0 and a whole number of the
+    controller's sample periods."""
+    import jarc
+
+    positive_float(horizon, flag, "s")
+    try:
+        jarc.extend.num_samples(horizon, 1.0 / sample_period)
+    except ValueError as err:
+        raise ValueError(f"{flag} {horizon:g} s: {err}") from None
+    return horizon
 
 
 def start_runtime(args) -> None:

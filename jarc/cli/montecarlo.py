@@ -3,7 +3,24 @@ uncertainty (`jarc.montecarlo`): a table, `summary.json`, `samples.npz` and figu
 
 import pathlib
 
-from ._common import add_runtime_flags, enable_x64, save_figure, start_runtime, writable_out
+from ._common import (
+    add_runtime_flags,
+    check_memory,
+    check_out,
+    check_runtime,
+    check_seed,
+    enable_x64,
+    lock_out,
+    parse_network,
+    physical_memory,
+    positive_float,
+    positive_int,
+    record_bytes,
+    save_figure,
+    start_runtime,
+    whole_samples,
+    writable_out,
+)
 
 
 #: The defaults per system: controllers, horizon (s), members.
@@ -31,11 +48,20 @@ def register(subparsers, summary: str) -> None:
         m.add_argument("--uncertainty", default="default", help="default, nominal or FILE.json")
         m.add_argument("--seed", type=int, default=0, help="key of the draws and the noise")
         m.add_argument("--resume", action="store_true", help="skip chunks already in --out")
+        m.add_argument(
+            "--overwrite",
+            action="store_true",
+            help="replace the run in a non-empty --out (without it, or --resume, a used --out "
+            "is refused)",
+        )
         m.add_argument("--out", default=f"out/montecarlo-{system}", help="output directory")
         add_runtime_flags(m)
         if system == "cylinder":
             m.add_argument(
-                "--network", default="ideal", help="ideal, ratecap:RATE (updates/s) or congestion"
+                "--network",
+                default="ideal",
+                help="ideal, ratecap:RATE (updates/s) or congestion, optionally @PERIOD (s, "
+                "must be the controller's 0.001)",
             )
         m.set_defaults(run=run)
 
@@ -52,18 +78,26 @@ def _uncertainty(spec: str, study):
         raise ValueError(
             f"--uncertainty must be 'default', 'nominal' or a JSON file, got {spec!r} (no such file)"
         )
-    return jarc.Uncertainty.from_json(str(path))
+    try:
+        return jarc.Uncertainty.from_json(str(path))
+    except ValueError as err:
+        raise ValueError(f"--uncertainty {err}") from None
 
 
-def run(args) -> dict:
-    """Per controller, a Monte Carlo over the uncertainty; a table, summary.json, samples.npz
-    and figures in `--out`."""
-    out = writable_out(args.out)
-    if args.n is not None and (args.n < 1):
-        raise ValueError(f"--n must be an integer >= 1, got {args.n} members")
+def _check(args):
+    """Every flag that needs no JAX work, before anything is created: `(n, horizon,
+    controllers, network)`."""
+    check_out(args.out, resume=args.resume, overwrite=args.overwrite)
     defaults = DEFAULTS[args.system]
     n = defaults["n"] if args.n is None else args.n
-    horizon = defaults["horizon"] if args.horizon is None else args.horizon
+    positive_int(n, "--n", "members")
+    positive_int(args.chunk, "--chunk", "members", minimum=2)
+    positive_int(args.block, "--block", "members per device", minimum=2)
+    horizon = positive_float(
+        defaults["horizon"] if args.horizon is None else args.horizon, "--horizon", "s"
+    )
+    check_seed(args.seed)
+    check_runtime(args)
     controllers = [c.strip() for c in (args.controller or defaults["controller"]).split(",")]
     from jarc.studies import cylinder, quarter_car
 
@@ -72,20 +106,76 @@ def run(args) -> dict:
     unknown = [c for c in controllers if c not in known]
     if unknown:
         raise ValueError(f"--controller: unknown {unknown} for {args.system}; choose from {known}")
+    if len(set(controllers)) != len(controllers):
+        raise ValueError(f"--controller: a controller is named twice in {args.controller!r}")
+    network = None
+    if args.system == "cylinder":
+        period = cylinder.CylinderSetup().sample_period
+        network = parse_network(args.network, period)
+        whole_samples(horizon, "--horizon", period)
+    else:
+        setup = quarter_car.QuarterCarSetup()
+        for c in controllers:
+            rate = setup.adaptation_sample_rate if c == "eps-adaptive" else setup.sample_rate
+            whole_samples(horizon, "--horizon", 1.0 / rate)
+    return n, horizon, controllers, network
+
+
+def run(args) -> dict:
+    """Per controller, a Monte Carlo over the uncertainty; a table, summary.json, samples.npz
+    and figures in `--out`. Every flag, the uncertainty file and the scenarios it perturbs are
+    checked before `--out` is created or anything is compiled."""
+    n, horizon, controllers, network = _check(args)
+    from jarc.studies import cylinder, quarter_car
+
+    study = quarter_car if args.system == "quarter-car" else cylinder
     uncertainty = _uncertainty(args.uncertainty, study)
     start_runtime(args)
     enable_x64()
+    import jax
+
+    cases = {}
+    for name in controllers:
+        if args.system == "quarter-car":
+            scenario, gains = quarter_car.make_scenario(name, horizon=horizon)
+        else:
+            scenario, gains = cylinder.make_scenario(name, network=network, horizon=horizon)
+        scenario.validate(gains)
+        try:
+            uncertainty.validate(scenario)
+        except ValueError as err:
+            raise ValueError(f"--uncertainty {args.uncertainty}: {err}") from None
+        devices = len(jax.local_devices())
+        check_memory(
+            f"--horizon {horizon:g} --block {args.block}",
+            f"a call of {args.block} members x {devices} device(s) x {horizon:g} s",
+            record_bytes(scenario, gains) * args.block * devices,
+        )
+        cases[name] = scenario, gains
+    per_member = 8 * (len(uncertainty.names) + 16)  # the merged rows: draws, metrics, flags
+    total = physical_memory()
+    if total is not None and n * per_member * len(controllers) > total:
+        raise ValueError(
+            f"--n {n}: the merged members need about {n * per_member * len(controllers) / 1e9:.3g}"
+            f" GB, more than this machine's {total / 1e9:.3g} GB of memory"
+        )
+    out = writable_out(args.out)
+    lock = lock_out(out)
+    try:
+        return _run(args, cases, uncertainty, n, horizon, out)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _run(args, cases, uncertainty, n, horizon, out) -> dict:
     import jax
     import numpy as np
 
     import jarc
 
     results, summaries = {}, {}
-    for name in controllers:
-        if args.system == "quarter-car":
-            scenario, gains = quarter_car.make_scenario(name, horizon=horizon)
-        else:
-            scenario, gains = cylinder.make_scenario(name, network=args.network, horizon=horizon)
+    for name, (scenario, gains) in cases.items():
         if jax.process_index() == 0:
             print(
                 f"{args.system} {name}: {n} members x {horizon:g} s, "
@@ -102,6 +192,7 @@ def run(args) -> dict:
             block=args.block,
             out=out / name,
             resume=args.resume,
+            overwrite=args.overwrite,
             progress=not args.no_progress,
         )
         results[name] = result
@@ -123,10 +214,8 @@ def run(args) -> dict:
         "controllers": summaries,
     }
     jarc.io.write_json(out / "summary.json", payload)
-    np.savez(
-        out / "samples.npz",
-        **{f"{c}/{k}": v for c, r in results.items() for k, v in r.samples().items()},
-    )
+    samples = {f"{c}/{k}": v for c, r in results.items() for k, v in r.samples().items()}
+    jarc.io.atomic_write(out / "samples.npz", lambda f: np.savez(f, **samples))
     figures = _figures(results, out)
     print(f"wrote {out / 'summary.json'}, {out / 'samples.npz'} and {len(figures)} figures")
     return payload

@@ -4,7 +4,19 @@ metrics table, `metrics.json` and `force_tracking.png` (`jarc.simulate`)."""
 import dataclasses
 import time
 
-from ._common import RolloutDiverged, enable_x64, print_metrics, save_figure, writable_out
+from ._common import (
+    MAX_SEED,
+    RolloutDiverged,
+    check_memory,
+    check_seed,
+    check_writable,
+    enable_x64,
+    positive_float,
+    print_metrics,
+    save_figure,
+    shape_bytes,
+    writable_out,
+)
 
 
 def register(subparsers, summary: str) -> None:
@@ -61,12 +73,25 @@ def run(args) -> dict:
     A diverged rollout (`ok` False) has no results: instead of the table it prints when it
     failed, stores `ok: false`, `failure_time_s` and the metrics as null (`ok` and
     `failure_time` excepted) in metrics.json, still draws the figure (the failure time marked)
-    and raises `RolloutDiverged` (exit status 1)."""
-    out = writable_out(args.out)
+    and raises `RolloutDiverged` (exit status 1). Every flag is checked before `--out` is
+    created or anything is compiled."""
+    check_writable(args.out)
+    check_seed(args.seed)
+    if args.road == "iso" and args.seed >= MAX_SEED:  # the road's key is --seed + 1
+        raise ValueError(f"--seed with --road iso must be at most {MAX_SEED - 1}, got {args.seed}")
+    if args.road == "iso" and args.road_class not in tuple("ABCDEFGH"):
+        raise ValueError(f"--road-class must be an ISO 8608 class A-H, got {args.road_class!r}")
+    positive_float(args.fs, "--fs", "Hz")
+    positive_float(args.horizon, "--horizon", "s")
     enable_x64()
     import jax
 
     import jarc
+
+    try:
+        jarc.extend.num_samples(args.horizon, args.fs)
+    except ValueError as err:
+        raise ValueError(f"--horizon {args.horizon:g} s at --fs {args.fs:g} Hz: {err}") from None
 
     plant = jarc.QuarterCar()
     controller = jarc.OneStateARC.from_plant(plant, sample_rate=args.fs)
@@ -87,8 +112,9 @@ def run(args) -> dict:
     # Inside `jax.jit` the leaves are tracers and `simulate` cannot check them: check here.
     jarc.validate(plant, controller, gains, road, sensor=sensor, driver=driver)
     integrator = jarc.FixedStep(substeps=args.substeps)
-    simulate = jax.jit(
-        lambda g, key: jarc.simulate(
+
+    def rollout(g, key):
+        return jarc.simulate(
             plant,
             controller,
             g,
@@ -99,7 +125,14 @@ def run(args) -> dict:
             driver=driver,
             integrator=integrator,
         )
+
+    check_memory(
+        f"--horizon {args.horizon:g} at --fs {args.fs:g}",
+        "the rollout",
+        shape_bytes(rollout, gains, jax.random.key(args.seed)),
     )
+    out = writable_out(args.out)
+    simulate = jax.jit(rollout)
     start = time.perf_counter()
     rollout = jax.block_until_ready(simulate(gains, jax.random.key(args.seed)))
     wall = time.perf_counter() - start

@@ -8,13 +8,21 @@ import math
 
 from ._common import (
     add_runtime_flags,
+    check_memory,
+    check_out,
+    check_runtime,
+    check_seed,
     enable_x64,
+    lock_out,
+    parse_network,
     positive_float,
     positive_int,
     print_designs,
     print_paired,
+    record_bytes,
     save_figure,
     start_runtime,
+    whole_samples,
     writable_out,
 )
 
@@ -254,6 +262,12 @@ def _add_search_flags(parser, *, risk: str, screen: int, learning_rate: float, o
     )
     parser.add_argument("--out", default=out, help="output directory")
     parser.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the run in a non-empty --out, its checkpoints included (without it, or "
+        "--resume, a used --out is refused)",
+    )
     parser.add_argument("--checkpoint-every", type=int, default=5, help="steps between checkpoints")
 
 
@@ -278,6 +292,8 @@ def _check_common(args, space, held_sets) -> list:
     `held_sets`: the held-out sets' `(flag, members)`. Returns the baselines' names."""
     import tuning
 
+    check_seed(args.seed)
+    check_runtime(args)
     positive_int(args.steps, "--steps", "optimiser steps")
     positive_int(args.members, "--members", "members")
     positive_int(args.validation_members, "--validation-members", "members")
@@ -371,6 +387,10 @@ def _check_quarter_car(args):
     baselines = _check_common(
         args, space, (("--heldout", args.heldout), ("--test-members", args.test_members))
     )
+    setup = quarter_car.QuarterCarSetup()
+    rate = setup.adaptation_sample_rate if args.controller == "eps-adaptive" else setup.sample_rate
+    whole_samples(args.horizon, "--horizon", 1.0 / rate)
+    whole_samples(args.heldout_horizon, "--heldout-horizon", 1.0 / rate)
     return list(names), baselines
 
 
@@ -437,6 +457,45 @@ def _print_all_paired(comparison, units: dict, names: dict) -> None:
             print_paired(paired, units.get(metric, ""))
 
 
+def _check_training(args, scenario, uncertainty, gains) -> None:
+    """The training draws, before any search: the uncertainty applies to the scenario
+    (`jarc.Uncertainty.validate`), the gains pass its checks, and a training batch's records
+    fit this machine's memory."""
+    uncertainty.validate(scenario)
+    scenario.validate(gains)
+    members = max(args.members, args.validation_members)
+    check_memory(
+        f"--horizon {args.horizon:g} --members {args.members}",
+        f"a training batch of {members} members x {args.horizon:g} s",
+        record_bytes(scenario, gains) * members,
+    )
+
+
+def _check_heldout(args, heldout, gains) -> None:
+    """The held-out sets, before any search (they are scored after it): every set's scenario
+    takes the design's gains, its uncertainty applies to it, and a held-out call's records fit
+    this machine's memory."""
+    import jax
+
+    devices = len(jax.devices())
+    for s in heldout:
+        design = s.gains_for(gains)
+        try:
+            s.scenario.validate(design)
+            s.uncertainty.validate(s.scenario)
+        except ValueError as err:
+            raise ValueError(
+                f"--heldout-horizon {args.heldout_horizon:g}: held-out set {s.name!r}: {err}"
+            ) from None
+        block = min(s.members, 128)
+        check_memory(
+            f"--heldout-horizon {args.heldout_horizon:g}",
+            f"a held-out call of {block} members x {devices} device(s) x "
+            f"{args.heldout_horizon:g} s",
+            record_bytes(s.scenario, design) * block * devices,
+        )
+
+
 # --- jarc tune quarter-car --------------------------------------------------------------------
 
 
@@ -448,17 +507,15 @@ def run_quarter_car(args) -> dict:
     Under `--coordinator` (`jax.distributed`) every process runs the same command: each tuning
     batch is split over all the processes' devices, the baselines' budget is in evaluations,
     the held-out members are shared out by chunks (merged through `--out`/heldout/, so `--out`
-    must be a directory every process can write), and process 0 alone prints and writes."""
-    out = writable_out(args.out)
+    must be a directory every process can write), and process 0 alone prints and writes.
+    Every flag, the problem and every held-out set are checked before `--out` is created or
+    anything is compiled."""
+    check_out(args.out, resume=args.resume, overwrite=args.overwrite)
     names, baselines = _check_quarter_car(args)
     import tuning
-    from jarc.studies import quarter_car
 
     start_runtime(args)
     enable_x64()
-    import jax
-
-    lead = jax.process_index() == 0
     problem = tuning.quarter_car_problem(
         args.controller, gains=names, horizon=args.horizon, risk=args.risk
     )
@@ -470,6 +527,24 @@ def run_quarter_car(args) -> dict:
         members=args.heldout,
         test_members=args.test_members,
     )
+    _check_training(args, problem.scenario, problem.uncertainty, problem.base_gains)
+    _check_heldout(args, heldout, problem.base_gains)
+    out = writable_out(args.out)
+    lock = lock_out(out)
+    try:
+        return _run_quarter_car(args, problem, heldout, baselines, names, out)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _run_quarter_car(args, problem, heldout, baselines, names, out) -> dict:
+    import jax
+
+    import tuning
+    from jarc.studies import quarter_car
+
+    lead = jax.process_index() == 0
     if lead:
         print(
             f"tuning {', '.join(names)} of quarter-car {args.controller}: {args.steps} steps x "
@@ -533,42 +608,6 @@ def _before_after(out, args, comparison) -> None:
 # --- jarc tune cylinder ----------------------------------------------------------------------
 
 
-def _parse_network(spec: str, sample_period: float) -> str:
-    """`--network`: `ideal`, `ratecap:R` (R updates/s) or `congestion`, optionally followed by
-    `@T`, the network's sample period in s, which must equal the controller's. Returns the
-    name without the period (`cylinder.make_network`'s)."""
-    from jarc.studies import cylinder
-
-    name, _, period = spec.partition("@")
-    if period:
-        try:
-            value = float(period)
-        except ValueError:
-            raise ValueError(
-                f"--network {spec}: the sample period after '@' must be a number of s, got "
-                f"{period!r}"
-            ) from None
-        if not math.isclose(value, sample_period, rel_tol=1e-9, abs_tol=0.0):
-            raise ValueError(
-                f"--network {spec}: the network's sample period {value:g} s differs from the "
-                f"controller's {sample_period:g} s (the trigger and the network run at the "
-                "controller's rate)"
-            )
-    if name.startswith("ratecap:"):
-        rate = name.split(":", 1)[1]
-        try:
-            float(rate)
-        except ValueError:
-            raise ValueError(
-                f"--network {spec}: the rate cap must be a number of updates/s, got {rate!r}"
-            ) from None
-    try:
-        cylinder.make_network(name, sample_period)
-    except ValueError as err:
-        raise ValueError(f"--network {spec}: {err}") from err
-    return name
-
-
 def _parse_bounds(text):
     if not text:
         return None
@@ -576,6 +615,10 @@ def _parse_bounds(text):
     for item in (p.strip() for p in text.split(",") if p.strip()):
         name, _, span = item.partition("=")
         low, _, high = span.partition(":")
+        if name.strip() in bounds:
+            raise ValueError(
+                f"--bounds: {name.strip()!r} is given twice in {text!r}; give each gain once"
+            )
         try:
             bounds[name.strip()] = (float(low), float(high))
         except ValueError:
@@ -583,6 +626,8 @@ def _parse_bounds(text):
                 f"--bounds: {item!r} is not NAME=LOW:HIGH (in the gain's unit: k1, K2, K3 1/s, "
                 "trigger.sigma -, trigger.m V)"
             ) from None
+        if not all(math.isfinite(v) for v in bounds[name.strip()]):
+            raise ValueError(f"--bounds: {item!r}: LOW and HIGH must be finite numbers")
         if not (bounds[name.strip()][0] < bounds[name.strip()][1]):
             raise ValueError(f"--bounds: {item!r}: LOW must be below HIGH")
     return bounds
@@ -618,7 +663,7 @@ def _check_cylinder(args):
         )
     if args.gamma not in _GAMMAS:
         raise ValueError(f"--gamma must be tamed or paper, got {args.gamma!r}")
-    network = _parse_network(args.network, cylinder.CylinderSetup().sample_period)
+    network = parse_network(args.network, cylinder.CylinderSetup().sample_period)
     if args.relaxation is not None:
         if args.trigger in ("arc", "rc"):
             raise ValueError(
@@ -694,6 +739,9 @@ def _check_cylinder(args):
         space,
         (("--heldout", args.heldout), ("--validation-members", args.validation_members)),
     )
+    period = cylinder.CylinderSetup().sample_period
+    whole_samples(args.horizon, "--horizon", period)
+    whole_samples(args.heldout_horizon, "--heldout-horizon", period)
     return space, baselines, network
 
 
@@ -733,19 +781,18 @@ def run_cylinder(args) -> dict:
     `tuning.cylinder_problem` and `tuning.cylinder_heldout_sets`), or with `--pareto` the
     tracking-communication front (`tuning.pareto_sweep`). Writes gains.json, history.jsonl,
     summary.json, samples.npz, loss.png, heldout_ecdf.png and checkpoints/ (or pareto.json and
-    pareto.png) in `--out`."""
-    out = writable_out(args.out)
+    pareto.png) in `--out`. Every flag, the problem and every held-out set are checked before
+    `--out` is created or anything is compiled."""
+    check_out(args.out, resume=args.resume, overwrite=args.overwrite)
     space, baselines, network = _check_cylinder(args)
-    import tuning
-    from jarc.studies import cylinder
-
     start_runtime(args)
     enable_x64()
     import jax
 
     import jarc
+    import tuning
 
-    processes, lead = jax.process_count(), jax.process_index() == 0
+    processes = jax.process_count()
     relaxation = None
     if args.relaxation is not None:
         relaxation = jarc.control.SigmoidRelaxation(args.relaxation, straight_through=True)
@@ -758,24 +805,52 @@ def run_cylinder(args) -> dict:
         horizon=args.heldout_horizon,
         members=args.heldout,
     )
-    if args.pareto:
-        return _pareto(args, space, network, relaxation, heldout[0], out)
-    problem = tuning.cylinder_problem(
+    training, paper = tuning.cylinder_scenario(
         args.trigger,
         network=network,
         horizon=args.horizon,
         gamma=args.gamma,
         relaxation=relaxation,
-        bounds=_parse_bounds(args.bounds),
-        rate_limit=args.rate_value,
-        drop_limit=args.drop_value,
-        certify=args.certify,
-        rate_weight=args.rate_weight,
-        risk=args.risk,
-        key=tuning_key,
-        probe_members=args.validation_members,
-        probe_dir=None if processes == 1 else out / "probes",
     )
+    training_draws = tuning.cylinder_training_uncertainty(args.trigger, network)
+    _check_training(args, training, training_draws, paper)
+    _check_heldout(args, heldout[:1] if args.pareto else heldout, paper)
+    out = writable_out(args.out)
+    lock = lock_out(out)
+    try:
+        if args.pareto:
+            return _pareto(args, space, network, relaxation, heldout[0], out)
+        # the problem's budget probes run the paper's design (over several processes through
+        # --out/probes): after the checks, inside the lock
+        problem = tuning.cylinder_problem(
+            args.trigger,
+            network=network,
+            horizon=args.horizon,
+            gamma=args.gamma,
+            relaxation=relaxation,
+            bounds=_parse_bounds(args.bounds),
+            rate_limit=args.rate_value,
+            drop_limit=args.drop_value,
+            certify=args.certify,
+            rate_weight=args.rate_weight,
+            risk=args.risk,
+            key=tuning_key,
+            probe_members=args.validation_members,
+            probe_dir=None if processes == 1 else out / "probes",
+        )
+        return _run_cylinder(args, space, baselines, problem, heldout, relaxation, out)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _run_cylinder(args, space, baselines, problem, heldout, relaxation, out) -> dict:
+    import jax
+
+    import tuning
+    from jarc.studies import cylinder
+
+    processes, lead = jax.process_count(), jax.process_index() == 0
     info = problem.info
     rate_limit, certified = info["rate_limit_per_s"], info["certified_rate_per_s"]
     limit_text = "none" if rate_limit is None else f"{rate_limit:.4g}/s"

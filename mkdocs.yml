@@ -1,6 +1,9 @@
 site_name: jarc
 site_description: Differentiable JAX simulation of electro-hydraulic systems under Adaptive Robust Control
 strict: true
+# the figure script makes docs/figures/; it is not a page
+exclude_docs: |
+  scripts/
 theme:
   name: material
   features:

@@ -1,13 +1,12 @@
-"""The README's tour and its batch-splitting example run as printed, and the README carries
-the two fresh-machine commands."""
+"""The README's ten-line tour runs as printed, the README carries the two fresh-machine commands
+and stays short, and no example, benchmark or docs script imports a private module. (The API lists and
+the longer examples moved to the site: `tests/test_docs.py`.)"""
 
 import json
-import math
 import pathlib
 import re
 import subprocess
 import sys
-import types
 
 
 README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
@@ -15,7 +14,8 @@ README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
 
 def test_readme_tour_runs():
     blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
-    assert blocks, "README has no python block"
+    assert len(blocks) == 1, "the README has one Python block, the tour"
+    assert len(blocks[0].strip().splitlines()) <= 13, "the tour is about ten lines"
     namespace: dict = {}
     exec(compile(blocks[0], str(README), "exec"), namespace)
     assert bool(namespace["batch"].ok.all())
@@ -29,75 +29,25 @@ def test_readme_has_the_two_commands_and_ci_runs_the_test_one():
     assert test_command in text
     ci = (README.parent / ".ci" / "run").read_text()
     assert test_command in ci
+    assert "mkdocs build --strict" in ci and '".[test,docs]"' in ci  # CI builds the site
 
 
-def test_readme_batch_split_over_cpu_devices_runs():
-    # the Performance section's example, in a fresh process as it needs, with a shorter horizon
-    # and batch so the check stays quick
-    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
-    (code,) = [b for b in blocks if "jarc.use_cpu_devices()" in b]
-    for printed, quick in (("horizon=3.0", "horizon=0.02"), ("), 256)", "), 4)")):
-        assert printed in code
-        code = code.replace(printed, quick)
-    code += (
-        "\nimport json\nfrom jarc import usable_cores\n"
-        "print(json.dumps({'devices': len(jax.devices()), 'cores': usable_cores(), "
-        "'value': float(value), "
-        "'grads': [float(x) for x in jax.tree_util.tree_leaves(grads)[1:]]}))\n"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True
-    )
-    res = json.loads(out.stdout.strip().splitlines()[-1])
-    assert res["devices"] == res["cores"]
-    assert math.isfinite(res["value"]) and res["value"] > 0
-    assert len(res["grads"]) == 7 and all(math.isfinite(g) for g in res["grads"])
-
-
-def _listed_names(section: str) -> set[str]:
+def test_readme_is_short_and_links_into_the_site():
     text = README.read_text()
-    body = text.split(f"## {section}\n", 1)[1].split("\n## ", 1)[0]
-    return set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)`", body))
+    assert len(text.splitlines()) <= 150
+    for target in re.findall(r"\]\((docs/[^)#]+)", text):
+        assert (README.parent / target).is_file(), target
 
 
-def test_readme_lists_exactly_the_public_api():
-    """One line per namespace, `- `jarc.<ns>` (...): `A`, `B`.`, equal to its `__all__`."""
-    import importlib
-
-    import jarc
-
-    text = README.read_text()
-    body = text.split("## The public API\n", 1)[1].split("\n## ", 1)[0]
-    lines = {
-        m.group(1): set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)`", m.group(2)))
-        for m in re.finditer(r"^- `(jarc(?:\.[a-z]+)?)`[^:]*:(.*)$", body, flags=re.M)
-    }
-    modules = [n for n in jarc.__all__ if isinstance(getattr(jarc, n), types.ModuleType)]
-    namespaces = {"jarc"} | {f"jarc.{n}" for n in modules}
-    assert set(lines) == namespaces, set(lines) ^ namespaces
-    for name, listed in lines.items():
-        exported = set(importlib.import_module(name).__all__)
-        if name == "jarc":
-            exported -= set(modules)
-        assert listed == exported, (name, sorted(listed ^ exported))
-
-
-def test_readme_lists_exactly_the_tuning_api():
-    import tuning
-
-    text = README.read_text()
-    body = text.split("### The `tuning` API\n", 1)[1].split("\n## ", 1)[0]
-    listed = set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)`", body)) - {"tuning"}
-    assert listed == set(tuning.__all__), listed ^ set(tuning.__all__)
-
-
-def test_nothing_outside_the_package_imports_a_private_module():
+def test_no_example_benchmark_or_docs_script_imports_a_private_module():
+    # examples, benchmarks and the docs' figure script use public names only (tests may import
+    # private modules); a private module of jarc or of one of its packages (dunder names such as
+    # __all__ are fine)
     root = README.parent
-    # a private module of jarc or of one of its packages (dunder names such as __all__ are fine)
     pattern = re.compile(r"\bjarc(?:\.[A-Za-z]\w*)*\._(?!_)")
     offenders = [
         f"{path.relative_to(root)}:{i}"
-        for folder in ("tests", "benchmarks", "examples")
+        for folder in ("benchmarks", "examples", "docs/scripts")
         for path in sorted((root / folder).glob("*.py"))
         for i, line in enumerate(path.read_text().splitlines(), 1)
         if pattern.search(line)
@@ -119,21 +69,3 @@ def test_import_jarc_is_the_core_only():
         "seeds": False,
         "tuning": False,
     }
-
-
-def test_readme_montecarlo_example_runs(tmp_path):
-    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
-    (code,) = [b for b in blocks if "jarc.montecarlo(" in b]
-    for printed, quick in (
-        ("horizon=3.0", "horizon=0.2"),
-        ("n=1000", "n=4, block=2"),
-        ('out="out/mc"', f"out={str(tmp_path)!r}"),
-    ):
-        assert printed in code
-        code = code.replace(printed, quick)
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True
-    )
-    fraction, cvar = out.stdout.split()
-    assert float(fraction) == 0.0 and cvar == "None"  # 4 members: too few for a CVaR(0.9) tail
-    assert (tmp_path / "samples.npz").exists()

@@ -128,7 +128,7 @@ def current_saturation_fraction(rollout: Rollout, *, temperature: float | None =
     """
     demand = jnp.abs(rollout.requested_commands)
     limit = rollout.command_limit
-    hard = jnp.mean(jnp.any(demand >= limit, axis=-1))
+    hard = jnp.mean(jnp.any(demand >= limit, axis=-1), dtype=demand.dtype)  # float64 under x64
     if temperature is None or (isinstance(limit, float) and math.isinf(limit)):
         return hard
     finite = jnp.isfinite(limit)

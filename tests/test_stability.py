@@ -4,6 +4,11 @@ finite differences, the Jacobian against finite differences of the engine's own 
 the linearisation's growth rate against a noise-free simulation that starts off equilibrium."""
 
 import dataclasses
+import json
+import os
+import pathlib
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -14,6 +19,9 @@ import scipy.linalg
 import jarc
 from jarc._engine.engine import _sample_step
 from jarc.studies import cylinder, quarter_car
+
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def _explicit_log_trace(A, n_terms):
@@ -192,3 +200,65 @@ def test_a_hard_event_trigger_cannot_be_linearised():
             k=0,
             exogenous_held=jnp.zeros(1),
         )
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["random", "complex pair", "jordan block", "tiny", "huge", "nilpotent", "zero", "batch"],
+)
+def test_the_spectral_radius_is_numpys_eigenvalues(name):
+    """Gelfand's formula by repeated squaring against LAPACK's `geev` (NumPy)."""
+    rng = np.random.default_rng(7)
+    A = {
+        "random": rng.normal(size=(20, 20)) / 4.0,
+        "complex pair": np.array([[0.0, -1.02, 0.0], [1.02, 0.0, 0.0], [0.0, 0.0, 0.5]]),
+        "jordan block": np.eye(6) * 0.97 + np.eye(6, k=1),
+        "tiny": rng.normal(size=(8, 8)) * 1e-200,
+        "huge": rng.normal(size=(8, 8)) * 1e150,
+        "nilpotent": np.eye(5, k=1),
+        "zero": np.zeros((4, 4)),
+        "batch": rng.normal(size=(3, 7, 7)),
+    }[name]
+    want = np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
+    got = np.asarray(
+        jax.jit(jax.numpy.vectorize(jarc.stability.spectral_radius, signature="(n,n)->()"))(
+            jnp.asarray(A)
+        )
+    )
+    if name == "nilpotent":
+        assert got == 0.0
+    else:
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=0.0)
+
+
+def test_margins_run_in_a_batch_split_over_two_cpu_devices(tmp_path):
+    """The margins inside `jarc.batch_map` over two CPU devices (the CLI's default layout on
+    two cores) complete, and equal the one-device numbers."""
+    script = tmp_path / "two.py"
+    script.write_text(
+        "import sys, json, dataclasses, jax\n"
+        "import jarc\n"
+        "jarc.use_cpu_devices(int(sys.argv[1]))\n"
+        "jax.config.update('jax_enable_x64', True)\n"
+        "from jarc.studies import quarter_car\n"
+        "sc, gains = quarter_car.make_scenario('one_state', horizon=0.05)\n"
+        "sc = dataclasses.replace(sc, margins=jarc.stability.Margins(every=25))\n"
+        "r = jarc.montecarlo(sc, quarter_car.default_uncertainty(), gains, n=4,\n"
+        "                    key=jax.random.key(0), progress=False, block=2)\n"
+        "print(json.dumps({k: [float(x) for x in r.metrics[k]]\n"
+        "                  for k in ('stability_margin', 'spectral_radius_max')}))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    runs = []
+    for devices in ("1", "2"):
+        done = subprocess.run(
+            [sys.executable, str(script), devices],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=300,
+        )
+        assert done.returncode == 0, done.stderr[-2000:]
+        runs.append(json.loads(done.stdout.strip().splitlines()[-1]))
+    for metric in runs[0]:
+        np.testing.assert_allclose(runs[1][metric], runs[0][metric], rtol=1e-9)

@@ -162,6 +162,17 @@ TINY = [
     "mean",
     "--screen",
     "2",
+    # the gradient search alone (the refinement's compiles and the margins are the library's
+    # tests, tests/test_tuning_stability.py), and the stress set held out at two members
+    "--method",
+    "adam",
+    "--starts",
+    "1",
+    "--no-margin",
+    "--stress-members",
+    "0",
+    "--stress-heldout",
+    "2",
 ]
 
 
@@ -194,7 +205,7 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
     ):
         assert key in summary["tuned"], key
     assert summary["baseline"]["gains"] == {"p1": 140.0, "eps11": 15000.0, "eps12": 15000.0}
-    held = 4 + 2 + 4  # random roads, the sine-road test, the shifted set
+    held = 4 + 2 + 4 + 2  # random roads, the sine-road test, the shifted set, the stress set
     assert summary["baseline"]["rollouts"] == held  # the held-out members alone
     # 3 screened candidates (the paper's and 2 random), 2 steps and 3 validations, each on its
     # members plus the 4 of the sine-road test
@@ -205,7 +216,10 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
     assert summary["tuning"]["steps_taken"] == 2 and summary["tuning"]["traces"] == 1
     assert isinstance(summary["tuned"]["heldout_members"], int)
     paired = summary["paired"]["heldout"]["force_error_std"]
-    assert set(summary["paired"]) == {"heldout"}
+    assert set(summary["paired"]) == {"heldout", "stress"}
+    assert summary["paired"]["stress"]["force_error_std"]["tuned - paper"]["pairs"] == 2
+    for key in ("stress_failures_where_paper_holds", "stress_spectral_radius_max_p90"):
+        assert key in summary["tuned"], key
     assert set(paired) == {"tuned - paper", "tuned - random"}
     assert paired["tuned - paper"]["pairs"] == 4
     assert summary["heldout"]["test"] == {

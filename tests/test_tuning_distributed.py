@@ -39,6 +39,15 @@ TINY = [
     "--devices",
     "1",
     "--no-progress",
+    "--method",
+    "adam",
+    "--starts",
+    "1",
+    "--no-margin",
+    "--stress-members",
+    "0",
+    "--stress-heldout",
+    "4",
 ]
 TIMEOUT = 600  # s, for all the runs: a hung collective fails the test instead of hanging it
 #: summary.json's wall times and process counts differ between the runs by nature

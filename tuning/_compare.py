@@ -178,6 +178,11 @@ class Comparison:
         }
 
 
+#: Members per device per compiled call of a held-out set (`jarc.montecarlo`'s default); a
+#: smaller set runs in one call of its own width.
+HELDOUT_BLOCK = 128
+
+
 def heldout_chunk(n: int, processes: int, name: str = "held-out set") -> int:
     """The chunk size of a held-out Monte Carlo of `n` members: `jarc.montecarlo`'s default
     (256) in one process; over several, a chunk for every process (a member's numbers do not
@@ -202,8 +207,10 @@ def score_design(sets: Sequence[HeldoutSet], gains, *, out=None) -> dict:
     With `out` (a directory every process can write; required over several processes) each
     set is merged through `out/<set name>/`."""
     processes = jax.process_count()
+    devices = len(jax.local_devices())
     runs = {}
     for s in sets:
+        chunk = heldout_chunk(s.members, processes, f"held-out set {s.name!r}")
         runs[s.name] = jarc.montecarlo(
             s.scenario,
             s.uncertainty,
@@ -211,7 +218,9 @@ def score_design(sets: Sequence[HeldoutSet], gains, *, out=None) -> dict:
             n=s.members,
             key=s.key,
             progress=False,
-            chunk=heldout_chunk(s.members, processes, f"held-out set {s.name!r}"),
+            chunk=chunk,
+            # a small set in one narrow call, not padded to the default block's width
+            block=min(HELDOUT_BLOCK, max(2, math.ceil(min(chunk, s.members) / devices))),
             out=None if out is None else out / s.name,
             overwrite=out is not None,  # the comparison's own scratch: a rerun replaces it
         )

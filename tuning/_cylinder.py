@@ -345,9 +345,9 @@ def cylinder_stress_uncertainty() -> jarc.Uncertainty:
     saturation speed, with the plant and load spread of `cylinder.default_uncertainty`.
 
     The reference is `jarc.signals.ReferenceFamily`'s sinusoid (`shape` 2) of travel 0.075-0.15
-    m (`amplitude` 0.25-0.5 of the 0.30 m stroke) at 0.6-1.6 Hz: peak speeds $\pi f L$ from
+    m (`amplitude` 0.25-0.5 of the 0.30 m stroke) at 0.6-1.6 Hz: peak speeds $\\pi f L$ from
     0.14 to 0.75 m/s, from well inside to well past the valve's no-load 0.30-0.39 m/s, where
-    the command sits at its $\pm$10 V limit and, over a rate-limited network, a held command
+    the command sits at its $\\pm$10 V limit and, over a rate-limited network, a held command
     goes stale (measured, the nominal plant at 0.1 m and 1 Hz: the command saturated 16 % of
     the time for the paper's and for a design tuned on the training family alike). The
     training family's references stay within the valve's speed."""

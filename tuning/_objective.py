@@ -180,6 +180,13 @@ class Barrier(eqx.Module):
         return jnp.where(finite, term, 0.0)
 
 
+def _failed_fraction(values):
+    """The fraction of the members that failed, in the float dtype of the run (the mean of a
+    boolean array is float32 in JAX even under x64)."""
+    ok = values["ok"]
+    return jnp.sum(~ok) / ok.shape[0]
+
+
 class Certification(eqx.Module):
     """Constraints checked on a scenario of their own: the design must pass a fixed test (for
     seed 1 the paper's: its sine road, where the instability indicator's 2.5 N limit was set)
@@ -245,7 +252,7 @@ class Certification(eqx.Module):
         for barrier in self.barriers:
             total = total + jnp.mean(barrier.member_terms(values))
         if self.failure_penalty:
-            total = total + self.failure_penalty * jnp.mean(~values["ok"])
+            total = total + self.failure_penalty * _failed_fraction(values)
         return total
 
     def residuals(self, values):
@@ -255,7 +262,7 @@ class Certification(eqx.Module):
         for barrier in self.barriers:
             parts.append(jnp.sqrt(barrier.member_terms(values) / n))
         if self.failure_penalty:
-            parts.append(jnp.sqrt(self.failure_penalty * jnp.mean(~values["ok"]))[None])
+            parts.append(jnp.sqrt(self.failure_penalty * _failed_fraction(values))[None])
         return jnp.concatenate(parts) if parts else jnp.zeros(0)
 
 

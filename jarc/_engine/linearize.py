@@ -12,8 +12,8 @@ eigenvalue is local stability at that point.
 
 Margins of $A_k$ (`stein_log_trace`, `spectral_radius`):
 
-- the spectral radius $\\rho(A_k)$, for reports (`jnp.linalg.eigvals` of a nonsymmetric
-  matrix: its gradient is not safe, so it is stopped);
+- the spectral radius $\\rho(A_k)$, for reports (by repeated squaring, Gelfand's formula; its
+  gradient is stopped);
 - the smooth margin $\\log \\mathrm{tr} P_N$ with $P_N = \\sum_{j<N} (A^T)^j A^j$, the solution
   of the Stein equation $A^TPA - P = -I$ truncated at $N$ samples (`samples`), on the
   state scaled to comparable units: finite and differentiable for every $A$, it grows as any
@@ -166,10 +166,33 @@ def stein_log_trace(
     return log_p + jnp.log(jnp.trace(Pt))
 
 
-def spectral_radius(A: Float[Array, "n n"]):
-    """$\\max_i |\\lambda_i(A)|$ (dimensionless), for reports: the gradient of a nonsymmetric
-    eigenvalue problem is not safe (jax issues 24308, 25687), so it is stopped."""
-    return jnp.max(jnp.abs(jnp.linalg.eigvals(jax.lax.stop_gradient(A))))
+def spectral_radius(A: Float[Array, "n n"], *, squarings: int = 40):
+    """$\\max_i |\\lambda_i(A)|$ (dimensionless), for reports, by Gelfand's formula
+    $\\rho(A) = \\lim_k \\|A^k\\|^{1/k}$ at $k = 2^{40}$: `squarings` repeated squarings, each
+    product normalised and its scale kept in a log (no overflow however far from 1 the radius
+    is). A Jordan block of size $n$ biases the estimate by a factor
+    $k^{(n-1)/k} \\approx 1 + 10^{-11}$; `tests/test_stability.py` checks it against
+    `numpy.linalg.eigvals`. Its gradient is stopped (that of a nonsymmetric eigenvalue problem
+    is not safe, jax issues 24308, 25687; `stein_log_trace` is the margin to differentiate).
+
+    Matrix products and not XLA's `eig`: `eig` is a custom call the SPMD partitioner cannot
+    split, and inside a batch split over several CPU devices (`jarc.batch_map` after
+    `jarc.use_cpu_devices(2)`) it put the devices in a collective that never completed
+    (measured with jax 0.10 on 2 cores: the program hung, or aborted after XLA's 40 s
+    rendezvous timeout)."""
+    A = jax.lax.stop_gradient(A)
+    norm = lambda M: jnp.max(jnp.abs(M))  # entrywise: no underflow in squares
+    a0 = norm(A)
+    ok = a0 > 0.0
+    At = A / jnp.where(ok, a0, 1.0)
+    log_a = jnp.log(jnp.where(ok, a0, 1.0))
+    for _ in range(squarings):
+        square = At @ At
+        s = norm(square)
+        ok = ok & (s > 0.0)  # nilpotent: radius 0
+        At = square / jnp.where(s > 0.0, s, 1.0)
+        log_a = 2.0 * log_a + jnp.log(jnp.where(s > 0.0, s, 1.0))
+    return jnp.where(ok, jnp.exp(log_a / 2.0**squarings), 0.0)
 
 
 class Margins(eqx.Module):
@@ -244,5 +267,5 @@ class Margins(eqx.Module):
         return {
             "stability_margin": jnp.max(logs),
             "spectral_radius_max": jnp.max(radii),
-            "unstable_fraction": jnp.mean(radii > 1.0),
+            "unstable_fraction": jnp.mean(radii > 1.0, dtype=radii.dtype),
         }

@@ -1,0 +1,239 @@
+"""The tuner that sees the instability edge: the loss as residuals, barriers whose gradient
+reaches failed members, the saturation count's straight-through gradient, the step control
+that keeps only better and stable points, and the baselines at their strongest."""
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jarc
+import tuning
+from jarc.studies import quarter_car
+from tuning._objective import risk_weights
+from tuning._refine import _one_step
+
+
+def _values(n=6, seed=0):
+    key = jax.random.key(seed)
+    a, b, c = jax.random.split(key, 3)
+    return {
+        "force_error_std": 50.0 + 100.0 * jax.random.uniform(a, (n,)),
+        "current_saturation_fraction": 0.03 * jax.random.uniform(b, (n,)),
+        "stability_margin": 7.0 + 4.0 * jax.random.uniform(c, (n,)),
+        "ok": jnp.arange(n) != 2,  # member 2 failed
+    }
+
+
+@pytest.mark.parametrize("risk", ["mean", "cvar:0.5", "cvar:0.75", "blend:0.3:0.5"])
+def test_the_residuals_square_to_the_loss(risk):
+    test = tuning.Certification(
+        scenario=None,
+        uncertainty=None,
+        members=3,
+        constraints=(tuning.Constraint("current_saturation_fraction", 0.005),),
+        barriers=(tuning.Barrier("stability_margin", 8.0, 0.2, 0.5),),
+        failure_penalty=5.0,
+    )
+    objective = tuning.Objective(
+        risk=risk,
+        constraints=(tuning.Constraint("current_saturation_fraction", 0.01),),
+        barriers=(tuning.Barrier("stability_margin", 8.0, 0.1, 0.5),),
+        certification=(test, test),
+    )
+    values, certified = _values(), (_values(3, 1), _values(3, 2))
+    loss = objective(values, certified)
+    r = objective.residuals(values, certified)
+    assert float(jnp.sum(r**2)) == pytest.approx(float(loss), rel=1e-12)
+    x = jax.random.normal(jax.random.key(3), (8,)) ** 2
+    assert float(risk_weights(x, risk) @ x) == pytest.approx(
+        float(tuning.risk_statistic(x, risk)), rel=1e-12
+    )
+
+
+def test_a_failed_members_barrier_gradient_points_away_from_failure():
+    objective = tuning.Objective(barriers=(tuning.Barrier("stability_margin", 8.0, 0.1, 0.5),))
+    values = _values()
+
+    def loss(margins):
+        return objective({**values, "stability_margin": margins})
+
+    grad = jax.grad(loss)(values["stability_margin"])
+    assert np.all(np.isfinite(grad))
+    assert float(grad[2]) > 0.0  # the failed member: a lower margin lowers the loss
+    # without the barrier its loss is the failure price alone, with no gradient at all
+    plain = tuning.Objective()
+    assert (
+        float(
+            jax.grad(lambda f: plain({**values, "force_error_std": f}))(values["force_error_std"])[
+                2
+            ]
+        )
+        == 0.0
+    )
+    # a non-finite margin adds nothing and no NaN
+    bad = values["stability_margin"].at[4].set(jnp.nan)
+    assert np.isfinite(float(loss(bad))) and np.all(np.isfinite(jax.grad(loss)(bad)))
+    with pytest.raises(ValueError, match=r"temperature must be finite and > 0"):
+        tuning.Barrier("stability_margin", 8.0, 1.0, 0.0)
+
+
+def test_the_saturation_count_keeps_its_value_and_gains_a_gradient():
+    scenario, paper = quarter_car.make_scenario("one_state", horizon=0.1)
+    gains = dataclasses.replace(paper, p1=jnp.asarray(1500.0), eps11=1e3, eps12=1e3)
+
+    def fractions(gains):
+        r = scenario.rollout(gains, jax.random.key(0))
+        return (
+            jarc.metrics.current_saturation_fraction(r),
+            jarc.metrics.current_saturation_fraction(r, temperature=None),
+        )
+
+    soft, hard = jax.jit(fractions)(gains)
+    assert 0.05 < float(hard) < 1.0
+    assert float(soft) == float(hard)  # the value is the count's, to the bit
+    grad = jax.jit(jax.grad(lambda g: fractions(g)[0]))(gains)
+    hard_grad = jax.jit(jax.grad(lambda g: fractions(g)[1]))(gains)
+    assert float(grad.eps11) != 0.0 and float(hard_grad.eps11) == 0.0
+
+
+def _fake(proposals, val, failures=None, worst=None, over=None):
+    """`propose` and `validate` of one step that return what the test says."""
+    K = len(val)
+    failures = np.zeros(K, int) if failures is None else np.asarray(failures)
+    worst = np.zeros(K) if worst is None else np.asarray(worst)
+    over = np.zeros(K, int) if over is None else np.asarray(over)
+
+    def propose(z, scale, step):
+        return np.asarray(proposals), np.ones(K), np.ones(K), np.ones(K, bool)
+
+    def validate(z):
+        return np.asarray(val), failures, worst, over
+
+    return propose, validate
+
+
+def _loop(K, current=1.0):
+    return {
+        "step": 0,
+        "start_val": [current] * K,
+        "current_val": [current] * K,
+        "current_failures": [0] * K,
+        "current_worst": [7.5] * K,
+        "current_over": [0] * K,
+        "best_step": [0] * K,
+        "accepted": [0] * K,
+        "since_best": [0] * K,
+        "active": [True] * K,
+        "history": [],
+        "stopped": None,
+    }
+
+
+def test_a_step_is_kept_only_when_it_is_better_and_stable():
+    z = np.zeros((4, 2))
+    arrays = {"z": z, "best_z": z, "scale": np.full(4, 0.2)}
+    proposals = np.ones((4, 2))
+    # start 0 better; 1 worse; 2 better but a validation member fails; 3 better but over the margin
+    propose, validate = _fake(
+        proposals,
+        [0.5, 1.5, 0.4, 0.3],
+        failures=[0, 0, 1, 0],
+        worst=[7.6, 7.6, 7.6, 9.0],
+        over=[0, 0, 0, 1],
+    )
+    method = tuning.TrustRegion(radius=0.2)
+    arrays, loop = _one_step(arrays, _loop(4), propose, validate, method, False, 3, ("m", 8.0))
+    assert loop["history"][0]["accepted"] == [True, False, False, False]
+    np.testing.assert_array_equal(arrays["z"][0], proposals[0])
+    np.testing.assert_array_equal(arrays["z"][1:], z[1:])
+    assert loop["current_val"] == [0.5, 1.0, 1.0, 1.0]
+    np.testing.assert_allclose(arrays["scale"], [0.3, 0.1, 0.1, 0.1])
+    # Levenberg-Marquardt: the damping falls on acceptance, rises on rejection
+    lm = tuning.LevenbergMarquardt(damping=1e-2)
+    arrays = {"z": z, "best_z": z, "scale": np.full(4, 1e-2)}
+    arrays, loop = _one_step(arrays, _loop(4), propose, validate, lm, True, 3, ("m", 8.0))
+    np.testing.assert_allclose(arrays["scale"], [1e-2 / 3, 4e-2, 4e-2, 4e-2])
+    with pytest.raises(ValueError, match=r"TrustRegion.radius must be a finite number > 0"):
+        tuning.TrustRegion(radius=0.0)
+    with pytest.raises(ValueError, match=r"increase and decrease must be > 1"):
+        tuning.LevenbergMarquardt(increase=1.0)
+
+
+@pytest.fixture(scope="module")
+def tiny_problem():
+    return tuning.quarter_car_problem(
+        "one-state", horizon=0.05, risk="mean", test_members=2, margin=True, stress_members=2
+    )
+
+
+@pytest.mark.parametrize(
+    "method",
+    [
+        tuning.LevenbergMarquardt(),
+        # the trust region's compile is the gradient's (tested by tune); ~2 min on 2 cores
+        pytest.param(tuning.TrustRegion(radius=0.3), marks=pytest.mark.slow),
+    ],
+    ids=["lm", "trust"],
+)
+def test_refine_keeps_better_and_stable_points_from_several_starts(tiny_problem, method):
+    starts = np.stack([tiny_problem.start, tiny_problem.start + np.array([0.4, 0.8, 0.8])])
+    result = tuning.refine(
+        tiny_problem, method=method, starts=starts, steps=3, members=2, validation_members=2
+    )
+    assert result.traces == 1 and len(result.starts) == 2 and len(result.times) == 3
+    for start in result.starts:
+        assert start["best_val_loss"] <= start["start_val_loss"]
+        assert start["validation_failures"] == 0
+    # the kept point's validation loss is the validation loss of its gains
+    val_loss = tuning.validation_loss(tiny_problem, key=0, validation_members=2)
+    assert val_loss(result.z) == pytest.approx(result.best_val_loss, rel=1e-9)
+    accepted = [r["val_loss"] for r in result.history if r["accepted"]]
+    assert accepted == sorted(accepted, reverse=True)  # every kept step lowered it
+
+
+def test_the_batched_validation_loss_is_the_scalar_one(tiny_problem):
+    one = tuning.validation_loss(tiny_problem, key=1, validation_members=2)
+    many = tuning.validation_loss(tiny_problem, key=1, validation_members=2, batch=2)
+    Z = np.stack([tiny_problem.start, tiny_problem.start + 0.3, tiny_problem.start - 0.2])
+    np.testing.assert_allclose(many(Z), [one(z) for z in Z], rtol=1e-10)
+
+
+def test_cma_restarts_widen_the_population_and_use_the_batch():
+    space = tuning.GainSpace.from_bounds({"a": (0.1, 10.0), "b": (0.1, 10.0), "c": (0.1, 10.0)})
+    target = np.log([2.0, 0.5, 3.0])
+
+    def rastrigin(Z):
+        Z = np.atleast_2d(Z) - target
+        return np.sum(Z**2 + 3.0 * (1.0 - np.cos(6.0 * np.pi * Z)), axis=1)
+
+    calls = []
+
+    def batched(Z):
+        calls.append(len(Z))
+        return rastrigin(Z)
+
+    z0 = np.log([5.0, 5.0, 5.0])
+    plain = tuning.cma_search(
+        lambda z: float(rastrigin(z)[0]), space, z0, budget_evaluations=3000, seed=3
+    )
+    strong = tuning.cma_search(
+        lambda z: float(rastrigin(z)[0]),
+        space,
+        z0,
+        budget_evaluations=3000,
+        seed=3,
+        val_losses=batched,
+        restarts=5,
+    )
+    # a deceptive landscape: the first run stops on pycma's tolerances in a local minimum,
+    # well inside the budget, and the restarts use the rest
+    assert plain.evaluations < 3000 and strong.evaluations == 3000
+    # pycma's first population in 3 dimensions is 4 + 3 ln 3 -> 7; a restart doubles it
+    assert max(calls) >= 14
+    assert all("seconds" in h for h in strong.history)
+    assert strong.best_loss <= plain.best_loss + 1e-12
+    assert math.isfinite(strong.best_loss)

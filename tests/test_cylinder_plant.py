@@ -404,7 +404,7 @@ def test_a_plant_brings_its_own_sensor_and_driver():
         key=jax.random.key(0),
         reference=reference,
         y0=y0,
-        substeps=4,
+        integrator=jarc.FixedStep(substeps=4),
         **kw,
     )
     default = run()

@@ -4,7 +4,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import jarc as net
+import jarc
+import jarc.signals as net
 
 
 def _run(network, send, key):
@@ -72,7 +73,7 @@ def test_network_state_is_a_module_with_exact_windows():
     `rate_window / sample_period` flags; only `RateCap` keeps a delivery window."""
     for network in (net.IdealNetwork(), net.CongestionDropout(), net.RateCap()):
         state = network.init()
-        assert isinstance(state, net.NetworkState) and isinstance(state, eqx.Module)
+        assert isinstance(state, jarc.extend.NetworkState) and isinstance(state, eqx.Module)
         assert state.sent.ring.shape == (1000,) and int(state.sent.count) == 0
     assert net.IdealNetwork().init().delivered is None
     assert net.RateCap(cap_window=0.1).init().delivered.ring.shape == (100,)

@@ -121,7 +121,7 @@ def test_the_discrete_adjoint_needs_fixed_steps_of_fused_rk4(integrator):
 @pytest.mark.parametrize("options", [dict(integrator="adaptive"), dict(adjoint="autodiff")])
 def test_a_string_is_not_an_option(options):
     name = next(iter(options))
-    with pytest.raises(TypeError, match=f"{name} must be a jarc.Abstract"):
+    with pytest.raises(TypeError, match=f"{name} must be a jarc.extend.Abstract"):
         _rollout(horizon=0.005, **options)
 
 
@@ -134,7 +134,7 @@ def _forward_mode(**options):
 
     def cost(g):
         r = _rollout(g, horizon=0.002, sensor=sensor, driver=driver, **options)
-        return jnp.mean(r.force_error**2)
+        return jnp.mean(jarc.force_error(r) ** 2)
 
     tangent = jax.tree_util.tree_map(jnp.zeros_like, GAINS)
     return jax.jit(lambda g, t: jax.jvp(cost, (g,), (t,))).lower(GAINS, tangent)
@@ -168,7 +168,7 @@ def test_the_defaults_are_ten_fused_rk4_substeps_with_the_discrete_adjoint():
     def run(options):
         def cost(g):
             r = _rollout(g, **options)
-            return jnp.mean(r.force_error**2), r.states
+            return jnp.mean(jarc.force_error(r) ** 2), r.states
 
         return jax.value_and_grad(cost, has_aux=True)(GAINS)
 

@@ -10,6 +10,7 @@ import pathlib
 import subprocess
 import sys
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -262,3 +263,19 @@ def test_margins_run_in_a_batch_split_over_two_cpu_devices(tmp_path):
         runs.append(json.loads(done.stdout.strip().splitlines()[-1]))
     for metric in runs[0]:
         np.testing.assert_allclose(runs[1][metric], runs[0][metric], rtol=1e-9)
+
+
+def test_a_failed_member_keeps_its_margins_and_loses_its_other_metrics():
+    """`Scenario.evaluate` NaNs a failed rollout's metrics but keeps the margins measured
+    before the failure: a tuning barrier on them gives the failed member its gradient."""
+    scenario, gains = quarter_car.make_scenario("one_state", horizon=0.3)
+    scenario = dataclasses.replace(
+        scenario,
+        plant=dataclasses.replace(scenario.plant, force_rate_disturbance=1e12),
+        margins=jarc.stability.Margins(every=20),
+    )
+    values = eqx.filter_jit(lambda s, g, k: s.evaluate(g, k))(scenario, gains, jax.random.key(0))
+    assert not bool(values["ok"])
+    assert np.isnan(float(values["force_error_std"]))
+    for metric in ("stability_margin", "spectral_radius_max", "unstable_fraction"):
+        assert np.isfinite(float(values[metric])), metric

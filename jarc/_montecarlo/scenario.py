@@ -240,7 +240,11 @@ class Scenario(eqx.Module):
     def evaluate(self, gains, key: Key) -> dict[str, Array]:
         """The metrics of one rollout plus `ok` and `failure_time` (s, inf when ok); a failed
         rollout's metrics are NaN (`jarc.metrics.unless_failed`, whatever `metrics` returns),
-        so none can pass for a result (a consumer such as a tuning loss selects by `ok`)."""
+        so none can pass for a result (a consumer such as a tuning loss selects by `ok`). The
+        stability margins (with `margins`) are the exception: measured at the operating points
+        the member passed before it failed, they are kept, since a tuning barrier on them is
+        what gives a failed member a gradient away from the edge (a NaN would give it none);
+        a member that failed at the instability edge reads as far from stable, not as good."""
         r = self.rollout(gains, key)
         out = dict(self.metric_fn(self, r))
         if self.margins is not None:
@@ -255,7 +259,7 @@ class Scenario(eqx.Module):
                     integrator=self.integrator,
                 )
             )
-        out = unless_failed(out, r, keep=())
+        out = unless_failed(out, r, keep=MARGIN_METRICS if self.margins is not None else ())
         out["ok"] = r.ok
         out["failure_time"] = r.failure_time
         return out

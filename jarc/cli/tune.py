@@ -275,6 +275,7 @@ def _add_search_flags(
     """The flags both systems share: the batch sizes, the risk, the smoothed estimator's
     pairs, the screen, the Adam rate, the baselines' budget, the seed, the output and the
     checkpoints; the defaults that differ are arguments."""
+    parser.set_defaults(default_starts=starts)
     parser.add_argument("--members", type=int, default=8, help="training members per step")
     parser.add_argument("--validation-members", type=int, default=16, help="validation members")
     parser.add_argument(
@@ -313,8 +314,9 @@ def _add_search_flags(
     parser.add_argument(
         "--starts",
         type=int,
-        default=starts,
-        help="the screen's best points refined at once (lm, trust)",
+        default=None,
+        help=f"the screen's best points refined at once (lm, trust; default {starts}, 1 with "
+        "--method adam or --screen 0)",
     )
     parser.add_argument(
         "--cma-restarts",
@@ -384,6 +386,8 @@ def _check_common(args, space, held_sets) -> list:
         args.method = "lm" if args.estimator == "pathwise" else "trust"
     if args.method not in METHODS:
         raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {args.method!r}")
+    if args.starts is None:
+        args.starts = 1 if args.method == "adam" or args.screen == 0 else args.default_starts
     positive_int(args.starts, "--starts", "points")
     if args.method == "adam" and args.starts != 1:
         raise ValueError("--starts: adam refines one start; use --method lm or trust for several")

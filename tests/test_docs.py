@@ -165,7 +165,7 @@ TOGETHER = (("guides/tuning.md", "guides/summary-json.md"),)
 #: Runs in the slow set (`pytest -m slow`): the tuning page's `compare_designs` compiles the
 #: gradient, the validation loss and three held-out sets even at a tiny size (428 s on the
 #: 2-core machine at load 10, against 36-176 s for each of the other pages).
-SLOW = {("guides/tuning.md", "guides/summary-json.md")}
+SLOW = {("guides/tuning.md", "guides/summary-json.md"), ("concepts/estimators.md",)}
 
 
 def python_blocks(page: pathlib.Path) -> list[str]:

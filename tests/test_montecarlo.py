@@ -254,6 +254,7 @@ print(json.dumps({"devices": r.devices, "std": r.metrics["force_error_std"].toli
 """
 
 
+@pytest.mark.slow  # ~50 s on 2 cores
 def test_the_same_members_on_one_and_two_devices():
     out = {}
     for devices in (1, 2):
@@ -285,6 +286,7 @@ jarc.montecarlo(scenario, quarter_car.default_uncertainty(), gains, n=200, key=5
 """
 
 
+@pytest.mark.slow  # ~65 s on 2 cores
 def test_kill_9_mid_run_loses_at_most_the_chunk_in_flight(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-c", _KILLED, str(out)])
@@ -320,6 +322,7 @@ def _cli(*args, timeout=600):
     return [sys.executable, "-m", "jarc", "montecarlo", *args]
 
 
+@pytest.mark.slow  # ~35 s on 2 cores
 def test_two_processes_on_jax_distributed_merge_to_the_single_process_run(tmp_path):
     """`jax.distributed` on localhost: process p of 2 takes the chunks c with c % 2 = p and
     process 0 merges them; the merged samples equal one process's run bit for bit."""

@@ -40,6 +40,7 @@ result = [float(loss)] + [float(x) for x in jax.tree_util.tree_leaves(grad)[1:]]
 """
 
 
+@pytest.mark.slow  # ~40 s on 2 cores
 @linux_only
 def test_one_core_runs_on_one_core_and_computes_the_same_bits(tmp_path):
     available = sorted(os.sched_getaffinity(0))

@@ -77,6 +77,7 @@ def test_an_interrupted_run_resumes_bit_identically(problem, uninterrupted, tmp_
     _assert_same_run(again, uninterrupted)
 
 
+@pytest.mark.slow  # ~60 s on 2 cores
 def test_a_corrupt_checkpoint_falls_back_to_the_previous_one(problem, uninterrupted, tmp_path):
     _tune(problem, checkpoint_dir=tmp_path, checkpoint_every=1)
     manifests = sorted(p.name for p in tmp_path.glob("step-*.json"))

@@ -142,6 +142,7 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
         assert float(tuning.get_gain(loaded, name)) == summary["tuned"]["gains"][name]
 
 
+@pytest.mark.slow  # ~60 s on 2 cores
 def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path):
     # the network given with its sample period is still RateCap(250): the main set has the
     # drops, no separate RateCap(250) set is run
@@ -255,6 +256,7 @@ def test_jarc_tune_cylinder_bad_input_is_exit_2_before_any_work(tmp_path, capsys
     assert not out.exists()  # nothing ran: no checkpoint, no file, not even --out
 
 
+@pytest.mark.slow  # ~110 s on 2 cores
 def test_jarc_tune_cylinder_pareto_writes_the_front(tmp_path):
     out = tmp_path / "front"
     args = [

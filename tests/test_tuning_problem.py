@@ -162,6 +162,7 @@ def test_estimator_options_are_checked_when_made(setup):
         tuning.tune(problem, checkpoints="somewhere")
 
 
+@pytest.mark.slow  # ~45 s on 2 cores
 def test_tune_compiles_its_step_once_on_two_devices(tmp_path):
     """Over two CPU devices the step's outputs carry the batch split's layout; the loop keeps
     its state on the host, so step 2 reuses step 1's program."""

@@ -237,3 +237,26 @@ def test_cma_restarts_widen_the_population_and_use_the_batch():
     assert all("seconds" in h for h in strong.history)
     assert strong.best_loss <= plain.best_loss + 1e-12
     assert math.isfinite(strong.best_loss)
+
+
+@pytest.mark.parametrize("risk", ["mean", "cvar:0.75", "blend:0.3:0.5"])
+def test_the_residuals_jacobian_is_finite_where_the_tail_weights_are_zero(risk):
+    """Forward mode through the residuals: the members outside a CVaR's tail (weight 0) and
+    barriers far below their limits give zero rows, not NaN (a Levenberg-Marquardt step
+    takes this Jacobian)."""
+    objective = tuning.Objective(
+        risk=risk, barriers=(tuning.Barrier("stability_margin", 8.0, 0.1, 0.05),)
+    )
+    base = _values(8)
+
+    def residuals(x):
+        return objective.residuals({**base, "force_error_std": x})
+
+    J = jax.jacfwd(residuals)(base["force_error_std"])
+    assert np.all(np.isfinite(np.asarray(J)))
+    # the members' rows: d r_i / d x_i = sqrt(w_i) / (2 sqrt(l_i)) / 100 where w_i > 0
+    weights = risk_weights(objective.member_losses(base), risk)
+    kept = np.asarray(weights) > 0
+    diagonal = np.diag(np.asarray(J)[:8])
+    assert np.all(diagonal[kept & np.asarray(base["ok"])] > 0.0)
+    assert np.all(diagonal[~kept] == 0.0)

@@ -180,6 +180,15 @@ class Barrier(eqx.Module):
         return jnp.where(finite, term, 0.0)
 
 
+def _safe_sqrt(x):
+    """$\\sqrt{\\max(x, 0)}$ whose forward-mode derivative is finite everywhere: 0 where
+    $x \\le 0$ (the double where). A CVaR's members outside the tail have weight 0, and
+    $\\sqrt{w \\ell}$ at $w = 0$ has the tangent $0 / 0$: it made every Levenberg-Marquardt
+    Jacobian of a CVaR loss NaN."""
+    positive = x > 0.0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
+
+
 def _failed_fraction(values):
     """The fraction of the members that failed, in the float dtype of the run (the mean of a
     boolean array is float32 in JAX even under x64)."""
@@ -260,7 +269,7 @@ class Certification(eqx.Module):
         parts = [c.residual(values)[None] for c in self.constraints]
         n = values["ok"].shape[0]
         for barrier in self.barriers:
-            parts.append(jnp.sqrt(barrier.member_terms(values) / n))
+            parts.append(_safe_sqrt(barrier.member_terms(values) / n))
         if self.failure_penalty:
             parts.append(jnp.sqrt(self.failure_penalty * _failed_fraction(values))[None])
         return jnp.concatenate(parts) if parts else jnp.zeros(0)
@@ -421,7 +430,7 @@ class Objective(eqx.Module):
         weights are held at the current point (the CVaR is piecewise linear in the members)."""
         losses = self.member_losses(values)
         weights = jax.lax.stop_gradient(risk_weights(losses, self.risk))
-        parts = [jnp.sqrt(weights * jnp.maximum(losses, 0.0))]
+        parts = [jnp.sqrt(weights) * _safe_sqrt(losses)]
         for constraint in self.constraints:
             parts.append(constraint.residual(values)[None])
         for test, test_values in self._paired(certification_values):

@@ -187,7 +187,7 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
     assert re.search(r"force_error_std mean \(N\) +[\d.]+ +[\d.]+", done.stdout)
     for name in ("gains.json", "history.jsonl", "summary.json", "samples.npz"):
         assert (out / name).is_file(), name
-    for name in ("loss.png", "heldout_ecdf.png", "before_after.png"):
+    for name in ("loss.png", "anytime.png", "heldout_ecdf.png", "before_after.png"):
         assert (out / name).stat().st_size > 10_000, name
     assert sorted(p.name for p in (out / "checkpoints").glob("*.json")) == ["step-000002.json"]
     summary = json.loads((out / "summary.json").read_text())

@@ -610,7 +610,8 @@ def _check_heldout(args, heldout, gains) -> None:
 def run_quarter_car(args) -> dict:
     """Tune seed 1's controller gains (`tuning.compare_designs` on `tuning.quarter_car_problem`
     and `tuning.quarter_car_heldout_sets`): a table, gains.json, history.jsonl, summary.json,
-    samples.npz, loss.png, before_after.png, heldout_ecdf.png and checkpoints/ in `--out`.
+    samples.npz, loss.png, anytime.png, before_after.png, heldout_ecdf.png and checkpoints/ in
+    `--out`.
 
     Under `--coordinator` (`jax.distributed`) every process runs the same command: each tuning
     batch is split over all the processes' devices, the baselines' budget is in evaluations,
@@ -687,7 +688,7 @@ def _run_quarter_car(args, problem, heldout, baselines, names, out) -> dict:
     tuning.save_comparison(out, comparison, metric="force_error_std", unit="N", extra=extra)
     _before_after(out, args, comparison)
     print(
-        f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png, "
+        f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png, anytime.png, "
         f"before_after.png and heldout_ecdf.png to {out}"
     )
     return payload
@@ -1019,8 +1020,8 @@ def _run_cylinder(args, space, baselines, problem, heldout, relaxation, out) -> 
     print("wall time: " + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in comparison.timing.items()))
     tuning.save_comparison(out, comparison, metric="l2sq_mm2_s", unit="mm^2 s", extra=extra)
     print(
-        f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png and "
-        f"heldout_ecdf.png to {out}"
+        f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png, anytime.png "
+        f"and heldout_ecdf.png to {out}"
     )
     return payload
 

@@ -20,9 +20,15 @@ matplotlib.use("Agg")
 start_compilation_cache(None)
 
 
-# The two quick seed reproductions are the longest tests (70-100 s each on 2 cores). Collected
-# last (alphabetically), one of them could end alone on one worker of `-n 2`: they start first.
-_LONGEST = ("test_quarter_car_study.py", "test_cylinder_claims.py")
+# The longest tests (the two quick seed reproductions, the tuner's command line and its
+# refinement: 50-190 s each on 2 cores) start first, so that none of them, collected late
+# (alphabetically), ends alone on one worker of `-n 2`.
+_LONGEST = (
+    "test_quarter_car_study.py",
+    "test_cylinder_claims.py",
+    "test_tuning_cli.py",
+    "test_tuning_stability.py",
+)
 
 
 def pytest_collection_modifyitems(items):

@@ -87,7 +87,14 @@ def test_the_documented_examples_exist_and_the_readme_names_every_script():
         assert f"`{name}`" in readme, name
 
 
-@pytest.mark.parametrize("name", SCRIPTS)
+#: Examples whose run is long (~60 s on 2 cores): `pytest -m slow`.
+SLOW_EXAMPLES = {"pareto_two_thresholds.py"}
+
+
+@pytest.mark.parametrize(
+    "name",
+    [pytest.param(n, marks=[pytest.mark.slow] if n in SLOW_EXAMPLES else []) for n in SCRIPTS],
+)
 def test_example_runs(name):
     env = dict(os.environ, MPLBACKEND="Agg")
     # the examples import this checkout's jarc, whatever is installed

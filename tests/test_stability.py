@@ -234,35 +234,42 @@ def test_the_spectral_radius_is_numpys_eigenvalues(name):
 
 def test_margins_run_in_a_batch_split_over_two_cpu_devices(tmp_path):
     """The margins inside `jarc.batch_map` over two CPU devices (the CLI's default layout on
-    two cores) complete, and equal the one-device numbers."""
+    two cores) complete, and equal this one-device process's numbers."""
     script = tmp_path / "two.py"
     script.write_text(
         "import sys, json, dataclasses, jax\n"
         "import jarc\n"
-        "jarc.use_cpu_devices(int(sys.argv[1]))\n"
+        "jarc.use_cpu_devices(2)\n"
         "jax.config.update('jax_enable_x64', True)\n"
         "from jarc.studies import quarter_car\n"
         "sc, gains = quarter_car.make_scenario('one_state', horizon=0.05)\n"
         "sc = dataclasses.replace(sc, margins=jarc.stability.Margins(every=25))\n"
         "r = jarc.montecarlo(sc, quarter_car.default_uncertainty(), gains, n=4,\n"
         "                    key=jax.random.key(0), progress=False, block=2)\n"
+        "assert r.devices == 2, r.devices\n"
         "print(json.dumps({k: [float(x) for x in r.metrics[k]]\n"
         "                  for k in ('stability_margin', 'spectral_radius_max')}))\n"
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    runs = []
-    for devices in ("1", "2"):
-        done = subprocess.run(
-            [sys.executable, str(script), devices],
-            capture_output=True,
-            text=True,
-            env=env,
-            timeout=300,
-        )
-        assert done.returncode == 0, done.stderr[-2000:]
-        runs.append(json.loads(done.stdout.strip().splitlines()[-1]))
-    for metric in runs[0]:
-        np.testing.assert_allclose(runs[1][metric], runs[0][metric], rtol=1e-9)
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    two = json.loads(done.stdout.strip().splitlines()[-1])
+    scenario, gains = quarter_car.make_scenario("one_state", horizon=0.05)
+    scenario = dataclasses.replace(scenario, margins=jarc.stability.Margins(every=25))
+    one = jarc.montecarlo(
+        scenario,
+        quarter_car.default_uncertainty(),
+        gains,
+        n=4,
+        key=jax.random.key(0),
+        progress=False,
+        block=2,
+        devices=jax.devices()[:1],
+    )
+    for metric, values in two.items():
+        np.testing.assert_allclose(values, np.asarray(one.metrics[metric]), rtol=1e-9)
 
 
 def test_a_failed_member_keeps_its_margins_and_loses_its_other_metrics():

@@ -43,6 +43,7 @@ TINY = [
 METRICS = ("l1_mm_s", "l2sq_mm2_s", "max_mm", "transmissions_per_s", "drop_fraction")
 
 
+@pytest.mark.slow  # ~120 s on 2 cores
 def test_jarc_tune_cylinder_writes_its_files(tmp_path):
     out = tmp_path / "tune"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}

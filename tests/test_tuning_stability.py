@@ -165,9 +165,9 @@ def test_a_step_is_kept_only_when_it_is_better_and_stable():
 
 @pytest.fixture(scope="module")
 def tiny_problem():
-    return tuning.quarter_car_problem(
-        "one-state", horizon=0.05, risk="mean", test_members=2, margin=True, stress_members=2
-    )
+    # the CVaR (weights 0 outside the tail: the Jacobian's 0/0 the default run once hit); the
+    # margin's acceptance is `test_a_step_is_kept_only_when_it_is_better_and_stable`'s
+    return tuning.quarter_car_problem("one-state", horizon=0.05, risk="cvar:0.5", test_members=2)
 
 
 @pytest.mark.parametrize(

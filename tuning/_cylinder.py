@@ -319,14 +319,7 @@ def cylinder_objective(
 
 
 #: The cylinder's held-out metrics, each reported as `<metric>_<stat>`.
-CYLINDER_HELDOUT_METRICS = (
-    "l1_mm_s",
-    "l2sq_mm2_s",
-    "max_mm",
-    "transmissions_per_s",
-    "drop_fraction",
-    "command_saturation_fraction",
-)
+CYLINDER_HELDOUT_METRICS = tuple(jarc.metrics.CYLINDER_METRICS)  # every scenario metric
 #: The reference the training never saw (the `unseen` held-out set): a sinusoid of 0.4 Hz at
 #: amplitude 0.7 (0.21 m of travel, peak 0.26 m/s, inside the valve's 0.3 m/s). The training
 #: family's sinusoids run at 0.25 Hz x speed 0.6-1.0, i.e. 0.15-0.25 Hz.

@@ -201,24 +201,9 @@ def tune(
     train_key, validation_key = jax.random.split(key)
     loss = make_loss(problem)
     validation_indices = _member_indices(validation_members)
-    report = None
-    if isinstance(estimator, Auto):
-        report = check_estimators(
-            loss,
-            problem.start,
-            validation_key,
-            validation_indices,
-            windows=estimator.windows,
-            points=estimator.points,
-            tolerance=estimator.tolerance,
-            pairs=pairs,
-            sigma=sigma,
-            smoothing_key=jax.random.fold_in(validation_key, 1),
-            names=space.names,
-        )
-        choice = choose(report)
-    else:
-        choice = estimator.choice(space.names)
+    choice, report = _estimator_choice(
+        estimator, loss, problem.start, validation_key, validation_indices, space.names
+    )
     fingerprint = problem_fingerprint(
         problem,
         key=key,
@@ -437,3 +422,25 @@ def validation_loss(
         return np.concatenate(out)
 
     return val_losses
+
+
+def _estimator_choice(estimator, loss, start, validation_key, validation_indices, names):
+    """The per-gain estimator choice of `estimator` and `check_estimators`' report (None unless
+    `Auto`, which checks at `start` on the validation members), shared by `tune` and
+    `tuning.refine`."""
+    if not isinstance(estimator, Auto):
+        return estimator.choice(names), None
+    report = check_estimators(
+        loss,
+        start,
+        validation_key,
+        validation_indices,
+        windows=estimator.windows,
+        points=estimator.points,
+        tolerance=estimator.tolerance,
+        pairs=getattr(estimator, "pairs", 8),
+        sigma=getattr(estimator, "sigma", 0.05),
+        smoothing_key=jax.random.fold_in(validation_key, 1),
+        names=names,
+    )
+    return choose(report), report

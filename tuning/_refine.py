@@ -26,14 +26,11 @@ from ._checkpoint import (
     share_checkpoint,
 )
 from ._estimators import _member_indices, make_loss
-from ._loop import _SMOOTHING_STREAM, Checkpoints, TuneResult
+from ._loop import _SMOOTHING_STREAM, Checkpoints, TuneResult, _estimator_choice
 from ._smoothing import (
     AbstractEstimator,
-    Auto,
     Pathwise,
     _smoothed,
-    check_estimators,
-    choose,
     hybrid,
 )
 
@@ -218,25 +215,10 @@ def refine(
     objective = problem.objective
     validation_indices = _member_indices(validation_members)
     train_members = _member_indices(members)
-    report = None
     pairs, sigma = getattr(estimator, "pairs", 8), getattr(estimator, "sigma", 0.05)
-    if isinstance(estimator, Auto):
-        report = check_estimators(
-            loss,
-            jnp.asarray(starts[0]),
-            validation_key,
-            validation_indices,
-            windows=estimator.windows,
-            points=estimator.points,
-            tolerance=estimator.tolerance,
-            pairs=pairs,
-            sigma=sigma,
-            smoothing_key=jax.random.fold_in(validation_key, 1),
-            names=space.names,
-        )
-        choice = choose(report)
-    else:
-        choice = estimator.choice(space.names)
+    choice, report = _estimator_choice(
+        estimator, loss, jnp.asarray(starts[0]), validation_key, validation_indices, space.names
+    )
     smoothing_key = jax.random.fold_in(train_key, _SMOOTHING_STREAM)
     traces = [0]
 

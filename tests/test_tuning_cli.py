@@ -260,6 +260,7 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
         (["--test-members", "0"], r"--test-members must be an integer >= 1"),
         (["--baseline-evaluations", "0"], r"--baseline-evaluations must be an integer >= 1"),
         (["--screen", "-1"], r"--screen must be an integer >= 0, got -1 candidates"),
+        (["--fixed-members"], r"--fixed-members: adam draws its members anew; use --method lm"),
         (
             ["--num-processes", "2", "--heldout", "2"],
             r"--heldout 2 members cannot give each of --num-processes 2 processes a chunk of at "

@@ -14,7 +14,7 @@ import jarc
 import tuning
 from jarc.studies import quarter_car
 from tuning._objective import risk_weights
-from tuning._refine import _one_step
+from tuning._refine import _held, _levenberg_step, _one_step, _step_key
 
 
 def _values(n=6, seed=0):
@@ -260,3 +260,42 @@ def test_the_residuals_jacobian_is_finite_where_the_tail_weights_are_zero(risk):
     diagonal = np.diag(np.asarray(J)[:8])
     assert np.all(diagonal[kept & np.asarray(base["ok"])] > 0.0)
     assert np.all(diagonal[~kept] == 0.0)
+
+
+def test_levenberg_marquardt_holds_a_coordinate_pressed_against_its_bound():
+    # a linear least-squares problem whose unconstrained optimum lies above the box in
+    # coordinate 0: at that bound the step must leave coordinate 0 and solve for the others
+    # with it fixed (the reduced least-squares problem, by numpy's lstsq), not the full
+    # Gauss-Newton step clipped afterwards
+    rng = np.random.default_rng(0)
+    J = rng.normal(size=(12, 3))
+    optimum = np.array([2.0, -0.5, 0.3])
+    b = J @ optimum
+    lower, upper = np.full(3, -1.0), np.full(3, 1.0)
+    z = np.array([1.0, 0.2, -0.4])  # coordinate 0 at its upper bound
+    r = J @ z - b
+    method = tuning.LevenbergMarquardt(floor=1e-12, max_step=10.0)
+    step = np.asarray(_levenberg_step(J, r, z, 1e-12, lower, upper, method))
+    assert step[0] == 0.0
+    reduced, *_ = np.linalg.lstsq(J[:, 1:], b - J[:, 0] * z[0], rcond=None)
+    np.testing.assert_allclose(z[1:] + step[1:], reduced, rtol=1e-6)
+    # the clipped full step lands elsewhere: the test can tell the two apart
+    full = np.clip(z + np.linalg.lstsq(J, -r, rcond=None)[0], lower, upper)
+    assert np.max(np.abs(full[1:] - reduced)) > 1e-2
+    # inside the box (no bound active) the step is the Gauss-Newton step itself
+    inside = np.array([0.5, 0.2, -0.4])
+    step = np.asarray(_levenberg_step(J, J @ inside - b, inside, 1e-12, lower, upper, method))
+    np.testing.assert_allclose(inside + step, optimum, rtol=1e-6)
+    # a bound whose descent direction points inward holds nothing
+    held = np.asarray(_held(np.array([1.0, -1.0]), np.array([1.0, -1.0]), -1.0, 1.0))
+    assert not held.any()
+    held = np.asarray(_held(np.array([1.0, -1.0]), np.array([-1.0, 1.0]), -1.0, 1.0))
+    assert held.all()
+
+
+def test_fixed_members_reuse_the_first_steps_key():
+    key = jax.random.key(3)
+    data = lambda k: jax.random.key_data(k).tolist()
+    assert data(_step_key(key, 5, False)) == data(_step_key(key, 1, False))
+    assert data(_step_key(key, 5, True)) != data(_step_key(key, 4, True))
+    assert data(_step_key(key, 1, True)) == data(_step_key(key, 1, False))

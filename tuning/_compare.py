@@ -366,6 +366,7 @@ def compare_designs(
     learning_rate: float = 0.2,
     estimator: AbstractEstimator = Pathwise(),
     patience: int = 10,
+    resample: bool = True,
     method=None,
     starts: int = 1,
     screen: int = 32,
@@ -387,7 +388,8 @@ def compare_designs(
        `learning_rate`, `estimator`, `patience`, `checkpoints`; key: `experiment_keys(seed)[0]`;
        Adam), or with `method` (a `tuning.TrustRegion` or `tuning.LevenbergMarquardt`)
        `refine` from the screen's best `starts` points at once (step control on the
-       validation loss and the stability margins).
+       validation loss and the stability margins; `resample=False`: the same training
+       members at every step).
     3. **The baselines** on the same validation loss (`validation_loss`): `"random"`
        (`random_search`, key `seed + 1`), `"cma"` (`cma_search`, seed `seed + 1`), `"grid"`
        (`grid_search`, 2 gains), each for the tuner's wall time, screen and compilation
@@ -484,6 +486,7 @@ def compare_designs(
             key=tuning_key,
             estimator=estimator,
             patience=patience,
+            resample=resample,
             checkpoints=checkpoints,
             callback=callback,
         )
@@ -622,6 +625,7 @@ def compare_designs(
         "cma_restarts": cma_restarts,
         "method": "adam" if method is None else type(method).__name__,
         "starts": 1 if method is None else len(result.starts),
+        "resample": resample,
     }
     return Comparison(
         problem=problem,

@@ -41,7 +41,9 @@ class TrustRegion:
     in the space's coordinates: a relative change of about $r$ for gains in log coordinates),
     $g$ the estimator's gradient on the step's training members; accepted as the module
     docstring says, $r \\leftarrow$ `grow` $r$ (at most `max_radius`) on acceptance, `shrink`
-    $r$ on rejection. A start stops when $r$ < `min_radius`.
+    $r$ on rejection. A start stops when $r$ < `min_radius`. The components of $g$ that
+    would push a coordinate at a bound out of the box are dropped before the step is scaled
+    (the projected gradient's direction).
 
     **Fields:** `radius` (the first $r$, > 0), `grow` (>= 1), `shrink` (in (0, 1)),
     `min_radius`, `max_radius` (> 0), `margin_metric` (the validation members' metric that
@@ -76,7 +78,10 @@ class LevenbergMarquardt:
     trust region: accepted as the module docstring says, $\\lambda \\leftarrow \\lambda$ /
     `decrease` on acceptance, `increase` $\\lambda$ on rejection; a start stops when
     $\\lambda$ > `max_damping`. Scale-invariant in the gains; for few of them it converges in
-    tens of steps where a first-order method needs hundreds.
+    tens of steps where a first-order method needs hundreds. A coordinate at a bound of the
+    box whose descent direction $-J^Tr$ points out of it is held (an active set: its row and
+    column leave the solve), so the others take the step the model gives them instead of one
+    bent by the clip.
 
     **Fields:** `damping` (the first $\\lambda$, > 0), `increase` (> 1), `decrease` (> 1),
     `floor` ($\\mu$, > 0, relative to the largest diagonal entry: a direction the residuals do
@@ -111,6 +116,33 @@ def _check_step_control(control, positive) -> None:
             )
 
 
+def _held(z, grad, lower, upper):
+    """The coordinates at a bound of the box whose descent direction (`-grad`) leaves it: they
+    stay where they are and the step is taken in the others (an active set), so a bound the
+    optimum presses against does not bend the free coordinates' step."""
+    return ((z <= lower) & (grad > 0)) | ((z >= upper) & (grad < 0))
+
+
+def _levenberg_step(J, r, z, damping, lower, upper, method):
+    """The Levenberg-Marquardt step of `LevenbergMarquardt`'s docstring at `z` from the
+    residuals `r` and their Jacobian `J`, the held coordinates (`_held`) out of the solve and
+    the step's length capped at `method.max_step`."""
+    free = ~_held(z, J.T @ r, lower, upper)
+    A = J.T @ J * (free[:, None] & free[None, :])
+    diag = jnp.diag(A)
+    floor = method.floor * jnp.maximum(jnp.max(diag), 1e-300)
+    damped = A + damping * jnp.diag(diag + floor) + jnp.diag(jnp.where(free, 0.0, 1.0))
+    delta = -jnp.linalg.solve(damped, jnp.where(free, J.T @ r, 0.0))
+    length = jnp.linalg.norm(delta)
+    return delta * jnp.minimum(1.0, method.max_step / jnp.maximum(length, 1e-300))
+
+
+def _step_key(train_key, step, resample: bool):
+    """The key of step `step`'s training members: its own, or with `resample=False` step 1's
+    at every step."""
+    return jax.random.fold_in(train_key, step if resample else 1)
+
+
 def _margin_check(control, objective):
     """`(metric, limit)` of the margin every kept point must respect, or None."""
     if control.margin_metric is not None:
@@ -133,13 +165,15 @@ def refine(
     key=0,
     estimator: AbstractEstimator = Pathwise(),
     patience: int = 10,
+    resample: bool = True,
     checkpoints: Checkpoints | None = None,
     callback: Callable[[dict], None] | None = None,
 ) -> TuneResult:
     """Tune `problem` from one or several starts at once with step control by results.
 
     Step $t$ (1, 2, ...) draws its training members from `fold_in(train_key, t)` as `tune`
-    does (common random numbers across the starts), proposes one point per start
+    does (common random numbers across the starts; with `resample=False` from
+    `fold_in(train_key, 1)` at every step), proposes one point per start
     (`TrustRegion`: the estimator's gradient; `LevenbergMarquardt`: the residuals' forward-mode
     Jacobian) and scores all proposals on the fixed validation members in one batch. A
     proposal is accepted when it lowers its start's validation loss, no validation member of
@@ -152,7 +186,11 @@ def refine(
     **Arguments:** `problem` (a `tuning.Problem`); `method`; `starts` (shape `(K, size)` in the
     space's coordinates, inside the box; default the problem's start alone); `steps`,
     `members`, `validation_members`, `key`, `estimator` (`TrustRegion` only; `Auto` checks
-    the estimators at the first start), `patience`, `checkpoints`, `callback` as in `tune`.
+    the estimators at the first start), `patience`, `checkpoints`, `callback` as in `tune`;
+    `resample` (default True): draw each step's training members anew; False keeps step 1's
+    members for every step (common random numbers across the steps too: every step fits the
+    same sample-average loss, the setting Gauss-Newton's model is exact for, while acceptance
+    still judges on the validation members).
 
     **Returns:** a `TuneResult` of the best start: its `history` records (per step) `loss`
     (the training loss at its point), `grad_norm`, `val_loss` (of its proposal),
@@ -230,19 +268,15 @@ def refine(
         _, values = jarc.batch_map(member, gains, train_members)
         return objective.residuals(values, objective.certification_values(gains, step_key))
 
+    low, high = jnp.asarray(lower), jnp.asarray(upper)
+
     def propose_one(z, scale, step_key, step):
         if levenberg:
             r = residuals(z, step_key)
             J = jax.jacfwd(residuals)(z, step_key)
             value = jnp.sum(r**2)
             grad = 2.0 * J.T @ r
-            A = J.T @ J
-            diag = jnp.diag(A)
-            floor = method.floor * jnp.maximum(jnp.max(diag), 1e-300)
-            damped = A + scale * jnp.diag(diag + floor)
-            delta = -jnp.linalg.solve(damped, J.T @ r)
-            length = jnp.linalg.norm(delta)
-            delta = delta * jnp.minimum(1.0, method.max_step / jnp.maximum(length, 1e-300))
+            delta = _levenberg_step(J, r, z, scale, low, high, method)
         else:
             scalar = lambda z, k: loss(z, k, train_members)[0]
             if "smoothed" not in choice:
@@ -256,7 +290,8 @@ def refine(
                 if "pathwise" in choice:
                     grad = hybrid(choice, jax.grad(scalar)(z, step_key), smooth)
             norm = jnp.linalg.norm(grad)
-            delta = -scale * grad / jnp.maximum(norm, 1e-300)
+            direction = jnp.where(_held(z, grad, low, high), 0.0, grad)
+            delta = -scale * direction / jnp.maximum(jnp.linalg.norm(direction), 1e-300)
         finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(grad)) & jnp.all(jnp.isfinite(delta))
         proposal = space.project(z + jnp.where(finite, delta, 0.0))
         return proposal, value, jnp.linalg.norm(grad), finite
@@ -264,7 +299,7 @@ def refine(
     @jax.jit
     def propose(z, scale, step):
         traces[0] += 1
-        step_key = jax.random.fold_in(train_key, step)
+        step_key = _step_key(train_key, step, resample)
         return jax.vmap(propose_one, in_axes=(0, 0, None, None))(z, scale, step_key, step)
 
     @jax.jit
@@ -294,6 +329,8 @@ def refine(
         patience=patience,
         max_skipped=0,
     )
+    if not resample:
+        fingerprint = {**fingerprint, "resample": False}
     fingerprint = {
         **fingerprint,
         "estimator": list(choice),

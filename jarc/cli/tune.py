@@ -319,6 +319,12 @@ def _add_search_flags(
         "--method adam or --screen 0)",
     )
     parser.add_argument(
+        "--fixed-members",
+        action="store_true",
+        help="lm, trust: the same training members at every step (common random numbers "
+        "across the steps; default: drawn anew each step)",
+    )
+    parser.add_argument(
         "--cma-restarts",
         type=int,
         default=9,
@@ -391,6 +397,8 @@ def _check_common(args, space, held_sets) -> list:
     positive_int(args.starts, "--starts", "points")
     if args.method == "adam" and args.starts != 1:
         raise ValueError("--starts: adam refines one start; use --method lm or trust for several")
+    if args.method == "adam" and args.fixed_members:
+        raise ValueError("--fixed-members: adam draws its members anew; use --method lm or trust")
     if args.method == "lm" and args.estimator != "pathwise":
         raise ValueError(
             f"--method lm takes the residuals' forward-mode Jacobian (the pathwise derivative); "
@@ -540,6 +548,7 @@ def _compare(args, problem, heldout, baselines, out, lead: bool):
             estimator=_estimator(args.estimator, args.pairs),
             patience=getattr(args, "patience", None) or 10,
             method=method,
+            resample=not args.fixed_members,
             starts=args.starts,
             screen=args.screen,
             baselines=baselines,

@@ -111,9 +111,7 @@ def main():
     for name in names:
         ratios = [results[s]["searches"][name]["time_to_target_over_cma"] for s in seeds]
         reached = [r for r in ratios if r is not None]
-        gaps = [
-            results[s]["searches"][name]["at_equal_time"] / results[s]["target"] for s in seeds
-        ]
+        gaps = [results[s]["searches"][name]["at_equal_time"] / results[s]["target"] for s in seeds]
         medians[name] = {
             "reached_target": f"{len(reached)} of {len(seeds)}",
             "median_time_over_cma": float(np.median(reached)) if reached else None,

@@ -289,7 +289,6 @@ def refine(
                 grad = smooth
                 if "pathwise" in choice:
                     grad = hybrid(choice, jax.grad(scalar)(z, step_key), smooth)
-            norm = jnp.linalg.norm(grad)
             direction = jnp.where(_held(z, grad, low, high), 0.0, grad)
             delta = -scale * direction / jnp.maximum(jnp.linalg.norm(direction), 1e-300)
         finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(grad)) & jnp.all(jnp.isfinite(delta))

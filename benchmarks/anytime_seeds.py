@@ -7,7 +7,7 @@ stability margin's barrier and the stress members in training, as `jarc tune qua
 
 Usage: `.venv/bin/python benchmarks/anytime_seeds.py [--controller one-state|two-state]
 [--seeds 0,1,2,3,4] [--steps 40] [--starts 4] [--members 8] [--fixed-members]
-[--out anytime_seeds.json]` (one seed of the one-state default about 10 minutes on 2 cores).
+[--baselines random,cma] [--out anytime_seeds.json]` (`cma` must be among the baselines) (one seed of the one-state default about 10 minutes on 2 cores).
 
 Per seed, `tuning.compare_designs(problem, [], ...)` runs the three searches on the same
 validation members (its own per seed), the baselines for the tuner's wall time. From each
@@ -73,6 +73,7 @@ def main():
     parser.add_argument("--starts", type=int, default=4)
     parser.add_argument("--members", type=int, default=8)
     parser.add_argument("--fixed-members", action="store_true")
+    parser.add_argument("--baselines", default="random,cma")
     parser.add_argument("--out", default="anytime_seeds.json")
     parser.add_argument("--figure", default="anytime_seeds.png")
     args = parser.parse_args()
@@ -90,7 +91,7 @@ def main():
             method=tuning.LevenbergMarquardt(),
             starts=args.starts,
             resample=not args.fixed_members,
-            baselines=("random", "cma"),
+            baselines=tuple(args.baselines.split(",")),
             baseline_batch=16,
             cma_restarts=9,
         )

@@ -164,7 +164,13 @@ TINY = [
     "--screen",
     "2",
     # the gradient search alone (the refinement's compiles and the margins are the library's
-    # tests, tests/test_tuning_stability.py), and the stress set held out at two members
+    # tests, tests/test_tuning_stability.py), and the stress set held out at two members; the
+    # smoothed estimator's forward rollouts (the reverse pass's compile, most of this command's
+    # time, is the library's tests/test_tuning.py)
+    "--estimator",
+    "smoothed",
+    "--pairs",
+    "1",
     "--method",
     "adam",
     "--starts",
@@ -208,9 +214,10 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
     assert summary["baseline"]["gains"] == {"p1": 140.0, "eps11": 15000.0, "eps12": 15000.0}
     held = 4 + 2 + 4 + 2  # random roads, the sine-road test, the shifted set, the stress set
     assert summary["baseline"]["rollouts"] == held  # the held-out members alone
-    # 3 screened candidates (the paper's and 2 random), 2 steps and 3 validations, each on its
-    # members plus the 4 of the sine-road test
-    assert summary["tuned"]["rollouts"] == held + 3 * (2 + 4) + 2 * (2 + 4) + 3 * (2 + 4)
+    # 3 screened candidates (the paper's and 2 random), 2 steps of the smoothed estimator with
+    # one antithetic pair (3 rollouts of each member: the point and the pair) and 3
+    # validations, each on its members plus the 4 of the sine-road test
+    assert summary["tuned"]["rollouts"] == held + 3 * (2 + 4) + 2 * 3 * (2 + 4) + 3 * (2 + 4)
     assert summary["tuning"]["screened"] == 3
     assert summary["random"]["rollouts"] == held + 2 * (2 + 4)
     assert summary["random"]["evaluations"] == 2

@@ -231,3 +231,28 @@ def test_sensor_chain_quantisation_step():
     exact = jarc.SensorChain.quarter_car(lag=False, noise=False, quantize=False)
     y = jnp.array([0.0123, -0.456, 0.00789, 1.23, 1234.567, 0.0])
     np.testing.assert_array_equal(np.asarray(exact.sample(y, jnp.zeros(0), jnp.zeros(5))), y[:5])
+
+
+@pytest.mark.parametrize("n", [1, 63, 64, 65, 1000])
+@pytest.mark.parametrize("block", [1, 7, 64])
+def test_sos_filter_blocks_equal_scipy_sosfilt_at_any_length(n, block):
+    sos = jarc.control.design_bandpass(70.0, 150.0, 2000.0, order=2)
+    x = np.random.default_rng(n).normal(size=(3, n))  # a batch axis before time
+    y = np.asarray(jarc.control.sos_filter(jnp.asarray(sos), jnp.asarray(x), block=block))
+    want = scipy.signal.sosfilt(sos, x, axis=-1)
+    np.testing.assert_allclose(y, want, rtol=1e-10, atol=1e-12 * np.max(np.abs(want)))
+    batched = jax.vmap(lambda row: jarc.control.sos_filter(jnp.asarray(sos), row, block=block))
+    np.testing.assert_allclose(np.asarray(batched(jnp.asarray(x))), y, rtol=1e-12, atol=1e-14)
+
+
+def test_sos_filter_rejects_a_bad_block():
+    sos = jarc.control.design_bandpass(70.0, 150.0, 2000.0)
+    with pytest.raises(ValueError, match="block must be an integer >= 1, got 0 samples"):
+        jarc.control.sos_filter(jnp.asarray(sos), jnp.zeros(10), block=0)
+
+
+def test_sos_filter_with_traced_coefficients_equals_scipy():
+    sos = jarc.control.design_bandpass(70.0, 150.0, 1000.0, order=2)
+    x = np.random.default_rng(5).normal(size=500)
+    y = jax.jit(lambda s, v: jarc.control.sos_filter(s, v, block=16))(jnp.asarray(sos), x)
+    np.testing.assert_allclose(np.asarray(y), scipy.signal.sosfilt(sos, x), rtol=1e-10, atol=1e-12)

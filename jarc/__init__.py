@@ -59,7 +59,9 @@ from ._metrics import (
 from ._montecarlo import (
     MonteCarloResult as MonteCarloResult,
     Scenario as Scenario,
+    SubstepCheck as SubstepCheck,
     Uncertainty as Uncertainty,
+    check_substeps as check_substeps,
     montecarlo as montecarlo,
 )
 from ._plants import QuarterCar as QuarterCar, SingleRodCylinder as SingleRodCylinder
@@ -101,6 +103,7 @@ __all__ = [
     "SensorChain",
     "SineRoad",
     "SingleRodCylinder",
+    "SubstepCheck",
     "TimeTrigger",
     "TriggerGains",
     "TwoStateARC",
@@ -108,6 +111,7 @@ __all__ = [
     "Uncertainty",
     "ValveCancellation",
     "batch_map",
+    "check_substeps",
     "control",
     "cylinder_metrics",
     "distributions",

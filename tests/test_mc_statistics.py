@@ -280,9 +280,40 @@ def test_plot_metric_vs_parameters_one_panel_per_parameter():
     assert axes.shape == (4,) and len(fig.axes) == 4
     assert [ax.get_xlabel() for ax in axes] == list(draws)
     assert axes[0].get_ylim()[1] < 1e3  # the failed members sit on the edge, not at 1e9
-    assert len(axes[0].collections) == 2  # ok points and the failure marks
     for ax, p in zip(axes, draws.values()):  # every member's draw inside its panel
         assert ax.get_xlim()[0] < p.min() and p.max() < ax.get_xlim()[1]
+    # the binned median follows the metric's law in the sprung mass (10 + 0.1 m, noise sd 1):
+    # a median of 10 or more members per bin lies within 1.5 N of it
+    (median,) = [line for line in axes[0].lines if "median" in line.get_label()]
+    x, y = np.asarray(median.get_xdata()), np.asarray(median.get_ydata())
+    assert x.size == min(20, int(ok.sum()) // 10)  # 20 bins, at least 10 members each
+    np.testing.assert_array_less(np.abs(y - (10.0 + 0.1 * x)), 1.5)
+    labels = axes[0].get_legend_handles_labels()[1]
+    assert {"5-95 %", "25-75 %", "median of ok members"} <= set(labels)
+    assert any(label.startswith("failed ") for label in labels)
+    plt.close(fig)
+
+
+def test_plot_metric_vs_parameters_discrete_parameter_on_a_categorical_axis():
+    rng = np.random.default_rng(3)
+    n = 3000
+    classes = jarc.signals.ISO8608_CLASSES
+    roughness = rng.choice([classes[c] for c in "ABC"], n)
+    speed = rng.uniform(10.0, 30.0, n)
+    values = 40.0 * np.sqrt(roughness / classes["A"]) + rng.normal(0.0, 1.0, n)
+    ok = speed < 29.0
+    names = {"road.roughness": {v: c for c, v in classes.items()}}
+    fig, axes = jarc.plots.plot_metric_vs_parameters(
+        values, ok, {"road.roughness": roughness, "road.speed": speed}, "m", categories=names
+    )
+    ticks = [t.get_text() for t in axes[0].get_xticklabels()]
+    failed = [int(np.count_nonzero((roughness == classes[c]) & ~ok)) for c in "ABC"]
+    assert ticks == [f"{c}\n({k} failed)" for c, k in zip("ABC", failed)]
+    # one median per class, each that class's median over its ok members
+    medians = [line.get_ydata()[0] for line in axes[0].lines if "median" in line.get_label()]
+    want = [np.median(values[(roughness == classes[c]) & ok]) for c in "ABC"]
+    np.testing.assert_allclose(medians, want, rtol=1e-12)
+    assert len(axes[1].collections) == 3  # the bands and the failure marks: no 3000-point cloud
     plt.close(fig)
 
 
@@ -296,6 +327,26 @@ def test_plot_failure_map_axes():
     plt.close(fig)
     with pytest.raises(ValueError, match="no parameter 'road.grade'"):
         jarc.plots.plot_failure_map(ok, draws, "road.grade", "road.speed")
+
+
+def test_plot_failure_map_without_failures_colours_the_metric():
+    metrics, _, _, draws = _run()
+    ok = np.ones(200, dtype=bool)
+    values = metrics["force_error_std"]
+    fig, ax = jarc.plots.plot_failure_map(
+        ok, draws, "plant.sprung_mass", "road.speed", bins=4, metric=values, metric_name="std"
+    )
+    assert len(fig.axes) == 2 and "no failure among 200 members" in ax.get_title()
+    (mesh,) = ax.collections
+    cells = np.asarray(mesh.get_array()).reshape(4, 4)  # rows: road.speed, columns: the mass
+    x, y = draws["plant.sprung_mass"], draws["road.speed"]
+    xi = np.minimum((4 * (x - x.min()) / (x.max() - x.min())).astype(int), 3)
+    yi = np.minimum((4 * (y - y.min()) / (y.max() - y.min())).astype(int), 3)
+    for i in range(4):
+        for j in range(4):
+            inside = (xi == j) & (yi == i)
+            assert cells[i, j] == pytest.approx(np.median(values[inside]), rel=1e-12)
+    plt.close(fig)
 
 
 def test_import_jarc_does_not_import_matplotlib():

@@ -408,6 +408,40 @@ def test_cli_writes_the_table_summary_samples_and_figures(tmp_path):
         assert s["etarc/metric/l1_mm_s"].shape == (4,) and "etarc/draw/plant.mass" in s.files
     pngs = {p.name for p in tmp_path.glob("*.png")}
     assert {"ecdf_l1_mm_s.png", "etarc_l1_mm_s_vs_parameters.png", "etarc_failure_map.png"} <= pngs
+    # the cylinder's substeps come from its step bound, recorded as not checked by a budget
+    integrator = etarc["integrator"]
+    assert integrator["substeps"] == 10 and integrator["step_s"] == pytest.approx(1e-4)
+    assert integrator["source"] == "the study's choice" and integrator["checked"] is False
+
+
+def test_cli_quarter_car_records_the_checked_substeps(tmp_path):
+    run = subprocess.run(
+        _cli(
+            "quarter-car",
+            "--n",
+            "4",
+            "--block",
+            "2",
+            "--horizon",
+            "0.1",
+            "--controller",
+            "one-state,two-state",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ),
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=True,
+    )
+    assert "2 RK4 substeps per sample (the study's choice)" in run.stdout
+    controllers = json.loads((tmp_path / "summary.json").read_text())["controllers"]
+    one, two = controllers["one-state"]["integrator"], controllers["two-state"]["integrator"]
+    assert one["substeps"] == quarter_car.CHECKED_SUBSTEPS["one_state"][2000.0] == 2
+    assert one["checked"] is True and one["checked_for_n"] == quarter_car.SUBSTEP_CHECK["n"]
+    assert one["step_s"] == pytest.approx(2.5e-4)
+    assert two["substeps"] == 10 and two["checked"] is False and "5e-05 s" in two["rule"]
 
 
 @pytest.mark.parametrize(
@@ -417,6 +451,7 @@ def test_cli_writes_the_table_summary_samples_and_figures(tmp_path):
         (["--controller", "pid"], "--controller: unknown ['pid']"),
         (["--uncertainty", "nope.json"], "--uncertainty must be 'default', 'nominal' or a JSON"),
         (["--chunk", "1"], "chunk must be an integer >= 2, got 1 members"),
+        (["--substeps", "0"], "--substeps must be auto, check or an integer >= 1, got '0'"),
     ],
 )
 def test_cli_bad_input_is_a_clear_error(tmp_path, args, message):

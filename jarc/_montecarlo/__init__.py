@@ -27,6 +27,7 @@ from .statistics import (
     wilson_interval as wilson_interval,
     worst_members as worst_members,
 )
+from .substeps import SubstepCheck as SubstepCheck, check_substeps as check_substeps
 from .uncertainty import (
     AbstractDistribution as AbstractDistribution,
     Choice as Choice,

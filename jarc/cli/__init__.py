@@ -5,6 +5,9 @@ with `register(subparsers, summary)` and its run functions; `main` imports only 
 runs (the registry below holds every command's one-line summary for `--help`). A command
 parses its flags, checks them before any work (exit 2 with one line naming the flag, the
 value and the unit), calls the library, prints a table and writes its files into `--out`.
+Every command keeps JAX's persistent compilation cache (`--compilation-cache DIR|off`, or
+`$JARC_COMPILATION_CACHE`; default `~/.cache/jarc/jax-compilation-cache`), so a second run
+reads its compiled programs back instead of compiling them.
 
 Exit status: 0 done; 1 the simulated rollout diverged (`jarc simulate`: the figure and
 metrics.json are written, with `ok: false`, `failure_time_s` and null metrics); 2 bad input
@@ -15,7 +18,13 @@ import argparse
 import importlib
 import sys
 
-from ._common import EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED, RolloutDiverged
+from ._common import (
+    EXIT_BAD_INPUT,
+    EXIT_DIVERGED,
+    EXIT_INTERRUPTED,
+    RolloutDiverged,
+    start_compilation_cache,
+)
 
 
 #: The commands: name -> (module, one-line summary, the library call behind it).
@@ -62,6 +71,14 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         help="run XLA's CPU runtime on N cores (default: all the process may use); on a "
         "2-core machine 1 is faster for gradients, see jarc.use_cpu_cores",
     )
+    parser.add_argument(
+        "--compilation-cache",
+        default=None,
+        metavar="DIR|off",
+        help="JAX's persistent compilation cache: a second run of a command reads its compiled "
+        "programs back instead of compiling them (default: $JARC_COMPILATION_CACHE, else "
+        "~/.cache/jarc/jax-compilation-cache; off turns it off)",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (module, summary, _) in COMMANDS.items():
         if name == command:
@@ -72,13 +89,13 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 
 def _command_of(argv) -> str | None:
-    """The first argument naming a command (the only global flag, `--cpu-cores`, takes a
-    value)."""
+    """The first argument naming a command (the global flags `--cpu-cores` and
+    `--compilation-cache` take a value)."""
     skip = False
     for arg in argv:
         if skip:
             skip = False
-        elif arg == "--cpu-cores":
+        elif arg in ("--cpu-cores", "--compilation-cache"):
             skip = True
         elif arg in COMMANDS:
             return arg
@@ -89,6 +106,7 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser(_command_of(argv)).parse_args(argv)
     try:
+        start_compilation_cache(args.compilation_cache)
         if args.cpu_cores is not None:
             import jarc
 

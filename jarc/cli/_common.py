@@ -1,5 +1,5 @@
-"""What every command shares: exit codes, the `--out` check, the JAX runtime of batch work,
-x64, tables, and the flag checks that turn a bad value into one line naming the flag, the
+"""What every command shares: exit codes, the `--out` check, the persistent compilation cache,
+the JAX runtime of batch work, x64, tables, and the flag checks that turn a bad value into one line naming the flag, the
 value and the unit."""
 
 import math
@@ -14,6 +14,65 @@ EXIT_INTERRUPTED = 130
 
 class RolloutDiverged(Exception):
     """The simulated closed loop diverged: its files are written, its metrics withheld."""
+
+
+#: The environment variable that moves the persistent compilation cache (a directory) or turns
+#: it off (`off`); the `--compilation-cache` flag wins over it.
+COMPILATION_CACHE_ENV = "JARC_COMPILATION_CACHE"
+
+_OFF = ("off", "none", "0", "false", "no")
+
+
+def default_compilation_cache() -> pathlib.Path:
+    """The default place of the compilation cache: `$XDG_CACHE_HOME/jarc/jax-compilation-cache`
+    (`~/.cache/jarc/jax-compilation-cache` without `XDG_CACHE_HOME`)."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return pathlib.Path(base) / "jarc" / "jax-compilation-cache"
+
+
+def compilation_cache_dir(flag: str | None) -> pathlib.Path | None:
+    """The cache directory a command uses: `flag` (`--compilation-cache`), else the environment
+    variable `JARC_COMPILATION_CACHE`, else `default_compilation_cache()`; None when the value is
+    `off` (or `none`, `0`, `false`, `no`)."""
+    value = flag if flag is not None else os.environ.get(COMPILATION_CACHE_ENV)
+    if value is None or value == "":
+        return default_compilation_cache()
+    if value.strip().lower() in _OFF:
+        return None
+    return pathlib.Path(value).expanduser()
+
+
+def start_compilation_cache(flag: str | None) -> pathlib.Path | None:
+    """JAX's persistent compilation cache (`jax_compilation_cache_dir`) in the directory of
+    `compilation_cache_dir(flag)`, before anything compiles: a program compiled once (the
+    Monte Carlo's block, a tuning step, a rollout) is read back from disk by the next process
+    instead of compiled again (measured in `benchmarks/bench_montecarlo.py`). Every program is
+    cached, however short its compilation (`jax_persistent_cache_min_compile_time_secs` 0: the
+    CLI compiles many programs of 0.1-1 s). The cache grows without bound; delete the
+    directory to empty it. A directory that cannot be created is a clear error naming it.
+
+    **Returns:** the directory, or None when the cache is off."""
+    import jax
+    from jax.experimental.compilation_cache import compilation_cache
+
+    path = compilation_cache_dir(flag)
+    if path is None:
+        if jax.config.jax_compilation_cache_dir is not None:
+            jax.config.update("jax_compilation_cache_dir", None)
+            compilation_cache.reset_cache()
+        return None
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(
+            f"--compilation-cache {path}: cannot create the directory ({err.strerror or err}); "
+            f"pass another directory, or off (also ${COMPILATION_CACHE_ENV})"
+        ) from err
+    if jax.config.jax_compilation_cache_dir != str(path):
+        jax.config.update("jax_compilation_cache_dir", str(path))
+        compilation_cache.reset_cache()
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    return path
 
 
 def enable_x64() -> None:

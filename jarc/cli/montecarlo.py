@@ -30,6 +30,13 @@ def register(subparsers, summary: str) -> None:
         m.add_argument("--horizon", type=float, default=None, help=f"s (default {d['horizon']:g})")
         m.add_argument("--uncertainty", default="default", help="default, nominal or FILE.json")
         m.add_argument("--seed", type=int, default=0, help="key of the draws and the noise")
+        m.add_argument(
+            "--substeps",
+            default="auto",
+            help="RK4 substeps per controller sample: auto (the study's choice, checked against "
+            "the accuracy budget), check (run jarc.check_substeps for this run's n first and "
+            "use its choice) or an integer",
+        )
         m.add_argument("--resume", action="store_true", help="skip chunks already in --out")
         m.add_argument("--out", default=f"out/montecarlo-{system}", help="output directory")
         add_runtime_flags(m)
@@ -55,6 +62,63 @@ def _uncertainty(spec: str, study):
     return jarc.Uncertainty.from_json(str(path))
 
 
+def _substeps_flag(value: str):
+    """`--substeps` as "auto", "check" or an integer >= 1."""
+    if value in ("auto", "check"):
+        return value
+    try:
+        count = int(value)
+    except ValueError:
+        count = 0
+    if count < 1 or str(count) != value.strip():
+        raise ValueError(
+            f"--substeps must be auto, check or an integer >= 1, got {value!r} substeps per sample"
+        )
+    return count
+
+
+def _integrator(scenario, gains, uncertainty, study, name, n, seed, substeps):
+    """The scenario with the substeps of `--substeps`, and what `summary.json` records of the
+    choice: `substeps`, `step_s`, `source`, and the check (`--substeps check`) or the study's
+    record of its own check (`auto`)."""
+    import equinox as eqx
+
+    import jarc
+
+    period = scenario.controller.sample_period
+    own = scenario.integrator.substeps
+    if substeps == "auto":
+        kind = getattr(study, "MONTECARLO_CONTROLLERS", {})
+        kind = kind.get(name, name) if isinstance(kind, dict) else name
+        record = {"source": "the study's choice", **study.substeps_record(kind, 1.0 / period)}
+        checked_for = record.get("checked_for_n")
+        if checked_for is not None and n > checked_for:
+            record["note"] = (
+                f"the default substeps were checked for runs of up to {checked_for} members; "
+                f"a run of {n} has a smaller sampling error: --substeps check checks this one"
+            )
+        count = own
+    elif substeps == "check":
+        check = jarc.check_substeps(scenario, uncertainty, gains, n=n, key=seed)
+        record = {"source": "jarc.check_substeps for this run", "check": check.to_json()}
+        if check.substeps is None:
+            record["note"] = (
+                f"no candidate held the budget; the scenario's own {own} substeps are used"
+            )
+            count = own
+        else:
+            count = check.substeps
+    else:
+        record = {"source": "--substeps"}
+        count = substeps
+    scenario = eqx.tree_at(
+        lambda s: s.integrator,
+        scenario,
+        jarc.FixedStep(solver=scenario.integrator.solver, substeps=count),
+    )
+    return scenario, {"substeps": count, "step_s": period / count, **record}
+
+
 def run(args) -> dict:
     """Per controller, a Monte Carlo over the uncertainty; a table, summary.json, samples.npz
     and figures in `--out`."""
@@ -73,6 +137,7 @@ def run(args) -> dict:
     if unknown:
         raise ValueError(f"--controller: unknown {unknown} for {args.system}; choose from {known}")
     uncertainty = _uncertainty(args.uncertainty, study)
+    substeps = _substeps_flag(args.substeps)
     start_runtime(args)
     enable_x64()
     import jax
@@ -86,12 +151,18 @@ def run(args) -> dict:
             scenario, gains = quarter_car.make_scenario(name, horizon=horizon)
         else:
             scenario, gains = cylinder.make_scenario(name, network=args.network, horizon=horizon)
+        scenario, integrator = _integrator(
+            scenario, gains, uncertainty, study, name, n, args.seed, substeps
+        )
         if jax.process_index() == 0:
             print(
                 f"{args.system} {name}: {n} members x {horizon:g} s, "
                 f"{uncertainty.label or 'custom'} uncertainty, "
-                f"{len(jax.local_devices())} device(s) x {jax.process_count()} process(es)"
+                f"{len(jax.local_devices())} device(s) x {jax.process_count()} process(es), "
+                f"{integrator['substeps']} RK4 substeps per sample ({integrator['source']})"
             )
+            if integrator.get("note"):
+                print(f"note: {integrator['note']}")
         result = jarc.montecarlo(
             scenario,
             uncertainty,
@@ -111,6 +182,7 @@ def run(args) -> dict:
             "devices": result.devices,
             "processes": result.processes,
             "spec": result.spec,
+            "integrator": integrator,
         }
     if jax.process_index() != 0:
         return summaries
@@ -156,6 +228,8 @@ def _print_table(name, result) -> None:
 def _figures(results, out: pathlib.Path) -> list:
     import jarc
 
+    # the ISO 8608 class of a drawn road roughness, by name on a categorical axis
+    categories = {"road.roughness": {value: c for c, value in jarc.signals.ISO8608_CLASSES.items()}}
     written = []
     first = next(iter(results.values()))
     for metric in first.metrics:
@@ -168,12 +242,22 @@ def _figures(results, out: pathlib.Path) -> list:
         if not r.draws:
             continue
         primary = next(iter(r.metrics))
-        fig, _ = jarc.plots.plot_metric_vs_parameters(r.metrics[primary], r.ok, r.draws, primary)
+        fig, _ = jarc.plots.plot_metric_vs_parameters(
+            r.metrics[primary], r.ok, r.draws, primary, categories=categories
+        )
         written.append(out / f"{name}_{primary}_vs_parameters.png")
         save_figure(fig, written[-1])
         ranked = [p for p, _ in jarc.stats.parameter_importance(r.metrics[primary], r.ok, r.draws)]
         if len(ranked) >= 2:
-            fig, _ = jarc.plots.plot_failure_map(r.ok, r.draws, ranked[0], ranked[1])
+            fig, _ = jarc.plots.plot_failure_map(
+                r.ok,
+                r.draws,
+                ranked[0],
+                ranked[1],
+                metric=r.metrics[primary],
+                metric_name=primary,
+                categories=categories,
+            )
             written.append(out / f"{name}_failure_map.png")
             save_figure(fig, written[-1])
     return written

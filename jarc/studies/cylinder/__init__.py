@@ -43,4 +43,5 @@ from ._setup import (
     make_reference as make_reference,
     make_sensor as make_sensor,
     substeps_for as substeps_for,
+    substeps_record as substeps_record,
 )

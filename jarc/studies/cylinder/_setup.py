@@ -153,6 +153,17 @@ def substeps_for(sample_period: float, plant_step: float) -> int:
     return max(1, math.ceil(sample_period / plant_step - 1e-9))
 
 
+def substeps_record(kind: str, sample_rate: float, setup: CylinderSetup = CylinderSetup()) -> dict:
+    """How the study chose the substeps of `kind` at `sample_rate` (for `summary.json`): the
+    step bound `setup.plant_step`, not checked against a Monte Carlo's accuracy budget
+    (`jarc.check_substeps` checks one run)."""
+    count = substeps_for(1.0 / sample_rate, setup.plant_step)
+    return {
+        "checked": False,
+        "rule": f"step at most {setup.plant_step:g} s (CylinderSetup.plant_step): {count} per sample",
+    }
+
+
 def gains_for(experiment: int, gamma: str) -> CylinderARCGains:
     """Exp. 1 or Exp. 2 gains of the paper with the chosen $\\Gamma$."""
     return CylinderARCGains.exp1(gamma) if experiment == 1 else CylinderARCGains.exp2(gamma)

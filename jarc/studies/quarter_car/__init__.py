@@ -39,11 +39,14 @@ from ._scenarios import (
     scenarios as scenarios,
 )
 from ._setup import (
+    CHECKED_SUBSTEPS as CHECKED_SUBSTEPS,
     CONTROLLER_KINDS as CONTROLLER_KINDS,
+    SUBSTEP_CHECK as SUBSTEP_CHECK,
     QuarterCarSetup as QuarterCarSetup,
     make_controller as make_controller,
     make_plant as make_plant,
     make_sensor as make_sensor,
     substeps_for as substeps_for,
+    substeps_record as substeps_record,
     with_design as with_design,
 )

@@ -34,6 +34,13 @@ MONTECARLO_CONTROLLERS = {
 }
 
 
+def _integrator(substeps: int) -> FixedStep:
+    """Fixed RK4 substeps; up to 4 of them unrolled into the sample's step (measured at 2
+    substeps, batch 256 over 2 CPU devices: the Monte Carlo member 13 % faster; the discrete
+    adjoint's own loops do not use it)."""
+    return FixedStep(substeps=substeps, unroll=True if substeps <= 4 else 1)
+
+
 def make_scenario(
     kind: str = "one_state",
     setup: QuarterCarSetup = QuarterCarSetup(),
@@ -46,8 +53,10 @@ def make_scenario(
     `CONTROLLER_KINDS` name or a `MONTECARLO_CONTROLLERS` key), and the controller's design
     gains: the setup's plant, sensor, mismatched controller model and $F_d'$ corner, the base sine
     road (or `road`), `horizon` s at `sample_rate` Hz (default `setup.sample_rate`, or
-    `setup.adaptation_sample_rate` for the eps adaptation, as in Figs. 12-15). Settled metrics
-    start at `setup.settle` (0.5 s), or at half the horizon when that is shorter.
+    `setup.adaptation_sample_rate` for the eps adaptation, as in Figs. 12-15), with the
+    substeps of `substeps_for(sample_rate, setup, kind)` (the accuracy budget's choice where
+    `CHECKED_SUBSTEPS` has one). Settled metrics start at `setup.settle` (0.5 s), or at half the
+    horizon when that is shorter.
 
     **Returns:** `(scenario, gains)`.
     """
@@ -77,7 +86,7 @@ def make_scenario(
         exogenous=road,
         horizon=horizon,
         sensor=make_sensor(setup),
-        integrator=FixedStep(substeps=substeps_for(sample_rate, setup)),
+        integrator=_integrator(substeps_for(sample_rate, setup, kind)),
         settle=min(setup.settle, 0.5 * horizon),
         controller_for=lambda p: make_controller(kind, setup, sample_rate, p),
         name=f"seed1 {kind}",

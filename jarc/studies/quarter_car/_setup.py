@@ -61,7 +61,11 @@ class QuarterCarSetup:
     - `high_frequency_cutoff` (Hz): high-frequency content of $F_a$ is the RMS of $F_a$ through a
       4-pole Butterworth high-pass at this corner (default 30 Hz: 6x the road frequency, below the
       80-120 Hz onset band), after `settle`.
-    - `substep` (s): the plant integrator step is at most this (a whole number per sample).
+    - `substep` (s): where no check chose the substeps (`CHECKED_SUBSTEPS`), the plant
+      integrator step is at most this (a whole number per sample).
+    - `checked_substeps`: use `CHECKED_SUBSTEPS` for the controller kinds and rates it holds
+      (default); False: the `substep` bound everywhere (10 substeps at 2 kHz, as before the
+      check).
     """
 
     road_amplitude: float = 0.01
@@ -88,6 +92,7 @@ class QuarterCarSetup:
     eps_design: float = 15000.0
     eps_conservative: float = 60000.0
     substep: float = 5e-5
+    checked_substeps: bool = True
 
     @classmethod
     def paper_literal(cls) -> "QuarterCarSetup":
@@ -191,6 +196,57 @@ def with_design(gains, *, p1=None, eps=None, p2=None, delta=None, filter_frequen
     return gains
 
 
-def substeps_for(sample_rate: float, setup: QuarterCarSetup) -> int:
-    """Integrator steps per sample so that the step is at most `setup.substep`."""
+#: The RK4 substeps per sample of the study's scenarios where `jarc.check_substeps` chose
+#: them with its default budget (half the sampling error of a metric's mean) for a
+#: `SUBSTEP_CHECK["n"]`-member Monte Carlo of `default_uncertainty()` over 3 s, on its first 64
+#: members (key 0) against 40 substeps: kind -> {sample rate (Hz): substeps}. Measured by
+#: `benchmarks/bench_substeps.py` (numbers in `benchmarks/README.md`): the one-state ARC holds
+#: the budget from 2 substeps up (its largest share of the sampling error 0.32, on
+#: `indicator_max`; 1 substep: 0.91), the cancellation from 8 (4 and 6 change one member's rare
+#: current saturation), the eps adaptation at 1 kHz from 8 (3 to 6: `indicator_max` at
+#: 0.50-0.61; 1 substep diverges). The two-state ARC holds it at no count up to 20 (its
+#: members scatter by up to 3 % even at 20 against 40, so 64 members cannot bound the bias
+#: within half the sampling error of 10,000), so it keeps the `substep` bound (10 at 2 kHz).
+CHECKED_SUBSTEPS = {
+    "one_state": {2000.0: 2},
+    "cancellation": {2000.0: 8},
+    "epsilon_adaptation": {1000.0: 8},
+}
+
+#: What `CHECKED_SUBSTEPS` was checked for: the Monte Carlo size of the budget, the budget's
+#: fraction of the sampling error, the check's members, its reference substeps and the horizon.
+SUBSTEP_CHECK = {"n": 10000, "fraction": 0.5, "members": 64, "reference": 40, "horizon_s": 3.0}
+
+
+def substeps_for(sample_rate: float, setup: QuarterCarSetup, kind: str | None = None) -> int:
+    """Integrator steps per sample: the checked count of `CHECKED_SUBSTEPS` for `kind` at
+    `sample_rate` (with `setup.checked_substeps`), else the fewest that keep the step at most
+    `setup.substep`."""
+    if setup.checked_substeps and kind is not None:
+        for rate, count in CHECKED_SUBSTEPS.get(kind, {}).items():
+            if math.isclose(rate, sample_rate, rel_tol=1e-12):
+                return count
     return max(1, math.ceil((1.0 / sample_rate) / setup.substep - 1e-9))
+
+
+def substeps_record(
+    kind: str, sample_rate: float, setup: QuarterCarSetup = QuarterCarSetup()
+) -> dict:
+    """How the study chose the substeps of `kind` at `sample_rate` (for `summary.json`):
+    `checked` (True where `CHECKED_SUBSTEPS` holds them), the check's settings
+    (`SUBSTEP_CHECK`, `checked_for_n`) or the step bound it fell back to."""
+    count = substeps_for(sample_rate, setup, kind)
+    checked = setup.checked_substeps and any(
+        math.isclose(rate, sample_rate, rel_tol=1e-12) for rate in CHECKED_SUBSTEPS.get(kind, {})
+    )
+    if checked:
+        return {
+            "checked": True,
+            "checked_for_n": SUBSTEP_CHECK["n"],
+            "check": dict(SUBSTEP_CHECK),
+            "by": "jarc.check_substeps (benchmarks/bench_substeps.py)",
+        }
+    return {
+        "checked": False,
+        "rule": f"step at most {setup.substep:g} s (QuarterCarSetup.substep): {count} per sample",
+    }

@@ -4,7 +4,13 @@ finite differences, the Jacobian against finite differences of the engine's own 
 the linearisation's growth rate against a noise-free simulation that starts off equilibrium."""
 
 import dataclasses
+import json
+import os
+import pathlib
+import subprocess
+import sys
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -14,6 +20,9 @@ import scipy.linalg
 import jarc
 from jarc._engine.engine import _sample_step
 from jarc.studies import cylinder, quarter_car
+
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def _explicit_log_trace(A, n_terms):
@@ -192,3 +201,88 @@ def test_a_hard_event_trigger_cannot_be_linearised():
             k=0,
             exogenous_held=jnp.zeros(1),
         )
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["random", "complex pair", "jordan block", "tiny", "huge", "nilpotent", "zero", "batch"],
+)
+def test_the_spectral_radius_is_numpys_eigenvalues(name):
+    """Gelfand's formula by repeated squaring against LAPACK's `geev` (NumPy)."""
+    rng = np.random.default_rng(7)
+    A = {
+        "random": rng.normal(size=(20, 20)) / 4.0,
+        "complex pair": np.array([[0.0, -1.02, 0.0], [1.02, 0.0, 0.0], [0.0, 0.0, 0.5]]),
+        "jordan block": np.eye(6) * 0.97 + np.eye(6, k=1),
+        "tiny": rng.normal(size=(8, 8)) * 1e-200,
+        "huge": rng.normal(size=(8, 8)) * 1e150,
+        "nilpotent": np.eye(5, k=1),
+        "zero": np.zeros((4, 4)),
+        "batch": rng.normal(size=(3, 7, 7)),
+    }[name]
+    want = np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
+    got = np.asarray(
+        jax.jit(jax.numpy.vectorize(jarc.stability.spectral_radius, signature="(n,n)->()"))(
+            jnp.asarray(A)
+        )
+    )
+    if name == "nilpotent":
+        assert got == 0.0
+    else:
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=0.0)
+
+
+def test_margins_run_in_a_batch_split_over_two_cpu_devices(tmp_path):
+    """The margins inside `jarc.batch_map` over two CPU devices (the CLI's default layout on
+    two cores) complete, and equal this one-device process's numbers."""
+    script = tmp_path / "two.py"
+    script.write_text(
+        "import sys, json, dataclasses, jax\n"
+        "import jarc\n"
+        "jarc.use_cpu_devices(2)\n"
+        "jax.config.update('jax_enable_x64', True)\n"
+        "from jarc.studies import quarter_car\n"
+        "sc, gains = quarter_car.make_scenario('one_state', horizon=0.05)\n"
+        "sc = dataclasses.replace(sc, margins=jarc.stability.Margins(every=25))\n"
+        "r = jarc.montecarlo(sc, quarter_car.default_uncertainty(), gains, n=4,\n"
+        "                    key=jax.random.key(0), progress=False, block=2)\n"
+        "assert r.devices == 2, r.devices\n"
+        "print(json.dumps({k: [float(x) for x in r.metrics[k]]\n"
+        "                  for k in ('stability_margin', 'spectral_radius_max')}))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    two = json.loads(done.stdout.strip().splitlines()[-1])
+    scenario, gains = quarter_car.make_scenario("one_state", horizon=0.05)
+    scenario = dataclasses.replace(scenario, margins=jarc.stability.Margins(every=25))
+    one = jarc.montecarlo(
+        scenario,
+        quarter_car.default_uncertainty(),
+        gains,
+        n=4,
+        key=jax.random.key(0),
+        progress=False,
+        block=2,
+        devices=jax.devices()[:1],
+    )
+    for metric, values in two.items():
+        np.testing.assert_allclose(values, np.asarray(one.metrics[metric]), rtol=1e-9)
+
+
+def test_a_failed_member_keeps_its_margins_and_loses_its_other_metrics():
+    """`Scenario.evaluate` NaNs a failed rollout's metrics but keeps the margins measured
+    before the failure: a tuning barrier on them gives the failed member its gradient."""
+    scenario, gains = quarter_car.make_scenario("one_state", horizon=0.3)
+    scenario = dataclasses.replace(
+        scenario,
+        plant=dataclasses.replace(scenario.plant, force_rate_disturbance=1e12),
+        margins=jarc.stability.Margins(every=20),
+    )
+    values = eqx.filter_jit(lambda s, g, k: s.evaluate(g, k))(scenario, gains, jax.random.key(0))
+    assert not bool(values["ok"])
+    assert np.isnan(float(values["force_error_std"]))
+    for metric in ("stability_margin", "spectral_radius_max", "unstable_fraction"):
+        assert np.isfinite(float(values[metric])), metric

@@ -77,6 +77,7 @@ def test_an_interrupted_run_resumes_bit_identically(problem, uninterrupted, tmp_
     _assert_same_run(again, uninterrupted)
 
 
+@pytest.mark.slow  # ~60 s on 2 cores
 def test_a_corrupt_checkpoint_falls_back_to_the_previous_one(problem, uninterrupted, tmp_path):
     _tune(problem, checkpoint_dir=tmp_path, checkpoint_every=1)
     manifests = sorted(p.name for p in tmp_path.glob("step-*.json"))
@@ -162,6 +163,17 @@ TINY = [
     "mean",
     "--screen",
     "2",
+    # the gradient search alone (the refinement's compiles and the margins are the library's
+    # tests, tests/test_tuning_stability.py), and the stress set held out at two members
+    "--method",
+    "adam",
+    "--starts",
+    "1",
+    "--no-margin",
+    "--stress-members",
+    "0",
+    "--stress-heldout",
+    "2",
 ]
 
 
@@ -175,7 +187,7 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
     assert re.search(r"force_error_std mean \(N\) +[\d.]+ +[\d.]+", done.stdout)
     for name in ("gains.json", "history.jsonl", "summary.json", "samples.npz"):
         assert (out / name).is_file(), name
-    for name in ("loss.png", "heldout_ecdf.png", "before_after.png"):
+    for name in ("loss.png", "anytime.png", "heldout_ecdf.png", "before_after.png"):
         assert (out / name).stat().st_size > 10_000, name
     assert sorted(p.name for p in (out / "checkpoints").glob("*.json")) == ["step-000002.json"]
     summary = json.loads((out / "summary.json").read_text())
@@ -194,7 +206,7 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
     ):
         assert key in summary["tuned"], key
     assert summary["baseline"]["gains"] == {"p1": 140.0, "eps11": 15000.0, "eps12": 15000.0}
-    held = 4 + 2 + 4  # random roads, the sine-road test, the shifted set
+    held = 4 + 2 + 4 + 2  # random roads, the sine-road test, the shifted set, the stress set
     assert summary["baseline"]["rollouts"] == held  # the held-out members alone
     # 3 screened candidates (the paper's and 2 random), 2 steps and 3 validations, each on its
     # members plus the 4 of the sine-road test
@@ -205,7 +217,10 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
     assert summary["tuning"]["steps_taken"] == 2 and summary["tuning"]["traces"] == 1
     assert isinstance(summary["tuned"]["heldout_members"], int)
     paired = summary["paired"]["heldout"]["force_error_std"]
-    assert set(summary["paired"]) == {"heldout"}
+    assert set(summary["paired"]) == {"heldout", "stress"}
+    assert summary["paired"]["stress"]["force_error_std"]["tuned - paper"]["pairs"] == 2
+    for key in ("stress_failures_where_paper_holds", "stress_spectral_radius_max_p90"):
+        assert key in summary["tuned"], key
     assert set(paired) == {"tuned - paper", "tuned - random"}
     assert paired["tuned - paper"]["pairs"] == 4
     assert summary["heldout"]["test"] == {
@@ -273,7 +288,7 @@ def test_jarc_tune_bad_input_is_exit_2_before_any_work(tmp_path, capsys, args, m
     err = capsys.readouterr().err
     assert code == 2
     assert err.startswith("jarc: error: ") and re.search(message, err), err
-    assert sorted(out.iterdir()) == []  # nothing ran: no checkpoint, no file
+    assert not out.exists()  # nothing ran: no checkpoint, no file, not even --out
 
 
 def _summary_numbers(path) -> dict:

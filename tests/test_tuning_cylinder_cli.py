@@ -43,6 +43,7 @@ TINY = [
 METRICS = ("l1_mm_s", "l2sq_mm2_s", "max_mm", "transmissions_per_s", "drop_fraction")
 
 
+@pytest.mark.slow  # ~120 s on 2 cores
 def test_jarc_tune_cylinder_writes_its_files(tmp_path):
     out = tmp_path / "tune"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -142,6 +143,7 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
         assert float(tuning.get_gain(loaded, name)) == summary["tuned"]["gains"][name]
 
 
+@pytest.mark.slow  # ~60 s on 2 cores
 def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path):
     # the network given with its sample period is still RateCap(250): the main set has the
     # drops, no separate RateCap(250) set is run
@@ -252,9 +254,10 @@ def test_jarc_tune_cylinder_bad_input_is_exit_2_before_any_work(tmp_path, capsys
     err = capsys.readouterr().err
     assert code == 2
     assert err.startswith("jarc: error: ") and re.search(message, err), err
-    assert sorted(out.iterdir()) == []  # nothing ran: no checkpoint, no file
+    assert not out.exists()  # nothing ran: no checkpoint, no file, not even --out
 
 
+@pytest.mark.slow  # ~110 s on 2 cores
 def test_jarc_tune_cylinder_pareto_writes_the_front(tmp_path):
     out = tmp_path / "front"
     args = [
@@ -349,4 +352,4 @@ def test_jarc_tune_cylinder_pareto_bad_weights(tmp_path, capsys, weights, messag
     assert main(["tune", "cylinder", *TINY, "--pareto", weights, "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("jarc: error: ") and re.search(message, err), err
-    assert sorted(out.iterdir()) == []
+    assert not out.exists()

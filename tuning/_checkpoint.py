@@ -21,6 +21,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import jarc
+
 
 FORMAT = "jarc-tuning-checkpoint/1"
 KEEP = 2
@@ -58,17 +60,18 @@ def problem_fingerprint(
     optimiser."""
     space, objective = problem.space, problem.objective
     constraints = [[c.metric, c.limit, c.risk, c.weight] for c in objective.constraints]
-    test = objective.certification
-    certification = (
-        None
-        if test is None
-        else {
+    tests = [
+        {
             "scenario": tree_fingerprint(test.scenario),
             "uncertainty": test.uncertainty.fingerprint(),
             "members": test.members,
             "constraints": [[c.metric, c.limit, c.risk, c.weight] for c in test.constraints],
+            "barriers": [[b.metric, b.limit, b.weight, b.temperature] for b in test.barriers],
+            "failure_penalty": test.failure_penalty,
         }
-    )
+        for test in objective.certifications
+    ]
+    certification = None if not tests else tests[0] if len(tests) == 1 else tests
     return {
         "space.names": list(space.names),
         "space.lows": list(space.lows),
@@ -79,6 +82,9 @@ def problem_fingerprint(
         "objective.constraints": constraints,
         "objective.failure_penalty": objective.failure_penalty,
         "objective.certification": certification,
+        "objective.barriers": [
+            [b.metric, b.limit, b.weight, b.temperature] for b in objective.barriers
+        ],
         "scenario": tree_fingerprint(problem.scenario),
         "base_gains": tree_fingerprint(problem.base_gains),
         "uncertainty": problem.uncertainty.fingerprint(),
@@ -97,12 +103,9 @@ def _json_sha256(value) -> str:
 
 
 def _write_atomically(path: pathlib.Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    """`jarc.io.atomic_write`: on a full disk no temporary file is left and the `OSError`
+    names `path`."""
+    jarc.io.atomic_write(path, lambda f: f.write(data))
 
 
 def _fsync_directory(directory: pathlib.Path) -> None:
@@ -222,8 +225,8 @@ def load_checkpoint(directory, like, fingerprint: dict):
             raise ValueError(
                 f"{directory} holds a checkpoint of a different tuning problem: "
                 + "; ".join(differences)
-                + ". Resume with the same arguments, use another checkpoint_dir, or start "
-                "afresh with resume=False"
+                + ". Resume with the same settings, or start afresh in another directory "
+                "(jarc tune: another --out, or --overwrite)"
             )
         try:
             arrays = eqx.tree_deserialise_leaves(io.BytesIO(payload), like)

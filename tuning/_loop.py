@@ -52,8 +52,13 @@ class TuneResult:
     - `wall_time`: seconds of this call, compilation included.
     - `resumed_from`: the checkpoint step this call resumed from (None: it started afresh).
     - `estimator`: the gradient estimator of each coordinate (`"pathwise"` / `"smoothed"`).
-    - `estimator_report`: with `estimator="auto"`, the `check_estimators` report it chose by
+    - `estimator_report`: with `tuning.Auto()`, the `check_estimators` report it chose by
         (None otherwise).
+    - `starts`: with several starts (`tuning.refine`), one summary per start (its start and
+        best points, validation losses, accepted steps); None for one.
+    - `times`: wall seconds since the call began when each step of this call ended (its
+        validation included), for the anytime curve (not in the checkpoints: a resumed call
+        times its own steps).
     """
 
     gains: object
@@ -69,6 +74,8 @@ class TuneResult:
     resumed_from: int | None = None
     estimator: tuple[str, ...] = ()
     estimator_report: dict | None = None
+    starts: list | None = None
+    times: list | None = None
 
 
 def default_optimizer(steps: int, learning_rate: float = 0.05) -> optax.GradientTransformation:
@@ -194,24 +201,9 @@ def tune(
     train_key, validation_key = jax.random.split(key)
     loss = make_loss(problem)
     validation_indices = _member_indices(validation_members)
-    report = None
-    if isinstance(estimator, Auto):
-        report = check_estimators(
-            loss,
-            problem.start,
-            validation_key,
-            validation_indices,
-            windows=estimator.windows,
-            points=estimator.points,
-            tolerance=estimator.tolerance,
-            pairs=pairs,
-            sigma=sigma,
-            smoothing_key=jax.random.fold_in(validation_key, 1),
-            names=space.names,
-        )
-        choice = choose(report)
-    else:
-        choice = estimator.choice(space.names)
+    choice, report = _estimator_choice(
+        estimator, loss, problem.start, validation_key, validation_indices, space.names
+    )
     fingerprint = problem_fingerprint(
         problem,
         key=key,
@@ -303,11 +295,13 @@ def tune(
             save_checkpoint(directory, loop["step"], arrays, loop, fingerprint)
 
     saved_at = resumed_from
+    times = []
     try:
         while loop["stopped"] is None and loop["step"] < steps:
             arrays, loop = _one_step(
                 arrays, loop, train_step, validation_loss, patience, max_skipped
             )
+            times.append(time.perf_counter() - start_time)
             if callback is not None:
                 callback(loop["history"][-1])
             if loop["step"] % checkpoint_every == 0:
@@ -337,6 +331,7 @@ def tune(
         resumed_from=resumed_from,
         estimator=choice,
         estimator_report=report,
+        times=times,
     )
 
 
@@ -385,11 +380,20 @@ def _one_step(arrays, loop, train_step, validation_loss, patience, max_skipped):
     return arrays, loop
 
 
-def validation_loss(problem, *, key=0, validation_members: int = 16) -> Callable:
+def validation_loss(
+    problem, *, key=0, validation_members: int = 16, batch: int | None = None
+) -> Callable:
     """The validation loss `tune(..., key=key, validation_members=...)` selects by, as a
     compiled function `val_loss(z) -> float` of the tuning vector: the baselines
     (`random_search`, `cma_search`, `grid_search`) given it select on the same members as the
-    gradient run of the same key, so their validation losses compare directly."""
+    gradient run of the same key, so their validation losses compare directly.
+
+    With `batch` (>= 1), a function `val_losses(Z) -> np.ndarray` of a block of points (shape
+    `(k, size)`, any k): the block is scored in compiled calls of `batch` points at once (the
+    last one padded), one `jax.vmap` over the points of the validation members' batch, so a
+    search that asks for a population at a time (CMA-ES, a random search) gets it in a few
+    wide calls. Equal to the one-point function's values to round-off (the batch width changes
+    how XLA vectorises the members, not what they compute)."""
     if (
         isinstance(validation_members, bool)
         or not isinstance(validation_members, int)
@@ -400,5 +404,43 @@ def validation_loss(problem, *, key=0, validation_members: int = 16) -> Callable
     _, validation_key = jax.random.split(key)
     loss = make_loss(problem)
     indices = _member_indices(validation_members)
-    compiled = jax.jit(lambda z: loss(z, validation_key, indices)[0])
-    return lambda z: float(compiled(np.asarray(z, dtype=float)))
+    one = lambda z: loss(z, validation_key, indices)[0]
+    if batch is None:
+        compiled = jax.jit(one)
+        return lambda z: float(compiled(np.asarray(z, dtype=float)))
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise ValueError(f"batch must be None or an integer >= 1 (points per call), got {batch!r}")
+    block = jax.jit(jax.vmap(one))
+
+    def val_losses(Z):
+        Z = np.atleast_2d(np.asarray(Z, dtype=float))
+        out = []
+        for start in range(0, Z.shape[0], batch):
+            chunk = Z[start : start + batch]
+            padded = np.concatenate([chunk, np.repeat(chunk[-1:], batch - len(chunk), axis=0)])
+            out.append(np.asarray(block(padded))[: len(chunk)])
+        return np.concatenate(out)
+
+    return val_losses
+
+
+def _estimator_choice(estimator, loss, start, validation_key, validation_indices, names):
+    """The per-gain estimator choice of `estimator` and `check_estimators`' report (None unless
+    `Auto`, which checks at `start` on the validation members), shared by `tune` and
+    `tuning.refine`."""
+    if not isinstance(estimator, Auto):
+        return estimator.choice(names), None
+    report = check_estimators(
+        loss,
+        start,
+        validation_key,
+        validation_indices,
+        windows=estimator.windows,
+        points=estimator.points,
+        tolerance=estimator.tolerance,
+        pairs=getattr(estimator, "pairs", 8),
+        sigma=getattr(estimator, "sigma", 0.05),
+        smoothing_key=jax.random.fold_in(validation_key, 1),
+        names=names,
+    )
+    return choose(report), report

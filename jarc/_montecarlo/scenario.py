@@ -10,7 +10,7 @@ from .._core.custom_types import Array, Key
 from .._core.validation import check_positive, num_samples
 from .._engine.engine import Rollout, simulate, validate
 from .._engine.linearize import Margins
-from .._engine.options import AbstractIntegrator, FixedStep
+from .._engine.options import AbstractAdjoint, AbstractIntegrator, FixedStep
 from .._metrics import (
     current_saturation_fraction,
     cylinder_metrics,
@@ -18,6 +18,7 @@ from .._metrics import (
     instability_indicator,
     masked_mean,
     rms,
+    unless_failed,
 )
 from .._plants.base import AbstractPlant
 from .._plants.cylinder import SingleRodCylinder
@@ -36,8 +37,17 @@ QUARTER_CAR_METRICS = (
     "tyre_load_rms",
     "current_saturation_fraction",
 )
+#: The stability margins a scenario with `margins` adds (`jarc.stability.Margins`).
+MARGIN_METRICS = ("stability_margin", "spectral_radius_max", "unstable_fraction")
 #: The cylinder's Monte Carlo metrics (`cylinder_scenario_metrics`), larger is worse.
-CYLINDER_METRICS = ("l1_mm_s", "l2sq_mm2_s", "max_mm", "transmissions_per_s", "drop_fraction")
+CYLINDER_METRICS = (
+    "l1_mm_s",
+    "l2sq_mm2_s",
+    "max_mm",
+    "transmissions_per_s",
+    "drop_fraction",
+    "command_saturation_fraction",
+)
 
 
 def quarter_car_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict[str, Array]:
@@ -49,11 +59,13 @@ def quarter_car_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict
       max is noise-dominated at about 2.5 N on a quiet run);
     - `body_acceleration_rms` (m/s^2), `suspension_travel_max` (m), `tyre_load_rms` (N,
       dynamic), `current_saturation_fraction` (-).
+
+    NaN where the rollout failed (`jarc.metrics.unless_failed`).
     """
     ind = instability_indicator(rollout)  # computed once for both statistics
     settled = rollout.ts >= scenario.settle - 0.5 / rollout.sample_rate
     out = rollout.outputs
-    return {
+    metrics = {
         "force_error_std": force_error_std(rollout),
         "indicator_mean": masked_mean(ind, settled),
         "indicator_max": jnp.max(jnp.where(settled, ind, 0.0)),
@@ -62,19 +74,25 @@ def quarter_car_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict
         "tyre_load_rms": rms(out["tyre_load"], rollout),
         "current_saturation_fraction": current_saturation_fraction(rollout),
     }
+    return unless_failed(metrics, rollout)
 
 
 def cylinder_scenario_metrics(scenario: "Scenario", rollout: Rollout) -> dict[str, Array]:
     """The cylinder's robustness metrics over the whole run (`jarc.cylinder_metrics`):
     `l1_mm_s` ($\\int|z_1|dt$), `l2sq_mm2_s` ($\\int z_1^2dt$), `max_mm` ($\\max|z_1|$),
-    `transmissions_per_s` and `drop_fraction` (of the sent packets). Under a relaxed event
+    `transmissions_per_s`, `drop_fraction` (of the sent packets) and
+    `command_saturation_fraction` (of the samples at which the requested valve command reached
+    the driver's limit, `jarc.metrics.current_saturation_fraction`: the valve's edge, where a
+    stale held command over a rate-limited network can run away). Under a relaxed event
     trigger (a `SigmoidRelaxation` on the controller's trigger: the controller's
     `differentiable_events`) the rate is differentiable
-    (`cylinder_metrics(differentiable_rate=True)`)."""
+    (`cylinder_metrics(differentiable_rate=True)`). NaN where the rollout failed."""
     full = cylinder_metrics(
         rollout, scenario.reference, differentiable_rate=scenario.controller.differentiable_events
     )
-    return {name: full[name] for name in CYLINDER_METRICS}
+    out = {name: full[name] for name in CYLINDER_METRICS if name in full}
+    out["command_saturation_fraction"] = current_saturation_fraction(rollout)
+    return out
 
 
 def _default_metrics(plant) -> Callable:
@@ -121,6 +139,9 @@ class Scenario(eqx.Module):
     - `margins`: optional `jarc.stability.Margins`: the rollout records its loop states and
       `evaluate` adds the stability margins (`stability_margin`, `spectral_radius_max`,
       `unstable_fraction`) to the metrics. None (default): no margins, no cost.
+    - `adjoint`: the `jarc.simulate` adjoint (None: its default rule; `jarc.AutodiffAdjoint()`
+      for forward-mode derivatives through the rollouts, as a Gauss-Newton tuner's Jacobian
+      needs).
     - `name` (static): a label for reports.
     """
 
@@ -139,6 +160,7 @@ class Scenario(eqx.Module):
     initial_state: Callable | None = eqx.field(static=True, default=None)
     name: str = eqx.field(static=True, default="scenario")
     margins: Margins | None = None
+    adjoint: AbstractAdjoint | None = None
 
     def __post_init__(self):
         # The plant names its own sensor and driver (`AbstractPlant.default_sensor`, ...).
@@ -170,10 +192,11 @@ class Scenario(eqx.Module):
         """The metric names in report order for the default metrics (None for a custom `metrics`
         function: its names are then reported sorted)."""
         fn = self.metric_fn
+        margins = () if self.margins is None else MARGIN_METRICS
         if fn is quarter_car_scenario_metrics:
-            return QUARTER_CAR_METRICS
+            return QUARTER_CAR_METRICS + margins
         if fn is cylinder_scenario_metrics:
-            return CYLINDER_METRICS
+            return CYLINDER_METRICS + margins
         return None
 
     def initial_y0(self):
@@ -209,12 +232,19 @@ class Scenario(eqx.Module):
             reference=self.reference,
             y0=self.initial_y0(),
             integrator=self.integrator,
+            adjoint=self.adjoint,
             validate=False,
             record_loop_state=self.margins is not None,
         )
 
     def evaluate(self, gains, key: Key) -> dict[str, Array]:
-        """The metrics of one rollout plus `ok` and `failure_time` (s, inf when ok)."""
+        """The metrics of one rollout plus `ok` and `failure_time` (s, inf when ok); a failed
+        rollout's metrics are NaN (`jarc.metrics.unless_failed`, whatever `metrics` returns),
+        so none can pass for a result (a consumer such as a tuning loss selects by `ok`). The
+        stability margins (with `margins`) are the exception: measured at the operating points
+        the member passed before it failed, they are kept, since a tuning barrier on them is
+        what gives a failed member a gradient away from the edge (a NaN would give it none);
+        a member that failed at the instability edge reads as far from stable, not as good."""
         r = self.rollout(gains, key)
         out = dict(self.metric_fn(self, r))
         if self.margins is not None:
@@ -229,6 +259,7 @@ class Scenario(eqx.Module):
                     integrator=self.integrator,
                 )
             )
+        out = unless_failed(out, r, keep=MARGIN_METRICS if self.margins is not None else ())
         out["ok"] = r.ok
         out["failure_time"] = r.failure_time
         return out

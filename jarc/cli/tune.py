@@ -8,13 +8,21 @@ import math
 
 from ._common import (
     add_runtime_flags,
+    check_memory,
+    check_out,
+    check_runtime,
+    check_seed,
     enable_x64,
+    lock_out,
+    parse_network,
     positive_float,
     positive_int,
     print_designs,
     print_paired,
+    record_bytes,
     save_figure,
     start_runtime,
+    whole_samples,
     writable_out,
 )
 
@@ -32,6 +40,13 @@ QUARTER_CAR_ROWS = (
     ("shifted: force_error_std mean (N)", "shifted_force_error_std_mean", "{:.4g}"),
     ("shifted: CVaR0.9 (N)", "shifted_force_error_std_cvar90", "{:.4g}"),
     ("shifted: failure fraction", "shifted_failure_fraction", "{:.4g}"),
+    ("stress: force_error_std mean (N)", "stress_force_error_std_mean", "{:.4g}"),
+    ("stress: CVaR0.9 (N)", "stress_force_error_std_cvar90", "{:.4g}"),
+    ("stress: max (N)", "stress_force_error_std_max", "{:.4g}"),
+    ("stress: failure fraction", "stress_failure_fraction", "{:.4g}"),
+    ("stress: failed where paper holds", "stress_failures_where_paper_holds", "{:d}"),
+    ("stress: saturation <= 1% (members)", "stress_within_limits", "{:.4g}"),
+    ("stress: max spectral radius (p90)", "stress_spectral_radius_max_p90", "{:.4g}"),
     ("validation loss", "validation_loss", "{:.4g}"),
     ("rollouts", "rollouts", "{:d}"),
     ("wall seconds", "seconds", "{:.1f}"),
@@ -43,8 +58,11 @@ CYLINDER_UNITS = {
     "max_mm": "mm",
     "transmissions_per_s": "1/s",
     "drop_fraction": "-",
+    "command_saturation_fraction": "-",
 }
 _GAMMAS = ("tamed", "paper")
+#: The gradient run's step rules (`--method`).
+METHODS = ("lm", "trust", "adam")
 #: The steps and the patience of each front point's run (`--pareto`) unless given.
 PARETO_STEPS, PARETO_PATIENCE = 80, 25
 #: The controllers a front is drawn beside, each with the paper's design on the same held-out
@@ -97,6 +115,24 @@ def register(subparsers, summary: str) -> None:
         default="random,cma",
         help="comma-separated searches on the same validation set: random, cma, grid (2 "
         "gains), or none",
+    )
+    t.add_argument(
+        "--no-margin",
+        action="store_true",
+        help="no stability margin: neither its barrier in the loss nor its check in the steps",
+    )
+    t.add_argument(
+        "--stress-members",
+        type=int,
+        default=4,
+        help="stress-set members (rough roads, stiff oil, a slow valve) in every evaluation "
+        "(0: none)",
+    )
+    t.add_argument(
+        "--stress-heldout",
+        type=int,
+        default=256,
+        help="held-out stress-set members (3 s, the margins reported; 0: none)",
     )
     _add_search_flags(t, risk="cvar:0.75", screen=32, learning_rate=0.2, out="out/tune")
     add_runtime_flags(t)
@@ -213,15 +249,33 @@ def register(subparsers, summary: str) -> None:
         default="random,cma",
         help="comma-separated searches on the same validation set: random, cma, or none",
     )
-    _add_search_flags(c, risk="mean", screen=16, learning_rate=0.3, out="out/tune-cylinder")
+    _add_search_flags(
+        c,
+        risk="mean",
+        screen=16,
+        learning_rate=0.3,
+        out="out/tune-cylinder",
+        method="adam",
+        starts=1,
+    )
     add_runtime_flags(c)
     c.set_defaults(run=run_cylinder)
 
 
-def _add_search_flags(parser, *, risk: str, screen: int, learning_rate: float, out: str) -> None:
+def _add_search_flags(
+    parser,
+    *,
+    risk: str,
+    screen: int,
+    learning_rate: float,
+    out: str,
+    method: str | None = None,
+    starts: int = 4,
+) -> None:
     """The flags both systems share: the batch sizes, the risk, the smoothed estimator's
     pairs, the screen, the Adam rate, the baselines' budget, the seed, the output and the
     checkpoints; the defaults that differ are arguments."""
+    parser.set_defaults(default_starts=starts)
     parser.add_argument("--members", type=int, default=8, help="training members per step")
     parser.add_argument("--validation-members", type=int, default=16, help="validation members")
     parser.add_argument(
@@ -250,10 +304,43 @@ def _add_search_flags(parser, *, risk: str, screen: int, learning_rate: float, o
         help="evaluations per baseline (default: the tuner's wall time instead)",
     )
     parser.add_argument(
+        "--method",
+        default=method,
+        help="the gradient run's steps: lm (Levenberg-Marquardt on the residuals, forward-mode "
+        "Jacobian, step control on validation and margins), trust (steepest descent in a "
+        "trust region) or adam (optax Adam, the best iterate by validation); default "
+        + (method or "lm with the pathwise estimator, trust with the others"),
+    )
+    parser.add_argument(
+        "--starts",
+        type=int,
+        default=None,
+        help=f"the screen's best points refined at once (lm, trust; default {starts}, 1 with "
+        "--method adam or --screen 0)",
+    )
+    parser.add_argument(
+        "--cma-restarts",
+        type=int,
+        default=9,
+        help="IPOP restarts of CMA-ES (each with a population twice as large)",
+    )
+    parser.add_argument(
+        "--baseline-batch",
+        type=int,
+        default=16,
+        help="points random search and CMA-ES score per call (a population at a time; 0: one)",
+    )
+    parser.add_argument(
         "--seed", type=int, default=0, help="root key of training, validation, held-out"
     )
     parser.add_argument("--out", default=out, help="output directory")
     parser.add_argument("--resume", action="store_true", help="continue from --out/checkpoints")
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the run in a non-empty --out, its checkpoints included (without it, or "
+        "--resume, a used --out is refused)",
+    )
     parser.add_argument("--checkpoint-every", type=int, default=5, help="steps between checkpoints")
 
 
@@ -278,6 +365,8 @@ def _check_common(args, space, held_sets) -> list:
     `held_sets`: the held-out sets' `(flag, members)`. Returns the baselines' names."""
     import tuning
 
+    check_seed(args.seed)
+    check_runtime(args)
     positive_int(args.steps, "--steps", "optimiser steps")
     positive_int(args.members, "--members", "members")
     positive_int(args.validation_members, "--validation-members", "members")
@@ -293,6 +382,26 @@ def _check_common(args, space, held_sets) -> list:
     positive_float(args.horizon, "--horizon", "s")
     positive_float(args.heldout_horizon, "--heldout-horizon", "s")
     _estimator(args.estimator, 8)
+    if args.method is None:
+        args.method = "lm" if args.estimator == "pathwise" else "trust"
+    if args.method not in METHODS:
+        raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {args.method!r}")
+    if args.starts is None:
+        args.starts = 1 if args.method == "adam" or args.screen == 0 else args.default_starts
+    positive_int(args.starts, "--starts", "points")
+    if args.method == "adam" and args.starts != 1:
+        raise ValueError("--starts: adam refines one start; use --method lm or trust for several")
+    if args.method == "lm" and args.estimator != "pathwise":
+        raise ValueError(
+            f"--method lm takes the residuals' forward-mode Jacobian (the pathwise derivative); "
+            f"--estimator {args.estimator} needs --method trust or adam"
+        )
+    if args.screen == 0 and args.starts > 1:
+        raise ValueError("--starts > 1 needs a screen to take them from (--screen >= 1)")
+    if args.cma_restarts < 0:
+        raise ValueError(f"--cma-restarts must be an integer >= 0, got {args.cma_restarts}")
+    if args.baseline_batch < 0:
+        raise ValueError(f"--baseline-batch must be an integer >= 0, got {args.baseline_batch}")
     baselines = [b.strip() for b in args.baselines.split(",") if b.strip()]
     baselines = [] if baselines == ["none"] else baselines
     wrong = [b for b in baselines if b not in tuning.BASELINES]
@@ -368,9 +477,19 @@ def _check_quarter_car(args):
     space = full.select(names)
     if args.estimator is None:
         args.estimator = "pathwise" if args.controller == "one-state" else "auto"
-    baselines = _check_common(
-        args, space, (("--heldout", args.heldout), ("--test-members", args.test_members))
-    )
+    if args.stress_members < 0 or args.stress_heldout < 0:
+        raise ValueError(
+            f"--stress-members and --stress-heldout must be integers >= 0, got "
+            f"{args.stress_members} and {args.stress_heldout} members"
+        )
+    held = (("--heldout", args.heldout), ("--test-members", args.test_members))
+    if args.stress_heldout:
+        held += (("--stress-heldout", args.stress_heldout),)
+    baselines = _check_common(args, space, held)
+    setup = quarter_car.QuarterCarSetup()
+    rate = setup.adaptation_sample_rate if args.controller == "eps-adaptive" else setup.sample_rate
+    whole_samples(args.horizon, "--horizon", 1.0 / rate)
+    whole_samples(args.heldout_horizon, "--heldout-horizon", 1.0 / rate)
     return list(names), baselines
 
 
@@ -405,6 +524,11 @@ def _compare(args, problem, heldout, baselines, out, lead: bool):
 
     bar, callback = _progress(args, lead)
     try:
+        method = {
+            "lm": tuning.LevenbergMarquardt(),
+            "trust": tuning.TrustRegion(radius=args.learning_rate),
+            "adam": None,
+        }[args.method]
         return tuning.compare_designs(
             problem,
             heldout,
@@ -415,9 +539,13 @@ def _compare(args, problem, heldout, baselines, out, lead: bool):
             learning_rate=args.learning_rate,
             estimator=_estimator(args.estimator, args.pairs),
             patience=getattr(args, "patience", None) or 10,
+            method=method,
+            starts=args.starts,
             screen=args.screen,
             baselines=baselines,
             baseline_evaluations=args.baseline_evaluations,
+            baseline_batch=args.baseline_batch or None,
+            cma_restarts=args.cma_restarts,
             checkpoints=tuning.Checkpoints(
                 out / "checkpoints", every=args.checkpoint_every, resume=args.resume
             ),
@@ -437,30 +565,73 @@ def _print_all_paired(comparison, units: dict, names: dict) -> None:
             print_paired(paired, units.get(metric, ""))
 
 
+def _check_training(args, scenario, uncertainty, gains) -> None:
+    """The training draws, before any search: the uncertainty applies to the scenario
+    (`jarc.Uncertainty.validate`), the gains pass its checks, and a training batch's records
+    fit this machine's memory."""
+    uncertainty.validate(scenario)
+    scenario.validate(gains)
+    members = max(args.members, args.validation_members)
+    check_memory(
+        f"--horizon {args.horizon:g} --members {args.members}",
+        f"a training batch of {members} members x {args.horizon:g} s",
+        record_bytes(scenario, gains) * members,
+    )
+
+
+def _check_heldout(args, heldout, gains) -> None:
+    """The held-out sets, before any search (they are scored after it): every set's scenario
+    takes the design's gains, its uncertainty applies to it, and a held-out call's records fit
+    this machine's memory."""
+    import jax
+
+    devices = len(jax.devices())
+    for s in heldout:
+        design = s.gains_for(gains)
+        try:
+            s.scenario.validate(design)
+            s.uncertainty.validate(s.scenario)
+        except ValueError as err:
+            raise ValueError(
+                f"--heldout-horizon {args.heldout_horizon:g}: held-out set {s.name!r}: {err}"
+            ) from None
+        block = min(s.members, 128)
+        check_memory(
+            f"--heldout-horizon {args.heldout_horizon:g}",
+            f"a held-out call of {block} members x {devices} device(s) x "
+            f"{args.heldout_horizon:g} s",
+            record_bytes(s.scenario, design) * block * devices,
+        )
+
+
 # --- jarc tune quarter-car --------------------------------------------------------------------
 
 
 def run_quarter_car(args) -> dict:
     """Tune seed 1's controller gains (`tuning.compare_designs` on `tuning.quarter_car_problem`
     and `tuning.quarter_car_heldout_sets`): a table, gains.json, history.jsonl, summary.json,
-    samples.npz, loss.png, before_after.png, heldout_ecdf.png and checkpoints/ in `--out`.
+    samples.npz, loss.png, anytime.png, before_after.png, heldout_ecdf.png and checkpoints/ in
+    `--out`.
 
     Under `--coordinator` (`jax.distributed`) every process runs the same command: each tuning
     batch is split over all the processes' devices, the baselines' budget is in evaluations,
     the held-out members are shared out by chunks (merged through `--out`/heldout/, so `--out`
-    must be a directory every process can write), and process 0 alone prints and writes."""
-    out = writable_out(args.out)
+    must be a directory every process can write), and process 0 alone prints and writes.
+    Every flag, the problem and every held-out set are checked before `--out` is created or
+    anything is compiled."""
+    check_out(args.out, resume=args.resume, overwrite=args.overwrite)
     names, baselines = _check_quarter_car(args)
     import tuning
-    from jarc.studies import quarter_car
 
     start_runtime(args)
     enable_x64()
-    import jax
-
-    lead = jax.process_index() == 0
     problem = tuning.quarter_car_problem(
-        args.controller, gains=names, horizon=args.horizon, risk=args.risk
+        args.controller,
+        gains=names,
+        horizon=args.horizon,
+        risk=args.risk,
+        margin=not args.no_margin,
+        stress_members=args.stress_members,
     )
     _, heldout_key = tuning.experiment_keys(args.seed)
     heldout = tuning.quarter_car_heldout_sets(
@@ -469,7 +640,26 @@ def run_quarter_car(args) -> dict:
         horizon=args.heldout_horizon,
         members=args.heldout,
         test_members=args.test_members,
+        stress_members=args.stress_heldout,
     )
+    _check_training(args, problem.scenario, problem.uncertainty, problem.base_gains)
+    _check_heldout(args, heldout, problem.base_gains)
+    out = writable_out(args.out)
+    lock = lock_out(out)
+    try:
+        return _run_quarter_car(args, problem, heldout, baselines, names, out)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _run_quarter_car(args, problem, heldout, baselines, names, out) -> dict:
+    import jax
+
+    import tuning
+    from jarc.studies import quarter_car
+
+    lead = jax.process_index() == 0
     if lead:
         print(
             f"tuning {', '.join(names)} of quarter-car {args.controller}: {args.steps} steps x "
@@ -498,7 +688,7 @@ def run_quarter_car(args) -> dict:
     tuning.save_comparison(out, comparison, metric="force_error_std", unit="N", extra=extra)
     _before_after(out, args, comparison)
     print(
-        f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png, "
+        f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png, anytime.png, "
         f"before_after.png and heldout_ecdf.png to {out}"
     )
     return payload
@@ -533,42 +723,6 @@ def _before_after(out, args, comparison) -> None:
 # --- jarc tune cylinder ----------------------------------------------------------------------
 
 
-def _parse_network(spec: str, sample_period: float) -> str:
-    """`--network`: `ideal`, `ratecap:R` (R updates/s) or `congestion`, optionally followed by
-    `@T`, the network's sample period in s, which must equal the controller's. Returns the
-    name without the period (`cylinder.make_network`'s)."""
-    from jarc.studies import cylinder
-
-    name, _, period = spec.partition("@")
-    if period:
-        try:
-            value = float(period)
-        except ValueError:
-            raise ValueError(
-                f"--network {spec}: the sample period after '@' must be a number of s, got "
-                f"{period!r}"
-            ) from None
-        if not math.isclose(value, sample_period, rel_tol=1e-9, abs_tol=0.0):
-            raise ValueError(
-                f"--network {spec}: the network's sample period {value:g} s differs from the "
-                f"controller's {sample_period:g} s (the trigger and the network run at the "
-                "controller's rate)"
-            )
-    if name.startswith("ratecap:"):
-        rate = name.split(":", 1)[1]
-        try:
-            float(rate)
-        except ValueError:
-            raise ValueError(
-                f"--network {spec}: the rate cap must be a number of updates/s, got {rate!r}"
-            ) from None
-    try:
-        cylinder.make_network(name, sample_period)
-    except ValueError as err:
-        raise ValueError(f"--network {spec}: {err}") from err
-    return name
-
-
 def _parse_bounds(text):
     if not text:
         return None
@@ -576,6 +730,10 @@ def _parse_bounds(text):
     for item in (p.strip() for p in text.split(",") if p.strip()):
         name, _, span = item.partition("=")
         low, _, high = span.partition(":")
+        if name.strip() in bounds:
+            raise ValueError(
+                f"--bounds: {name.strip()!r} is given twice in {text!r}; give each gain once"
+            )
         try:
             bounds[name.strip()] = (float(low), float(high))
         except ValueError:
@@ -583,6 +741,8 @@ def _parse_bounds(text):
                 f"--bounds: {item!r} is not NAME=LOW:HIGH (in the gain's unit: k1, K2, K3 1/s, "
                 "trigger.sigma -, trigger.m V)"
             ) from None
+        if not all(math.isfinite(v) for v in bounds[name.strip()]):
+            raise ValueError(f"--bounds: {item!r}: LOW and HIGH must be finite numbers")
         if not (bounds[name.strip()][0] < bounds[name.strip()][1]):
             raise ValueError(f"--bounds: {item!r}: LOW must be below HIGH")
     return bounds
@@ -618,7 +778,7 @@ def _check_cylinder(args):
         )
     if args.gamma not in _GAMMAS:
         raise ValueError(f"--gamma must be tamed or paper, got {args.gamma!r}")
-    network = _parse_network(args.network, cylinder.CylinderSetup().sample_period)
+    network = parse_network(args.network, cylinder.CylinderSetup().sample_period)
     if args.relaxation is not None:
         if args.trigger in ("arc", "rc"):
             raise ValueError(
@@ -694,6 +854,9 @@ def _check_cylinder(args):
         space,
         (("--heldout", args.heldout), ("--validation-members", args.validation_members)),
     )
+    period = cylinder.CylinderSetup().sample_period
+    whole_samples(args.horizon, "--horizon", period)
+    whole_samples(args.heldout_horizon, "--heldout-horizon", period)
     return space, baselines, network
 
 
@@ -733,19 +896,18 @@ def run_cylinder(args) -> dict:
     `tuning.cylinder_problem` and `tuning.cylinder_heldout_sets`), or with `--pareto` the
     tracking-communication front (`tuning.pareto_sweep`). Writes gains.json, history.jsonl,
     summary.json, samples.npz, loss.png, heldout_ecdf.png and checkpoints/ (or pareto.json and
-    pareto.png) in `--out`."""
-    out = writable_out(args.out)
+    pareto.png) in `--out`. Every flag, the problem and every held-out set are checked before
+    `--out` is created or anything is compiled."""
+    check_out(args.out, resume=args.resume, overwrite=args.overwrite)
     space, baselines, network = _check_cylinder(args)
-    import tuning
-    from jarc.studies import cylinder
-
     start_runtime(args)
     enable_x64()
     import jax
 
     import jarc
+    import tuning
 
-    processes, lead = jax.process_count(), jax.process_index() == 0
+    processes = jax.process_count()
     relaxation = None
     if args.relaxation is not None:
         relaxation = jarc.control.SigmoidRelaxation(args.relaxation, straight_through=True)
@@ -758,24 +920,52 @@ def run_cylinder(args) -> dict:
         horizon=args.heldout_horizon,
         members=args.heldout,
     )
-    if args.pareto:
-        return _pareto(args, space, network, relaxation, heldout[0], out)
-    problem = tuning.cylinder_problem(
+    training, paper = tuning.cylinder_scenario(
         args.trigger,
         network=network,
         horizon=args.horizon,
         gamma=args.gamma,
         relaxation=relaxation,
-        bounds=_parse_bounds(args.bounds),
-        rate_limit=args.rate_value,
-        drop_limit=args.drop_value,
-        certify=args.certify,
-        rate_weight=args.rate_weight,
-        risk=args.risk,
-        key=tuning_key,
-        probe_members=args.validation_members,
-        probe_dir=None if processes == 1 else out / "probes",
     )
+    training_draws = tuning.cylinder_training_uncertainty(args.trigger, network)
+    _check_training(args, training, training_draws, paper)
+    _check_heldout(args, heldout[:1] if args.pareto else heldout, paper)
+    out = writable_out(args.out)
+    lock = lock_out(out)
+    try:
+        if args.pareto:
+            return _pareto(args, space, network, relaxation, heldout[0], out)
+        # the problem's budget probes run the paper's design (over several processes through
+        # --out/probes): after the checks, inside the lock
+        problem = tuning.cylinder_problem(
+            args.trigger,
+            network=network,
+            horizon=args.horizon,
+            gamma=args.gamma,
+            relaxation=relaxation,
+            bounds=_parse_bounds(args.bounds),
+            rate_limit=args.rate_value,
+            drop_limit=args.drop_value,
+            certify=args.certify,
+            rate_weight=args.rate_weight,
+            risk=args.risk,
+            key=tuning_key,
+            probe_members=args.validation_members,
+            probe_dir=None if processes == 1 else out / "probes",
+        )
+        return _run_cylinder(args, space, baselines, problem, heldout, relaxation, out)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _run_cylinder(args, space, baselines, problem, heldout, relaxation, out) -> dict:
+    import jax
+
+    import tuning
+    from jarc.studies import cylinder
+
+    processes, lead = jax.process_count(), jax.process_index() == 0
     info = problem.info
     rate_limit, certified = info["rate_limit_per_s"], info["certified_rate_per_s"]
     limit_text = "none" if rate_limit is None else f"{rate_limit:.4g}/s"
@@ -830,8 +1020,8 @@ def run_cylinder(args) -> dict:
     print("wall time: " + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in comparison.timing.items()))
     tuning.save_comparison(out, comparison, metric="l2sq_mm2_s", unit="mm^2 s", extra=extra)
     print(
-        f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png and "
-        f"heldout_ecdf.png to {out}"
+        f"wrote gains.json, history.jsonl, summary.json, samples.npz, loss.png, anytime.png "
+        f"and heldout_ecdf.png to {out}"
     )
     return payload
 

@@ -8,6 +8,14 @@ at 2 kHz, 3 s horizons, 10 RK4 substeps, the seed-1 default uncertainty
 (`jarc.studies.quarter_car.default_uncertainty()`: random spectral ISO 8608 roads per member) or the
 same without the road parameters (the sine road of the study). Sections:
 
+0. A member against a bare rollout of the same member at the same width (target: <= 1.3x),
+   compiled first, then timed (the best of three): `jarc.extend.montecarlo_member` (draw,
+   perturbed scenario, `Scenario.evaluate`: rollout and metrics) over `--width` members in one
+   `jarc.batch_map` call, against the same members' draw, scenario and `Scenario.rollout`
+   alone (the rollout's outputs reduced to one number each, so nothing the metrics read is
+   kept); where the rest goes: the draw and the scenario alone, the instability indicator
+   (`jarc.metrics.instability_indicator`) over the recorded rollouts alone, and the
+   chunking and statistics of `jarc.montecarlo` (its wall against the member's).
 1. 10,000 members with random roads and with sine roads, one CPU device per core (target:
    <= 30 s wall on 2 cores, compile included).
 2. `jarc.montecarlo` against one `jarc.batch_map` call over the same members and member function
@@ -66,6 +74,111 @@ print(json.dumps({"wall": wall, "rss_mb": rss, "value": value, "failures": failu
 """
 
 
+BREAKDOWN = r"""
+import json, sys, time
+import jax
+import jarc
+args = json.loads(sys.argv[1])
+jarc.use_cpu_devices(None)
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp
+from jarc.studies import quarter_car
+scenario, gains = quarter_car.make_scenario("one_state", horizon=args["horizon"])
+if args.get("substeps"):  # the substep bound, where the study's check chose fewer
+    setup = quarter_car.QuarterCarSetup(checked_substeps=False)
+    scenario = quarter_car.make_scenario("one_state", horizon=args["horizon"], setup=setup)[0]
+u = quarter_car.default_uncertainty()
+W = args["width"]
+key = jax.random.key(0)
+member = jarc.extend.montecarlo_member(scenario, u, key)
+idx = jnp.arange(W)
+
+def best(f, *a):
+    t0 = time.perf_counter(); jax.block_until_ready(f(*a)); first = time.perf_counter() - t0
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter(); jax.block_until_ready(f(*a)); times.append(time.perf_counter() - t0)
+    return first, min(times)
+
+def scenario_of(i):
+    k = jax.random.fold_in(key, i)
+    return u.apply(scenario, u.draw(k, scenario), k), k
+
+def bare_member(g, i):
+    s, k = scenario_of(i)
+    r = s.rollout(g, k)
+    return {"ok": r.ok, "y": r.final_state[0]}
+
+def draw_member(g, i):
+    s, k = scenario_of(i)
+    leaves = jax.tree_util.tree_leaves(s, is_leaf=lambda x: isinstance(x, jax.Array))
+    return sum(jnp.sum(x) for x in leaves if isinstance(x, jax.Array) and jnp.issubdtype(x.dtype, jnp.floating))
+
+def signals_member(g, i):
+    s, k = scenario_of(i)
+    r = s.rollout(g, k)
+    return r.signals["force_error"]
+
+full = jax.jit(lambda g, i: jarc.batch_map(member, g, i)[1])
+bare = jax.jit(lambda g, i: jarc.batch_map(bare_member, g, i))
+draw = jax.jit(lambda g, i: jarc.batch_map(draw_member, g, i))
+sample_rate = 1.0 / scenario.controller.sample_period
+class _R:  # the indicator reads the rollout's force error and sample rate only
+    def __init__(self, e): self.signals, self.sample_rate = {"force_error": e}, sample_rate
+ind = jax.jit(lambda e: jarc.batch_map(lambda _, x: jarc.metrics.instability_indicator(_R(x)), None, e))
+out = {"substeps": scenario.integrator.substeps, "width": W, "devices": len(jax.local_devices())}
+out["member_first"], out["member"] = best(full, gains, idx)
+out["bare_first"], out["bare"] = best(bare, gains, idx)
+out["draw_first"], out["draw"] = best(draw, gains, idx)
+e = jax.jit(lambda g, i: jarc.batch_map(signals_member, g, i))(gains, idx)
+out["indicator_first"], out["indicator"] = best(ind, e)
+jarc.montecarlo(scenario, u, gains, n=W, key=0, chunk=W, progress=False)  # compiled
+t0 = time.perf_counter()
+jarc.montecarlo(scenario, u, gains, n=2 * W, key=0, chunk=W, progress=False)
+out["montecarlo"] = (time.perf_counter() - t0) / 2
+print(json.dumps(out))
+"""
+
+
+def breakdown(width=256, horizon=3.0, substeps=False):
+    """Section 0 in a fresh process: seconds per `width` members (the best of three)."""
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            BREAKDOWN,
+            json.dumps(dict(width=width, horizon=horizon, substeps=substeps)),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=3600,
+    )
+    if out.returncode != 0:
+        raise RuntimeError(out.stderr[-3000:])
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _print_breakdown(r):
+    w = r["width"]
+    ms = lambda s: s / w * 1e3  # noqa: E731
+    print(
+        f"   {r['substeps']} substeps, width {w} over {r['devices']} device(s): member "
+        f"{ms(r['member']):.3f} ms, bare rollout {ms(r['bare']):.3f} ms: "
+        f"ratio {r['member'] / r['bare']:.3f} (target <= 1.3)"
+    )
+    print(
+        f"   where the rest goes: draw + scenario {ms(r['draw']):.3f} ms, indicator alone "
+        f"{ms(r['indicator']):.3f} ms, other metrics "
+        f"{ms(r['member'] - r['bare'] - r['indicator']):.3f} ms (by difference), "
+        f"jarc.montecarlo per member {ms(r['montecarlo']):.3f} ms "
+        f"({r['montecarlo'] / r['member']:.3f}x the member: chunks, statistics)"
+    )
+    print(
+        f"   compilation + first call: member {r['member_first']:.1f} s, bare "
+        f"{r['bare_first']:.1f} s"
+    )
+
+
 def _run(**args):
     defaults = dict(devices=None, horizon=3.0, roads=True, chunk=1024, block=128, mode="montecarlo")
     args = {**defaults, **args}
@@ -112,12 +225,22 @@ def _run_processes(n, horizon, processes=2):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="members / 10")
+    parser.add_argument("--section", type=int, default=None, help="run only this section (0-4)")
+    parser.add_argument("--width", type=int, default=256, help="section 0's members per call")
     args = parser.parse_args()
     scale = 10 if args.quick else 1
     big, mid = 10000 // scale, 2048 // scale
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     print(f"{cores} cores, quarter car 3 s at 2 kHz; every wall includes compilation\n")
     rows = []
+
+    if args.section in (None, 0):
+        print("0. a member against a bare rollout of the same member, same width")
+        _print_breakdown(breakdown(args.width))
+        print("   the same at the substep bound (10 per sample, QuarterCarSetup.substep):")
+        _print_breakdown(breakdown(args.width, substeps=True))
+    if args.section == 0:
+        return
 
     print("1. members with random roads / sine roads, one device per core")
     for roads in (True, False):

@@ -180,6 +180,14 @@ def test_a_road_class_is_checked_before_anything_runs(tmp_path, capsys):
     _refused(tmp_path, capsys, "sim", ["--road=iso", "--road-class=Z"], "--road-class", "'Z'")
 
 
+@pytest.mark.parametrize("value", ["0", "-3", "2.5", "fine", ""])
+@pytest.mark.parametrize("command", ["mc", "mc-cyl"])
+def test_substeps_are_checked_before_anything_runs(tmp_path, capsys, value, command):
+    _refused(
+        tmp_path, capsys, command, ["--substeps", value], "--substeps", repr(value), "substeps"
+    )
+
+
 @pytest.mark.parametrize("command", ["mc", "tune"])
 def test_resume_and_overwrite_contradict(tmp_path, capsys, command):
     _refused(tmp_path, capsys, command, ["--resume", "--overwrite"], "--resume and --overwrite")

@@ -93,12 +93,25 @@ key = jax.random.key(0)
 member = jarc.extend.montecarlo_member(scenario, u, key)
 idx = jnp.arange(W)
 
-def best(f, *a):
-    t0 = time.perf_counter(); jax.block_until_ready(f(*a)); first = time.perf_counter() - t0
-    times = []
-    for _ in range(3):
-        t0 = time.perf_counter(); jax.block_until_ready(f(*a)); times.append(time.perf_counter() - t0)
-    return first, min(times)
+def first(f, *a):
+    t0 = time.perf_counter()
+    jax.block_until_ready(f(*a))
+    return time.perf_counter() - t0
+
+
+def interleaved(calls, reps):
+    # each call once per round, `reps` rounds: a loaded machine's slow spells hit every call
+    # of a round alike, so ratios within a round are what to compare
+    rounds = []
+    for _ in range(reps):
+        row = {}
+        for name, (f, a) in calls.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(f(*a))
+            row[name] = time.perf_counter() - t0
+        rounds.append(row)
+    return rounds
+
 
 def scenario_of(i):
     k = jax.random.fold_in(key, i)
@@ -127,27 +140,29 @@ class _R:  # the indicator reads the rollout's force error and sample rate only
     def __init__(self, e): self.signals, self.sample_rate = {"force_error": e}, sample_rate
 ind = jax.jit(lambda e: jarc.batch_map(lambda _, x: jarc.metrics.instability_indicator(_R(x)), None, e))
 out = {"substeps": scenario.integrator.substeps, "width": W, "devices": len(jax.local_devices())}
-out["member_first"], out["member"] = best(full, gains, idx)
-out["bare_first"], out["bare"] = best(bare, gains, idx)
-out["draw_first"], out["draw"] = best(draw, gains, idx)
 e = jax.jit(lambda g, i: jarc.batch_map(signals_member, g, i))(gains, idx)
-out["indicator_first"], out["indicator"] = best(ind, e)
-jarc.montecarlo(scenario, u, gains, n=W, key=0, chunk=W, progress=False)  # compiled
-t0 = time.perf_counter()
-jarc.montecarlo(scenario, u, gains, n=2 * W, key=0, chunk=W, progress=False)
-out["montecarlo"] = (time.perf_counter() - t0) / 2
+mc = lambda g, n: jarc.montecarlo(scenario, u, g, n=n, key=0, chunk=W, progress=False).ok  # noqa: E731
+calls = {
+    "member": (full, (gains, idx)),
+    "bare": (bare, (gains, idx)),
+    "draw": (draw, (gains, idx)),
+    "indicator": (ind, (e,)),
+    "montecarlo": (mc, (gains, W)),
+}
+out["first"] = {name: first(f, *a) for name, (f, a) in calls.items()}
+out["rounds"] = interleaved(calls, args["reps"])
 print(json.dumps(out))
 """
 
 
-def breakdown(width=256, horizon=3.0, substeps=False):
+def breakdown(width=256, horizon=3.0, substeps=False, reps=5):
     """Section 0 in a fresh process: seconds per `width` members (the best of three)."""
     out = subprocess.run(
         [
             sys.executable,
             "-c",
             BREAKDOWN,
-            json.dumps(dict(width=width, horizon=horizon, substeps=substeps)),
+            json.dumps(dict(width=width, horizon=horizon, substeps=substeps, reps=reps)),
         ],
         capture_output=True,
         text=True,
@@ -158,25 +173,33 @@ def breakdown(width=256, horizon=3.0, substeps=False):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _median(values):
+    values = sorted(values)
+    mid = len(values) // 2
+    return values[mid] if len(values) % 2 else 0.5 * (values[mid - 1] + values[mid])
+
+
 def _print_breakdown(r):
-    w = r["width"]
-    ms = lambda s: s / w * 1e3  # noqa: E731
+    w, rounds = r["width"], r["rounds"]
+    ratio = {k: [row[k] / row["bare"] for row in rounds] for k in rounds[0]}
+    best = {k: min(row[k] for row in rounds) / w * 1e3 for k in rounds[0]}  # ms per member
+
+    def text(k):
+        return f"{_median(ratio[k]):.3f} ({min(ratio[k]):.3f}-{max(ratio[k]):.3f})"
+
     print(
-        f"   {r['substeps']} substeps, width {w} over {r['devices']} device(s): member "
-        f"{ms(r['member']):.3f} ms, bare rollout {ms(r['bare']):.3f} ms: "
-        f"ratio {r['member'] / r['bare']:.3f} (target <= 1.3)"
+        f"   {r['substeps']} substeps, width {w} over {r['devices']} device(s), "
+        f"{len(rounds)} interleaved rounds; per member (best round): bare rollout "
+        f"{best['bare']:.3f} ms, member {best['member']:.3f} ms, jarc.montecarlo "
+        f"{best['montecarlo']:.3f} ms"
     )
     print(
-        f"   where the rest goes: draw + scenario {ms(r['draw']):.3f} ms, indicator alone "
-        f"{ms(r['indicator']):.3f} ms, other metrics "
-        f"{ms(r['member'] - r['bare'] - r['indicator']):.3f} ms (by difference), "
-        f"jarc.montecarlo per member {ms(r['montecarlo']):.3f} ms "
-        f"({r['montecarlo'] / r['member']:.3f}x the member: chunks, statistics)"
+        f"   against the bare rollout, median (range) of the rounds: member {text('member')}, "
+        f"jarc.montecarlo {text('montecarlo')} (target <= 1.3); draw + scenario alone "
+        f"{text('draw')}, the indicator alone {text('indicator')}"
     )
-    print(
-        f"   compilation + first call: member {r['member_first']:.1f} s, bare "
-        f"{r['bare_first']:.1f} s"
-    )
+    first = r["first"]
+    print("   compilation + first call (s): " + ", ".join(f"{k} {v:.1f}" for k, v in first.items()))
 
 
 def _run(**args):

@@ -122,3 +122,34 @@ def test_an_adaptive_integrator_is_refused(case):
     adaptive = eqx.tree_at(lambda s: s.integrator, scenario, jarc.Adaptive())
     with pytest.raises(TypeError, match="integrator=jarc.FixedStep"):
         jarc.check_substeps(adaptive, uncertainty, gains, n=10)
+
+
+def test_the_command_line_records_a_check_of_its_own_run(case, monkeypatch):
+    # `--substeps check`: the check's choice is the run's integrator and summary.json's record
+    from jarc.cli import montecarlo as cli
+
+    scenario, gains, uncertainty = case
+    calls = []
+
+    def fake_check(s, u, g, *, n, key):
+        calls.append((n, key))
+        return jarc.SubstepCheck(
+            substeps=3, reference=40, n=n, fraction=0.5, members=64,
+            sample_period=float(s.controller.sample_period), candidates={}, seconds=0.0,
+        )  # fmt: skip
+
+    monkeypatch.setattr(jarc, "check_substeps", fake_check)
+    run, record = cli._integrator(
+        scenario, gains, uncertainty, quarter_car, "one-state", 500, 7, "check"
+    )
+    assert calls == [(500, 7)]
+    assert run.integrator.substeps == 3 and record["substeps"] == 3
+    assert record["step_s"] == pytest.approx(5e-4 / 3)
+    assert record["source"] == "jarc.check_substeps for this run"
+    assert record["check"]["substeps"] == 3 and "fewest substeps" in record["check"]["rule"]
+    # a forced count, and the study's own choice with the size it was checked for
+    forced = cli._integrator(scenario, gains, uncertainty, quarter_car, "one-state", 5, 0, 4)
+    assert forced[0].integrator.substeps == 4 and forced[1]["source"] == "--substeps"
+    auto = cli._integrator(scenario, gains, uncertainty, quarter_car, "one-state", 20000, 0, "auto")
+    assert auto[1]["substeps"] == quarter_car.CHECKED_SUBSTEPS["one_state"][2000.0]
+    assert auto[1]["checked"] and "20000" in auto[1]["note"]

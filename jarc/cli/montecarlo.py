@@ -47,6 +47,13 @@ def register(subparsers, summary: str) -> None:
         m.add_argument("--horizon", type=float, default=None, help=f"s (default {d['horizon']:g})")
         m.add_argument("--uncertainty", default="default", help="default, nominal or FILE.json")
         m.add_argument("--seed", type=int, default=0, help="key of the draws and the noise")
+        m.add_argument(
+            "--substeps",
+            default="auto",
+            help="RK4 substeps per controller sample: auto (the study's choice, checked against "
+            "the accuracy budget), check (run jarc.check_substeps for this run's n first and "
+            "use its choice) or an integer",
+        )
         m.add_argument("--resume", action="store_true", help="skip chunks already in --out")
         m.add_argument(
             "--overwrite",
@@ -84,6 +91,63 @@ def _uncertainty(spec: str, study):
         raise ValueError(f"--uncertainty {err}") from None
 
 
+def _substeps_flag(value: str):
+    """`--substeps` as "auto", "check" or an integer >= 1."""
+    if value in ("auto", "check"):
+        return value
+    try:
+        count = int(value)
+    except ValueError:
+        count = 0
+    if count < 1 or str(count) != value.strip():
+        raise ValueError(
+            f"--substeps must be auto, check or an integer >= 1, got {value!r} substeps per sample"
+        )
+    return count
+
+
+def _integrator(scenario, gains, uncertainty, study, name, n, seed, substeps):
+    """The scenario with the substeps of `--substeps`, and what `summary.json` records of the
+    choice: `substeps`, `step_s`, `source`, and the check (`--substeps check`) or the study's
+    record of its own check (`auto`)."""
+    import equinox as eqx
+
+    import jarc
+
+    period = scenario.controller.sample_period
+    own = scenario.integrator.substeps
+    if substeps == "auto":
+        kind = getattr(study, "MONTECARLO_CONTROLLERS", {})
+        kind = kind.get(name, name) if isinstance(kind, dict) else name
+        record = {"source": "the study's choice", **study.substeps_record(kind, 1.0 / period)}
+        checked_for = record.get("checked_for_n")
+        if checked_for is not None and n > checked_for:
+            record["note"] = (
+                f"the default substeps were checked for runs of up to {checked_for} members; "
+                f"a run of {n} has a smaller sampling error: --substeps check checks this one"
+            )
+        count = own
+    elif substeps == "check":
+        check = jarc.check_substeps(scenario, uncertainty, gains, n=n, key=seed)
+        record = {"source": "jarc.check_substeps for this run", "check": check.to_json()}
+        if check.substeps is None:
+            record["note"] = (
+                f"no candidate held the budget; the scenario's own {own} substeps are used"
+            )
+            count = own
+        else:
+            count = check.substeps
+    else:
+        record = {"source": "--substeps"}
+        count = substeps
+    scenario = eqx.tree_at(
+        lambda s: s.integrator,
+        scenario,
+        jarc.FixedStep(solver=scenario.integrator.solver, substeps=count),
+    )
+    return scenario, {"substeps": count, "step_s": period / count, **record}
+
+
 def _check(args):
     """Every flag that needs no JAX work, before anything is created: `(n, horizon,
     controllers, network)`."""
@@ -98,6 +162,7 @@ def _check(args):
     )
     check_seed(args.seed)
     check_runtime(args)
+    _substeps_flag(args.substeps)
     controllers = [c.strip() for c in (args.controller or defaults["controller"]).split(",")]
     from jarc.studies import cylinder, quarter_car
 
@@ -162,13 +227,13 @@ def run(args) -> dict:
     out = writable_out(args.out)
     lock = lock_out(out)
     try:
-        return _run(args, cases, uncertainty, n, horizon, out)
+        return _run(args, study, cases, uncertainty, n, horizon, out)
     finally:
         if lock is not None:
             lock.release()
 
 
-def _run(args, cases, uncertainty, n, horizon, out) -> dict:
+def _run(args, study, cases, uncertainty, n, horizon, out) -> dict:
     import jax
     import numpy as np
 
@@ -176,12 +241,18 @@ def _run(args, cases, uncertainty, n, horizon, out) -> dict:
 
     results, summaries = {}, {}
     for name, (scenario, gains) in cases.items():
+        scenario, integrator = _integrator(
+            scenario, gains, uncertainty, study, name, n, args.seed, _substeps_flag(args.substeps)
+        )
         if jax.process_index() == 0:
             print(
                 f"{args.system} {name}: {n} members x {horizon:g} s, "
                 f"{uncertainty.label or 'custom'} uncertainty, "
-                f"{len(jax.local_devices())} device(s) x {jax.process_count()} process(es)"
+                f"{len(jax.local_devices())} device(s) x {jax.process_count()} process(es), "
+                f"{integrator['substeps']} RK4 substeps per sample ({integrator['source']})"
             )
+            if integrator.get("note"):
+                print(f"note: {integrator['note']}")
         result = jarc.montecarlo(
             scenario,
             uncertainty,
@@ -202,6 +273,7 @@ def _run(args, cases, uncertainty, n, horizon, out) -> dict:
             "devices": result.devices,
             "processes": result.processes,
             "spec": result.spec,
+            "integrator": integrator,
         }
     if jax.process_index() != 0:
         return summaries
@@ -245,6 +317,8 @@ def _print_table(name, result) -> None:
 def _figures(results, out: pathlib.Path) -> list:
     import jarc
 
+    # the ISO 8608 class of a drawn road roughness, by name on a categorical axis
+    categories = {"road.roughness": {value: c for c, value in jarc.signals.ISO8608_CLASSES.items()}}
     written = []
     first = next(iter(results.values()))
     for metric in first.metrics:
@@ -257,12 +331,22 @@ def _figures(results, out: pathlib.Path) -> list:
         if not r.draws:
             continue
         primary = next(iter(r.metrics))
-        fig, _ = jarc.plots.plot_metric_vs_parameters(r.metrics[primary], r.ok, r.draws, primary)
+        fig, _ = jarc.plots.plot_metric_vs_parameters(
+            r.metrics[primary], r.ok, r.draws, primary, categories=categories
+        )
         written.append(out / f"{name}_{primary}_vs_parameters.png")
         save_figure(fig, written[-1])
         ranked = [p for p, _ in jarc.stats.parameter_importance(r.metrics[primary], r.ok, r.draws)]
         if len(ranked) >= 2:
-            fig, _ = jarc.plots.plot_failure_map(r.ok, r.draws, ranked[0], ranked[1])
+            fig, _ = jarc.plots.plot_failure_map(
+                r.ok,
+                r.draws,
+                ranked[0],
+                ranked[1],
+                metric=r.metrics[primary],
+                metric_name=primary,
+                categories=categories,
+            )
             written.append(out / f"{name}_failure_map.png")
             save_figure(fig, written[-1])
     return written

@@ -6,7 +6,8 @@ bounds), against what (an `Objective`: metric terms, a risk over the batch, cons
 penalties, a price for a failure), on which closed loop and which Monte Carlo, from where.
 `make_loss` is its loss as a pure function, `loss_and_grad` / `smoothed_loss_and_grad` its
 gradient estimates and `check_estimators` their check; `tune` runs the optax loop with a
-validation set (`Pathwise`, `Smoothed`, `PerCoordinate`, `Auto` estimators; `Checkpoints`).
+validation set (`Pathwise`, `Smoothed`, `PerCoordinate`, `Truncated`, `Blend`, `Auto`
+estimators; `Checkpoints`).
 The experiments are functions returning result objects: `compare_designs` (screen, gradient
 run, baselines at equal wall time, held-out sets, paired differences) and `pareto_sweep`.
 `quarter_car_problem` / `quarter_car_heldout_sets` and `cylinder_problem` /
@@ -19,6 +20,7 @@ from ._baselines import (
     grid_search as grid_search,
     random_search as random_search,
 )
+from ._blend import blend as blend, blend_loss_and_grad as blend_loss_and_grad
 from ._compare import (
     BASELINES as BASELINES,
     Comparison as Comparison,
@@ -108,20 +110,24 @@ from ._report import (
 )
 from ._smoothing import (
     Auto as Auto,
+    Blend as Blend,
     Pathwise as Pathwise,
     PerCoordinate as PerCoordinate,
     Smoothed as Smoothed,
+    Truncated as Truncated,
     check_estimators as check_estimators,
     choose as choose,
     hybrid as hybrid,
     smoothed_loss_and_grad as smoothed_loss_and_grad,
 )
+from ._truncated import truncate as truncate, truncated_loss_and_grad as truncated_loss_and_grad
 
 
 __all__ = [
     "Auto",
     "BASELINES",
     "Barrier",
+    "Blend",
     "CERTIFICATION_STREAM",
     "CYLINDER_BOUNDS",
     "CYLINDER_HELDOUT_METRICS",
@@ -150,8 +156,11 @@ __all__ = [
     "SearchResult",
     "Smoothed",
     "TrustRegion",
+    "Truncated",
     "TuneResult",
     "UNSEEN_REFERENCE",
+    "blend",
+    "blend_loss_and_grad",
     "check_estimators",
     "check_gradient",
     "choose",
@@ -201,6 +210,8 @@ __all__ = [
     "score_design",
     "set_gain",
     "smoothed_loss_and_grad",
+    "truncate",
+    "truncated_loss_and_grad",
     "tune",
     "validation_loss",
 ]

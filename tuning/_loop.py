@@ -22,9 +22,11 @@ from ._estimators import _member_indices, make_loss
 from ._smoothing import (
     AbstractEstimator,
     Auto,
+    Blend,
     Pathwise,
     PerCoordinate,
     Smoothed,
+    Truncated,
     _smoothed,
     check_estimators,
     choose,
@@ -153,7 +155,9 @@ def tune(
         learning_rate)`.
     - `estimator`: `tuning.Pathwise()` (default; reverse mode through the rollouts' discrete
         adjoint), `tuning.Smoothed(pairs, sigma)` (antithetic Gaussian smoothing of the exact
-        loss), `tuning.PerCoordinate(("pathwise", "smoothed", ...))` (`hybrid`), or
+        loss), `tuning.PerCoordinate(("pathwise", "smoothed", ...))` (`hybrid`),
+        `tuning.Truncated(window)` (the short-window pathwise gradient), `tuning.Blend(...)`
+        (the inverse-variance blend of pathwise and smoothed per coordinate), or
         `tuning.Auto()`: `check_estimators` on the validation members at the start chooses per
         coordinate (`choose`), and the report is kept in the result.
     - `patience`: steps without a better validation loss before stopping (>= 1).
@@ -187,10 +191,11 @@ def tune(
     ):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    if not isinstance(estimator, (Pathwise, Smoothed, PerCoordinate, Auto)):
+    if not isinstance(estimator, (Pathwise, Smoothed, PerCoordinate, Truncated, Blend, Auto)):
         raise ValueError(
             "estimator must be tuning.Pathwise(), tuning.Smoothed(pairs, sigma), "
-            f"tuning.PerCoordinate(...) or tuning.Auto(), got {estimator!r}"
+            "tuning.PerCoordinate(...), tuning.Truncated(window), tuning.Blend(...) or "
+            f"tuning.Auto(), got {estimator!r}"
         )
     if checkpoints is not None and not isinstance(checkpoints, Checkpoints):
         raise ValueError(f"checkpoints must be a tuning.Checkpoints or None, got {checkpoints!r}")
@@ -202,7 +207,13 @@ def tune(
     loss = make_loss(problem)
     validation_indices = _member_indices(validation_members)
     choice, report = _estimator_choice(
-        estimator, loss, problem.start, validation_key, validation_indices, space.names
+        estimator,
+        loss,
+        problem.start,
+        validation_key,
+        validation_indices,
+        space.names,
+        problem=problem,
     )
     fingerprint = problem_fingerprint(
         problem,
@@ -214,10 +225,14 @@ def tune(
         patience=patience,
         max_skipped=max_skipped,
     )
-    if "smoothed" in choice:
+    if "smoothed" in choice or "blend" in choice:
         fingerprint = {**fingerprint, "estimator": list(choice), "pairs": pairs, "sigma": sigma}
     else:
         fingerprint = {**fingerprint, "estimator": list(choice)}
+    if "truncated" in choice or "blend" in choice:
+        fingerprint["window"] = getattr(estimator, "window", None)
+    if "blend" in choice:
+        fingerprint["confidence"] = estimator.confidence
     optimizer = default_optimizer(steps, learning_rate) if optimizer is None else optimizer
     train_members = _member_indices(members)
     traces = [0]
@@ -225,15 +240,10 @@ def tune(
     scalar_loss = lambda z, k: loss(z, k, train_members)[0]
 
     def gradient(z, step_key, step):
-        if "smoothed" not in choice:
+        if set(choice) == {"pathwise"}:
             return jax.value_and_grad(scalar_loss)(z, step_key)
         noise_key = jax.random.fold_in(smoothing_key, step)
-        value, smooth = _smoothed(
-            loss, z, step_key, train_members, jnp.asarray(sigma, z.dtype), noise_key, pairs
-        )
-        if "pathwise" not in choice:
-            return value, smooth
-        return value, hybrid(choice, jax.grad(scalar_loss)(z, step_key), smooth)
+        return _estimate(choice, estimator, problem, loss, z, step_key, train_members, noise_key)
 
     @jax.jit
     def train_step(z, opt_state, step):
@@ -424,12 +434,83 @@ def validation_loss(
     return val_losses
 
 
-def _estimator_choice(estimator, loss, start, validation_key, validation_indices, names):
+def _estimate(choice, estimator, problem, loss, z, key, members, noise_key):
+    """`(loss, grad)` at `z` on `members` of `key` with the estimator `choice[j]` names for
+    coordinate $j$ (`hybrid`), each estimate computed once: `"pathwise"`, `"smoothed"`
+    (antithetic pairs drawn from `noise_key`), `"truncated"` (`estimator.window`) and
+    `"blend"` (its own pathwise or truncated part and smoothed part, which the other
+    coordinates then share). Traceable."""
+    from ._blend import _blend_parts
+    from ._truncated import truncate
+
+    pairs = getattr(estimator, "pairs", 8)
+    sigma = jnp.asarray(getattr(estimator, "sigma", 0.05), z.dtype)
+    window = getattr(estimator, "window", None)
+    grads, value = {}, None
+    if "blend" in choice:
+        value, grads["blend"], parts = _blend_parts(
+            problem, loss, z, key, members, sigma, noise_key, pairs, window, estimator.confidence
+        )
+        grads["truncated" if window is not None else "pathwise"] = parts["pathwise"]
+    if "smoothed" in choice:
+        value, grads["smoothed"] = _smoothed(loss, z, key, members, sigma, noise_key, pairs)
+    for name, source in (("pathwise", problem), ("truncated", None)):
+        if name in choice and name not in grads:
+            if source is None:
+                source = truncate(problem, window)
+            first = make_loss(source)
+            value_here, grads[name] = jax.value_and_grad(lambda z: first(z, key, members)[0])(z)
+            value = value_here if value is None else value
+    return value, hybrid(
+        choice,
+        grads.get("pathwise"),
+        grads.get("smoothed"),
+        **{name: grads[name] for name in ("truncated", "blend") if name in grads},
+    )
+
+
+def _estimator_choice(
+    estimator, loss, start, validation_key, validation_indices, names, *, problem=None
+):
     """The per-gain estimator choice of `estimator` and `check_estimators`' report (None unless
     `Auto`, which checks at `start` on the validation members), shared by `tune` and
-    `tuning.refine`."""
+    `tuning.refine`. Without `problem` (the refinement's steps take the pathwise and the
+    smoothed estimates only) a truncated or blended choice is a `ValueError`."""
+    if problem is None:
+        needs = isinstance(estimator, (Truncated, Blend)) or (
+            isinstance(estimator, Auto) and (estimator.window is not None or estimator.blend)
+        )
+        if needs:
+            raise ValueError(
+                f"estimator={estimator!r}: this tuner takes the pathwise and smoothed "
+                "estimates only (tuning.Pathwise, tuning.Smoothed, tuning.PerCoordinate, "
+                "tuning.Auto() without window or blend); tuning.tune takes the truncated and "
+                "blended ones"
+            )
     if not isinstance(estimator, Auto):
         return estimator.choice(names), None
+    extra = {}
+    smoothing_key = jax.random.fold_in(validation_key, 1)
+    if estimator.window is not None:
+        from ._truncated import truncated_loss_and_grad
+
+        _, extra["truncated"] = truncated_loss_and_grad(
+            problem, validation_key, validation_indices, window=estimator.window, z=start
+        )
+    if estimator.blend:
+        from ._blend import blend_loss_and_grad
+
+        _, extra["blend"], _ = blend_loss_and_grad(
+            problem,
+            start,
+            validation_key,
+            validation_indices,
+            pairs=estimator.pairs,
+            sigma=estimator.sigma,
+            smoothing_key=smoothing_key,
+            window=estimator.window,
+            confidence=estimator.confidence,
+        )
     report = check_estimators(
         loss,
         start,
@@ -440,7 +521,8 @@ def _estimator_choice(estimator, loss, start, validation_key, validation_indices
         tolerance=estimator.tolerance,
         pairs=getattr(estimator, "pairs", 8),
         sigma=getattr(estimator, "sigma", 0.05),
-        smoothing_key=jax.random.fold_in(validation_key, 1),
+        smoothing_key=smoothing_key,
         names=names,
+        extra=extra,
     )
-    return choose(report), report
+    return choose(report, fallback="blend" if estimator.blend else "smoothed"), report

@@ -13,6 +13,9 @@ from ._estimators import _member_indices
 
 
 ESTIMATORS = ("pathwise", "smoothed")
+#: Every estimator a per-coordinate choice may name (`hybrid`, `tune`): the short-window
+#: pathwise gradient (`Truncated`) and the inverse-variance blend (`Blend`) too.
+ALL_ESTIMATORS = ("pathwise", "smoothed", "truncated", "blend")
 
 # A slope below this (per unit of z) has no meaningful relative error.
 _FLAT_SLOPE = 1e-12
@@ -102,27 +105,42 @@ def smoothed_loss_and_grad(
     )
 
 
-def hybrid(choice, pathwise, smoothed):
+def hybrid(choice, pathwise, smoothed, **others):
     """The gradient taking coordinate $j$ from the estimator `choice[j]` names: `"pathwise"`
-    (from `pathwise`) or `"smoothed"` (from `smoothed`), e.g. `choice = choose(report)`.
+    (from `pathwise`) or `"smoothed"` (from `smoothed`), e.g. `choice = choose(report)`; with
+    `others`, also `"truncated"` (`truncated=`) and `"blend"` (`blend=`).
 
-    **Arguments:** `choice` (a sequence of `"pathwise"` / `"smoothed"`, one per coordinate),
-    `pathwise`, `smoothed` (gradients of shape `(len(choice),)`).
+    **Arguments:** `choice` (a sequence of estimator names, one per coordinate), `pathwise`,
+    `smoothed` (gradients of shape `(len(choice),)`, either None where `choice` does not name
+    it), `others` (`truncated`, `blend`: gradients of the same shape).
 
     **Returns:** an array of shape `(len(choice),)`. Traceable in the gradients.
     """
     choice = tuple(choice)
-    unknown = sorted({c for c in choice if c not in ESTIMATORS})
+    unknown = sorted({c for c in choice if c not in ALL_ESTIMATORS})
     if unknown:
-        raise ValueError(f"choice must name 'pathwise' or 'smoothed' per coordinate, got {unknown}")
-    pathwise, smoothed = jnp.asarray(pathwise), jnp.asarray(smoothed)
-    if pathwise.shape != (len(choice),) or smoothed.shape != (len(choice),):
         raise ValueError(
-            f"choice has {len(choice)} coordinates but the gradients have shapes "
-            f"{pathwise.shape} and {smoothed.shape}"
+            f"choice must name {', '.join(repr(e) for e in ALL_ESTIMATORS)} per coordinate, "
+            f"got {unknown}"
         )
-    use_smoothed = jnp.asarray([c == "smoothed" for c in choice])
-    return jnp.where(use_smoothed, smoothed, pathwise)
+    extra = sorted(set(others) - set(ALL_ESTIMATORS[2:]))
+    if extra:
+        raise ValueError(f"hybrid takes truncated= and blend= gradients, got {extra}")
+    grads = {"pathwise": pathwise, "smoothed": smoothed, **others}
+    missing = sorted({c for c in choice if grads.get(c) is None})
+    if missing:
+        raise ValueError(f"choice names {missing} but no such gradient was given")
+    grads = {name: jnp.asarray(grads[name]) for name in set(choice)}
+    for name, grad in grads.items():
+        if grad.shape != (len(choice),):
+            raise ValueError(
+                f"choice has {len(choice)} coordinates but the {name} gradient has shape "
+                f"{grad.shape}"
+            )
+    out = grads[choice[0]]
+    for name, grad in grads.items():
+        out = jnp.where(jnp.asarray([c == name for c in choice]), grad, out)
+    return out
 
 
 def _relative_error(estimate: float, slope: float) -> float:
@@ -149,6 +167,7 @@ def check_estimators(
     sigma: float = 0.05,
     smoothing_key=0,
     names=None,
+    extra=None,
 ) -> dict:
     """Check the pathwise and the smoothed gradient against the least-squares slope of the
     exact loss, coordinate by coordinate, on the same members.
@@ -166,10 +185,14 @@ def check_estimators(
     **Arguments:** `loss`, `z`, `key`, `members` as in `smoothed_loss_and_grad`; `windows`
     (half-widths > 0, units of $z$), `points` (>= 2 offsets per window), `tolerance` (relative
     error, default 0.2), `pairs`, `sigma`, `smoothing_key` (for the smoothed estimate),
-    `names` (one per coordinate, e.g. `space.names`; default `z[0]`, `z[1]`, ...).
+    `names` (one per coordinate, e.g. `space.names`; default `z[0]`, `z[1]`, ...), `extra`
+    (further estimates at $z$ on the same members to check the same way, `{name: gradient}`,
+    e.g. `{"truncated": ..., "blend": ...}` from `truncated_loss_and_grad` and
+    `blend_loss_and_grad`; default none).
 
-    **Returns:** a dict with `names`, `loss` (at $z$), `windows`, `pathwise` and `smoothed`
-    (per coordinate, per unit of $z$), `slopes` (per coordinate, one per window),
+    **Returns:** a dict with `names`, `loss` (at $z$), `windows`, `estimators` (the names
+    checked), `pathwise` and `smoothed` (and each of `extra`: per coordinate, per unit of
+    $z$), `slopes` (per coordinate, one per window),
     `relative_error` (`{estimator: per coordinate, one per window}`; inf against a zero
     slope), `passes` (per
     coordinate, the estimators that passed), `reasons` (per coordinate, `{estimator: why it
@@ -204,12 +227,20 @@ def check_estimators(
     sampled = np.asarray(sampled).reshape(size, len(windows), points)
 
     estimates = {"pathwise": np.asarray(pathwise), "smoothed": np.asarray(smoothed)}
-    slopes, errors, passes, reasons = [], {e: [] for e in ESTIMATORS}, [], []
+    for name, grad in (extra or {}).items():
+        if name in estimates:
+            raise ValueError(f"extra: {name!r} is checked already; name the estimate otherwise")
+        grad = np.asarray(grad, dtype=float)
+        if grad.shape != (size,):
+            raise ValueError(f"extra: the {name} gradient has shape {grad.shape}, not ({size},)")
+        estimates[name] = grad
+    checked = tuple(estimates)
+    slopes, errors, passes, reasons = [], {e: [] for e in checked}, [], []
     for j in range(size):
         slope_j = [_least_squares_slope(offsets[i], sampled[j, i]) for i in range(len(windows))]
         slopes.append(slope_j)
         passed, why = [], {}
-        for estimator in ESTIMATORS:
+        for estimator in checked:
             g = float(estimates[estimator][j])
             error_j = [_relative_error(g, s) for s in slope_j]
             errors[estimator].append(error_j)
@@ -238,8 +269,8 @@ def check_estimators(
         "names": names,
         "loss": float(value),
         "windows": list(windows),
-        "pathwise": [float(g) for g in estimates["pathwise"]],
-        "smoothed": [float(g) for g in estimates["smoothed"]],
+        "estimators": list(checked),
+        **{name: [float(g) for g in estimates[name]] for name in checked},
         "slopes": slopes,
         "relative_error": errors,
         "passes": passes,
@@ -247,12 +278,14 @@ def check_estimators(
     }
 
 
-def choose(report) -> tuple[str, ...]:
-    """The estimator per coordinate from a `check_estimators` report: `"pathwise"` where it
-    passed (it is exact for the batch and costs one reverse pass), else `"smoothed"` (also
-    where neither passed: the smoothed estimate at least follows the loss at the scale
-    $\\sigma$). Feed it to `hybrid`."""
-    return tuple("pathwise" if "pathwise" in p else "smoothed" for p in report["passes"])
+def choose(report, *, prefer=("pathwise", "truncated"), fallback="smoothed") -> tuple[str, ...]:
+    """The estimator per coordinate from a `check_estimators` report: the first of `prefer`
+    that passed there (default `"pathwise"`, exact for the batch and one reverse pass, then
+    `"truncated"` where it was checked), else `fallback` (default `"smoothed"`, also where
+    nothing passed: the smoothed estimate at least follows the loss at the scale $\\sigma$;
+    `"blend"` weighs the pathwise estimate in per step by its variance instead of dropping
+    it). Feed it to `hybrid`."""
+    return tuple(next((e for e in prefer if e in p), fallback) for p in report["passes"])
 
 
 # --- the estimator a tuning run uses -----------------------------------------------------
@@ -319,23 +352,91 @@ class PerCoordinate:
         return self.estimators
 
 
+def _check_window(owner: str, window) -> None:
+    if isinstance(window, bool) or not isinstance(window, (int, float)):
+        raise ValueError(f"{owner}.window must be a number of seconds, got {window!r}")
+    _check_positive(f"{owner}.window", window, "s, a whole number of controller samples")
+
+
+@dataclasses.dataclass(frozen=True)
+class Truncated:
+    """The short-window pathwise gradient (`tuning.truncate`): reverse mode through the
+    rollouts with the carried state's tangent cut every `window` seconds (> 0, a whole number
+    of the controller's samples; the adjoint's `window`), one reverse pass per member as
+    `Pathwise`. Bounded where the pathwise tangent explodes; biased by the paths through the
+    state across window boundaries, small where the loop forgets its state within a
+    window."""
+
+    window: float = 0.05
+
+    def __post_init__(self):
+        _check_window("Truncated", self.window)
+
+    def choice(self, names) -> tuple[str, ...]:
+        return ("truncated",) * len(names)
+
+
+@dataclasses.dataclass(frozen=True)
+class Blend:
+    """The inverse-variance blend per coordinate of the pathwise and the smoothed gradient
+    (`tuning.blend`, `tuning.blend_loss_and_grad`), the variances measured at every step on
+    its members: the pathwise estimate's weight is $v^s / (v^p + v^s)$, cut to 0 where the two
+    differ by more than `confidence` (> 0) standard deviations. `pairs` (>= 2) and `sigma` as
+    `Smoothed`; `window` (s, or None): blend the truncated gradient (`Truncated`) instead of
+    the full pathwise one. One reverse pass plus 2 `pairs` forward rollouts per member."""
+
+    pairs: int = 8
+    sigma: float = 0.05
+    confidence: float = 3.0
+    window: float | None = None
+
+    def __post_init__(self):
+        Smoothed(self.pairs, self.sigma)
+        if self.pairs < 2:
+            raise ValueError(
+                f"Blend.pairs must be an integer >= 2 (the smoothed estimate's variance needs "
+                f"two pairs), got {self.pairs!r}"
+            )
+        _check_positive("Blend.confidence", self.confidence, "standard deviations")
+        if self.window is not None:
+            _check_window("Blend", self.window)
+
+    def choice(self, names) -> tuple[str, ...]:
+        return ("blend",) * len(names)
+
+
 @dataclasses.dataclass(frozen=True)
 class Auto:
     """The estimator per coordinate chosen by `check_estimators` at the start of a run, on
     the validation members (`choose`: pathwise where it passes, smoothed elsewhere); `pairs`,
     `sigma` as `Smoothed`, `windows`, `points`, `tolerance` as `check_estimators`. The report
-    is kept in `TuneResult.estimator_report`."""
+    is kept in `TuneResult.estimator_report`.
+
+    With `window` (s, or None: default), the truncated gradient (`Truncated(window)`) is
+    checked too and taken where the pathwise gradient fails and it passes; with `blend`
+    (default False), a coordinate where nothing first-order passes takes the blend
+    (`Blend(pairs, sigma, confidence, window)`, checked and reported too) instead of the
+    smoothed estimate alone."""
 
     pairs: int = 8
     sigma: float = 0.05
     windows: tuple[float, ...] = (0.05, 0.2)
     points: int = 5
     tolerance: float = 0.2
+    window: float | None = None
+    blend: bool = False
+    confidence: float = 3.0
 
     def __post_init__(self):
         Smoothed(self.pairs, self.sigma)
         object.__setattr__(self, "windows", tuple(self.windows))
+        if self.window is not None:
+            _check_window("Auto", self.window)
+        if not isinstance(self.blend, bool):
+            raise ValueError(f"Auto.blend must be True or False, got {self.blend!r}")
+        if self.blend:
+            Blend(self.pairs, self.sigma, self.confidence, self.window)
 
 
 #: What `tune(estimator=...)` accepts.
-AbstractEstimator = Pathwise | Smoothed | PerCoordinate | Auto
+AbstractEstimator = Pathwise | Smoothed | PerCoordinate | Truncated | Blend | Auto

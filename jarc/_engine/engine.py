@@ -204,6 +204,8 @@ def simulate(
         plant, controller, gains, sensor, driver, integrator, adjoint, record_loop_state
     )
     step_fn = jax.checkpoint(one_sample) if adjoint.checkpoint is True else one_sample
+    if adjoint.window is not None:
+        step_fn = _truncated(step_fn, adjoint.window)
     carry0 = ((y_plant0, lag0), ctrl0, jnp.array(True), jnp.array(jnp.inf))
     xs = (jnp.arange(n), noise, exo_mid, control_keys, refs)
     (y_final, _, alive, failure_time), record = jax.lax.scan(step_fn, carry0, xs)
@@ -226,6 +228,20 @@ def simulate(
         exogenous_held=exo_mid if record_loop_state else None,
         references=refs if record_loop_state else None,
     )
+
+
+def _truncated(step_fn, window: int):
+    """`step_fn` with the tangent of its carried loop state cut at samples 0, `window`,
+    2 `window`, ... (the adjoint's `window`): the values pass unchanged."""
+
+    def step(carry, inputs):
+        y, ctrl, alive, failure_time = carry
+        cut = inputs[0] % window == 0
+        held = lambda a: jnp.where(cut, jax.lax.stop_gradient(a), a)
+        y, ctrl = jtu.tree_map(held, (y, ctrl))
+        return step_fn((y, ctrl, alive, failure_time), inputs)
+
+    return step
 
 
 def _sample_step(plant, controller, gains, sensor, driver, integrator, adjoint, record_loop_state):

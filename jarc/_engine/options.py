@@ -182,12 +182,23 @@ class AbstractAdjoint(eqx.Module):
     `checkpoint` says what the backward pass recomputes instead of storing
     (`jax.checkpoint`): `True`, each whole sample, so only the per-sample carries are kept;
     `"controller"`, the sensor sampling, controller step and driver only; `False`, nothing.
+
+    `window` (samples, or None) truncates the derivative: at samples 0, $W$, $2W$, ... the
+    tangent of the carried loop state (plant, sensor lags, controller state) is cut
+    (`jax.lax.stop_gradient`), so a derivative with respect to the gains is the sum over the
+    windows of the derivative with each window's initial state held, and no tangent grows for
+    longer than $W$ samples (truncated backpropagation through time, in reverse and in
+    forward mode). The rollout's values are unchanged. None (the default): the full
+    derivative.
     """
 
     checkpoint: eqx.AbstractVar[bool | str]
+    window: eqx.AbstractVar[int | None]
 
     def __check_init__(self):
         _check_checkpoint(type(self).__name__, self.checkpoint)
+        if self.window is not None:
+            _check_count(f"{type(self).__name__}.window", self.window, "samples (or None)")
 
     @abc.abstractmethod
     def check(self, integrator: AbstractIntegrator) -> None:
@@ -227,9 +238,12 @@ class DiscreteAdjoint(AbstractAdjoint):
       controller's many small intermediates are worth recomputing: measured in `benchmarks/`,
       `"controller"` is as fast as `False` (which needs 3.5 GB of XLA temp at batch
       1024 x 3 s, against 2.1 GB) and faster than `True`.
+    - `window`: cut the derivative's carried tangent every `window` samples (an integer >= 1),
+      or None (default): the full derivative (see `jarc.extend.AbstractAdjoint`).
     """
 
     checkpoint: bool | str = eqx.field(static=True, default="controller", converter=_as_python)
+    window: int | None = eqx.field(static=True, default=None, converter=_as_python)
 
     def check(self, integrator: AbstractIntegrator) -> None:
         if not (isinstance(integrator, FixedStep) and isinstance(integrator.solver, FusedRK4)):
@@ -261,9 +275,12 @@ class AutodiffAdjoint(AbstractAdjoint):
 
     - `checkpoint`: what the backward pass rematerialises (see `jarc.extend.AbstractAdjoint`);
       default `True` (each whole sample), which bounds the residuals by the per-sample carries.
+    - `window`: cut the derivative's carried tangent every `window` samples (an integer >= 1),
+      or None (default): the full derivative (see `jarc.extend.AbstractAdjoint`).
     """
 
     checkpoint: bool | str = eqx.field(static=True, default=True, converter=_as_python)
+    window: int | None = eqx.field(static=True, default=None, converter=_as_python)
 
     def check(self, integrator: AbstractIntegrator) -> None:
         pass

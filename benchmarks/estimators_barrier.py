@@ -5,7 +5,7 @@ gains) and seed 2's cylinder under ET-ARC (a measurement, not a test).
 
 Usage: `.venv/bin/python benchmarks/estimators_barrier.py [--problems two-state etarc]
 [--members 4] [--seed 0] [--qc-horizon 1.0] [--cyl-horizon 2.0] [--qc-window 0.025]
-[--cyl-window 0.05]`.
+[--cyl-window 0.05] [--barrier both]`.
 
 Configurations, each at the paper's gains (the problem's start), on members 0..M-1 of the
 validation key of `tuning.experiment_keys(seed)[0]` (as `tune` checks with `tuning.Auto`):
@@ -124,12 +124,13 @@ def main():
     parser.add_argument("--cyl-horizon", type=float, default=2.0)
     parser.add_argument("--qc-window", type=float, default=0.025)
     parser.add_argument("--cyl-window", type=float, default=0.05)
+    parser.add_argument("--barrier", choices=["both", "off", "on"], default="both")
     args = parser.parse_args()
     start = time.perf_counter()
     tune_key = tuning.experiment_keys(args.seed)[0]
     _, key = jax.random.split(tune_key)  # the validation key, as tune's
     if "two-state" in args.problems:
-        for margin in (False, True):
+        for margin in {"both": (False, True), "off": (False,), "on": (True,)}[args.barrier]:
             problem = _quarter_car(args.qc_horizon, margin)
             report = check(problem, key, args.members, args.qc_window, args.seed)
             barrier = "with" if margin else "without"

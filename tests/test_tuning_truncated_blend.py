@@ -208,3 +208,21 @@ def test_refine_refuses_estimators_it_cannot_compute(one_state):
         tuning.refine(
             one_state, method=tuning.TrustRegion(), estimator=tuning.Truncated(0.05), steps=1
         )
+
+
+@pytest.mark.slow
+def test_tune_with_auto_checks_and_uses_the_new_estimators(one_state):
+    result = tuning.tune(
+        one_state,
+        steps=2,
+        members=MEMBERS,
+        validation_members=MEMBERS,
+        estimator=tuning.Auto(window=0.05, blend=True),
+    )
+    report = result.estimator_report
+    assert report["estimators"] == ["pathwise", "smoothed", "truncated", "blend"]
+    assert len(report["truncated"]) == len(report["blend"]) == 3
+    # the choice follows the check: pathwise where it passed, else truncated, else the blend
+    assert result.estimator == tuning.choose(report, fallback="blend")
+    assert all(r["skipped"] is False for r in result.history)
+    assert np.isfinite(result.best_val_loss) and result.best_val_loss <= result.start_val_loss

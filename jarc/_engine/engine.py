@@ -231,12 +231,14 @@ def simulate(
 
 
 def _truncated(step_fn, window: int):
-    """`step_fn` with the tangent of its carried loop state cut at samples 0, `window`,
-    2 `window`, ... (the adjoint's `window`): the values pass unchanged."""
+    """`step_fn` with the tangent of its carried loop state cut at samples `window`,
+    2 `window`, ... (the adjoint's `window`; the initial state keeps its own derivative, a
+    controller state initialised from the gains included): the values pass unchanged."""
 
     def step(carry, inputs):
         y, ctrl, alive, failure_time = carry
-        cut = inputs[0] % window == 0
+        k = inputs[0]
+        cut = (k > 0) & (k % window == 0)
         held = lambda a: jnp.where(cut, jax.lax.stop_gradient(a), a)
         y, ctrl = jtu.tree_map(held, (y, ctrl))
         return step_fn((y, ctrl, alive, failure_time), inputs)

@@ -183,7 +183,7 @@ class AbstractAdjoint(eqx.Module):
     (`jax.checkpoint`): `True`, each whole sample, so only the per-sample carries are kept;
     `"controller"`, the sensor sampling, controller step and driver only; `False`, nothing.
 
-    `window` (samples, or None) truncates the derivative: at samples 0, $W$, $2W$, ... the
+    `window` (samples, or None) truncates the derivative: at samples $W$, $2W$, ... the
     tangent of the carried loop state (plant, sensor lags, controller state) is cut
     (`jax.lax.stop_gradient`), so a derivative with respect to the gains is the sum over the
     windows of the derivative with each window's initial state held, and no tangent grows for

@@ -226,3 +226,19 @@ def test_tune_with_auto_checks_and_uses_the_new_estimators(one_state):
     assert result.estimator == tuning.choose(report, fallback="blend")
     assert all(r["skipped"] is False for r in result.history)
     assert np.isfinite(result.best_val_loss) and result.best_val_loss <= result.start_val_loss
+
+
+@pytest.mark.slow
+def test_truncated_is_finite_where_the_pathwise_tangent_explodes():
+    # the two-state quarter car over 1 s on the validation members of seed 0's tuning key
+    # (benchmarks/estimators_barrier.py): the pathwise gradient was measured at 1e65-1e68
+    # there, the linearised loop expanding along a member's trajectory
+    problem = tuning.quarter_car_problem("two-state", horizon=1.0)
+    _, key = jax.random.split(tuning.experiment_keys(0)[0])
+    _, full = tuning.loss_and_grad(problem, key, MEMBERS)
+    _, truncated = tuning.truncated_loss_and_grad(problem, key, MEMBERS, window=0.025)
+    full, truncated = np.asarray(full), np.asarray(truncated)
+    print("pathwise", full, "truncated", truncated)
+    assert np.linalg.norm(full) > 1e20  # the case: the tangent exploded
+    assert np.all(np.isfinite(truncated))
+    assert np.linalg.norm(truncated) < 1e-10 * np.linalg.norm(full)

@@ -262,7 +262,8 @@ def cylinder_objective(
       term of weight 0, so `Objective.report` gives its mean; with `drop_limit` (in (0, 1])
       also the constraint mean `drop_fraction` <= `drop_limit`.
 
-    - `certification`: an optional `Certification` (constraints on a scenario of its own),
+    - `certification`: an optional `Certification` (constraints on a scenario of its own) or
+      a tuple of them (`cylinder_problem`'s stress members add one per network),
       e.g. the same rate budget on the paper's Exp. 2 S-curve: a budget met on average over
       the training family need not hold on one reference (measured, 20 smoothed steps at
       2 s: the family's mean rate 194 -> 173/s, the Exp. 2 S-curve's over 30 s 200 -> 272/s;
@@ -333,27 +334,88 @@ STRESS_HORIZON = 10.0
 _TRAINING_PROBE, _EXP2_PROBE = 7, 8
 
 
-def cylinder_stress_uncertainty() -> jarc.Uncertainty:
+# The stress set's default references (`cylinder_stress_uncertainty`, held out): travel as a
+# fraction `amplitude` of the 0.30 m stroke, and frequency, Hz.
+_STRESS_AMPLITUDE, _STRESS_FREQUENCY = (0.25, 0.5), (0.6, 1.6)
+#: The stress members in training (`cylinder_problem(stress_members=)`): a travel of 0.10 m at
+#: 1.0-1.4 Hz, peak speeds 0.31-0.44 m/s, 1.0-1.5x the nominal valve's no-load 0.30 m/s: the
+#: edge, where the paper's design holds and a design tuned on the training family alone fails
+#: (measured, 32 held-out stress members over 10 s, paper vs k1 = 292 1/s: below 0.31 m/s
+#: neither saturates and both hold; at 0.32-0.46 m/s the paper's holds on 12 of 14 ideal and 6 of
+#: 9 RateCap(250) members where k1 = 292 fails on 8 and 9, after 2.9-9.7 s, its int z1^2 up to
+#: 1000x the paper's before it does; above 0.48 m/s both fail, so those members teach nothing).
+STRESS_TRAINING_AMPLITUDE, STRESS_TRAINING_FREQUENCY = (1.0 / 3.0, 1.0 / 3.0), (1.0, 1.4)
+#: The stress members' networks in training and held out: the ideal one and RateCap(250), where
+#: a held command goes stale while the valve is saturated.
+STRESS_NETWORKS = ("ideal", DROP_NETWORK)
+#: The training stress members' horizon, s: the tuned designs that break at the edge fail after
+#: 2.9-9.7 s, and their tracking is already worse than the paper's within the first periods.
+STRESS_TRAINING_HORIZON = 4.0
+#: The key streams of the paper design's stress probes (its mean int z1^2 per network).
+_STRESS_PROBES = (9, 10)
+#: The price of a failed stress member, per failed fraction (as the quarter car's stress set).
+STRESS_FAILURE_PENALTY = 10.0
+
+
+def _span(value, name: str, unit: str, low: float, high: float):
+    """A `(low, high)` range of a stress-set field inside `(low, high]` of its physics."""
+    try:
+        a, b = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"stress set: {name} must be a (low, high) pair in {unit}, got {value!r}"
+        ) from None
+    if not (math.isfinite(a) and math.isfinite(b) and low < a <= b <= high):
+        raise ValueError(
+            f"stress set: {name} must satisfy {low:g} < low <= high <= {high:g} ({unit}), got "
+            f"{value!r}"
+        )
+    return a, b
+
+
+def cylinder_stress_uncertainty(
+    amplitude: tuple[float, float] = _STRESS_AMPLITUDE,
+    frequency: tuple[float, float] = _STRESS_FREQUENCY,
+) -> jarc.Uncertainty:
     """The stress set a tuned cylinder design must survive: sinusoids up to and past the valve's
     saturation speed, with the plant and load spread of `cylinder.default_uncertainty`.
 
-    The reference is `jarc.signals.ReferenceFamily`'s sinusoid (`shape` 2) of travel 0.075-0.15
-    m (`amplitude` 0.25-0.5 of the 0.30 m stroke) at 0.6-1.6 Hz: peak speeds $\\pi f L$ from
-    0.14 to 0.75 m/s, from well inside to well past the valve's no-load 0.30-0.39 m/s, where
-    the command sits at its $\\pm$10 V limit and, over a rate-limited network, a held command
-    goes stale (measured, the nominal plant at 0.1 m and 1 Hz: the command saturated 16 % of
-    the time for the paper's and for a design tuned on the training family alike). The
-    training family's references stay within the valve's speed."""
+    The reference is `jarc.signals.ReferenceFamily`'s sinusoid (`shape` 2) of travel
+    `amplitude` x the 0.30 m stroke at `frequency` Hz, each drawn uniformly (a range with low ==
+    high is that value). The default, held out: travel 0.075-0.15 m (`amplitude` 0.25-0.5) at
+    0.6-1.6 Hz, peak speeds $\\pi f L$ from 0.14 to 0.75 m/s, from well inside to well past the
+    valve's no-load 0.30-0.39 m/s, where the command sits at its $\\pm$10 V limit and, over a
+    rate-limited network, a held command goes stale (measured, the nominal plant at 0.1 m and
+    1 Hz: the command saturated 16 % of the time for the paper's and for a design tuned on the
+    training family alike). The training family's references stay within the valve's speed;
+    the training's stress members are `STRESS_TRAINING_AMPLITUDE`, `STRESS_TRAINING_FREQUENCY`
+    (the edge, 1.0-1.5x the no-load speed).
+
+    **Raises:** `ValueError` naming the field, the value and the unit: a range not `(low,
+    high)` with low <= high, an amplitude outside (0, 1.1] (the training family's largest
+    travel, 0.33 m, inside the stroke), a frequency outside (0, 10] Hz.
+    """
+    a_low, a_high = _span(amplitude, "amplitude", "fraction of the 0.30 m stroke", 0.0, 1.1)
+    f_low, f_high = _span(frequency, "frequency", "Hz", 0.0, 10.0)
+
+    def draw(low, high):
+        return (
+            jarc.distributions.Fixed(low) if low == high else jarc.distributions.Uniform(low, high)
+        )
+
     parameters = dict(cylinder.default_uncertainty().parameters)
     parameters.update(
         {
             "reference.shape": jarc.distributions.Fixed(2.0),
-            "reference.amplitude": jarc.distributions.Uniform(0.25, 0.5),
-            "reference.sine_frequency": jarc.distributions.Uniform(0.6, 1.6),
+            "reference.amplitude": draw(a_low, a_high),
+            "reference.sine_frequency": draw(f_low, f_high),
         }
     )
+    speeds = (math.pi * f_low * 0.30 * a_low, math.pi * f_high * 0.30 * a_high)
     return jarc.Uncertainty(
-        parameters, label="cylinder stress: sinusoids up to and past the valve's speed"
+        parameters,
+        label=f"cylinder stress: sinusoids of peak speed {speeds[0]:.2f}-{speeds[1]:.2f} m/s "
+        "(the valve's no-load speed 0.30-0.39 m/s)",
     )
 
 
@@ -389,6 +451,8 @@ def cylinder_problem(
     key,
     probe_members: int = 16,
     probe_dir=None,
+    stress_members: int = 0,
+    stress_horizon: float = STRESS_TRAINING_HORIZON,
 ) -> Problem:
     """Seed 2's tuning problem as `jarc tune cylinder` runs it: `cylinder_scenario(trigger,
     network=network, horizon=horizon, gamma=gamma, relaxation=relaxation)` from the paper's
@@ -406,12 +470,22 @@ def cylinder_problem(
     - `drop_limit`: mean drop fraction allowed (in (0, 1]), None, or `"paper"` (probed as the
       rate); over a network that drops only.
     - `rate_weight`: the weight of transmissions_per_s / `RATE_SCALE` in the loss (>= 0).
+    - `stress_members`: with > 0, one more `Certification` per network of `STRESS_NETWORKS`
+      (ideal and RateCap(250)): that many members per evaluation of the training's stress
+      references (`cylinder_stress_uncertainty(STRESS_TRAINING_AMPLITUDE,
+      STRESS_TRAINING_FREQUENCY)`: peak speeds 1.0-1.5x the valve's no-load speed) over
+      `stress_horizon` s, each holding the mean `l2sq_mm2_s` at most the paper design's mean
+      there (probed on `probe_members` draws of `fold_in(key, 9)` and `fold_in(key, 10)`) and
+      pricing a failed member at `STRESS_FAILURE_PENALTY` per failed fraction: a design may
+      not buy tracking inside the valve's speed with a loop that breaks at it.
     - `key`: the tuning key (`tuning.experiment_keys(seed)[0]`); `probe_dir`: a directory
       every process can write, needed over several processes (the probes are shared out).
 
     The budgets as measured are in `problem.info`: `rate_limit_per_s`,
     `rate_limit_from_paper`, `certified_rate_per_s`, `drop_limit`, `drop_limit_from_paper`,
-    `certification_members`, `rate_weight`, `rate_scale_per_s`, `l2_scale_mm2_s`.
+    `certification_members`, `rate_weight`, `rate_scale_per_s`, `l2_scale_mm2_s`, and with
+    stress members `stress_members`, `stress_horizon_s`, `stress_l2sq_limit_mm2_s` (per
+    network) and `stress_reference`.
 
     **Raises:** `ValueError` naming the argument, value and unit (an unknown trigger or
     network, a drop limit over the ideal network, budgets out of range, ...).
@@ -432,6 +506,21 @@ def cylinder_problem(
             f"rate_weight must be a finite number >= 0 (dimensionless, per {RATE_SCALE:g} "
             f"transmissions/s), got {rate_weight!r}"
         )
+    if (
+        isinstance(stress_members, bool)
+        or not isinstance(stress_members, int)
+        or stress_members < 0
+    ):
+        raise ValueError(
+            f"stress_members must be an integer >= 0 (members per evaluation and network), got "
+            f"{stress_members!r}"
+        )
+    if not (
+        isinstance(stress_horizon, int | float)
+        and math.isfinite(stress_horizon)
+        and stress_horizon > 0
+    ):
+        raise ValueError(f"stress_horizon must be a finite number > 0 (s), got {stress_horizon!r}")
     space = cylinder_space(trigger, bounds=bounds)
     scenario, paper_gains = cylinder_scenario(
         trigger, network=network, horizon=horizon, gamma=gamma, relaxation=relaxation
@@ -480,13 +569,43 @@ def cylinder_problem(
             members=certify,
             constraints=(Constraint("transmissions_per_s", certified_rate),),
         )
+    stress, stress_limits = (), {}
+    if stress_members:
+        stress_draws = cylinder_stress_uncertainty(
+            STRESS_TRAINING_AMPLITUDE, STRESS_TRAINING_FREQUENCY
+        )
+        for net, stream in zip(STRESS_NETWORKS, _STRESS_PROBES, strict=True):
+            stressed, _ = cylinder_scenario(
+                trigger, network=net, horizon=stress_horizon, gamma=gamma, relaxation=relaxation
+            )
+            # the paper design's own tracking there (its failed members left out)
+            limit = probe_means(
+                stressed,
+                stress_draws,
+                paper_gains,
+                ["l2sq_mm2_s"],
+                key=jax.random.fold_in(key, stream),
+                out=None if probe_dir is None else probe_dir / f"stress_{net.replace(':', '')}",
+                **probe,
+            )["l2sq_mm2_s"]
+            stress_limits[net] = limit
+            stress += (
+                Certification(
+                    scenario=stressed,
+                    uncertainty=stress_draws,
+                    members=stress_members,
+                    constraints=(Constraint("l2sq_mm2_s", limit),),
+                    failure_penalty=STRESS_FAILURE_PENALTY,
+                ),
+            )
+    certifications = ((certification,) if certification is not None else ()) + stress
     objective = cylinder_objective(
         horizon=horizon,
         communication_weight=rate_weight,
         rate_limit=rate_limit,
         drop_limit=drop_limit,
         risk=risk,
-        certification=certification,
+        certification=certifications[0] if len(certifications) == 1 else certifications or None,
     )
     info = {
         "rate_limit_per_s": rate_limit,
@@ -499,6 +618,18 @@ def cylinder_problem(
         "rate_scale_per_s": RATE_SCALE,
         "l2_scale_mm2_s": L2_SCALE_PER_S * horizon,
     }
+    if stress_members:
+        info.update(
+            {
+                "stress_members": stress_members,
+                "stress_horizon_s": float(stress_horizon),
+                "stress_l2sq_limit_mm2_s": stress_limits,
+                "stress_reference": {
+                    "amplitude": STRESS_TRAINING_AMPLITUDE,
+                    "sine_frequency_hz": STRESS_TRAINING_FREQUENCY,
+                },
+            }
+        )
     return Problem(space, objective, scenario, uncertainty, paper_gains, info=info)
 
 
@@ -599,7 +730,8 @@ def cylinder_heldout_sets(
         )
     )
     if stress_members:
-        for j, (name, net) in enumerate((("stress", "ideal"), ("stress_ratecap250", DROP_NETWORK))):
+        names = ("stress", "stress_ratecap250")
+        for j, (name, net) in enumerate(zip(names, STRESS_NETWORKS, strict=True)):
             stressed = cylinder_scenario(trigger, network=net, horizon=STRESS_HORIZON, gamma=gamma)[
                 0
             ]

@@ -232,6 +232,27 @@ def register(subparsers, summary: str) -> None:
         help="held-out members of each held-out set (the Exp. 2 S-curve, the unseen "
         "sinusoid, the S-curve over RateCap(250), the other Gamma)",
     )
+    c.add_argument(
+        "--stress-members",
+        type=int,
+        default=4,
+        help="stress members per evaluation and network (ideal, RateCap(250)): sinusoids of "
+        "0.10 m at 1.0-1.4 Hz, 1.0-1.5x the valve's no-load speed, over --stress-horizon s, "
+        "int z1^2 at most the paper design's and a failure priced (0: none)",
+    )
+    c.add_argument(
+        "--stress-horizon",
+        type=float,
+        default=4.0,
+        help="horizon of the stress members in training, s",
+    )
+    c.add_argument(
+        "--stress-heldout",
+        type=int,
+        default=256,
+        help="held-out stress members per network (sinusoids of 0.14-0.75 m/s peak, 10 s, "
+        "ideal and RateCap(250); 0: none)",
+    )
     c.add_argument("--horizon", type=float, default=2.0, help="training horizon, s")
     c.add_argument(
         "--heldout-horizon",
@@ -849,14 +870,20 @@ def _check_cylinder(args):
         raise ValueError(f"--certify must be an integer >= 0, got {args.certify} members")
     if args.estimator is None:
         args.estimator = "auto"
-    baselines = _check_common(
-        args,
-        space,
-        (("--heldout", args.heldout), ("--validation-members", args.validation_members)),
-    )
+    if args.stress_members < 0 or args.stress_heldout < 0:
+        raise ValueError(
+            f"--stress-members and --stress-heldout must be integers >= 0, got "
+            f"{args.stress_members} and {args.stress_heldout} members"
+        )
+    held = (("--heldout", args.heldout), ("--validation-members", args.validation_members))
+    if args.stress_heldout:
+        held += (("--stress-heldout", args.stress_heldout),)
+    baselines = _check_common(args, space, held)
     period = cylinder.CylinderSetup().sample_period
     whole_samples(args.horizon, "--horizon", period)
     whole_samples(args.heldout_horizon, "--heldout-horizon", period)
+    positive_float(args.stress_horizon, "--stress-horizon", "s")
+    whole_samples(args.stress_horizon, "--stress-horizon", period)
     return space, baselines, network
 
 
@@ -866,6 +893,8 @@ def _cylinder_rows(sets):
         "unseen": "unseen: ",
         "ratecap250": "RateCap(250): ",
         "other_gamma": None,
+        "stress": "stress: ",
+        "stress_ratecap250": "stress RateCap(250): ",
     }
     rows = []
     for s in sets:
@@ -873,8 +902,11 @@ def _cylinder_rows(sets):
         if label is None:  # the other Gamma's set, named by its prefix
             label = s.prefix.replace("_gamma_", " Gamma: ")
         metrics = s.metrics if s.name in ("heldout", "unseen") else ("l2sq_mm2_s", *s.metrics[3:])
+        stats = (("mean", "mean"), ("cvar90", "CVaR0.9"))
         for metric in metrics:
-            for stat, name in (("mean", "mean"), ("cvar90", "CVaR0.9")):
+            for stat, name in stats + ((("max", "max"),) if s.name.startswith("stress") else ()):
+                if stat == "max" and metric != "l2sq_mm2_s":
+                    continue
                 rows.append(
                     (
                         f"{label}{metric} {name} ({CYLINDER_UNITS[metric]})",
@@ -883,6 +915,14 @@ def _cylinder_rows(sets):
                     )
                 )
         rows.append((f"{label}failure fraction", f"{s.prefix}failure_fraction", "{:.4g}"))
+        if s.name.startswith("stress"):
+            rows.append(
+                (
+                    f"{label}failed where paper holds",
+                    f"{s.prefix}failures_where_paper_holds",
+                    "{:d}",
+                )
+            )
     rows += [
         ("validation loss", "validation_loss", "{:.4g}"),
         ("rollouts", "rollouts", "{:d}"),
@@ -919,6 +959,7 @@ def run_cylinder(args) -> dict:
         gamma=args.gamma,
         horizon=args.heldout_horizon,
         members=args.heldout,
+        stress_members=0 if args.pareto else args.stress_heldout,
     )
     training, paper = tuning.cylinder_scenario(
         args.trigger,
@@ -952,6 +993,8 @@ def run_cylinder(args) -> dict:
             key=tuning_key,
             probe_members=args.validation_members,
             probe_dir=None if processes == 1 else out / "probes",
+            stress_members=args.stress_members,
+            stress_horizon=args.stress_horizon,
         )
         return _run_cylinder(args, space, baselines, problem, heldout, relaxation, out)
     finally:

@@ -45,6 +45,16 @@ CYLINDER_BOUNDS: dict[str, tuple[float, float]] = {
     "trigger.m": (1e-3, 1.0),
 }
 
+#: The spaces `cylinder_space` builds: `"design"`, the gains $k_1, K_2, K_3$ and the trigger's
+#: thresholds; `"full"`, the whole pragmatic ARC design: also the Lyapunov weight $w_2$ (its
+#: ratio to $w_3 = 1$) and the 7 adaptation rates, the diagonal of $\Gamma$.
+CYLINDER_SPACES = ("design", "full")
+#: The full space's bounds of each adaptation rate $\gamma_i$, as multiples of the printed
+#: $\Gamma$'s entry (`cylinder_space`).
+GAMMA_RELATIVE_BOUNDS = (1e-4, 10.0)
+#: The full space's bounds of $w_2$, N^2 s^2/m^2 (relative to $w_3 = 1$; `cylinder_space`).
+W2_BOUNDS = (1e6, 1e10)
+
 #: The tracking term's scale per second of horizon, mm^2 s/s (`cylinder_objective`): the
 #: paper's Exp. 2 design (tamed Gamma, ET-ARC, ideal network) averages about this much
 #: $\\int z_1^2 dt$ per second on the training draws (measured, 32 members: 6.95e-3 at 1 s,
@@ -185,23 +195,38 @@ def cylinder_training_uncertainty(
     )
 
 
+# The full robust form's parameters (`jarc.CylinderARCGains`), which the pragmatic law ignores.
+_FULL_ROBUST = ("eps1", "eps2", "delta1", "delta2", "young_d", "young_d1")
+
+
+def _full_bounds() -> dict[str, tuple[float, float]]:
+    low, high = GAMMA_RELATIVE_BOUNDS
+    gammas = {f"Gamma[{i}]": (low * g, high * g) for i, g in enumerate(jarc.control.PAPER_GAMMA)}
+    return {"w2": W2_BOUNDS, **gammas}
+
+
 def cylinder_space(
-    trigger: str = "etarc", *, bounds: Mapping[str, tuple[float, float]] | None = None
+    trigger: str = "etarc",
+    *,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    space: str = "design",
 ) -> GainSpace:
     """The gain space of the cylinder's `trigger`, every gain in log coordinates: $k_1$, $K_2$,
     $K_3$ for every controller, plus the thresholds its trigger uses (`jarc.TriggerGains`, the
     gains' `trigger`: $\\sigma$ and $m$ for ET-ARC, $m$ for C1 and C2; none for the
-    time-triggered RC and ARC). The default bounds (`CYLINDER_BOUNDS`, each holding the paper's
-    60, 60, 60, 0.02, 0.02):
+    time-triggered RC and ARC); with `space="full"` also $w_2$ and the 7 adaptation rates
+    `Gamma[0]` ... `Gamma[6]` (13 gains for ET-ARC, 11 for ARC). The default bounds
+    (`CYLINDER_BOUNDS`, each holding the paper's 60, 60, 60, 0.02, 0.02):
 
     - `k1` in [10, 300] 1/s: the pole of $z_1 = z_2/(s + k_1)$. Below 10 1/s (a 100 ms time
       constant, the length of the Exp. 2 S-curve's jerk phase) the position error is left to
       drift through every move; 300 1/s is $k_1 T_s = 0.3$ at 1 kHz and about the hydraulic
       natural frequency $\\omega_h \\approx 2\\pi \\cdot 46$ rad/s, above which no position
       loop of this actuator is faster than its own oil column.
-    - `K2`, `K3` in [10, 1000] 1/s: the velocity and the force loops' pragmatic robust gains.
-      Below 10 1/s they are slower than the position loop's slowest allowed pole; 1000 1/s is
-      $K T_s = 1$, the dead-beat limit of the 1 kHz sampled loop.
+    - `K2`, `K3` in [10, 1000] 1/s: the velocity and the force loops' pragmatic robust gains
+      (the robust terms $-K_2 z_2/\\theta_{1\\min}$, $-K_3 z_3/(g\\theta_{5\\min})$ of the law
+      the scenarios run). Below 10 1/s they are slower than the position loop's slowest
+      allowed pole; 1000 1/s is $K T_s = 1$, the dead-beat limit of the 1 kHz sampled loop.
     - `trigger.sigma` in [0.001, 0.9] (-), ET-ARC only: the relative threshold of Eq. (33);
       Eq. (34) needs $0 < \\sigma < 1$ (the law's robust term is scaled by $1 + \\sigma_j$ and
       the event condition must leave a margin below the held value), 0.001 is 1/20 of the
@@ -210,22 +235,64 @@ def cylinder_space(
       converter's step over +-10 V (a smaller hold error moves nothing), 1 V is 10 % of the
       command range.
 
-    **Arguments:** `trigger` (a `CYLINDER_TRIGGERS` name), `bounds` (optional `{name: (low,
-    high)}` replacing default bounds, in the gain's unit; only names of this trigger's space).
+    The full space's further gains (`W2_BOUNDS`, `GAMMA_RELATIVE_BOUNDS`):
 
-    **Raises:** `ValueError` for an unknown trigger, a bound for a gain outside the space, or
-    for ET-ARC a `trigger.sigma` bound outside (0, 1).
+    - `w2` in [1e6, 1e10] N^2 s^2/m^2 (with $w_3 = 1$: only the ratio acts, a common factor
+      is a factor on $\\Gamma$): how much the velocity error $z_2$ weighs against the force
+      error $z_3$ in the Lyapunov function, the adaptation function $\\tau = w_2\\phi_2 z_2 +
+      w_3\\phi_3 z_3$ and the coupling term of the force step. The paper's 1e8 makes 1 mm/s
+      weigh as 10 N; the bounds, 1 N to 100 N per mm/s, two decades either side: below, the
+      adaptation and the coupling hear the force loop alone, above, the velocity loop alone.
+    - `Gamma[i]` in [1e-4, 10] x the printed $\\gamma_i$ (`jarc.control.PAPER_GAMMA`, units
+      $\\theta_i$/(s $\\tau_i$)): a decade above the printed rates, whose $\\gamma_2$,
+      $\\gamma_3$ already make $\\hat\\theta_2$, $\\hat\\theta_3$ chatter on their projection
+      bounds 33-56 % of the time (`docs/models/cylinder.md#02-the-adaptation-rates`): above,
+      the projection and not the rate sets $\\hat\\theta$; and down to 1e-4 x, a decade below
+      the tamed $\\Gamma$'s $\\gamma_2$, $\\gamma_3$ (1e-3 x printed), where the estimate barely
+      leaves $\\hat\\theta(0)$ over the 30 s experiment and the design is the robust control
+      alone. One rule for all seven (the rates' units differ by 10 decades; each bound is
+      relative to its own printed entry), not a per-parameter measurement. The start, the
+      tamed $\\Gamma$, lies inside.
+
+    **Arguments:** `trigger` (a `CYLINDER_TRIGGERS` name), `bounds` (optional `{name: (low,
+    high)}` replacing default bounds, in the gain's unit; only names of this trigger's space),
+    `space` (a `CYLINDER_SPACES` name).
+
+    **Raises:** `ValueError` before any work: an unknown trigger or space, a bound for a gain
+    outside the space (a parameter the controller's law does not have, such as the full
+    robust form's `eps1`, or one of another space), bounds that are not positive (every
+    coordinate is logarithmic), naming the gain, the value and the unit, or for ET-ARC a
+    `trigger.sigma` bound outside (0, 1).
     """
     trigger = _check_trigger(trigger)
-    names = ("k1", "K2", "K3") + _THRESHOLDS[trigger]
-    chosen = {name: CYLINDER_BOUNDS[name] for name in names}
+    if space not in CYLINDER_SPACES:
+        raise ValueError(f"space must be one of {CYLINDER_SPACES}, got {space!r}")
+    base = ("k1", "K2", "K3")
+    extra = _full_bounds() if space == "full" else {}
+    names = base + tuple(extra) + _THRESHOLDS[trigger]
+    chosen = {name: CYLINDER_BOUNDS.get(name, extra.get(name)) for name in names}
     for name, value in dict(bounds or {}).items():
         if name not in chosen:
+            if name in _FULL_ROBUST:
+                hint = (
+                    "the scenarios run the pragmatic robust terms (K2, K3); eps1, eps2, "
+                    "delta1, delta2, young_d and young_d1 act only in the full robust form"
+                )
+            elif name in _full_bounds():
+                hint = "w2 and the Gamma[i] are gains of space='full'"
+            else:
+                hint = "the time-triggered rc and arc tune no threshold, c1 and c2 no trigger.sigma"
             raise ValueError(
-                f"bounds name {name!r}, not a gain of the {trigger} space {names}; the "
-                "time-triggered rc and arc tune no threshold, c1 and c2 no trigger.sigma"
+                f"bounds name {name!r}, not a gain of the {trigger} {space} space {names}; {hint}"
             )
         chosen[name] = (float(value[0]), float(value[1]))
+    for name, (low, high) in chosen.items():
+        if not (low > 0 and high > 0):
+            unit = jarc.extend.unit_of(jarc.CylinderARCGains, name)
+            raise ValueError(
+                f"bounds of {name!r} must be positive: every gain of the cylinder space moves "
+                f"in log coordinates, got ({low!r}, {high!r}) {unit}"
+            )
     if trigger == "etarc":
         low, high = chosen["trigger.sigma"]
         if not (0.0 < low and high < 1.0):
@@ -453,11 +520,13 @@ def cylinder_problem(
     probe_dir=None,
     stress_members: int = 0,
     stress_horizon: float = STRESS_TRAINING_HORIZON,
+    space: str = "design",
 ) -> Problem:
     """Seed 2's tuning problem as `jarc tune cylinder` runs it: `cylinder_scenario(trigger,
     network=network, horizon=horizon, gamma=gamma, relaxation=relaxation)` from the paper's
     Exp. 2 gains, over `cylinder_training_uncertainty(trigger, network)`, the space
-    `cylinder_space(trigger, bounds=bounds)`, and `cylinder_objective`: tracking subject to
+    `cylinder_space(trigger, bounds=bounds, space=space)` (`"design"` or `"full"`), and
+    `cylinder_objective`: tracking subject to
     the budgets.
 
     - `rate_limit`: mean transmissions/s allowed on the training members, a number, None, or
@@ -521,7 +590,7 @@ def cylinder_problem(
         and stress_horizon > 0
     ):
         raise ValueError(f"stress_horizon must be a finite number > 0 (s), got {stress_horizon!r}")
-    space = cylinder_space(trigger, bounds=bounds)
+    gain_space = cylinder_space(trigger, bounds=bounds, space=space)
     scenario, paper_gains = cylinder_scenario(
         trigger, network=network, horizon=horizon, gamma=gamma, relaxation=relaxation
     )
@@ -630,7 +699,7 @@ def cylinder_problem(
                 },
             }
         )
-    return Problem(space, objective, scenario, uncertainty, paper_gains, info=info)
+    return Problem(gain_space, objective, scenario, uncertainty, paper_gains, info=info)
 
 
 def cylinder_heldout_sets(

@@ -166,6 +166,12 @@ def register(subparsers, summary: str) -> None:
         "reported number from the hard trigger",
     )
     c.add_argument(
+        "--space",
+        default="design",
+        help="design (k1, K2, K3 and the trigger's thresholds) or full (also w2 and the 7 "
+        "adaptation rates Gamma[0]..Gamma[6]), every gain in log coordinates",
+    )
+    c.add_argument(
         "--bounds",
         default=None,
         help="NAME=LOW:HIGH,... replacing the space's default bounds (gain units)",
@@ -760,7 +766,7 @@ def _parse_bounds(text):
         except ValueError:
             raise ValueError(
                 f"--bounds: {item!r} is not NAME=LOW:HIGH (in the gain's unit: k1, K2, K3 1/s, "
-                "trigger.sigma -, trigger.m V)"
+                "trigger.sigma -, trigger.m V, w2 N^2 s^2/m^2, Gamma[i] theta_i/(s tau_i))"
             ) from None
         if not all(math.isfinite(v) for v in bounds[name.strip()]):
             raise ValueError(f"--bounds: {item!r}: LOW and HIGH must be finite numbers")
@@ -807,8 +813,14 @@ def _check_cylinder(args):
                 "relax; use etarc, c1 or c2"
             )
         positive_float(args.relaxation, "--relaxation", "V")
+    if args.space not in tuning.CYLINDER_SPACES:
+        raise ValueError(
+            f"--space must be one of {', '.join(tuning.CYLINDER_SPACES)}, got {args.space!r}"
+        )
     try:
-        space = tuning.cylinder_space(args.trigger, bounds=_parse_bounds(args.bounds))
+        space = tuning.cylinder_space(
+            args.trigger, bounds=_parse_bounds(args.bounds), space=args.space
+        )
     except ValueError as err:
         raise ValueError(f"--bounds {args.bounds}: {err}") from err
     if not (math.isfinite(args.rate_weight) and args.rate_weight >= 0):
@@ -995,6 +1007,7 @@ def run_cylinder(args) -> dict:
             probe_dir=None if processes == 1 else out / "probes",
             stress_members=args.stress_members,
             stress_horizon=args.stress_horizon,
+            space=args.space,
         )
         return _run_cylinder(args, space, baselines, problem, heldout, relaxation, out)
     finally:
@@ -1089,6 +1102,7 @@ def _pareto(args, space, network, relaxation, heldout, out) -> dict:
         certify=0,
         risk=args.risk,
         key=tuning_key,
+        space=args.space,
     )
     compared = {}
     for trigger in (t for t in PARETO_COMPARED if t != args.trigger):

@@ -38,6 +38,12 @@ TINY = [
     "2",
     "--estimator",
     "smoothed",
+    "--stress-members",
+    "1",
+    "--stress-horizon",
+    "0.1",
+    "--stress-heldout",
+    "2",
     "--no-progress",
 ]
 METRICS = ("l1_mm_s", "l2sq_mm2_s", "max_mm", "transmissions_per_s", "drop_fraction")
@@ -73,14 +79,26 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
         "trigger.sigma": 0.02,
         "trigger.m": 0.02,
     }
-    # the Exp. 2 S-curve, the unseen sinusoid, the S-curve over RateCap(250), the printed Gamma
-    held = 4 * 4
+    # the Exp. 2 S-curve, the unseen sinusoid, the S-curve over RateCap(250), the printed
+    # Gamma, and the two stress sets (ideal, RateCap(250)) of 2 members
+    held = 4 * 4 + 2 * 2
     assert summary["baseline"]["rollouts"] == held
     # 3 screened candidates, 2 steps of 2 members x (2 pairs x 2 + 1) forwards, 3 validations,
-    # each with the 4 members of the Exp. 2 S-curve's rate certification
-    assert summary["tuned"]["rollouts"] == held + 3 * (2 + 4) + 2 * (2 + 4) * 5 + 3 * (2 + 4)
-    assert summary["random"]["rollouts"] == held + 2 * (2 + 4)
+    # each with the 4 members of the Exp. 2 S-curve's rate certification and a stress member
+    # per network
+    each = 2 + 4 + 2
+    assert summary["tuned"]["rollouts"] == held + 3 * each + 2 * each * 5 + 3 * each
+    assert summary["random"]["rollouts"] == held + 2 * each
     assert summary["objective"]["certification_members"] == 4
+    assert summary["objective"]["stress_members"] == 1
+    assert set(summary["objective"]["stress_l2sq_limit_mm2_s"]) == {"ideal", "ratecap:250"}
+    for prefix in ("stress_", "stress_ratecap250_"):
+        for label in ("tuned", "random"):
+            assert summary[label][f"{prefix}failures_where_paper_holds"] >= 0
+        assert summary["baseline"][f"{prefix}failures_where_paper_holds"] == 0
+        assert f"{prefix}l2sq_mm2_s_max" in summary["tuned"]
+    assert summary["heldout"]["stress"]["horizon_s"] == tuning.STRESS_HORIZON
+    assert "stress RateCap(250): failed where paper holds" in done.stdout
     assert summary["objective"]["certified_rate_per_s"] > 0
     assert summary["estimator"] == ["smoothed"] * 5
     # the rate budget defaults to the paper design's own rate on training draws
@@ -168,7 +186,13 @@ def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path):
     done = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     summary = json.loads((out / "summary.json").read_text())
-    assert set(summary["heldout"]) == {"heldout", "unseen", "other_gamma"}
+    assert set(summary["heldout"]) == {
+        "heldout",
+        "unseen",
+        "other_gamma",
+        "stress",
+        "stress_ratecap250",
+    }
     assert "ratecap250_drop_fraction_mean" not in summary["tuned"]
     assert summary["paired"]["heldout"]["drop_fraction"]["tuned - paper"]["pairs"] == 4
     assert "drop_fraction, the Exp. 2 S-curve over ratecap:250" in done.stdout
@@ -246,6 +270,19 @@ def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path):
         ),
         (["--trigger", "rc", "--relaxation", "0.005"], r"--relaxation: the time-triggered rc has"),
         (["--pareto", "0,1", "--grid", "1"], r"--grid must be 0 \(no grid\) or an integer >= 2"),
+        (["--space", "huge"], r"--space must be one of design, full, got 'huge'"),
+        (
+            ["--space", "full", "--bounds", "eps1=0.001:1"],
+            r"bounds name 'eps1', not a gain of the etarc full space.*pragmatic robust terms",
+        ),
+        (
+            ["--space", "full", "--bounds", "Gamma[1]=0:0.001"],
+            r"bounds of 'Gamma\[1\]' must be positive.*got \(0.0, 0.001\) theta_i/\(s tau_i\)",
+        ),
+        (["--bounds", "w2=1e6:1e9"], r"'w2', not a gain of the etarc design space.*space='full'"),
+        (["--stress-members", "-1"], r"--stress-members and --stress-heldout must be integers"),
+        (["--stress-heldout", "-2"], r"--stress-members and --stress-heldout .*got 1 and -2"),
+        (["--stress-horizon", "0"], r"--stress-horizon must be finite and > 0, got 0.0 s"),
     ],
 )
 def test_jarc_tune_cylinder_bad_input_is_exit_2_before_any_work(tmp_path, capsys, args, message):

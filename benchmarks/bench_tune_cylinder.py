@@ -5,13 +5,16 @@ Usage: `.venv/bin/python benchmarks/bench_tune_cylinder.py [--pareto] [--out DIR
 1. **Reference**, measured in the same run: one forward Monte Carlo of the held-out set, the
    paper's ET-ARC design on 256 members x the 30 s Exp. 2 S-curve (`jarc.montecarlo`,
    compiled first), the unit every wall time below is also given in.
-2. **The default run** (`jarc tune cylinder`: k1, K2, K3, sigma, m; 30 smoothed steps x 8
-   members x 2 s; random search and CMA-ES at the tuner's wall time; 256 held-out members x
-   30 s on four sets) and the issue's targets read off its summary.json: the tuned design
+2. **The default run** (`jarc tune cylinder`: k1, K2, K3, sigma, m; smoothed steps of 8
+   members x 2 s with 4 stress members per network x 4 s; random search and CMA-ES at the
+   tuner's wall time; 256 held-out members x 30 s on four sets and 256 x 10 s on the two
+   stress sets) and the issue's targets read off its summary.json: the tuned design
    beats the paper's on the held-out mean integral of z1^2 (paired interval below 0) at a mean
    rate no higher (paired interval's upper end <= 0, or the mean no higher); under
-   RateCap(250) a drop fraction no higher; on the unseen sinusoid no worse; the run <= 10 min
-   on 2 cores, and what dominates its time.
+   RateCap(250) a drop fraction no higher; on the unseen sinusoid no worse; on the stress sets
+   no failure where the paper's design holds (and their int z1^2 beside the paper's); the run
+   <= 10 min on 2 cores, and what dominates its time. `--summary PATH` reads the targets off a
+   finished run's summary.json instead.
 3. **`--pareto`**: `jarc tune cylinder --pareto 0,0.03,0.1,0.3,1,3` (the front, the 8 x 8
    (sigma, m) grid at the paper's k, C1, C2 and the time-triggered ARC) and its targets: >= 5
    distinct front points, one dominating the paper's design beyond the paired intervals, the
@@ -22,6 +25,7 @@ Every wall time includes compilation; one CPU device per core (`jarc.use_cpu_dev
 
 import argparse
 import json
+import math
 import pathlib
 import subprocess
 import sys
@@ -76,6 +80,10 @@ def _interval(p: dict) -> str:
     return f"{p['mean_difference']:+.4g} [{p['mean_ci_low']:+.4g}, {p['mean_ci_high']:+.4g}]"
 
 
+def _number(value) -> str:
+    return "-" if value is None else f"{value:.4g}"
+
+
 def default_targets(summary: dict, wall: float, unit: float) -> list:
     paper, tuned = summary["baseline"], summary["tuned"]
     paired = summary["paired"]
@@ -110,6 +118,32 @@ def default_targets(summary: dict, wall: float, unit: float) -> list:
     ]
     for key in ("printed_gamma_l2sq_mm2_s_mean", "printed_gamma_transmissions_per_s_mean"):
         rows.append((f"{key}: paper / tuned", f"{paper[key]:.4g} / {tuned[key]:.4g}", None))
+    # the stress sets (sinusoids up to and past the valve's speed, ideal and RateCap(250)): no
+    # failure where the paper's design holds; the CVaR beside the paper's
+    for prefix, name in (("stress_", "stress"), ("stress_ratecap250_", "stress RateCap(250)")):
+        key = f"{prefix}failures_where_paper_holds"
+        if key not in tuned:
+            continue
+        rows.append(
+            (
+                f"{name}: failed where the paper's design holds (members)",
+                f"{tuned[key]} (failure fraction paper {paper[prefix + 'failure_fraction']:.3g}, "
+                f"tuned {tuned[prefix + 'failure_fraction']:.3g})",
+                tuned[key] == 0,
+            )
+        )
+        rows.append(
+            (
+                f"{name}: int z1^2 mean / CVaR0.9 / max, paper vs tuned, mm^2 s",
+                " vs ".join(
+                    " / ".join(
+                        _number(d[f"{prefix}l2sq_mm2_s_{s}"]) for s in ("mean", "cvar90", "max")
+                    )
+                    for d in (paper, tuned)
+                ),
+                None,
+            )
+        )
     return rows
 
 
@@ -149,7 +183,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pareto", action="store_true", help="also run the front")
     parser.add_argument("--out", default=None, help="keep the runs' files here")
+    parser.add_argument(
+        "--summary",
+        default=None,
+        help="only read the targets off this default run's summary.json (no run, no timing)",
+    )
     args = parser.parse_args()
+    if args.summary:
+        summary = json.loads(pathlib.Path(args.summary).read_text())
+        wall = summary["timing"]["total_s"]
+        print_targets("jarc tune cylinder (default)", default_targets(summary, wall, math.nan))
+        return
     base = pathlib.Path(args.out or tempfile.mkdtemp(prefix="bench-tune-cylinder-"))
     unit = reference_seconds()
     print(f"reference: the paper design on 256 held-out members x 30 s: {unit:.2f} s")

@@ -1031,6 +1031,13 @@ def _run_cylinder(args, space, baselines, problem, heldout, relaxation, out) -> 
         limit_text += f", and {certified:.4g}/s on {args.certify} Exp. 2 S-curve members"
     if info["drop_limit"] is not None:
         limit_text += f", drop fraction limit {info['drop_limit']:.4g}"
+    if info.get("stress_members"):
+        limits = ", ".join(f"{v:.4g}" for v in info["stress_l2sq_limit_mm2_s"].values())
+        limit_text += (
+            f"; stress {info['stress_members']} members x {info['stress_horizon_s']:g} s per "
+            f"network ({', '.join(info['stress_l2sq_limit_mm2_s'])}), int z1^2 at most the "
+            f"paper design's {limits} mm^2 s"
+        )
     if lead:
         print(
             f"tuning {', '.join(space.names)} of cylinder {args.trigger} over {args.network} "

@@ -64,6 +64,7 @@ def test_full_space_bad_input_names_the_gain_the_value_and_the_unit():
         tuning.cylinder_problem(space="wide", key=jax.random.key(0))
 
 
+@pytest.mark.slow  # ~520 s on 2 busy cores: the estimator check of 13 gains
 def test_a_short_full_space_tune_judges_every_rate_by_the_estimator_check():
     problem = tuning.cylinder_problem(
         horizon=0.2, rate_limit=None, certify=0, key=jax.random.key(3), space="full"

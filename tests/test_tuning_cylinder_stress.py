@@ -72,6 +72,7 @@ def stressed_problem():
     return key, problem
 
 
+@pytest.mark.slow  # ~100 s on 2 busy cores: the probes compile both stress scenarios
 def test_a_problem_with_stress_members_holds_them_to_the_paper_design(stressed_problem):
     key, problem = stressed_problem
     tests = problem.objective.certifications
@@ -112,6 +113,7 @@ def test_a_problem_with_stress_members_holds_them_to_the_paper_design(stressed_p
     assert float(tests[0].penalty(held)) == 0.0
 
 
+@pytest.mark.slow  # ~270 s on 2 busy cores
 def test_the_stress_loss_is_the_plain_loss_plus_its_stress_penalties(stressed_problem):
     key, problem = stressed_problem
     plain = tuning.cylinder_problem(horizon=0.1, rate_limit=None, certify=0, key=key)

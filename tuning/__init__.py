@@ -35,8 +35,10 @@ from ._compare import (
 from ._cylinder import (
     CYLINDER_BOUNDS as CYLINDER_BOUNDS,
     CYLINDER_HELDOUT_METRICS as CYLINDER_HELDOUT_METRICS,
+    CYLINDER_SPACES as CYLINDER_SPACES,
     CYLINDER_TRIGGERS as CYLINDER_TRIGGERS,
     DROP_NETWORK as DROP_NETWORK,
+    GAMMA_RELATIVE_BOUNDS as GAMMA_RELATIVE_BOUNDS,
     L2_SCALE_PER_S as L2_SCALE_PER_S,
     RATE_SCALE as RATE_SCALE,
     STRESS_FAILURE_PENALTY as STRESS_FAILURE_PENALTY,
@@ -46,6 +48,7 @@ from ._cylinder import (
     STRESS_TRAINING_FREQUENCY as STRESS_TRAINING_FREQUENCY,
     STRESS_TRAINING_HORIZON as STRESS_TRAINING_HORIZON,
     UNSEEN_REFERENCE as UNSEEN_REFERENCE,
+    W2_BOUNDS as W2_BOUNDS,
     cylinder_heldout_sets as cylinder_heldout_sets,
     cylinder_objective as cylinder_objective,
     cylinder_problem as cylinder_problem,

@@ -286,19 +286,19 @@ def cylinder_space(
                 f"bounds name {name!r}, not a gain of the {trigger} {space} space {names}; {hint}"
             )
         chosen[name] = (float(value[0]), float(value[1]))
-    for name, (low, high) in chosen.items():
-        if not (low > 0 and high > 0):
-            unit = jarc.extend.unit_of(jarc.CylinderARCGains, name)
-            raise ValueError(
-                f"bounds of {name!r} must be positive: every gain of the cylinder space moves "
-                f"in log coordinates, got ({low!r}, {high!r}) {unit}"
-            )
     if trigger == "etarc":
         low, high = chosen["trigger.sigma"]
         if not (0.0 < low and high < 1.0):
             raise ValueError(
                 f"trigger.sigma's bounds must lie in (0, 1) (dimensionless) for ET-ARC, as "
                 f"Eq. (34) requires, got ({low!r}, {high!r})"
+            )
+    for name, (low, high) in chosen.items():
+        if not (low > 0 and high > 0):
+            unit = jarc.extend.unit_of(jarc.CylinderARCGains, name)
+            raise ValueError(
+                f"bounds of {name!r} must be positive: every gain of the cylinder space moves "
+                f"in log coordinates, got ({low!r}, {high!r}) {unit}"
             )
     return GainSpace.from_bounds(
         chosen, log={name: True for name in names}, like=jarc.CylinderARCGains

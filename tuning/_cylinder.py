@@ -408,15 +408,16 @@ _STRESS_AMPLITUDE, _STRESS_FREQUENCY = (0.25, 0.5), (0.6, 1.6)
 #: 1.0-1.4 Hz, peak speeds 0.31-0.44 m/s, 1.0-1.5x the nominal valve's no-load 0.30 m/s: the
 #: edge, where the paper's design holds and a design tuned on the training family alone fails
 #: (measured, 32 held-out stress members over 10 s, paper vs k1 = 292 1/s: below 0.31 m/s
-#: neither saturates and both hold; at 0.32-0.46 m/s the paper's holds on 12 of 14 ideal and 6 of
-#: 9 RateCap(250) members where k1 = 292 fails on 8 and 9, after 2.9-9.7 s, its int z1^2 up to
-#: 1000x the paper's before it does; above 0.48 m/s both fail, so those members teach nothing).
+#: neither saturates and both hold; at 0.33-0.45 m/s the paper's holds on 13 of 16 members over
+#: the ideal network and 7 of 16 over RateCap(250), k1 = 292 fails on 7 and 6 of those, after
+#: 1.8-9.7 s, and where it holds its int z1^2 is 1000-1500x the paper's; above 0.48 m/s both
+#: fail on 11 of 12 and hold on the same one, so those members teach nothing).
 STRESS_TRAINING_AMPLITUDE, STRESS_TRAINING_FREQUENCY = (1.0 / 3.0, 1.0 / 3.0), (1.0, 1.4)
 #: The stress members' networks in training and held out: the ideal one and RateCap(250), where
 #: a held command goes stale while the valve is saturated.
 STRESS_NETWORKS = ("ideal", DROP_NETWORK)
-#: The training stress members' horizon, s: the tuned designs that break at the edge fail after
-#: 2.9-9.7 s, and their tracking is already worse than the paper's within the first periods.
+#: The training stress members' horizon, s: the stiff designs that break at the edge fail after
+#: 1.8-9.7 s, and their tracking is already worse than the paper's within the first periods.
 STRESS_TRAINING_HORIZON = 4.0
 #: The key streams of the paper design's stress probes (its mean int z1^2 per network).
 _STRESS_PROBES = (9, 10)

@@ -283,6 +283,7 @@ def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path):
         (["--stress-members", "-1"], r"--stress-members and --stress-heldout must be integers"),
         (["--stress-heldout", "-2"], r"--stress-members and --stress-heldout .*got 1 and -2"),
         (["--stress-horizon", "0"], r"--stress-horizon must be finite and > 0, got 0.0 s"),
+        (["--stress-limit", "paper"], r"--stress-limit must be probe or validation, got 'paper'"),
     ],
 )
 def test_jarc_tune_cylinder_bad_input_is_exit_2_before_any_work(tmp_path, capsys, args, message):

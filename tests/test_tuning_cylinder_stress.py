@@ -128,3 +128,25 @@ def test_the_stress_loss_is_the_plain_loss_plus_its_stress_penalties(stressed_pr
     assert float(value) == pytest.approx(float(base) + sum(penalties), rel=1e-12)
     for v in stress:
         assert v["l2sq_mm2_s"].shape == (2,) and bool(jnp.all(jnp.isfinite(v["l2sq_mm2_s"])))
+
+
+@pytest.mark.slow  # ~150 s on 2 busy cores
+def test_a_validation_stress_limit_puts_the_paper_design_exactly_at_it():
+    # paired where designs are compared: on the validation members tune() and the baselines
+    # select by, the paper design's stress penalties are 0 and each limit is its own mean
+    key = jax.random.key(6)
+    common = dict(horizon=0.1, rate_limit=None, certify=0, key=key, probe_members=2)
+    paired = tuning.cylinder_problem(
+        **common, stress_members=2, stress_horizon=0.3, stress_limit="validation"
+    )
+    plain = tuning.cylinder_problem(**common)
+    assert paired.info["stress_limit_from"] == "validation"
+    z = paired.space.to_vector(paired.base_gains)
+    validation = tuning.validation_loss(paired, key=key, validation_members=2)(z)
+    assert validation == pytest.approx(
+        tuning.validation_loss(plain, key=key, validation_members=2)(z), rel=1e-12
+    )
+    limits = paired.info["stress_l2sq_limit_mm2_s"]
+    assert set(limits) == {"ideal", "ratecap:250"} and all(v > 0 for v in limits.values())
+    with pytest.raises(ValueError, match=r"stress_limit must be 'probe' or 'validation'"):
+        tuning.cylinder_problem(**common, stress_members=2, stress_limit="paper")

@@ -521,6 +521,7 @@ def cylinder_problem(
     probe_dir=None,
     stress_members: int = 0,
     stress_horizon: float = STRESS_TRAINING_HORIZON,
+    stress_limit: str = "probe",
     space: str = "design",
 ) -> Problem:
     """Seed 2's tuning problem as `jarc tune cylinder` runs it: `cylinder_scenario(trigger,
@@ -548,6 +549,11 @@ def cylinder_problem(
       there (probed on `probe_members` draws of `fold_in(key, 9)` and `fold_in(key, 10)`) and
       pricing a failed member at `STRESS_FAILURE_PENALTY` per failed fraction: a design may
       not buy tracking inside the valve's speed with a loop that breaks at it.
+      `stress_limit="validation"` instead takes each limit from the paper design on the
+      validation set's own stress members (those of `tune(key=key)`'s validation key,
+      `jax.random.split(key)[1]`), so that where designs are compared the paper's sits exactly
+      at its limits: the comparison is paired, where the probe's mean over other members of a
+      metric spanning 0.01-3e4 mm^2 s is not.
     - `key`: the tuning key (`tuning.experiment_keys(seed)[0]`); `probe_dir`: a directory
       every process can write, needed over several processes (the probes are shared out).
 
@@ -591,6 +597,8 @@ def cylinder_problem(
         and stress_horizon > 0
     ):
         raise ValueError(f"stress_horizon must be a finite number > 0 (s), got {stress_horizon!r}")
+    if stress_limit not in ("probe", "validation"):
+        raise ValueError(f"stress_limit must be 'probe' or 'validation', got {stress_limit!r}")
     gain_space = cylinder_space(trigger, bounds=bounds, space=space)
     scenario, paper_gains = cylinder_scenario(
         trigger, network=network, horizon=horizon, gamma=gamma, relaxation=relaxation
@@ -644,20 +652,42 @@ def cylinder_problem(
         stress_draws = cylinder_stress_uncertainty(
             STRESS_TRAINING_AMPLITUDE, STRESS_TRAINING_FREQUENCY
         )
-        for net, stream in zip(STRESS_NETWORKS, _STRESS_PROBES, strict=True):
+        first = 0 if certification is None else 1  # the stress certifications' first index
+        for j, (net, stream) in enumerate(zip(STRESS_NETWORKS, _STRESS_PROBES, strict=True)):
             stressed, _ = cylinder_scenario(
                 trigger, network=net, horizon=stress_horizon, gamma=gamma, relaxation=relaxation
             )
-            # the paper design's own tracking there (its failed members left out)
-            limit = probe_means(
-                stressed,
-                stress_draws,
-                paper_gains,
-                ["l2sq_mm2_s"],
-                key=jax.random.fold_in(key, stream),
-                out=None if probe_dir is None else probe_dir / f"stress_{net.replace(':', '')}",
-                **probe,
-            )["l2sq_mm2_s"]
+            if stress_limit == "probe":
+                # the paper design's own tracking there (its failed members left out)
+                limit = probe_means(
+                    stressed,
+                    stress_draws,
+                    paper_gains,
+                    ["l2sq_mm2_s"],
+                    key=jax.random.fold_in(key, stream),
+                    out=None if probe_dir is None else probe_dir / f"stress_{net.replace(':', '')}",
+                    **probe,
+                )["l2sq_mm2_s"]
+            else:
+                # the paper design on the validation's own stress members
+                members = Certification(
+                    scenario=stressed,
+                    uncertainty=stress_draws,
+                    members=stress_members,
+                    failure_penalty=1.0,
+                )
+                validation_key = jax.random.split(key)[1]
+                values = jax.jit(lambda g, m=members, i=first + j: m.values(g, validation_key, i))(
+                    paper_gains
+                )
+                ok = jnp.asarray(values["ok"])
+                if not bool(jnp.any(ok)):
+                    raise ValueError(
+                        f"stress_limit='validation': the paper's design fails on all "
+                        f"{stress_members} validation stress members over {net}, so it sets no "
+                        "int z1^2 limit (mm^2 s); give more stress_members or stress_limit='probe'"
+                    )
+                limit = float(jnp.sum(jnp.where(ok, values["l2sq_mm2_s"], 0.0)) / jnp.sum(ok))
             stress_limits[net] = limit
             stress += (
                 Certification(
@@ -694,6 +724,7 @@ def cylinder_problem(
                 "stress_members": stress_members,
                 "stress_horizon_s": float(stress_horizon),
                 "stress_l2sq_limit_mm2_s": stress_limits,
+                "stress_limit_from": stress_limit,
                 "stress_reference": {
                     "amplitude": STRESS_TRAINING_AMPLITUDE,
                     "sine_frequency_hz": STRESS_TRAINING_FREQUENCY,

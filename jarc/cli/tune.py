@@ -253,6 +253,13 @@ def register(subparsers, summary: str) -> None:
         help="horizon of the stress members in training, s",
     )
     c.add_argument(
+        "--stress-limit",
+        default="probe",
+        help="the stress members' int z1^2 limits: probe (default: the paper design's mean on "
+        "--validation-members other draws) or validation (the paper design's on the "
+        "validation set's own stress members: paired where designs are compared)",
+    )
+    c.add_argument(
         "--stress-heldout",
         type=int,
         default=256,
@@ -894,6 +901,8 @@ def _check_cylinder(args):
     period = cylinder.CylinderSetup().sample_period
     whole_samples(args.horizon, "--horizon", period)
     whole_samples(args.heldout_horizon, "--heldout-horizon", period)
+    if args.stress_limit not in ("probe", "validation"):
+        raise ValueError(f"--stress-limit must be probe or validation, got {args.stress_limit!r}")
     positive_float(args.stress_horizon, "--stress-horizon", "s")
     whole_samples(args.stress_horizon, "--stress-horizon", period)
     return space, baselines, network
@@ -1007,6 +1016,7 @@ def run_cylinder(args) -> dict:
             probe_dir=None if processes == 1 else out / "probes",
             stress_members=args.stress_members,
             stress_horizon=args.stress_horizon,
+            stress_limit=args.stress_limit,
             space=args.space,
         )
         return _run_cylinder(args, space, baselines, problem, heldout, relaxation, out)

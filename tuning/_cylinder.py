@@ -45,6 +45,16 @@ CYLINDER_BOUNDS: dict[str, tuple[float, float]] = {
     "trigger.m": (1e-3, 1.0),
 }
 
+#: The spaces `cylinder_space` builds: `"design"`, the gains $k_1, K_2, K_3$ and the trigger's
+#: thresholds; `"full"`, the whole pragmatic ARC design: also the Lyapunov weight $w_2$ (its
+#: ratio to $w_3 = 1$) and the 7 adaptation rates, the diagonal of $\Gamma$.
+CYLINDER_SPACES = ("design", "full")
+#: The full space's bounds of each adaptation rate $\gamma_i$, as multiples of the printed
+#: $\Gamma$'s entry (`cylinder_space`).
+GAMMA_RELATIVE_BOUNDS = (1e-4, 10.0)
+#: The full space's bounds of $w_2$, N^2 s^2/m^2 (relative to $w_3 = 1$; `cylinder_space`).
+W2_BOUNDS = (1e6, 1e10)
+
 #: The tracking term's scale per second of horizon, mm^2 s/s (`cylinder_objective`): the
 #: paper's Exp. 2 design (tamed Gamma, ET-ARC, ideal network) averages about this much
 #: $\\int z_1^2 dt$ per second on the training draws (measured, 32 members: 6.95e-3 at 1 s,
@@ -185,23 +195,38 @@ def cylinder_training_uncertainty(
     )
 
 
+# The full robust form's parameters (`jarc.CylinderARCGains`), which the pragmatic law ignores.
+_FULL_ROBUST = ("eps1", "eps2", "delta1", "delta2", "young_d", "young_d1")
+
+
+def _full_bounds() -> dict[str, tuple[float, float]]:
+    low, high = GAMMA_RELATIVE_BOUNDS
+    gammas = {f"Gamma[{i}]": (low * g, high * g) for i, g in enumerate(jarc.control.PAPER_GAMMA)}
+    return {"w2": W2_BOUNDS, **gammas}
+
+
 def cylinder_space(
-    trigger: str = "etarc", *, bounds: Mapping[str, tuple[float, float]] | None = None
+    trigger: str = "etarc",
+    *,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    space: str = "design",
 ) -> GainSpace:
     """The gain space of the cylinder's `trigger`, every gain in log coordinates: $k_1$, $K_2$,
     $K_3$ for every controller, plus the thresholds its trigger uses (`jarc.TriggerGains`, the
     gains' `trigger`: $\\sigma$ and $m$ for ET-ARC, $m$ for C1 and C2; none for the
-    time-triggered RC and ARC). The default bounds (`CYLINDER_BOUNDS`, each holding the paper's
-    60, 60, 60, 0.02, 0.02):
+    time-triggered RC and ARC); with `space="full"` also $w_2$ and the 7 adaptation rates
+    `Gamma[0]` ... `Gamma[6]` (13 gains for ET-ARC, 11 for ARC). The default bounds
+    (`CYLINDER_BOUNDS`, each holding the paper's 60, 60, 60, 0.02, 0.02):
 
     - `k1` in [10, 300] 1/s: the pole of $z_1 = z_2/(s + k_1)$. Below 10 1/s (a 100 ms time
       constant, the length of the Exp. 2 S-curve's jerk phase) the position error is left to
       drift through every move; 300 1/s is $k_1 T_s = 0.3$ at 1 kHz and about the hydraulic
       natural frequency $\\omega_h \\approx 2\\pi \\cdot 46$ rad/s, above which no position
       loop of this actuator is faster than its own oil column.
-    - `K2`, `K3` in [10, 1000] 1/s: the velocity and the force loops' pragmatic robust gains.
-      Below 10 1/s they are slower than the position loop's slowest allowed pole; 1000 1/s is
-      $K T_s = 1$, the dead-beat limit of the 1 kHz sampled loop.
+    - `K2`, `K3` in [10, 1000] 1/s: the velocity and the force loops' pragmatic robust gains
+      (the robust terms $-K_2 z_2/\\theta_{1\\min}$, $-K_3 z_3/(g\\theta_{5\\min})$ of the law
+      the scenarios run). Below 10 1/s they are slower than the position loop's slowest
+      allowed pole; 1000 1/s is $K T_s = 1$, the dead-beat limit of the 1 kHz sampled loop.
     - `trigger.sigma` in [0.001, 0.9] (-), ET-ARC only: the relative threshold of Eq. (33);
       Eq. (34) needs $0 < \\sigma < 1$ (the law's robust term is scaled by $1 + \\sigma_j$ and
       the event condition must leave a margin below the held value), 0.001 is 1/20 of the
@@ -210,20 +235,55 @@ def cylinder_space(
       converter's step over +-10 V (a smaller hold error moves nothing), 1 V is 10 % of the
       command range.
 
-    **Arguments:** `trigger` (a `CYLINDER_TRIGGERS` name), `bounds` (optional `{name: (low,
-    high)}` replacing default bounds, in the gain's unit; only names of this trigger's space).
+    The full space's further gains (`W2_BOUNDS`, `GAMMA_RELATIVE_BOUNDS`):
 
-    **Raises:** `ValueError` for an unknown trigger, a bound for a gain outside the space, or
-    for ET-ARC a `trigger.sigma` bound outside (0, 1).
+    - `w2` in [1e6, 1e10] N^2 s^2/m^2 (with $w_3 = 1$: only the ratio acts, a common factor
+      is a factor on $\\Gamma$): how much the velocity error $z_2$ weighs against the force
+      error $z_3$ in the Lyapunov function, the adaptation function $\\tau = w_2\\phi_2 z_2 +
+      w_3\\phi_3 z_3$ and the coupling term of the force step. The paper's 1e8 makes 1 mm/s
+      weigh as 10 N; the bounds, 1 N to 100 N per mm/s, two decades either side: below, the
+      adaptation and the coupling hear the force loop alone, above, the velocity loop alone.
+    - `Gamma[i]` in [1e-4, 10] x the printed $\\gamma_i$ (`jarc.control.PAPER_GAMMA`, units
+      $\\theta_i$/(s $\\tau_i$)): a decade above the printed rates, whose $\\gamma_2$,
+      $\\gamma_3$ already make $\\hat\\theta_2$, $\\hat\\theta_3$ chatter on their projection
+      bounds 33-56 % of the time (`docs/models/cylinder.md#02-the-adaptation-rates`): above,
+      the projection and not the rate sets $\\hat\\theta$; and down to 1e-4 x, a decade below
+      the tamed $\\Gamma$'s $\\gamma_2$, $\\gamma_3$ (1e-3 x printed), where the estimate barely
+      leaves $\\hat\\theta(0)$ over the 30 s experiment and the design is the robust control
+      alone. One rule for all seven (the rates' units differ by 10 decades; each bound is
+      relative to its own printed entry), not a per-parameter measurement. The start, the
+      tamed $\\Gamma$, lies inside.
+
+    **Arguments:** `trigger` (a `CYLINDER_TRIGGERS` name), `bounds` (optional `{name: (low,
+    high)}` replacing default bounds, in the gain's unit; only names of this trigger's space),
+    `space` (a `CYLINDER_SPACES` name).
+
+    **Raises:** `ValueError` before any work: an unknown trigger or space, a bound for a gain
+    outside the space (a parameter the controller's law does not have, such as the full
+    robust form's `eps1`, or one of another space), bounds that are not positive (every
+    coordinate is logarithmic), naming the gain, the value and the unit, or for ET-ARC a
+    `trigger.sigma` bound outside (0, 1).
     """
     trigger = _check_trigger(trigger)
-    names = ("k1", "K2", "K3") + _THRESHOLDS[trigger]
-    chosen = {name: CYLINDER_BOUNDS[name] for name in names}
+    if space not in CYLINDER_SPACES:
+        raise ValueError(f"space must be one of {CYLINDER_SPACES}, got {space!r}")
+    base = ("k1", "K2", "K3")
+    extra = _full_bounds() if space == "full" else {}
+    names = base + tuple(extra) + _THRESHOLDS[trigger]
+    chosen = {name: CYLINDER_BOUNDS.get(name, extra.get(name)) for name in names}
     for name, value in dict(bounds or {}).items():
         if name not in chosen:
+            if name in _FULL_ROBUST:
+                hint = (
+                    "the scenarios run the pragmatic robust terms (K2, K3); eps1, eps2, "
+                    "delta1, delta2, young_d and young_d1 act only in the full robust form"
+                )
+            elif name in _full_bounds():
+                hint = "w2 and the Gamma[i] are gains of space='full'"
+            else:
+                hint = "the time-triggered rc and arc tune no threshold, c1 and c2 no trigger.sigma"
             raise ValueError(
-                f"bounds name {name!r}, not a gain of the {trigger} space {names}; the "
-                "time-triggered rc and arc tune no threshold, c1 and c2 no trigger.sigma"
+                f"bounds name {name!r}, not a gain of the {trigger} {space} space {names}; {hint}"
             )
         chosen[name] = (float(value[0]), float(value[1]))
     if trigger == "etarc":
@@ -232,6 +292,13 @@ def cylinder_space(
             raise ValueError(
                 f"trigger.sigma's bounds must lie in (0, 1) (dimensionless) for ET-ARC, as "
                 f"Eq. (34) requires, got ({low!r}, {high!r})"
+            )
+    for name, (low, high) in chosen.items():
+        if not (low > 0 and high > 0):
+            unit = jarc.extend.unit_of(jarc.CylinderARCGains, name)
+            raise ValueError(
+                f"bounds of {name!r} must be positive: every gain of the cylinder space moves "
+                f"in log coordinates, got ({low!r}, {high!r}) {unit}"
             )
     return GainSpace.from_bounds(
         chosen, log={name: True for name in names}, like=jarc.CylinderARCGains
@@ -262,7 +329,8 @@ def cylinder_objective(
       term of weight 0, so `Objective.report` gives its mean; with `drop_limit` (in (0, 1])
       also the constraint mean `drop_fraction` <= `drop_limit`.
 
-    - `certification`: an optional `Certification` (constraints on a scenario of its own),
+    - `certification`: an optional `Certification` (constraints on a scenario of its own) or
+      a tuple of them (`cylinder_problem`'s stress members add one per network),
       e.g. the same rate budget on the paper's Exp. 2 S-curve: a budget met on average over
       the training family need not hold on one reference (measured, 20 smoothed steps at
       2 s: the family's mean rate 194 -> 173/s, the Exp. 2 S-curve's over 30 s 200 -> 272/s;
@@ -333,27 +401,89 @@ STRESS_HORIZON = 10.0
 _TRAINING_PROBE, _EXP2_PROBE = 7, 8
 
 
-def cylinder_stress_uncertainty() -> jarc.Uncertainty:
+# The stress set's default references (`cylinder_stress_uncertainty`, held out): travel as a
+# fraction `amplitude` of the 0.30 m stroke, and frequency, Hz.
+_STRESS_AMPLITUDE, _STRESS_FREQUENCY = (0.25, 0.5), (0.6, 1.6)
+#: The stress members in training (`cylinder_problem(stress_members=)`): a travel of 0.10 m at
+#: 1.0-1.4 Hz, peak speeds 0.31-0.44 m/s, 1.0-1.5x the nominal valve's no-load 0.30 m/s: the
+#: edge, where the paper's design holds and a design tuned on the training family alone fails
+#: (measured, 32 held-out stress members over 10 s, paper vs k1 = 292 1/s: below 0.31 m/s
+#: neither saturates and both hold; at 0.33-0.45 m/s the paper's holds on 13 of 16 members over
+#: the ideal network and 7 of 16 over RateCap(250), k1 = 292 fails on 7 and 6 of those, after
+#: 1.8-9.7 s, and where it holds its int z1^2 is 1000-1500x the paper's; above 0.48 m/s both
+#: fail on 11 of 12 and hold on the same one, so those members teach nothing).
+STRESS_TRAINING_AMPLITUDE, STRESS_TRAINING_FREQUENCY = (1.0 / 3.0, 1.0 / 3.0), (1.0, 1.4)
+#: The stress members' networks in training and held out: the ideal one and RateCap(250), where
+#: a held command goes stale while the valve is saturated.
+STRESS_NETWORKS = ("ideal", DROP_NETWORK)
+#: The training stress members' horizon, s: the stiff designs that break at the edge fail after
+#: 1.8-9.7 s, and their tracking is already worse than the paper's within the first periods.
+STRESS_TRAINING_HORIZON = 4.0
+#: The key streams of the paper design's stress probes (its mean int z1^2 per network).
+_STRESS_PROBES = (9, 10)
+#: The price of a failed stress member, per failed fraction (as the quarter car's stress set).
+STRESS_FAILURE_PENALTY = 10.0
+
+
+def _span(value, name: str, unit: str, low: float, high: float):
+    """A `(low, high)` range of a stress-set field inside `(low, high]` of its physics."""
+    try:
+        a, b = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"stress set: {name} must be a (low, high) pair in {unit}, got {value!r}"
+        ) from None
+    if not (math.isfinite(a) and math.isfinite(b) and low < a <= b <= high):
+        raise ValueError(
+            f"stress set: {name} must satisfy {low:g} < low <= high <= {high:g} ({unit}), got "
+            f"{value!r}"
+        )
+    return a, b
+
+
+def cylinder_stress_uncertainty(
+    amplitude: tuple[float, float] = _STRESS_AMPLITUDE,
+    frequency: tuple[float, float] = _STRESS_FREQUENCY,
+) -> jarc.Uncertainty:
     """The stress set a tuned cylinder design must survive: sinusoids up to and past the valve's
     saturation speed, with the plant and load spread of `cylinder.default_uncertainty`.
 
-    The reference is `jarc.signals.ReferenceFamily`'s sinusoid (`shape` 2) of travel 0.075-0.15
-    m (`amplitude` 0.25-0.5 of the 0.30 m stroke) at 0.6-1.6 Hz: peak speeds $\\pi f L$ from
-    0.14 to 0.75 m/s, from well inside to well past the valve's no-load 0.30-0.39 m/s, where
-    the command sits at its $\\pm$10 V limit and, over a rate-limited network, a held command
-    goes stale (measured, the nominal plant at 0.1 m and 1 Hz: the command saturated 16 % of
-    the time for the paper's and for a design tuned on the training family alike). The
-    training family's references stay within the valve's speed."""
+    The reference is `jarc.signals.ReferenceFamily`'s sinusoid (`shape` 2) of travel
+    `amplitude` x the 0.30 m stroke at `frequency` Hz, each drawn uniformly (a range with low ==
+    high is that value). The default, held out: travel 0.075-0.15 m (`amplitude` 0.25-0.5) at
+    0.6-1.6 Hz, peak speeds $\\pi f L$ from 0.14 to 0.75 m/s, from well inside to well past the
+    valve's no-load 0.30-0.39 m/s, where the command sits at its $\\pm$10 V limit and, over a
+    rate-limited network, a held command goes stale (measured, the nominal plant at 0.1 m and
+    1 Hz: the command saturated 16 % of the time for the paper's and for a design tuned on the
+    training family alike). The training family's references stay within the valve's speed;
+    the training's stress members are `STRESS_TRAINING_AMPLITUDE`, `STRESS_TRAINING_FREQUENCY`
+    (the edge, 1.0-1.5x the no-load speed).
+
+    **Raises:** `ValueError` naming the field, the value and the unit: a range not `(low,
+    high)` with low <= high, an amplitude outside (0, 1.1] (the training family's largest
+    travel, 0.33 m, inside the stroke), a frequency outside (0, 10] Hz.
+    """
+    a_low, a_high = _span(amplitude, "amplitude", "fraction of the 0.30 m stroke", 0.0, 1.1)
+    f_low, f_high = _span(frequency, "frequency", "Hz", 0.0, 10.0)
+
+    def draw(low, high):
+        return (
+            jarc.distributions.Fixed(low) if low == high else jarc.distributions.Uniform(low, high)
+        )
+
     parameters = dict(cylinder.default_uncertainty().parameters)
     parameters.update(
         {
             "reference.shape": jarc.distributions.Fixed(2.0),
-            "reference.amplitude": jarc.distributions.Uniform(0.25, 0.5),
-            "reference.sine_frequency": jarc.distributions.Uniform(0.6, 1.6),
+            "reference.amplitude": draw(a_low, a_high),
+            "reference.sine_frequency": draw(f_low, f_high),
         }
     )
+    speeds = (math.pi * f_low * 0.30 * a_low, math.pi * f_high * 0.30 * a_high)
     return jarc.Uncertainty(
-        parameters, label="cylinder stress: sinusoids up to and past the valve's speed"
+        parameters,
+        label=f"cylinder stress: sinusoids of peak speed {speeds[0]:.2f}-{speeds[1]:.2f} m/s "
+        "(the valve's no-load speed 0.30-0.39 m/s)",
     )
 
 
@@ -389,11 +519,16 @@ def cylinder_problem(
     key,
     probe_members: int = 16,
     probe_dir=None,
+    stress_members: int = 0,
+    stress_horizon: float = STRESS_TRAINING_HORIZON,
+    stress_limit: str = "probe",
+    space: str = "design",
 ) -> Problem:
     """Seed 2's tuning problem as `jarc tune cylinder` runs it: `cylinder_scenario(trigger,
     network=network, horizon=horizon, gamma=gamma, relaxation=relaxation)` from the paper's
     Exp. 2 gains, over `cylinder_training_uncertainty(trigger, network)`, the space
-    `cylinder_space(trigger, bounds=bounds)`, and `cylinder_objective`: tracking subject to
+    `cylinder_space(trigger, bounds=bounds, space=space)` (`"design"` or `"full"`), and
+    `cylinder_objective`: tracking subject to
     the budgets.
 
     - `rate_limit`: mean transmissions/s allowed on the training members, a number, None, or
@@ -406,12 +541,27 @@ def cylinder_problem(
     - `drop_limit`: mean drop fraction allowed (in (0, 1]), None, or `"paper"` (probed as the
       rate); over a network that drops only.
     - `rate_weight`: the weight of transmissions_per_s / `RATE_SCALE` in the loss (>= 0).
+    - `stress_members`: with > 0, one more `Certification` per network of `STRESS_NETWORKS`
+      (ideal and RateCap(250)): that many members per evaluation of the training's stress
+      references (`cylinder_stress_uncertainty(STRESS_TRAINING_AMPLITUDE,
+      STRESS_TRAINING_FREQUENCY)`: peak speeds 1.0-1.5x the valve's no-load speed) over
+      `stress_horizon` s, each holding the mean `l2sq_mm2_s` at most the paper design's mean
+      there (probed on `probe_members` draws of `fold_in(key, 9)` and `fold_in(key, 10)`) and
+      pricing a failed member at `STRESS_FAILURE_PENALTY` per failed fraction: a design may
+      not buy tracking inside the valve's speed with a loop that breaks at it.
+      `stress_limit="validation"` instead takes each limit from the paper design on the
+      validation set's own stress members (those of `tune(key=key)`'s validation key,
+      `jax.random.split(key)[1]`), so that where designs are compared the paper's sits exactly
+      at its limits: the comparison is paired, where the probe's mean over other members of a
+      metric spanning 0.01-3e4 mm^2 s is not.
     - `key`: the tuning key (`tuning.experiment_keys(seed)[0]`); `probe_dir`: a directory
       every process can write, needed over several processes (the probes are shared out).
 
     The budgets as measured are in `problem.info`: `rate_limit_per_s`,
     `rate_limit_from_paper`, `certified_rate_per_s`, `drop_limit`, `drop_limit_from_paper`,
-    `certification_members`, `rate_weight`, `rate_scale_per_s`, `l2_scale_mm2_s`.
+    `certification_members`, `rate_weight`, `rate_scale_per_s`, `l2_scale_mm2_s`, and with
+    stress members `stress_members`, `stress_horizon_s`, `stress_l2sq_limit_mm2_s` (per
+    network) and `stress_reference`.
 
     **Raises:** `ValueError` naming the argument, value and unit (an unknown trigger or
     network, a drop limit over the ideal network, budgets out of range, ...).
@@ -432,7 +582,24 @@ def cylinder_problem(
             f"rate_weight must be a finite number >= 0 (dimensionless, per {RATE_SCALE:g} "
             f"transmissions/s), got {rate_weight!r}"
         )
-    space = cylinder_space(trigger, bounds=bounds)
+    if (
+        isinstance(stress_members, bool)
+        or not isinstance(stress_members, int)
+        or stress_members < 0
+    ):
+        raise ValueError(
+            f"stress_members must be an integer >= 0 (members per evaluation and network), got "
+            f"{stress_members!r}"
+        )
+    if not (
+        isinstance(stress_horizon, int | float)
+        and math.isfinite(stress_horizon)
+        and stress_horizon > 0
+    ):
+        raise ValueError(f"stress_horizon must be a finite number > 0 (s), got {stress_horizon!r}")
+    if stress_limit not in ("probe", "validation"):
+        raise ValueError(f"stress_limit must be 'probe' or 'validation', got {stress_limit!r}")
+    gain_space = cylinder_space(trigger, bounds=bounds, space=space)
     scenario, paper_gains = cylinder_scenario(
         trigger, network=network, horizon=horizon, gamma=gamma, relaxation=relaxation
     )
@@ -480,13 +647,65 @@ def cylinder_problem(
             members=certify,
             constraints=(Constraint("transmissions_per_s", certified_rate),),
         )
+    stress, stress_limits = (), {}
+    if stress_members:
+        stress_draws = cylinder_stress_uncertainty(
+            STRESS_TRAINING_AMPLITUDE, STRESS_TRAINING_FREQUENCY
+        )
+        first = 0 if certification is None else 1  # the stress certifications' first index
+        for j, (net, stream) in enumerate(zip(STRESS_NETWORKS, _STRESS_PROBES, strict=True)):
+            stressed, _ = cylinder_scenario(
+                trigger, network=net, horizon=stress_horizon, gamma=gamma, relaxation=relaxation
+            )
+            if stress_limit == "probe":
+                # the paper design's own tracking there (its failed members left out)
+                limit = probe_means(
+                    stressed,
+                    stress_draws,
+                    paper_gains,
+                    ["l2sq_mm2_s"],
+                    key=jax.random.fold_in(key, stream),
+                    out=None if probe_dir is None else probe_dir / f"stress_{net.replace(':', '')}",
+                    **probe,
+                )["l2sq_mm2_s"]
+            else:
+                # the paper design on the validation's own stress members
+                members = Certification(
+                    scenario=stressed,
+                    uncertainty=stress_draws,
+                    members=stress_members,
+                    failure_penalty=1.0,
+                )
+                validation_key = jax.random.split(key)[1]
+                values = jax.jit(lambda g, m=members, i=first + j: m.values(g, validation_key, i))(
+                    paper_gains
+                )
+                ok = jnp.asarray(values["ok"])
+                if not bool(jnp.any(ok)):
+                    raise ValueError(
+                        f"stress_limit='validation': the paper's design fails on all "
+                        f"{stress_members} validation stress members over {net}, so it sets no "
+                        "int z1^2 limit (mm^2 s); give more stress_members or stress_limit='probe'"
+                    )
+                limit = float(jnp.sum(jnp.where(ok, values["l2sq_mm2_s"], 0.0)) / jnp.sum(ok))
+            stress_limits[net] = limit
+            stress += (
+                Certification(
+                    scenario=stressed,
+                    uncertainty=stress_draws,
+                    members=stress_members,
+                    constraints=(Constraint("l2sq_mm2_s", limit),),
+                    failure_penalty=STRESS_FAILURE_PENALTY,
+                ),
+            )
+    certifications = ((certification,) if certification is not None else ()) + stress
     objective = cylinder_objective(
         horizon=horizon,
         communication_weight=rate_weight,
         rate_limit=rate_limit,
         drop_limit=drop_limit,
         risk=risk,
-        certification=certification,
+        certification=certifications[0] if len(certifications) == 1 else certifications or None,
     )
     info = {
         "rate_limit_per_s": rate_limit,
@@ -499,7 +718,20 @@ def cylinder_problem(
         "rate_scale_per_s": RATE_SCALE,
         "l2_scale_mm2_s": L2_SCALE_PER_S * horizon,
     }
-    return Problem(space, objective, scenario, uncertainty, paper_gains, info=info)
+    if stress_members:
+        info.update(
+            {
+                "stress_members": stress_members,
+                "stress_horizon_s": float(stress_horizon),
+                "stress_l2sq_limit_mm2_s": stress_limits,
+                "stress_limit_from": stress_limit,
+                "stress_reference": {
+                    "amplitude": STRESS_TRAINING_AMPLITUDE,
+                    "sine_frequency_hz": STRESS_TRAINING_FREQUENCY,
+                },
+            }
+        )
+    return Problem(gain_space, objective, scenario, uncertainty, paper_gains, info=info)
 
 
 def cylinder_heldout_sets(
@@ -599,7 +831,8 @@ def cylinder_heldout_sets(
         )
     )
     if stress_members:
-        for j, (name, net) in enumerate((("stress", "ideal"), ("stress_ratecap250", DROP_NETWORK))):
+        names = ("stress", "stress_ratecap250")
+        for j, (name, net) in enumerate(zip(names, STRESS_NETWORKS, strict=True)):
             stressed = cylinder_scenario(trigger, network=net, horizon=STRESS_HORIZON, gamma=gamma)[
                 0
             ]

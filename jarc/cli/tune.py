@@ -166,6 +166,12 @@ def register(subparsers, summary: str) -> None:
         "reported number from the hard trigger",
     )
     c.add_argument(
+        "--space",
+        default="design",
+        help="design (k1, K2, K3 and the trigger's thresholds) or full (also w2 and the 7 "
+        "adaptation rates Gamma[0]..Gamma[6]), every gain in log coordinates",
+    )
+    c.add_argument(
         "--bounds",
         default=None,
         help="NAME=LOW:HIGH,... replacing the space's default bounds (gain units)",
@@ -231,6 +237,34 @@ def register(subparsers, summary: str) -> None:
         default=256,
         help="held-out members of each held-out set (the Exp. 2 S-curve, the unseen "
         "sinusoid, the S-curve over RateCap(250), the other Gamma)",
+    )
+    c.add_argument(
+        "--stress-members",
+        type=int,
+        default=4,
+        help="stress members per evaluation and network (ideal, RateCap(250)): sinusoids of "
+        "0.10 m at 1.0-1.4 Hz, 1.0-1.5x the valve's no-load speed, over --stress-horizon s, "
+        "int z1^2 at most the paper design's and a failure priced (0: none)",
+    )
+    c.add_argument(
+        "--stress-horizon",
+        type=float,
+        default=4.0,
+        help="horizon of the stress members in training, s",
+    )
+    c.add_argument(
+        "--stress-limit",
+        default="probe",
+        help="the stress members' int z1^2 limits: probe (default: the paper design's mean on "
+        "--validation-members other draws) or validation (the paper design's on the "
+        "validation set's own stress members: paired where designs are compared)",
+    )
+    c.add_argument(
+        "--stress-heldout",
+        type=int,
+        default=256,
+        help="held-out stress members per network (sinusoids of 0.14-0.75 m/s peak, 10 s, "
+        "ideal and RateCap(250); 0: none)",
     )
     c.add_argument("--horizon", type=float, default=2.0, help="training horizon, s")
     c.add_argument(
@@ -748,7 +782,7 @@ def _parse_bounds(text):
         except ValueError:
             raise ValueError(
                 f"--bounds: {item!r} is not NAME=LOW:HIGH (in the gain's unit: k1, K2, K3 1/s, "
-                "trigger.sigma -, trigger.m V)"
+                "trigger.sigma -, trigger.m V, w2 N^2 s^2/m^2, Gamma[i] theta_i/(s tau_i))"
             ) from None
         if not all(math.isfinite(v) for v in bounds[name.strip()]):
             raise ValueError(f"--bounds: {item!r}: LOW and HIGH must be finite numbers")
@@ -795,8 +829,14 @@ def _check_cylinder(args):
                 "relax; use etarc, c1 or c2"
             )
         positive_float(args.relaxation, "--relaxation", "V")
+    if args.space not in tuning.CYLINDER_SPACES:
+        raise ValueError(
+            f"--space must be one of {', '.join(tuning.CYLINDER_SPACES)}, got {args.space!r}"
+        )
     try:
-        space = tuning.cylinder_space(args.trigger, bounds=_parse_bounds(args.bounds))
+        space = tuning.cylinder_space(
+            args.trigger, bounds=_parse_bounds(args.bounds), space=args.space
+        )
     except ValueError as err:
         raise ValueError(f"--bounds {args.bounds}: {err}") from err
     if not (math.isfinite(args.rate_weight) and args.rate_weight >= 0):
@@ -858,14 +898,22 @@ def _check_cylinder(args):
         raise ValueError(f"--certify must be an integer >= 0, got {args.certify} members")
     if args.estimator is None:
         args.estimator = "auto"
-    baselines = _check_common(
-        args,
-        space,
-        (("--heldout", args.heldout), ("--validation-members", args.validation_members)),
-    )
+    if args.stress_members < 0 or args.stress_heldout < 0:
+        raise ValueError(
+            f"--stress-members and --stress-heldout must be integers >= 0, got "
+            f"{args.stress_members} and {args.stress_heldout} members"
+        )
+    held = (("--heldout", args.heldout), ("--validation-members", args.validation_members))
+    if args.stress_heldout:
+        held += (("--stress-heldout", args.stress_heldout),)
+    baselines = _check_common(args, space, held)
     period = cylinder.CylinderSetup().sample_period
     whole_samples(args.horizon, "--horizon", period)
     whole_samples(args.heldout_horizon, "--heldout-horizon", period)
+    if args.stress_limit not in ("probe", "validation"):
+        raise ValueError(f"--stress-limit must be probe or validation, got {args.stress_limit!r}")
+    positive_float(args.stress_horizon, "--stress-horizon", "s")
+    whole_samples(args.stress_horizon, "--stress-horizon", period)
     return space, baselines, network
 
 
@@ -875,6 +923,8 @@ def _cylinder_rows(sets):
         "unseen": "unseen: ",
         "ratecap250": "RateCap(250): ",
         "other_gamma": None,
+        "stress": "stress: ",
+        "stress_ratecap250": "stress RateCap(250): ",
     }
     rows = []
     for s in sets:
@@ -882,8 +932,11 @@ def _cylinder_rows(sets):
         if label is None:  # the other Gamma's set, named by its prefix
             label = s.prefix.replace("_gamma_", " Gamma: ")
         metrics = s.metrics if s.name in ("heldout", "unseen") else ("l2sq_mm2_s", *s.metrics[3:])
+        stats = (("mean", "mean"), ("cvar90", "CVaR0.9"))
         for metric in metrics:
-            for stat, name in (("mean", "mean"), ("cvar90", "CVaR0.9")):
+            for stat, name in stats + ((("max", "max"),) if s.name.startswith("stress") else ()):
+                if stat == "max" and metric != "l2sq_mm2_s":
+                    continue
                 rows.append(
                     (
                         f"{label}{metric} {name} ({CYLINDER_UNITS[metric]})",
@@ -892,6 +945,14 @@ def _cylinder_rows(sets):
                     )
                 )
         rows.append((f"{label}failure fraction", f"{s.prefix}failure_fraction", "{:.4g}"))
+        if s.name.startswith("stress"):
+            rows.append(
+                (
+                    f"{label}failed where paper holds",
+                    f"{s.prefix}failures_where_paper_holds",
+                    "{:d}",
+                )
+            )
     rows += [
         ("validation loss", "validation_loss", "{:.4g}"),
         ("rollouts", "rollouts", "{:d}"),
@@ -928,6 +989,7 @@ def run_cylinder(args) -> dict:
         gamma=args.gamma,
         horizon=args.heldout_horizon,
         members=args.heldout,
+        stress_members=0 if args.pareto else args.stress_heldout,
     )
     training, paper = tuning.cylinder_scenario(
         args.trigger,
@@ -961,6 +1023,10 @@ def run_cylinder(args) -> dict:
             key=tuning_key,
             probe_members=args.validation_members,
             probe_dir=None if processes == 1 else out / "probes",
+            stress_members=args.stress_members,
+            stress_horizon=args.stress_horizon,
+            stress_limit=args.stress_limit,
+            space=args.space,
         )
         return _run_cylinder(args, space, baselines, problem, heldout, relaxation, out)
     finally:
@@ -984,6 +1050,13 @@ def _run_cylinder(args, space, baselines, problem, heldout, relaxation, out) -> 
         limit_text += f", and {certified:.4g}/s on {args.certify} Exp. 2 S-curve members"
     if info["drop_limit"] is not None:
         limit_text += f", drop fraction limit {info['drop_limit']:.4g}"
+    if info.get("stress_members"):
+        limits = ", ".join(f"{v:.4g}" for v in info["stress_l2sq_limit_mm2_s"].values())
+        limit_text += (
+            f"; stress {info['stress_members']} members x {info['stress_horizon_s']:g} s per "
+            f"network ({', '.join(info['stress_l2sq_limit_mm2_s'])}), int z1^2 at most the "
+            f"paper design's {limits} mm^2 s"
+        )
     if lead:
         print(
             f"tuning {', '.join(space.names)} of cylinder {args.trigger} over {args.network} "
@@ -1055,6 +1128,7 @@ def _pareto(args, space, network, relaxation, heldout, out) -> dict:
         certify=0,
         risk=args.risk,
         key=tuning_key,
+        space=args.space,
     )
     compared = {}
     for trigger in (t for t in PARETO_COMPARED if t != args.trigger):

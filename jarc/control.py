@@ -3,6 +3,7 @@ seed-1 remedies, the cylinder ARC with its event triggers and the networked wrap
 Lyapunov analysis of the one-state error system."""
 
 from ._control import (
+    DEFAULT_INDICATOR_KNOTS as DEFAULT_INDICATOR_KNOTS,
     PAPER_GAMMA as PAPER_GAMMA,
     PAPER_LQ_GAIN as PAPER_LQ_GAIN,
     TAMED_GAMMA as TAMED_GAMMA,
@@ -14,6 +15,8 @@ from ._control import (
     DesiredForceFilter as DesiredForceFilter,
     EpsilonAdaptation as EpsilonAdaptation,
     EpsilonAdaptationGains as EpsilonAdaptationGains,
+    EpsilonSchedule as EpsilonSchedule,
+    EpsilonScheduleGains as EpsilonScheduleGains,
     ForceModel as ForceModel,
     NetworkedController as NetworkedController,
     OneStateARC as OneStateARC,
@@ -26,8 +29,10 @@ from ._control import (
     ValveCancellation as ValveCancellation,
     design_bandpass as design_bandpass,
     error_system_matrix as error_system_matrix,
+    knot_values as knot_values,
     lqr_gain as lqr_gain,
     lyapunov_rate_grid as lyapunov_rate_grid,
+    monotone_schedule as monotone_schedule,
     rolling_std as rolling_std,
     sos_filter as sos_filter,
 )
@@ -35,6 +40,7 @@ from ._control import (
 
 __all__ = [
     "ARCGains",
+    "DEFAULT_INDICATOR_KNOTS",
     "AbsoluteThresholdTrigger",
     "AdjustableTrigger",
     "CylinderARC",
@@ -42,6 +48,8 @@ __all__ = [
     "DesiredForceFilter",
     "EpsilonAdaptation",
     "EpsilonAdaptationGains",
+    "EpsilonSchedule",
+    "EpsilonScheduleGains",
     "ForceModel",
     "NetworkedController",
     "OneStateARC",
@@ -57,8 +65,10 @@ __all__ = [
     "ValveCancellation",
     "design_bandpass",
     "error_system_matrix",
+    "knot_values",
     "lqr_gain",
     "lyapunov_rate_grid",
+    "monotone_schedule",
     "rolling_std",
     "sos_filter",
 ]

@@ -44,6 +44,14 @@ from .remedies import (
     ValveCancellation as ValveCancellation,
     ValveCancellationState as ValveCancellationState,
 )
+from .schedule import (
+    DEFAULT_INDICATOR_KNOTS as DEFAULT_INDICATOR_KNOTS,
+    EpsilonSchedule as EpsilonSchedule,
+    EpsilonScheduleGains as EpsilonScheduleGains,
+    check_knots as check_knots,
+    knot_values as knot_values,
+    monotone_schedule as monotone_schedule,
+)
 from .triggers import (
     AbsoluteThresholdTrigger as AbsoluteThresholdTrigger,
     AbstractTrigger as AbstractTrigger,

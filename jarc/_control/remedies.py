@@ -188,6 +188,28 @@ def _with_eps(inner_gains, eps):
     return eqx.tree_at(_driven_eps(inner_gains), inner_gains, (eps, eps))
 
 
+def indicator_step(sos: np.ndarray, window: int, state, force_error):
+    """One sample of the online instability indicator of seed 1, Section 4.4: band-pass $e_1$
+    (`sos`, transposed direct form II), write it into the ring of the last `window` samples
+    and take their population std (fewer while the ring fills, as
+    `jarc.metrics.instability_indicator`).
+
+    `state` carries `bandpass`, `ring` and `count` as `EpsilonAdaptationState` does.
+
+    **Returns:** `(indicator, bandpass, ring, count)`: $Ind_k$ (N) and the next state's parts.
+    """
+    y, bandpass = sos_step(jnp.asarray(sos), state.bandpass, force_error)
+    count = state.count
+    ring = state.ring.at[count % window].set(y)
+    filled = jnp.minimum(count + 1, window)
+    valid = jnp.arange(window) < filled
+    mean = jnp.sum(jnp.where(valid, ring, 0.0)) / filled
+    var = jnp.sum(jnp.where(valid, (ring - mean) ** 2, 0.0)) / filled
+    # Bounded counter, same residue mod n: the ring order survives any horizon.
+    count = jnp.where(count + 1 >= 2 * window, count + 1 - window, count + 1)
+    return safe_sqrt(var), bandpass, ring, count
+
+
 class EpsilonAdaptationState(eqx.Module):
     """Explicit state of `EpsilonAdaptation`.
 
@@ -279,26 +301,14 @@ class EpsilonAdaptation(AbstractController):
         command, inner_state, signals = self.inner.step(
             inner_gains, state.inner, measurement, reference, key
         )
-        y, bandpass = sos_step(
-            jnp.asarray(self.bandpass_sos()), state.bandpass, signals["force_error"]
+        indicator, bandpass, ring, count = indicator_step(
+            self.bandpass_sos(), self.window, state, signals["force_error"]
         )
-        count = state.count
-        ring = state.ring.at[count % self.window].set(y)
-        filled = jnp.minimum(count + 1, self.window)
-        valid = jnp.arange(self.window) < filled
-        mean = jnp.sum(jnp.where(valid, ring, 0.0)) / filled
-        var = jnp.sum(jnp.where(valid, (ring - mean) ** 2, 0.0)) / filled
-        indicator = safe_sqrt(var)
         s = 2.0 * indicator - gains.force_offset
         rate = jnp.where(s > 0, gains.eta1, -gains.eta2) * s**2
         eps_next = jnp.clip(eps + self.sample_period * rate, gains.eps_min, gains.eps_max)
         new_state = EpsilonAdaptationState(
-            inner=inner_state,
-            bandpass=bandpass,
-            ring=ring,
-            # Bounded counter, same residue mod n: the ring order survives any horizon.
-            count=jnp.where(count + 1 >= 2 * self.window, count + 1 - self.window, count + 1),
-            eps=eps_next,
+            inner=inner_state, bandpass=bandpass, ring=ring, count=count, eps=eps_next
         )
         signals = dict(signals, epsilon=eps, indicator=indicator)
         return command, new_state, signals

@@ -286,6 +286,32 @@ class GainSpace(eqx.Module):
             like=jarc.EpsilonAdaptationGains,
         )
 
+    @classmethod
+    def default_eps_schedule(cls) -> "GainSpace":
+        """The learned eps schedule's gains (`jarc.control.EpsilonScheduleGains` around the
+        one-state ARC, 1 kHz as the eps adaptation it replaces, the default knots
+        `jarc.control.DEFAULT_INDICATOR_KNOTS` = 0, 2.5, 5, 7.5, 10, 20 N of the indicator),
+        7 gains in log coordinates. The inner `eps11`, `eps12` are left out: the schedule
+        overwrites them every sample.
+
+        - `inner.p1` in [20, 1000] 1/s: as `default_eps_adaptive`'s (the dead-beat limit
+          $p_1T_s = 1$ at 1 kHz).
+        - `eps_start` in [1e3, 1e6] N^2/s: $\varepsilon$ at a quiet indicator, the bounds of
+          `default_one_state`'s `eps11` and for its reasons (below 1e3 the robust gain chatters
+          against the valve lag, above 1e6 it is negligible).
+        - `eps_increments[0]` ... `eps_increments[4]` in [10, 1e6] N^2/s: the rise of
+          $\varepsilon$ over each segment between knots. Log coordinates keep every increment
+          positive, so every point of the box is a non-decreasing schedule (monotone by
+          construction). 10 N^2/s is a flat segment (under 0.1 % of the paper's 15000); 1e6 lets
+          one segment span the whole `eps_start` range, and the five together reach 6e6 (400x
+          the paper's 15000), where the robust term is off. The defaults (500, 500, 42000,
+          42000, 500) sit inside.
+        """
+        bounds = {"inner.p1": (20.0, 1000.0), "eps_start": (1e3, 1e6)}
+        for i in range(len(jarc.control.DEFAULT_INDICATOR_KNOTS) - 1):
+            bounds[f"eps_increments[{i}]"] = (10.0, 1e6)
+        return cls.from_bounds(bounds, like=jarc.control.EpsilonScheduleGains)
+
     @property
     def size(self) -> int:
         """The number of tuned gains (the length of $z$)."""

@@ -3,6 +3,7 @@ objective and held-out sets, as `jarc tune quarter-car` uses them."""
 
 import dataclasses
 
+import equinox as eqx
 import jax
 
 import jarc
@@ -13,6 +14,14 @@ from ._gains import GainSpace
 from ._objective import Barrier, Certification, Constraint, Objective
 from ._problem import Problem
 
+
+#: The controllers `quarter_car_problem` tunes, by their command-line names: seed 1's study
+#: controllers (`quarter_car.MONTECARLO_CONTROLLERS`) and the learned eps schedule
+#: (`jarc.control.EpsilonSchedule` around the one-state ARC at the eps adaptation's 1 kHz).
+QUARTER_CAR_CONTROLLERS = {
+    **quarter_car.MONTECARLO_CONTROLLERS,
+    "eps-schedule": "eps_schedule",
+}
 
 #: The instability criterion of seed 1's Fig. 16: the indicator's time-mean after settling, N.
 INDICATOR_LIMIT = 2.5
@@ -30,6 +39,31 @@ STABILITY_MARGIN_LIMIT = 8.0
 MARGIN_WEIGHT, MARGIN_TEMPERATURE = 0.1, 0.5
 #: Samples between the operating points of the margin (25 ms at 2 kHz).
 MARGIN_EVERY = 50
+
+
+def quarter_car_scenario(controller: str = "one-state", *, horizon: float = 1.0):
+    """The scenario of seed 1's quarter car under `controller` (a `QUARTER_CAR_CONTROLLERS`
+    name or its kind) and the design the tuner starts from: `quarter_car.make_scenario`'s for
+    the study's controllers; for `"eps-schedule"` the eps adaptation's scenario (1 kHz, the
+    sine road) with a `jarc.control.EpsilonSchedule` around its one-state ARC in place of the
+    adaptation, the start its default schedule (15000 N^2/s up to an indicator of 5 N, 100000
+    by 10 N: the paper rule's equilibrium map) with the paper's inner gains.
+
+    **Returns:** `(scenario, gains)`.
+    """
+    kind = QUARTER_CAR_CONTROLLERS.get(controller, controller)
+    if kind != "eps_schedule":
+        return quarter_car.make_scenario(kind, horizon=horizon)
+    base, paper = quarter_car.make_scenario("epsilon_adaptation", horizon=horizon)
+    controller_for = base.controller_for
+    schedule = jarc.control.EpsilonSchedule(base.controller.inner)
+    scenario = dataclasses.replace(
+        base,
+        controller=schedule,
+        controller_for=lambda p: jarc.control.EpsilonSchedule(controller_for(p).inner),
+        name="seed1 eps_schedule",
+    )
+    return scenario, eqx.tree_at(lambda g: g.inner, schedule.default_gains(), paper.inner)
 
 
 def quarter_car_test_uncertainty() -> jarc.Uncertainty:
@@ -88,7 +122,7 @@ def quarter_car_objective(
     margin_weight: float = MARGIN_WEIGHT,
     stress_members: int = 0,
 ) -> Objective:
-    """Seed 1's tuning objective for `controller` (a `quarter_car.MONTECARLO_CONTROLLERS` name):
+    """Seed 1's tuning objective for `controller` (a `QUARTER_CAR_CONTROLLERS` name):
 
     - the term: force tracking, `force_error_std` over 100 N, under `risk` over the training
       members (random ISO 8608 roads and the plant's spread, `quarter_car.default_uncertainty`);
@@ -114,8 +148,7 @@ def quarter_car_objective(
     saturated current (0.05-0.9 of the samples, measured) and a force error near its
     indicator, which the saturation limit and the tracking term price.
     """
-    kind = quarter_car.MONTECARLO_CONTROLLERS.get(controller, controller)
-    scenario, _ = quarter_car.make_scenario(kind, horizon=horizon)
+    scenario, _ = quarter_car_scenario(controller, horizon=horizon)
     test = Certification(
         scenario=scenario,
         uncertainty=quarter_car_test_uncertainty(),
@@ -151,22 +184,24 @@ def _with_margins(scenario):
 
 
 def quarter_car_space(controller: str = "one-state") -> GainSpace:
-    """The default gain space of seed 1's `controller` (a `quarter_car.MONTECARLO_CONTROLLERS` name
+    """The default gain space of seed 1's `controller` (a `QUARTER_CAR_CONTROLLERS` name
     or its study kind): `GainSpace.default_one_state()` for the one-state ARC and for the
     valve cancellation (whose gains are the one-state ARC's: the filter's time constant and
     speed-up are leaves of the wrapper, not gains), `GainSpace.default_two_state()` for the
-    two-state ARC, `GainSpace.default_eps_adaptive()` for the epsilon adaptation."""
+    two-state ARC, `GainSpace.default_eps_adaptive()` for the epsilon adaptation,
+    `GainSpace.default_eps_schedule()` for the learned eps schedule."""
     spaces = {
         "one_state": GainSpace.default_one_state,
         "cancellation": GainSpace.default_one_state,
         "two_state": GainSpace.default_two_state,
         "epsilon_adaptation": GainSpace.default_eps_adaptive,
+        "eps_schedule": GainSpace.default_eps_schedule,
     }
-    kind = quarter_car.MONTECARLO_CONTROLLERS.get(controller, controller)
+    kind = QUARTER_CAR_CONTROLLERS.get(controller, controller)
     if kind not in spaces:
         raise ValueError(
             f"controller {controller!r}: no default gain space; seed 1's controllers are "
-            f"{sorted(quarter_car.MONTECARLO_CONTROLLERS)} (or build one with "
+            f"{sorted(QUARTER_CAR_CONTROLLERS)} (or build one with "
             "tuning.GainSpace.from_bounds)"
         )
     return spaces[kind]()
@@ -182,8 +217,8 @@ def quarter_car_problem(
     margin: bool = False,
     stress_members: int = 0,
 ) -> Problem:
-    """Seed 1's tuning problem for `controller` (a `quarter_car.MONTECARLO_CONTROLLERS` name):
-    the scenario of `quarter_car.make_scenario` over `horizon` s with the paper's gains as the
+    """Seed 1's tuning problem for `controller` (a `QUARTER_CAR_CONTROLLERS` name):
+    the scenario of `quarter_car_scenario` over `horizon` s with the paper's gains as the
     start, the training members of `quarter_car.default_uncertainty` (random ISO 8608 A-C
     roads at 10-30 m/s, the plant's spread, sensor noise), the controller's default space
     (`quarter_car_space`) or the gains of it named in `gains`, and `quarter_car_objective`
@@ -194,18 +229,16 @@ def quarter_car_problem(
     **Raises:** `ValueError` naming the controller or the gain: an unknown controller, one
     without a default space, a gain outside the space or named twice.
     """
-    if controller not in quarter_car.MONTECARLO_CONTROLLERS:
+    if controller not in QUARTER_CAR_CONTROLLERS:
         raise ValueError(
-            f"controller: unknown {controller!r}; choose from "
-            f"{', '.join(quarter_car.MONTECARLO_CONTROLLERS)}"
+            f"controller: unknown {controller!r}; choose from {', '.join(QUARTER_CAR_CONTROLLERS)}"
         )
     full = quarter_car_space(controller)
     try:
         space = full if gains is None else full.select(gains)
     except ValueError as err:
         raise ValueError(f"gains for {controller}: {err}") from None
-    kind = quarter_car.MONTECARLO_CONTROLLERS[controller]
-    scenario, paper_gains = quarter_car.make_scenario(kind, horizon=horizon)
+    scenario, paper_gains = quarter_car_scenario(controller, horizon=horizon)
     objective = quarter_car_objective(
         controller,
         horizon=horizon,
@@ -246,8 +279,7 @@ def quarter_car_heldout_sets(
       stability margins (`stress_stability_margin_*`, `stress_spectral_radius_max_*`), the
       paired differences in `force_error_std`, and `stress_failures_where_paper_holds`.
     """
-    kind = quarter_car.MONTECARLO_CONTROLLERS.get(controller, controller)
-    scenario, _ = quarter_car.make_scenario(kind, horizon=horizon)
+    scenario, _ = quarter_car_scenario(controller, horizon=horizon)
     return (
         HeldoutSet(
             "heldout",

@@ -23,6 +23,11 @@ from .filters import (
     sos_filter as sos_filter,
 )
 from .lq import PAPER_LQ_GAIN as PAPER_LQ_GAIN, lqr_gain as lqr_gain
+from .lq_design import (
+    LQRDesign as LQRDesign,
+    LQRDesignGains as LQRDesignGains,
+    LQRDesignState as LQRDesignState,
+)
 from .lyapunov import (
     error_system_matrix as error_system_matrix,
     lyapunov_rate_grid as lyapunov_rate_grid,

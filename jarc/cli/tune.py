@@ -87,7 +87,8 @@ def register(subparsers, summary: str) -> None:
     t.add_argument(
         "--controller",
         default="one-state",
-        help="one-state, two-state, cancellation or eps-adaptive",
+        help="one-state, two-state, cancellation, eps-adaptive or eps-schedule (the learned "
+        "eps schedule of the instability indicator, jarc.control.EpsilonSchedule)",
     )
     t.add_argument(
         "--gains",
@@ -450,10 +451,10 @@ def _check_quarter_car(args):
     import tuning
     from jarc.studies import quarter_car
 
-    if args.controller not in quarter_car.MONTECARLO_CONTROLLERS:
+    if args.controller not in tuning.QUARTER_CAR_CONTROLLERS:
         raise ValueError(
             f"--controller: unknown {args.controller!r}; choose from "
-            f"{', '.join(quarter_car.MONTECARLO_CONTROLLERS)}"
+            f"{', '.join(tuning.QUARTER_CAR_CONTROLLERS)}"
         )
     try:
         full = tuning.quarter_car_space(args.controller)
@@ -487,7 +488,8 @@ def _check_quarter_car(args):
         held += (("--stress-heldout", args.stress_heldout),)
     baselines = _check_common(args, space, held)
     setup = quarter_car.QuarterCarSetup()
-    rate = setup.adaptation_sample_rate if args.controller == "eps-adaptive" else setup.sample_rate
+    adaptive = args.controller in ("eps-adaptive", "eps-schedule")
+    rate = setup.adaptation_sample_rate if adaptive else setup.sample_rate
     whole_samples(args.horizon, "--horizon", 1.0 / rate)
     whole_samples(args.heldout_horizon, "--heldout-horizon", 1.0 / rate)
     return list(names), baselines
@@ -702,8 +704,7 @@ def _before_after(out, args, comparison) -> None:
     import tuning
     from jarc.studies import quarter_car
 
-    kind = quarter_car.MONTECARLO_CONTROLLERS[args.controller]
-    sine, _ = quarter_car.make_scenario(kind, horizon=args.heldout_horizon)
+    sine, _ = tuning.quarter_car_scenario(args.controller, horizon=args.heldout_horizon)
     key = jax.random.key(args.seed)
     panels = {"the paper's sine road, nominal plant": {}, "a random road (a held-out draw)": {}}
     draws = quarter_car.default_uncertainty()

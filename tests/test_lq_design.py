@@ -40,7 +40,8 @@ def _jarc_gain(log_weights):
 @pytest.mark.parametrize(
     "weights",
     [
-        (1e4, 1.0, 400.0, 100.0, 2.5e-7),  # Bryson's rule, the default
+        (1e4, 1.0, 400.0, 100.0, 1e-5),  # Bryson's rule, the default
+        (1e4, 1.0, 400.0, 100.0, 2.5e-7),
         (1e6, 1e2, 1e2, 1e4, 1.7e-8),  # corners of the tuning box
         (1e2, 1e-2, 1e6, 1.0, 1e-4),
     ],

@@ -312,6 +312,43 @@ class GainSpace(eqx.Module):
             bounds[f"eps_increments[{i}]"] = (10.0, 1e6)
         return cls.from_bounds(bounds, like=jarc.control.EpsilonScheduleGains)
 
+    @classmethod
+    def default_lq_arc(cls) -> "GainSpace":
+        """The LQ weights with the one-state ARC (`jarc.control.LQRDesignGains`, 2 kHz), 8
+        gains in log coordinates. The weights' bounds are Bryson's rule $q_i = 1/x_{i,max}^2$
+        over the excursions a quarter car may be designed for:
+
+        - `state_weights[0]` in [1e2, 1e6] 1/m^2: tyre deflection of 1 mm to 10 cm (the static
+          deflection is 1.2 cm);
+        - `state_weights[1]` in [1e-2, 1e2] s^2/m^2: wheel velocity of 0.1 to 10 m/s;
+        - `state_weights[2]` in [1e2, 1e6] 1/m^2: suspension travel of 1 mm to 10 cm (the
+          ride limit is 5 cm, `tuning.SUSPENSION_TRAVEL_LIMIT`);
+        - `state_weights[3]` in [1, 1e4] s^2/m^2: body velocity of 1 cm/s to 1 m/s;
+        - `force_weight` in [1.7e-8, 1e-4] 1/N^2: $r = 1/F_{max}^2$ for an actuator force of
+          100 N (below, the outer loop is almost passive) to $A_pP_s$ = 7584 N, the largest force
+          the actuator can make.
+
+        The LQ gain depends on $Q/R$ only, so one direction of these five (all scaled
+        together) leaves the design unchanged: a flat direction of the loss, which the
+        bounds close.
+
+        - `p1`, `eps11`, `eps12`: the one-state ARC's, with the bounds and reasons of
+          `default_one_state`, addressed as `inner.p1`, `inner.eps11`, `inner.eps12`.
+        """
+        return cls.from_bounds(
+            {
+                "state_weights[0]": (1e2, 1e6),
+                "state_weights[1]": (1e-2, 1e2),
+                "state_weights[2]": (1e2, 1e6),
+                "state_weights[3]": (1.0, 1e4),
+                "force_weight": (1.7e-8, 1e-4),
+                "inner.p1": (20.0, 2000.0),
+                "inner.eps11": (1e3, 1e6),
+                "inner.eps12": (1e3, 1e6),
+            },
+            like=jarc.control.LQRDesignGains,
+        )
+
     @property
     def size(self) -> int:
         """The number of tuned gains (the length of $z$)."""

@@ -16,12 +16,24 @@ from ._problem import Problem
 
 
 #: The controllers `quarter_car_problem` tunes, by their command-line names: seed 1's study
-#: controllers (`quarter_car.MONTECARLO_CONTROLLERS`) and the learned eps schedule
-#: (`jarc.control.EpsilonSchedule` around the one-state ARC at the eps adaptation's 1 kHz).
+#: controllers (`quarter_car.MONTECARLO_CONTROLLERS`), the learned eps schedule
+#: (`jarc.control.EpsilonSchedule` around the one-state ARC at the eps adaptation's 1 kHz) and
+#: the LQ weights with the one-state ARC (`jarc.control.LQRDesign`, 2 kHz), tuned for ride.
 QUARTER_CAR_CONTROLLERS = {
     **quarter_car.MONTECARLO_CONTROLLERS,
     "eps-schedule": "eps_schedule",
+    "lq-arc": "lq_arc",
 }
+
+#: The ride problem's limits (`quarter_car_ride_objective`; the paper gives none):
+#: suspension travel, m: a compact car corner's bump-stop clearance (the paper's design reaches
+#: 0.031 m at most on 16 members of the default spread, 2 s); dynamic tyre load RMS, N: a third
+#: of the static load $(m_s + m_u)g$ = 2776 N (for a Gaussian load the tyre then leaves the
+#: road 0.1 % of the time; the paper's design: 821 N at most); the force loop's tracking, N:
+#: the mean `force_error_std` at 1.5x the paper design's (110 N median).
+SUSPENSION_TRAVEL_LIMIT = 0.05
+TYRE_LOAD_LIMIT = 925.0
+TRACKING_LIMIT = 150.0
 
 #: The instability criterion of seed 1's Fig. 16: the indicator's time-mean after settling, N.
 INDICATOR_LIMIT = 2.5
@@ -52,6 +64,17 @@ def quarter_car_scenario(controller: str = "one-state", *, horizon: float = 1.0)
     **Returns:** `(scenario, gains)`.
     """
     kind = QUARTER_CAR_CONTROLLERS.get(controller, controller)
+    if kind == "lq_arc":
+        base, paper = quarter_car.make_scenario("one_state", horizon=horizon)
+        controller_for = base.controller_for
+        design = jarc.control.LQRDesign.from_plant(base.plant, base.controller)
+        scenario = dataclasses.replace(
+            base,
+            controller=design,
+            controller_for=lambda p: jarc.control.LQRDesign.from_plant(p, controller_for(p)),
+            name="seed1 lq_arc",
+        )
+        return scenario, jarc.control.LQRDesignGains(inner=paper)
     if kind != "eps_schedule":
         return quarter_car.make_scenario(kind, horizon=horizon)
     base, paper = quarter_car.make_scenario("epsilon_adaptation", horizon=horizon)
@@ -178,6 +201,56 @@ def quarter_car_objective(
     )
 
 
+def quarter_car_ride_objective(
+    *,
+    horizon: float = 1.0,
+    risk: str = "mean",
+    test_members: int = 4,
+    margin: bool = False,
+    stress_members: int = 0,
+) -> Objective:
+    """The ride objective of the LQ weights with the one-state ARC (`"lq-arc"`), what a
+    suspension engineer tunes:
+
+    - the term: `body_acceleration_rms` over 1 m/s^2 under `risk` (default the mean) over the
+      training members (the road spread of `quarter_car.default_uncertainty`);
+    - per member, `Barrier`s at 90 % of `SUSPENSION_TRAVEL_LIMIT` (0.05 m, knee 2.5 mm,
+      100 per m above) and of `TYRE_LOAD_LIMIT` (925 N RMS, knee 46 N, 0.005 per N above), so
+      that no member nears either limit; and the hard limits as `Constraint`s on the
+      members' CVaR(0.75) (4 members hold a tail of one);
+    - the force loop's tracking quality: mean `force_error_std` <= `TRACKING_LIMIT` (150 N),
+      and `current_saturation_fraction` <= `SATURATION_LIMIT` (its mean);
+    - with `margin`: the stability margin's `Barrier` as `quarter_car_objective`'s;
+    - the paper's sine-road indicator test (`test_members`) and with `stress_members` the
+      stress set, as `quarter_car_objective`'s.
+    """
+    base = quarter_car_objective(
+        "lq-arc",
+        horizon=horizon,
+        risk=risk,
+        test_members=test_members,
+        margin=margin,
+        stress_members=stress_members,
+    )
+    ride = (
+        Barrier("suspension_travel_max", 0.9 * SUSPENSION_TRAVEL_LIMIT, 100.0, 0.0025),
+        Barrier("tyre_load_rms", 0.9 * TYRE_LOAD_LIMIT, 0.005, 46.0),
+    )
+    constraints = (
+        Constraint("current_saturation_fraction", SATURATION_LIMIT),
+        Constraint("force_error_std", TRACKING_LIMIT),
+        Constraint("suspension_travel_max", SUSPENSION_TRAVEL_LIMIT, risk="cvar:0.75"),
+        Constraint("tyre_load_rms", TYRE_LOAD_LIMIT, risk="cvar:0.75"),
+    )
+    return Objective(
+        terms=(("body_acceleration_rms", 1.0, 1.0),),
+        risk=risk,
+        constraints=constraints,
+        certification=base.certification,
+        barriers=base.barriers + ride,
+    )
+
+
 def _with_margins(scenario):
     """The scenario with the stability margins among its metrics."""
     return dataclasses.replace(scenario, margins=jarc.stability.Margins(every=MARGIN_EVERY))
@@ -189,13 +262,15 @@ def quarter_car_space(controller: str = "one-state") -> GainSpace:
     valve cancellation (whose gains are the one-state ARC's: the filter's time constant and
     speed-up are leaves of the wrapper, not gains), `GainSpace.default_two_state()` for the
     two-state ARC, `GainSpace.default_eps_adaptive()` for the epsilon adaptation,
-    `GainSpace.default_eps_schedule()` for the learned eps schedule."""
+    `GainSpace.default_eps_schedule()` for the learned eps schedule,
+    `GainSpace.default_lq_arc()` for the LQ weights with the one-state ARC."""
     spaces = {
         "one_state": GainSpace.default_one_state,
         "cancellation": GainSpace.default_one_state,
         "two_state": GainSpace.default_two_state,
         "epsilon_adaptation": GainSpace.default_eps_adaptive,
         "eps_schedule": GainSpace.default_eps_schedule,
+        "lq_arc": GainSpace.default_lq_arc,
     }
     kind = QUARTER_CAR_CONTROLLERS.get(controller, controller)
     if kind not in spaces:
@@ -212,7 +287,7 @@ def quarter_car_problem(
     *,
     gains=None,
     horizon: float = 1.0,
-    risk: str = "cvar:0.75",
+    risk: str | None = None,
     test_members: int = 4,
     margin: bool = False,
     stress_members: int = 0,
@@ -222,9 +297,12 @@ def quarter_car_problem(
     start, the training members of `quarter_car.default_uncertainty` (random ISO 8608 A-C
     roads at 10-30 m/s, the plant's spread, sensor noise), the controller's default space
     (`quarter_car_space`) or the gains of it named in `gains`, and `quarter_car_objective`
-    (force tracking under `risk`, the saturation limit, the paper's sine-road test with
-    `test_members` members per evaluation; with `margin`, the stability margin's barrier, the
-    scenario carrying `jarc.stability.Margins`; with `stress_members`, the stress set).
+    (force tracking under `risk`, default `"cvar:0.75"`, the saturation limit, the paper's
+    sine-road test with `test_members` members per evaluation; with `margin`, the stability
+    margin's barrier, the scenario carrying `jarc.stability.Margins`; with `stress_members`,
+    the stress set). For `"lq-arc"` the objective is `quarter_car_ride_objective` (RMS body
+    acceleration under `risk`, default `"mean"`, with the ride limits) and the start is
+    Bryson's LQ weights (`jarc.control.LQRDesignGains`) with the paper's ARC gains.
 
     **Raises:** `ValueError` naming the controller or the gain: an unknown controller, one
     without a default space, a gain outside the space or named twice.
@@ -239,14 +317,23 @@ def quarter_car_problem(
     except ValueError as err:
         raise ValueError(f"gains for {controller}: {err}") from None
     scenario, paper_gains = quarter_car_scenario(controller, horizon=horizon)
-    objective = quarter_car_objective(
-        controller,
-        horizon=horizon,
-        risk=risk,
-        test_members=test_members,
-        margin=margin,
-        stress_members=stress_members,
-    )
+    if QUARTER_CAR_CONTROLLERS[controller] == "lq_arc":
+        objective = quarter_car_ride_objective(
+            horizon=horizon,
+            risk="mean" if risk is None else risk,
+            test_members=test_members,
+            margin=margin,
+            stress_members=stress_members,
+        )
+    else:
+        objective = quarter_car_objective(
+            controller,
+            horizon=horizon,
+            risk="cvar:0.75" if risk is None else risk,
+            test_members=test_members,
+            margin=margin,
+            stress_members=stress_members,
+        )
     if margin:
         scenario = _with_margins(scenario)
     return Problem(space, objective, scenario, quarter_car.default_uncertainty(), paper_gains)
@@ -268,7 +355,9 @@ def quarter_car_heldout_sets(
       (`quarter_car.default_uncertainty`), reported as `force_error_std_*`,
       `indicator_mean_*`, `current_saturation_fraction_*`, with `within_limits` the fraction
       of members that did not fail and saturate at most `SATURATION_LIMIT` of the samples;
-      the tuned design's paired differences in `force_error_std`;
+      the tuned design's paired differences in `force_error_std`; for `"lq-arc"` also
+      `body_acceleration_rms_*` (paired), `suspension_travel_max_*` and `tyre_load_rms_*`, the
+      limits `SUSPENSION_TRAVEL_LIMIT` and `TYRE_LOAD_LIMIT` in `within_limits`;
     - `test`: `test_members` members of the paper's sine-road test
       (`quarter_car_test_uncertainty`), `test_indicator_mean_*` and `test_within_limits` (the
       indicator's time-mean at most `INDICATOR_LIMIT`);
@@ -280,6 +369,17 @@ def quarter_car_heldout_sets(
       paired differences in `force_error_std`, and `stress_failures_where_paper_holds`.
     """
     scenario, _ = quarter_car_scenario(controller, horizon=horizon)
+    ride = QUARTER_CAR_CONTROLLERS.get(controller, controller) == "lq_arc"
+    metrics = ("force_error_std", "indicator_mean", "current_saturation_fraction")
+    paired, limits = ("force_error_std",), {"current_saturation_fraction": SATURATION_LIMIT}
+    if ride:  # the ride problem's own metrics and limits, per member
+        metrics = ("body_acceleration_rms", "suspension_travel_max", "tyre_load_rms") + metrics
+        paired = ("body_acceleration_rms",) + paired
+        limits = dict(
+            limits,
+            suspension_travel_max=SUSPENSION_TRAVEL_LIMIT,
+            tyre_load_rms=TYRE_LOAD_LIMIT,
+        )
     return (
         HeldoutSet(
             "heldout",
@@ -287,9 +387,9 @@ def quarter_car_heldout_sets(
             quarter_car.default_uncertainty(),
             members,
             key,
-            metrics=("force_error_std", "indicator_mean", "current_saturation_fraction"),
-            paired=("force_error_std",),
-            limits={"current_saturation_fraction": SATURATION_LIMIT},
+            metrics=metrics,
+            paired=paired,
+            limits=limits,
             description="random roads and the plant's spread (the training distribution)",
         ),
         HeldoutSet(

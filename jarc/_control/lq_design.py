@@ -23,9 +23,14 @@ STATE_WEIGHT_UNITS = ("1/m^2", "s^2/m^2", "1/m^2", "s^2/m^2")
 
 #: Bryson's rule for the quarter car: $q_i = 1/x_{i,max}^2$ with 1 cm of tyre deflection, 1 m/s
 #: of wheel velocity, 5 cm of suspension travel, 0.1 m/s of body velocity, and $r =
-#: 1/F_{max}^2$ with 2 kN of actuator force.
+#: 1/F_{max}^2$ with 316 N of actuator force: $K$ = [-7.3e3, -147, 1.3e3, 2.98e3], whose
+#: body-velocity (skyhook) gain is the paper's 3e3 N s/m. (With 2 kN, $K$ = [-1.3e5, -1.4e3,
+#: 2.8e4, 2.0e4]: measured on 16 members of the default spread, 2 s, it saturates the valve
+#: current 11 % of the time at the 90th percentile.) No diagonal $Q$ gives the paper's $K$: its
+#: positive tyre-deflection gain 4.6e4 N/m has the other sign (a least-squares fit over the
+#: log weights, 60 starts, stays at a relative residual of 1.6).
 BRYSON_STATE_WEIGHTS = (1e4, 1.0, 400.0, 100.0)
-BRYSON_FORCE_WEIGHT = 2.5e-7
+BRYSON_FORCE_WEIGHT = 1e-5
 
 
 class LQRDesignGains(eqx.Module):

@@ -51,6 +51,13 @@ def main():
     parser.add_argument("--learning-rate", type=float, default=0.2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="eps_schedule_heldout.json")
+    parser.add_argument(
+        "--constant-grid",
+        type=int,
+        default=0,
+        help="the constant design from an N x N grid over (p1, eps) (0: the gradient run)",
+    )
+    parser.add_argument("--reuse", default=None, help="a previous JSON's schedule gains")
     args = parser.parse_args()
     jax.config.update("jax_enable_x64", True)
     t0 = time.perf_counter()
@@ -86,9 +93,45 @@ def main():
         )
         return comparison.designs["tuned"].gains, time.perf_counter() - start
 
-    schedule_gains, schedule_s = tuned()
+    def grid_constant(points):
+        """The best constant design of a `points` x `points` grid over (p1, eps) on the
+        same validation loss (the gradient run from the paper's constant design may not
+        move: measured, 10 Adam steps kept p1 = 140 1/s, eps = 15000 N^2/s)."""
+        problem = tuning.quarter_car_problem(
+            "eps-schedule",
+            gains=["inner.p1", "eps_start"],
+            horizon=args.horizon,
+            stress_members=args.stress_members,
+        )
+        problem = problem.replace(
+            base_gains=eqx.tree_at(
+                lambda g: g.eps_increments,
+                problem.base_gains,
+                jnp.zeros_like(problem.base_gains.eps_increments),
+            )
+        )
+        tuning_key, _ = tuning.experiment_keys(args.seed)
+        val_loss = tuning.validation_loss(
+            problem, key=tuning_key, validation_members=args.validation_members
+        )
+        start = time.perf_counter()
+        search = tuning.grid_search(val_loss, problem.space, points_per_axis=points)
+        return problem.gains(jnp.asarray(search.best_z)), time.perf_counter() - start
+
+    if args.reuse:
+        with open(args.reuse) as f:
+            previous = json.load(f)["designs"]["schedule"]["gains"]
+        base = tuning.quarter_car_problem("eps-schedule")
+        space = base.space
+        z = space.values_to_vector(jnp.asarray([previous[n] for n in space.names]))
+        schedule_gains, schedule_s = base.gains(z), 0.0
+    else:
+        schedule_gains, schedule_s = tuned()
     print(f"schedule tuned in {schedule_s:.0f} s", flush=True)
-    constant_gains, constant_s = tuned(["inner.p1", "eps_start"], flat=True)
+    if args.constant_grid:
+        constant_gains, constant_s = grid_constant(args.constant_grid)
+    else:
+        constant_gains, constant_s = tuned(["inner.p1", "eps_start"], flat=True)
     print(f"constant tuned in {constant_s:.0f} s", flush=True)
 
     _, heldout_key = tuning.experiment_keys(args.seed)
@@ -125,7 +168,12 @@ def main():
             )
         print(f"held out {name}: {time.perf_counter() - t0:.0f} s", flush=True)
 
-    summary = {"args": vars(args), "seconds": time.perf_counter() - t0, "designs": {}}
+    summary = {
+        "args": vars(args),
+        "seconds": time.perf_counter() - t0,
+        "search_seconds": {"schedule": schedule_s, "constant": constant_s},
+        "designs": {},
+    }
     space = tuning.GainSpace.default_eps_schedule()
     for name, (_, _, gains) in designs.items():
         row = {}

@@ -296,11 +296,11 @@ class GainSpace(eqx.Module):
 
         - `inner.p1` in [20, 1000] 1/s: as `default_eps_adaptive`'s (the dead-beat limit
           $p_1T_s = 1$ at 1 kHz).
-        - `eps_start` in [1e3, 1e6] N^2/s: $\varepsilon$ at a quiet indicator, the bounds of
+        - `eps_start` in [1e3, 1e6] N^2/s: $\\varepsilon$ at a quiet indicator, the bounds of
           `default_one_state`'s `eps11` and for its reasons (below 1e3 the robust gain chatters
           against the valve lag, above 1e6 it is negligible).
         - `eps_increments[0]` ... `eps_increments[4]` in [10, 1e6] N^2/s: the rise of
-          $\varepsilon$ over each segment between knots. Log coordinates keep every increment
+          $\\varepsilon$ over each segment between knots. Log coordinates keep every increment
           positive, so every point of the box is a non-decreasing schedule (monotone by
           construction). 10 N^2/s is a flat segment (under 0.1 % of the paper's 15000); 1e6 lets
           one segment span the whole `eps_start` range, and the five together reach 6e6 (400x

@@ -3,6 +3,7 @@ objective and held-out sets, as `jarc tune quarter-car` uses them."""
 
 import dataclasses
 
+import equinox as eqx
 import jax
 
 import jarc
@@ -13,6 +14,26 @@ from ._gains import GainSpace
 from ._objective import Barrier, Certification, Constraint, Objective
 from ._problem import Problem
 
+
+#: The controllers `quarter_car_problem` tunes, by their command-line names: seed 1's study
+#: controllers (`quarter_car.MONTECARLO_CONTROLLERS`), the learned eps schedule
+#: (`jarc.control.EpsilonSchedule` around the one-state ARC at the eps adaptation's 1 kHz) and
+#: the LQ weights with the one-state ARC (`jarc.control.LQRDesign`, 2 kHz), tuned for ride.
+QUARTER_CAR_CONTROLLERS = {
+    **quarter_car.MONTECARLO_CONTROLLERS,
+    "eps-schedule": "eps_schedule",
+    "lq-arc": "lq_arc",
+}
+
+#: The ride problem's limits (`quarter_car_ride_objective`; the paper gives none):
+#: suspension travel, m: a compact car corner's bump-stop clearance (the paper's design reaches
+#: 0.031 m at most on 16 members of the default spread, 2 s); dynamic tyre load RMS, N: a third
+#: of the static load $(m_s + m_u)g$ = 2776 N (for a Gaussian load the tyre then leaves the
+#: road 0.1 % of the time; the paper's design: 821 N at most); the force loop's tracking, N:
+#: the mean `force_error_std` at 1.5x the paper design's (110 N median).
+SUSPENSION_TRAVEL_LIMIT = 0.05
+TYRE_LOAD_LIMIT = 925.0
+TRACKING_LIMIT = 150.0
 
 #: The instability criterion of seed 1's Fig. 16: the indicator's time-mean after settling, N.
 INDICATOR_LIMIT = 2.5
@@ -30,6 +51,42 @@ STABILITY_MARGIN_LIMIT = 8.0
 MARGIN_WEIGHT, MARGIN_TEMPERATURE = 0.1, 0.5
 #: Samples between the operating points of the margin (25 ms at 2 kHz).
 MARGIN_EVERY = 50
+
+
+def quarter_car_scenario(controller: str = "one-state", *, horizon: float = 1.0):
+    """The scenario of seed 1's quarter car under `controller` (a `QUARTER_CAR_CONTROLLERS`
+    name or its kind) and the design the tuner starts from: `quarter_car.make_scenario`'s for
+    the study's controllers; for `"eps-schedule"` the eps adaptation's scenario (1 kHz, the
+    sine road) with a `jarc.control.EpsilonSchedule` around its one-state ARC in place of the
+    adaptation, the start its default schedule (15000 N^2/s up to an indicator of 5 N, 100000
+    by 10 N: the paper rule's equilibrium map) with the paper's inner gains.
+
+    **Returns:** `(scenario, gains)`.
+    """
+    kind = QUARTER_CAR_CONTROLLERS.get(controller, controller)
+    if kind == "lq_arc":
+        base, paper = quarter_car.make_scenario("one_state", horizon=horizon)
+        controller_for = base.controller_for
+        design = jarc.control.LQRDesign.from_plant(base.plant, base.controller)
+        scenario = dataclasses.replace(
+            base,
+            controller=design,
+            controller_for=lambda p: jarc.control.LQRDesign.from_plant(p, controller_for(p)),
+            name="seed1 lq_arc",
+        )
+        return scenario, jarc.control.LQRDesignGains(inner=paper)
+    if kind != "eps_schedule":
+        return quarter_car.make_scenario(kind, horizon=horizon)
+    base, paper = quarter_car.make_scenario("epsilon_adaptation", horizon=horizon)
+    controller_for = base.controller_for
+    schedule = jarc.control.EpsilonSchedule(base.controller.inner)
+    scenario = dataclasses.replace(
+        base,
+        controller=schedule,
+        controller_for=lambda p: jarc.control.EpsilonSchedule(controller_for(p).inner),
+        name="seed1 eps_schedule",
+    )
+    return scenario, eqx.tree_at(lambda g: g.inner, schedule.default_gains(), paper.inner)
 
 
 def quarter_car_test_uncertainty() -> jarc.Uncertainty:
@@ -88,7 +145,7 @@ def quarter_car_objective(
     margin_weight: float = MARGIN_WEIGHT,
     stress_members: int = 0,
 ) -> Objective:
-    """Seed 1's tuning objective for `controller` (a `quarter_car.MONTECARLO_CONTROLLERS` name):
+    """Seed 1's tuning objective for `controller` (a `QUARTER_CAR_CONTROLLERS` name):
 
     - the term: force tracking, `force_error_std` over 100 N, under `risk` over the training
       members (random ISO 8608 roads and the plant's spread, `quarter_car.default_uncertainty`);
@@ -114,8 +171,7 @@ def quarter_car_objective(
     saturated current (0.05-0.9 of the samples, measured) and a force error near its
     indicator, which the saturation limit and the tracking term price.
     """
-    kind = quarter_car.MONTECARLO_CONTROLLERS.get(controller, controller)
-    scenario, _ = quarter_car.make_scenario(kind, horizon=horizon)
+    scenario, _ = quarter_car_scenario(controller, horizon=horizon)
     test = Certification(
         scenario=scenario,
         uncertainty=quarter_car_test_uncertainty(),
@@ -145,28 +201,82 @@ def quarter_car_objective(
     )
 
 
+def quarter_car_ride_objective(
+    *,
+    horizon: float = 1.0,
+    risk: str = "mean",
+    test_members: int = 4,
+    margin: bool = False,
+    stress_members: int = 0,
+) -> Objective:
+    """The ride objective of the LQ weights with the one-state ARC (`"lq-arc"`), what a
+    suspension engineer tunes:
+
+    - the term: `body_acceleration_rms` over 1 m/s^2 under `risk` (default the mean) over the
+      training members (the road spread of `quarter_car.default_uncertainty`);
+    - per member, `Barrier`s at 90 % of `SUSPENSION_TRAVEL_LIMIT` (0.05 m, knee 2.5 mm,
+      100 per m above) and of `TYRE_LOAD_LIMIT` (925 N RMS, knee 46 N, 0.005 per N above), so
+      that no member nears either limit; and the hard limits as `Constraint`s on the
+      members' CVaR(0.75) (4 members hold a tail of one);
+    - the force loop's tracking quality: mean `force_error_std` <= `TRACKING_LIMIT` (150 N),
+      and `current_saturation_fraction` <= `SATURATION_LIMIT` (its mean);
+    - with `margin`: the stability margin's `Barrier` as `quarter_car_objective`'s;
+    - the paper's sine-road indicator test (`test_members`) and with `stress_members` the
+      stress set, as `quarter_car_objective`'s.
+    """
+    base = quarter_car_objective(
+        "lq-arc",
+        horizon=horizon,
+        risk=risk,
+        test_members=test_members,
+        margin=margin,
+        stress_members=stress_members,
+    )
+    ride = (
+        Barrier("suspension_travel_max", 0.9 * SUSPENSION_TRAVEL_LIMIT, 100.0, 0.0025),
+        Barrier("tyre_load_rms", 0.9 * TYRE_LOAD_LIMIT, 0.005, 46.0),
+    )
+    constraints = (
+        Constraint("current_saturation_fraction", SATURATION_LIMIT),
+        Constraint("force_error_std", TRACKING_LIMIT),
+        Constraint("suspension_travel_max", SUSPENSION_TRAVEL_LIMIT, risk="cvar:0.75"),
+        Constraint("tyre_load_rms", TYRE_LOAD_LIMIT, risk="cvar:0.75"),
+    )
+    return Objective(
+        terms=(("body_acceleration_rms", 1.0, 1.0),),
+        risk=risk,
+        constraints=constraints,
+        certification=base.certification,
+        barriers=base.barriers + ride,
+    )
+
+
 def _with_margins(scenario):
     """The scenario with the stability margins among its metrics."""
     return dataclasses.replace(scenario, margins=jarc.stability.Margins(every=MARGIN_EVERY))
 
 
 def quarter_car_space(controller: str = "one-state") -> GainSpace:
-    """The default gain space of seed 1's `controller` (a `quarter_car.MONTECARLO_CONTROLLERS` name
+    """The default gain space of seed 1's `controller` (a `QUARTER_CAR_CONTROLLERS` name
     or its study kind): `GainSpace.default_one_state()` for the one-state ARC and for the
     valve cancellation (whose gains are the one-state ARC's: the filter's time constant and
     speed-up are leaves of the wrapper, not gains), `GainSpace.default_two_state()` for the
-    two-state ARC, `GainSpace.default_eps_adaptive()` for the epsilon adaptation."""
+    two-state ARC, `GainSpace.default_eps_adaptive()` for the epsilon adaptation,
+    `GainSpace.default_eps_schedule()` for the learned eps schedule,
+    `GainSpace.default_lq_arc()` for the LQ weights with the one-state ARC."""
     spaces = {
         "one_state": GainSpace.default_one_state,
         "cancellation": GainSpace.default_one_state,
         "two_state": GainSpace.default_two_state,
         "epsilon_adaptation": GainSpace.default_eps_adaptive,
+        "eps_schedule": GainSpace.default_eps_schedule,
+        "lq_arc": GainSpace.default_lq_arc,
     }
-    kind = quarter_car.MONTECARLO_CONTROLLERS.get(controller, controller)
+    kind = QUARTER_CAR_CONTROLLERS.get(controller, controller)
     if kind not in spaces:
         raise ValueError(
             f"controller {controller!r}: no default gain space; seed 1's controllers are "
-            f"{sorted(quarter_car.MONTECARLO_CONTROLLERS)} (or build one with "
+            f"{sorted(QUARTER_CAR_CONTROLLERS)} (or build one with "
             "tuning.GainSpace.from_bounds)"
         )
     return spaces[kind]()
@@ -177,43 +287,53 @@ def quarter_car_problem(
     *,
     gains=None,
     horizon: float = 1.0,
-    risk: str = "cvar:0.75",
+    risk: str | None = None,
     test_members: int = 4,
     margin: bool = False,
     stress_members: int = 0,
 ) -> Problem:
-    """Seed 1's tuning problem for `controller` (a `quarter_car.MONTECARLO_CONTROLLERS` name):
-    the scenario of `quarter_car.make_scenario` over `horizon` s with the paper's gains as the
+    """Seed 1's tuning problem for `controller` (a `QUARTER_CAR_CONTROLLERS` name):
+    the scenario of `quarter_car_scenario` over `horizon` s with the paper's gains as the
     start, the training members of `quarter_car.default_uncertainty` (random ISO 8608 A-C
     roads at 10-30 m/s, the plant's spread, sensor noise), the controller's default space
     (`quarter_car_space`) or the gains of it named in `gains`, and `quarter_car_objective`
-    (force tracking under `risk`, the saturation limit, the paper's sine-road test with
-    `test_members` members per evaluation; with `margin`, the stability margin's barrier, the
-    scenario carrying `jarc.stability.Margins`; with `stress_members`, the stress set).
+    (force tracking under `risk`, default `"cvar:0.75"`, the saturation limit, the paper's
+    sine-road test with `test_members` members per evaluation; with `margin`, the stability
+    margin's barrier, the scenario carrying `jarc.stability.Margins`; with `stress_members`,
+    the stress set). For `"lq-arc"` the objective is `quarter_car_ride_objective` (RMS body
+    acceleration under `risk`, default `"mean"`, with the ride limits) and the start is
+    Bryson's LQ weights (`jarc.control.LQRDesignGains`) with the paper's ARC gains.
 
     **Raises:** `ValueError` naming the controller or the gain: an unknown controller, one
     without a default space, a gain outside the space or named twice.
     """
-    if controller not in quarter_car.MONTECARLO_CONTROLLERS:
+    if controller not in QUARTER_CAR_CONTROLLERS:
         raise ValueError(
-            f"controller: unknown {controller!r}; choose from "
-            f"{', '.join(quarter_car.MONTECARLO_CONTROLLERS)}"
+            f"controller: unknown {controller!r}; choose from {', '.join(QUARTER_CAR_CONTROLLERS)}"
         )
     full = quarter_car_space(controller)
     try:
         space = full if gains is None else full.select(gains)
     except ValueError as err:
         raise ValueError(f"gains for {controller}: {err}") from None
-    kind = quarter_car.MONTECARLO_CONTROLLERS[controller]
-    scenario, paper_gains = quarter_car.make_scenario(kind, horizon=horizon)
-    objective = quarter_car_objective(
-        controller,
-        horizon=horizon,
-        risk=risk,
-        test_members=test_members,
-        margin=margin,
-        stress_members=stress_members,
-    )
+    scenario, paper_gains = quarter_car_scenario(controller, horizon=horizon)
+    if QUARTER_CAR_CONTROLLERS[controller] == "lq_arc":
+        objective = quarter_car_ride_objective(
+            horizon=horizon,
+            risk="mean" if risk is None else risk,
+            test_members=test_members,
+            margin=margin,
+            stress_members=stress_members,
+        )
+    else:
+        objective = quarter_car_objective(
+            controller,
+            horizon=horizon,
+            risk="cvar:0.75" if risk is None else risk,
+            test_members=test_members,
+            margin=margin,
+            stress_members=stress_members,
+        )
     if margin:
         scenario = _with_margins(scenario)
     return Problem(space, objective, scenario, quarter_car.default_uncertainty(), paper_gains)
@@ -235,7 +355,9 @@ def quarter_car_heldout_sets(
       (`quarter_car.default_uncertainty`), reported as `force_error_std_*`,
       `indicator_mean_*`, `current_saturation_fraction_*`, with `within_limits` the fraction
       of members that did not fail and saturate at most `SATURATION_LIMIT` of the samples;
-      the tuned design's paired differences in `force_error_std`;
+      the tuned design's paired differences in `force_error_std`; for `"lq-arc"` also
+      `body_acceleration_rms_*` (paired), `suspension_travel_max_*` and `tyre_load_rms_*`, the
+      limits `SUSPENSION_TRAVEL_LIMIT` and `TYRE_LOAD_LIMIT` in `within_limits`;
     - `test`: `test_members` members of the paper's sine-road test
       (`quarter_car_test_uncertainty`), `test_indicator_mean_*` and `test_within_limits` (the
       indicator's time-mean at most `INDICATOR_LIMIT`);
@@ -246,8 +368,18 @@ def quarter_car_heldout_sets(
       stability margins (`stress_stability_margin_*`, `stress_spectral_radius_max_*`), the
       paired differences in `force_error_std`, and `stress_failures_where_paper_holds`.
     """
-    kind = quarter_car.MONTECARLO_CONTROLLERS.get(controller, controller)
-    scenario, _ = quarter_car.make_scenario(kind, horizon=horizon)
+    scenario, _ = quarter_car_scenario(controller, horizon=horizon)
+    ride = QUARTER_CAR_CONTROLLERS.get(controller, controller) == "lq_arc"
+    metrics = ("force_error_std", "indicator_mean", "current_saturation_fraction")
+    paired, limits = ("force_error_std",), {"current_saturation_fraction": SATURATION_LIMIT}
+    if ride:  # the ride problem's own metrics and limits, per member
+        metrics = ("body_acceleration_rms", "suspension_travel_max", "tyre_load_rms") + metrics
+        paired = ("body_acceleration_rms",) + paired
+        limits = dict(
+            limits,
+            suspension_travel_max=SUSPENSION_TRAVEL_LIMIT,
+            tyre_load_rms=TYRE_LOAD_LIMIT,
+        )
     return (
         HeldoutSet(
             "heldout",
@@ -255,9 +387,9 @@ def quarter_car_heldout_sets(
             quarter_car.default_uncertainty(),
             members,
             key,
-            metrics=("force_error_std", "indicator_mean", "current_saturation_fraction"),
-            paired=("force_error_std",),
-            limits={"current_saturation_fraction": SATURATION_LIMIT},
+            metrics=metrics,
+            paired=paired,
+            limits=limits,
             description="random roads and the plant's spread (the training distribution)",
         ),
         HeldoutSet(

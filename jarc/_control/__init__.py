@@ -23,6 +23,11 @@ from .filters import (
     sos_filter as sos_filter,
 )
 from .lq import PAPER_LQ_GAIN as PAPER_LQ_GAIN, lqr_gain as lqr_gain
+from .lq_design import (
+    LQRDesign as LQRDesign,
+    LQRDesignGains as LQRDesignGains,
+    LQRDesignState as LQRDesignState,
+)
 from .lyapunov import (
     error_system_matrix as error_system_matrix,
     lyapunov_rate_grid as lyapunov_rate_grid,
@@ -43,6 +48,14 @@ from .remedies import (
     EpsilonAdaptationState as EpsilonAdaptationState,
     ValveCancellation as ValveCancellation,
     ValveCancellationState as ValveCancellationState,
+)
+from .schedule import (
+    DEFAULT_INDICATOR_KNOTS as DEFAULT_INDICATOR_KNOTS,
+    EpsilonSchedule as EpsilonSchedule,
+    EpsilonScheduleGains as EpsilonScheduleGains,
+    check_knots as check_knots,
+    knot_values as knot_values,
+    monotone_schedule as monotone_schedule,
 )
 from .triggers import (
     AbsoluteThresholdTrigger as AbsoluteThresholdTrigger,

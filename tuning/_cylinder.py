@@ -411,8 +411,11 @@ _STRESS_AMPLITUDE, _STRESS_FREQUENCY = (0.25, 0.5), (0.6, 1.6)
 #: neither saturates and both hold; at 0.33-0.45 m/s the paper's holds on 13 of 16 members over
 #: the ideal network and 7 of 16 over RateCap(250), k1 = 292 fails on 7 and 6 of those, after
 #: 1.8-9.7 s, and where it holds its int z1^2 is 1000-1500x the paper's; above 0.48 m/s both
-#: fail on 11 of 12 and hold on the same one, so those members teach nothing).
-STRESS_TRAINING_AMPLITUDE, STRESS_TRAINING_FREQUENCY = (1.0 / 3.0, 1.0 / 3.0), (1.0, 1.4)
+#: fail on 11 of 12 and hold on the same one, so those members teach nothing). The amplitude
+#: is the fraction of the 0.30 m stroke.
+STRESS_TRAINING_AMPLITUDE = (1.0 / 3.0, 1.0 / 3.0)
+#: The stress members' frequency range in training, Hz (see `STRESS_TRAINING_AMPLITUDE`).
+STRESS_TRAINING_FREQUENCY = (1.0, 1.4)
 #: The stress members' networks in training and held out: the ideal one and RateCap(250), where
 #: a held command goes stale while the valve is saturated.
 STRESS_NETWORKS = ("ideal", DROP_NETWORK)

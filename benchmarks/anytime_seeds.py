@@ -99,6 +99,8 @@ def main():
         row["curves"] = comparison.anytime
         row["wall_s"] = time.perf_counter() - began
         results[seed] = row
+        with open(args.out, "w") as f:  # the seeds so far, in case the run is stopped
+            json.dump({"controller": args.controller, "settings": vars(args), "seeds": results}, f)
         print(f"seed {seed}: CMA-ES final {row['target']:.4g}, tuner {row['tuner_seconds']:.0f} s")
         for name, r in row["searches"].items():
             ratio = r["time_to_target_over_cma"]

@@ -2,6 +2,8 @@
 differences, failed members, the optax loop (it lowers the loss, compiles once) and the gains
 file. Short horizons (0.25 s) and batches of 4 keep the file fast."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -139,14 +141,21 @@ def test_objective_on_values():
 
 
 def test_pathwise_gradient_matches_finite_differences(setup):
+    """The adjoint's gradient is the loss's derivative where the loss has one: with the
+    sensor's ADC rounding off (48 bits), against a central difference. With the 12-bit ADC
+    the pathwise gradient passes the rounding straight through, which biases it (measured at
+    the paper's gains over 0.25 s, 16 members: eps11's derivative 6.8-7.5 % above the central
+    differences at steps 0.05-0.1, p1's within 0.2 %); `check_estimators` judges that bias
+    where it matters."""
     scenario, gains, uncertainty = setup
+    scenario = dataclasses.replace(scenario, sensor=dataclasses.replace(scenario.sensor, bits=48))
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 600.0), "eps11": (1e3, 1e6)})
     check = tuning.check_gradient(
         tuning.Problem(space, tuning.Objective(constraints=()), scenario, uncertainty, gains), 0, 4
     )
     print(check)
     for name, error in zip(check["names"], check["relative_error"]):
-        assert error < 0.05, (name, check)
+        assert error < 0.02, (name, check)
 
 
 def test_failed_member_gets_the_fixed_penalty_and_no_gradient(setup):

@@ -110,7 +110,7 @@ def test_bad_input_names_the_field_the_value_and_the_unit():
     with pytest.raises(ValueError, match=r"trigger.sigma's bounds .*got \(0\.0, 0\.5\)"):
         tuning.cylinder_space("etarc", bounds={"trigger.sigma": (0.0, 0.5)})
     with pytest.raises(
-        ValueError, match=r"bounds name 'trigger.sigma', not a gain of the c1 space"
+        ValueError, match=r"bounds name 'trigger.sigma', not a gain of the c1 design space"
     ):
         tuning.cylinder_space("c1", bounds={"trigger.sigma": (0.01, 0.5)})
     for build in (

@@ -87,8 +87,9 @@ def register(subparsers, summary: str) -> None:
     t.add_argument(
         "--controller",
         default="one-state",
-        help="one-state, two-state, cancellation, eps-adaptive or eps-schedule (the learned "
-        "eps schedule of the instability indicator, jarc.control.EpsilonSchedule)",
+        help="one-state, two-state, cancellation, eps-adaptive, eps-schedule (the learned "
+        "eps schedule of the instability indicator, jarc.control.EpsilonSchedule) or lq-arc "
+        "(the LQ weights with the one-state ARC, for ride: RMS body acceleration)",
     )
     t.add_argument(
         "--gains",

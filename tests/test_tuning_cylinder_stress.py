@@ -150,3 +150,53 @@ def test_a_validation_stress_limit_puts_the_paper_design_exactly_at_it():
     assert set(limits) == {"ideal", "ratecap:250"} and all(v > 0 for v in limits.values())
     with pytest.raises(ValueError, match=r"stress_limit must be 'probe' or 'validation'"):
         tuning.cylinder_problem(**common, stress_members=2, stress_limit="paper")
+
+
+def test_a_reference_excuses_only_the_failures_it_shares():
+    # the stress set's rule: a failure costs only where the reference (the paper's design)
+    # holds on the same member
+    test = tuning.Certification(
+        scenario=None, uncertainty=None, members=4, failure_penalty=10.0, reference=()
+    )
+    ok = jnp.array([False, False, True, True])
+    alone = {"ok": ok}
+    paired = {"ok": ok, "reference_ok": jnp.array([False, True, True, True])}
+    assert float(test.penalty(alone)) == pytest.approx(10.0 * 2 / 4)
+    assert float(test.penalty(paired)) == pytest.approx(10.0 * 1 / 4)
+    for values in (alone, paired):
+        residuals = test.residuals(values)
+        assert float(jnp.sum(residuals**2)) == pytest.approx(float(test.penalty(values)))
+
+
+def test_the_stress_certifications_run_the_paper_design_on_the_same_members():
+    scenario, paper = tuning.cylinder_scenario("etarc", horizon=0.05)
+    draws = tuning.cylinder_stress_uncertainty(
+        tuning.STRESS_TRAINING_AMPLITUDE, tuning.STRESS_TRAINING_FREQUENCY
+    )
+    test = tuning.Certification(
+        scenario=scenario, uncertainty=draws, members=2, failure_penalty=10.0, reference=paper
+    )
+    values = jax.jit(lambda g: test.values(g, jax.random.key(1)))(paper)
+    # the reference is the design itself here, so it holds exactly where the design holds
+    np.testing.assert_array_equal(values["reference_ok"], values["ok"])
+    # and the loss's derivative is the design's alone (the reference enters by its ok flags)
+    limit = (tuning.Constraint("l2sq_mm2_s", 1e-3),)
+    plain = tuning.Certification(
+        scenario=scenario, uncertainty=draws, members=2, constraints=limit, failure_penalty=10.0
+    )
+    with_reference = tuning.Certification(
+        scenario=scenario,
+        uncertainty=draws,
+        members=2,
+        constraints=limit,
+        failure_penalty=10.0,
+        reference=paper,
+    )
+
+    def loss(test):
+        return lambda g: test.penalty(test.values(g, jax.random.key(1)))
+
+    g_plain = jax.grad(loss(plain))(paper)
+    g_reference = jax.grad(loss(with_reference))(paper)
+    for a, b in zip(jax.tree.leaves(g_plain), jax.tree.leaves(g_reference), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=0)

@@ -424,7 +424,8 @@ STRESS_NETWORKS = ("ideal", DROP_NETWORK)
 STRESS_TRAINING_HORIZON = 4.0
 #: The key streams of the paper design's stress probes (its mean int z1^2 per network).
 _STRESS_PROBES = (9, 10)
-#: The price of a failed stress member, per failed fraction (as the quarter car's stress set).
+#: The price of a stress member the design fails where the paper's design holds, per failed
+#: fraction (as the quarter car's stress set).
 STRESS_FAILURE_PENALTY = 10.0
 
 
@@ -550,8 +551,10 @@ def cylinder_problem(
       STRESS_TRAINING_FREQUENCY)`: peak speeds 1.0-1.5x the valve's no-load speed) over
       `stress_horizon` s, each holding the mean `l2sq_mm2_s` at most the paper design's mean
       there (probed on `probe_members` draws of `fold_in(key, 9)` and `fold_in(key, 10)`) and
-      pricing a failed member at `STRESS_FAILURE_PENALTY` per failed fraction: a design may
-      not buy tracking inside the valve's speed with a loop that breaks at it.
+      pricing a member the design fails where the paper's design holds (the same member, run
+      with the paper's gains in the same evaluation: `Certification.reference`) at
+      `STRESS_FAILURE_PENALTY` per failed fraction: a design may not buy tracking inside the
+      valve's speed with a loop that breaks at it where the paper's does not.
       `stress_limit="validation"` instead takes each limit from the paper design on the
       validation set's own stress members (those of `tune(key=key)`'s validation key,
       `jax.random.split(key)[1]`), so that where designs are compared the paper's sits exactly
@@ -699,6 +702,7 @@ def cylinder_problem(
                     members=stress_members,
                     constraints=(Constraint("l2sq_mm2_s", limit),),
                     failure_penalty=STRESS_FAILURE_PENALTY,
+                    reference=paper_gains,
                 ),
             )
     certifications = ((certification,) if certification is not None else ()) + stress

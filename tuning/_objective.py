@@ -191,9 +191,11 @@ def _safe_sqrt(x):
 
 def _failed_fraction(values):
     """The fraction of the members that failed, in the float dtype of the run (the mean of a
-    boolean array is float32 in JAX even under x64)."""
+    boolean array is float32 in JAX even under x64); with `reference_ok` among the values
+    (`Certification.reference`), only the members that failed where the reference held."""
     ok = values["ok"]
-    return jnp.sum(~ok) / ok.shape[0]
+    failed = ~ok if "reference_ok" not in values else ~ok & values["reference_ok"]
+    return jnp.sum(failed) / ok.shape[0]
 
 
 class Certification(eqx.Module):
@@ -217,6 +219,13 @@ class Certification(eqx.Module):
     - `failure_penalty` (static, >= 0): added times the fraction of the test's members that
         failed (0, the default: a failure enters each constraint at its limit, as in
         `Constraint`).
+    - `reference` (optional): gains of the same controller whose failures excuse the
+        design's: each evaluation also runs them on the same members (their gradient
+        stopped), and the failure penalty counts only the members the design fails where
+        the reference holds: the rule "no failure where the paper's design holds", not "fail
+        less than the paper's design", which a stress set past the valve's speed turns into
+        a pull away from the nominal optimum (measured on the cylinder: the paper's design
+        fails on 40-47 % of its stress members over 10 s).
 
     An objective may hold several (`Objective.certification` a tuple): the $j$-th draws its
     members from `fold_in(key, CERTIFICATION_STREAM + j)`.
@@ -228,6 +237,7 @@ class Certification(eqx.Module):
     constraints: tuple[Constraint, ...] = eqx.field(static=True, default=())
     barriers: tuple[Barrier, ...] = eqx.field(static=True, default=())
     failure_penalty: float = eqx.field(static=True, default=0.0)
+    reference: object = None
 
     def __check_init__(self):
         if isinstance(self.members, bool) or not isinstance(self.members, int) or self.members < 1:
@@ -252,6 +262,10 @@ class Certification(eqx.Module):
         stream = jax.random.fold_in(key, CERTIFICATION_STREAM + index)
         member = jarc.extend.montecarlo_member(self.scenario, self.uncertainty, stream)
         _, values = jarc.batch_map(member, gains, jnp.arange(self.members))
+        if self.reference is not None:
+            reference = jax.lax.stop_gradient(self.reference)
+            _, held = jarc.batch_map(member, reference, jnp.arange(self.members))
+            values = {**values, "reference_ok": held["ok"]}
         return values
 
     def penalty(self, values):

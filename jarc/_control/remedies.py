@@ -230,6 +230,22 @@ class EpsilonAdaptationState(eqx.Module):
     eps: Scalar
 
 
+def adaptation_init(
+    controller, inner_gains, eps0, measurement, reference
+) -> EpsilonAdaptationState:
+    """The state of an eps-driven controller (`EpsilonAdaptation`, `EpsilonSchedule`) at the
+    start: the inner ARC's with `eps0`, the indicator's band-pass and ring buffer empty, in the
+    measurement's dtype."""
+    zero = 0.0 * measurement[0]
+    return EpsilonAdaptationState(
+        inner=controller.inner.init(_with_eps(inner_gains, eps0), measurement, reference),
+        bandpass=sos_init(controller.bandpass_sos()) + zero,
+        ring=jnp.zeros(controller.window) + zero,
+        count=jnp.asarray(0),
+        eps=eps0,
+    )
+
+
 class EpsilonAdaptation(AbstractController):
     """Epsilon adaptation (seed 1, Section 4.4): raise $\\varepsilon$ when the online
     instability indicator sees the onset of vibration, lower it slowly otherwise.
@@ -279,14 +295,7 @@ class EpsilonAdaptation(AbstractController):
 
     def init(self, gains: EpsilonAdaptationGains, measurement, reference) -> EpsilonAdaptationState:
         eps0 = jnp.asarray(gains.eps0, dtype=float)
-        zero = 0.0 * measurement[0]
-        return EpsilonAdaptationState(
-            inner=self.inner.init(_with_eps(gains.inner, eps0), measurement, reference),
-            bandpass=sos_init(self.bandpass_sos()) + zero,
-            ring=jnp.zeros(self.window) + zero,
-            count=jnp.asarray(0),
-            eps=eps0,
-        )
+        return adaptation_init(self, gains.inner, eps0, measurement, reference)
 
     def step(
         self,

@@ -12,9 +12,15 @@ from .._core.numerics import leaf, unit_field
 from .._core.units import unit_text
 from .._core.validation import _concrete, check_finite, check_positive, check_tree_finite
 from .base import AbstractController
-from .filters import design_bandpass, sos_init
+from .filters import design_bandpass
 from .one_state import ARCGains
-from .remedies import EpsilonAdaptationState, _driven_eps, _with_eps, indicator_step
+from .remedies import (
+    EpsilonAdaptationState,
+    _driven_eps,
+    _with_eps,
+    adaptation_init,
+    indicator_step,
+)
 from .two_state import TwoStateARCGains
 
 
@@ -158,14 +164,7 @@ class EpsilonSchedule(AbstractController):
 
     def init(self, gains: EpsilonScheduleGains, measurement, reference) -> EpsilonAdaptationState:
         eps0 = self.epsilon(gains, 0.0 * measurement[0])
-        zero = 0.0 * measurement[0]
-        return EpsilonAdaptationState(
-            inner=self.inner.init(_with_eps(gains.inner, eps0), measurement, reference),
-            bandpass=sos_init(self.bandpass_sos()) + zero,
-            ring=jnp.zeros(self.window) + zero,
-            count=jnp.asarray(0),
-            eps=eps0,
-        )
+        return adaptation_init(self, gains.inner, eps0, measurement, reference)
 
     def step(
         self,

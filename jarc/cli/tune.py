@@ -488,6 +488,17 @@ def _check_common(args, space, held_sets) -> list:
     return baselines
 
 
+def _with_stress(args, held):
+    """`held` (the `(flag, members)` pairs `_check_common` checks) with `--stress-heldout`,
+    after `--stress-members` and `--stress-heldout` are checked."""
+    if args.stress_members < 0 or args.stress_heldout < 0:
+        raise ValueError(
+            f"--stress-members and --stress-heldout must be integers >= 0, got "
+            f"{args.stress_members} and {args.stress_heldout} members"
+        )
+    return held + ((("--stress-heldout", args.stress_heldout),) if args.stress_heldout else ())
+
+
 def _check_quarter_car(args):
     """Everything `jarc tune quarter-car` can check before any JAX work. Returns `(names,
     baselines)`."""
@@ -521,14 +532,7 @@ def _check_quarter_car(args):
     space = full.select(names)
     if args.estimator is None:
         args.estimator = "pathwise" if args.controller == "one-state" else "auto"
-    if args.stress_members < 0 or args.stress_heldout < 0:
-        raise ValueError(
-            f"--stress-members and --stress-heldout must be integers >= 0, got "
-            f"{args.stress_members} and {args.stress_heldout} members"
-        )
-    held = (("--heldout", args.heldout), ("--test-members", args.test_members))
-    if args.stress_heldout:
-        held += (("--stress-heldout", args.stress_heldout),)
+    held = _with_stress(args, (("--heldout", args.heldout), ("--test-members", args.test_members)))
     baselines = _check_common(args, space, held)
     setup = quarter_car.QuarterCarSetup()
     adaptive = args.controller in ("eps-adaptive", "eps-schedule")
@@ -900,14 +904,8 @@ def _check_cylinder(args):
         raise ValueError(f"--certify must be an integer >= 0, got {args.certify} members")
     if args.estimator is None:
         args.estimator = "auto"
-    if args.stress_members < 0 or args.stress_heldout < 0:
-        raise ValueError(
-            f"--stress-members and --stress-heldout must be integers >= 0, got "
-            f"{args.stress_members} and {args.stress_heldout} members"
-        )
     held = (("--heldout", args.heldout), ("--validation-members", args.validation_members))
-    if args.stress_heldout:
-        held += (("--stress-heldout", args.stress_heldout),)
+    held = _with_stress(args, held)
     baselines = _check_common(args, space, held)
     period = cylinder.CylinderSetup().sample_period
     whole_samples(args.horizon, "--horizon", period)

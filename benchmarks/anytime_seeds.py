@@ -1,13 +1,16 @@
 """Anytime curves over several seeds: the best validation loss each search holds against its
-wall time, for the gradient tuner (the screen, then `tuning.refine` by Levenberg-Marquardt from
-the screen's best starts), random search and CMA-ES with IPOP restarts, each scoring a
-population per call, on the quarter car's tuning problem (`tuning.quarter_car_problem`, the
-stability margin's barrier and the stress members in training, as `jarc tune quarter-car`).
+wall time, for the gradient tuner (the screen, then `tuning.refine` by Levenberg-Marquardt or
+the trust region from the screen's best starts), random search and CMA-ES with IPOP restarts,
+each scoring a population per call, on the quarter car's tuning problem
+(`tuning.quarter_car_problem`, the stability margin's barrier and the stress members in
+training, as `jarc tune quarter-car`).
 (A measurement, not a test.)
 
 Usage: `.venv/bin/python benchmarks/anytime_seeds.py [--controller one-state|two-state]
 [--seeds 0,1,2,3,4] [--steps 40] [--starts 4] [--members 8] [--fixed-members]
-[--baselines random,cma] [--out anytime_seeds.json]` (`cma` must be among the baselines) (one seed of the one-state default about 10 minutes on 2 cores).
+[--baselines random,cma] [--method lm|trust] [--estimator pathwise|smoothed]
+[--out anytime_seeds.json]` (`cma` must be among the baselines; Levenberg-Marquardt takes the
+pathwise residuals only; one seed of the one-state default about 10 minutes on 2 cores).
 
 Per seed, `tuning.compare_designs(problem, [], ...)` runs the three searches on the same
 validation members (its own per seed), the baselines for the tuner's wall time. From each
@@ -74,6 +77,8 @@ def main():
     parser.add_argument("--members", type=int, default=8)
     parser.add_argument("--fixed-members", action="store_true")
     parser.add_argument("--baselines", default="random,cma")
+    parser.add_argument("--method", default="lm", choices=("lm", "trust"))
+    parser.add_argument("--estimator", default="pathwise", choices=("pathwise", "smoothed"))
     parser.add_argument("--out", default="anytime_seeds.json")
     parser.add_argument("--figure", default="anytime_seeds.png")
     args = parser.parse_args()
@@ -88,7 +93,8 @@ def main():
             seed=seed,
             steps=args.steps,
             members=args.members,
-            method=tuning.LevenbergMarquardt(),
+            method=tuning.LevenbergMarquardt() if args.method == "lm" else tuning.TrustRegion(),
+            estimator=tuning.Pathwise() if args.estimator == "pathwise" else tuning.Smoothed(),
             starts=args.starts,
             resample=not args.fixed_members,
             baselines=tuple(args.baselines.split(",")),
@@ -101,7 +107,10 @@ def main():
         results[seed] = row
         with open(args.out, "w") as f:  # the seeds so far, in case the run is stopped
             json.dump({"controller": args.controller, "settings": vars(args), "seeds": results}, f)
-        print(f"seed {seed}: CMA-ES final {row['target']:.4g}, tuner {row['tuner_seconds']:.0f} s")
+        print(
+            f"seed {seed}: CMA-ES final {row['target']:.4g}, tuner {row['tuner_seconds']:.0f} s",
+            flush=True,
+        )
         for name, r in row["searches"].items():
             ratio = r["time_to_target_over_cma"]
             print(

@@ -9,8 +9,12 @@ training, as `jarc tune quarter-car`).
 Usage: `.venv/bin/python benchmarks/anytime_seeds.py [--controller one-state|two-state]
 [--seeds 0,1,2,3,4] [--steps 40] [--starts 4] [--members 8] [--fixed-members]
 [--baselines random,cma] [--method lm|trust] [--estimator pathwise|smoothed]
-[--out anytime_seeds.json]` (`cma` must be among the baselines; Levenberg-Marquardt takes the
-pathwise residuals only; one seed of the one-state default about 10 minutes on 2 cores).
+[--compile-first] [--out anytime_seeds.json]` (`cma` must be among the baselines;
+Levenberg-Marquardt takes the pathwise residuals only; one seed of the one-state default about
+10 minutes on 2 cores). One CPU device per core (`jarc.use_cpu_devices`). `--compile-first`:
+the tuner's step compiled before its clock starts and the screen scored 16 candidates per call,
+as the baselines are (`compare_designs(compile_first=True, screen_batch=16)`; the runs in the
+tuning guide predate it: there the tuner's clock includes its compilation).
 
 Per seed, `tuning.compare_designs(problem, [], ...)` runs the three searches on the same
 validation members (its own per seed), the baselines for the tuner's wall time. From each
@@ -34,6 +38,7 @@ import numpy as np
 
 jax.config.update("jax_enable_x64", True)
 
+import jarc  # noqa: E402
 import tuning  # noqa: E402
 
 
@@ -79,9 +84,11 @@ def main():
     parser.add_argument("--baselines", default="random,cma")
     parser.add_argument("--method", default="lm", choices=("lm", "trust"))
     parser.add_argument("--estimator", default="pathwise", choices=("pathwise", "smoothed"))
+    parser.add_argument("--compile-first", action="store_true")
     parser.add_argument("--out", default="anytime_seeds.json")
     parser.add_argument("--figure", default="anytime_seeds.png")
     args = parser.parse_args()
+    jarc.use_cpu_devices()
     seeds = [int(s) for s in args.seeds.split(",")]
     problem = tuning.quarter_car_problem(args.controller, margin=True, stress_members=4)
     results = {}
@@ -100,6 +107,8 @@ def main():
             baselines=tuple(args.baselines.split(",")),
             baseline_batch=16,
             cma_restarts=9,
+            compile_first=args.compile_first,
+            screen_batch=16 if args.compile_first else None,
         )
         row = measure(comparison.anytime)
         row["curves"] = comparison.anytime

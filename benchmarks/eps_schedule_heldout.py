@@ -58,7 +58,14 @@ def main():
         help="the constant design from an N x N grid over (p1, eps) (0: the gradient run)",
     )
     parser.add_argument("--reuse", default=None, help="a previous JSON's schedule gains")
+    parser.add_argument(
+        "--margin", action="store_true", help="the stability margin's barrier in training"
+    )
+    parser.add_argument(
+        "--knots", type=int, default=0, help="N knots evenly over 0-20 N (0: the default knots)"
+    )
     args = parser.parse_args()
+    knots = jarc.control.even_knots(args.knots) if args.knots else None
     jax.config.update("jax_enable_x64", True)
     t0 = time.perf_counter()
 
@@ -68,6 +75,8 @@ def main():
             gains=gains_names,
             horizon=args.horizon,
             stress_members=args.stress_members,
+            margin=args.margin,
+            knots=knots,
         )
         if flat:  # a constant eps: every increment 0, only p1 and eps_start move
             problem = problem.replace(
@@ -102,6 +111,8 @@ def main():
             gains=["inner.p1", "eps_start"],
             horizon=args.horizon,
             stress_members=args.stress_members,
+            margin=args.margin,
+            knots=knots,
         )
         problem = problem.replace(
             base_gains=eqx.tree_at(
@@ -121,7 +132,7 @@ def main():
     if args.reuse:
         with open(args.reuse) as f:
             previous = json.load(f)["designs"]["schedule"]["gains"]
-        base = tuning.quarter_car_problem("eps-schedule")
+        base = tuning.quarter_car_problem("eps-schedule", knots=knots)
         space = base.space
         z = space.values_to_vector(jnp.asarray([previous[n] for n in space.names]))
         schedule_gains, schedule_s = base.gains(z), 0.0
@@ -135,7 +146,9 @@ def main():
     print(f"constant tuned in {constant_s:.0f} s", flush=True)
 
     _, heldout_key = tuning.experiment_keys(args.seed)
-    sched_scenario, _ = tuning.quarter_car_scenario("eps-schedule", horizon=args.heldout_horizon)
+    sched_scenario, _ = tuning.quarter_car_scenario(
+        "eps-schedule", horizon=args.heldout_horizon, knots=knots
+    )
     paper_scenario, paper_gains = quarter_car.make_scenario(
         "epsilon_adaptation", horizon=args.heldout_horizon
     )
@@ -174,7 +187,7 @@ def main():
         "search_seconds": {"schedule": schedule_s, "constant": constant_s},
         "designs": {},
     }
-    space = tuning.GainSpace.default_eps_schedule()
+    space = tuning.GainSpace.default_eps_schedule(knots)
     for name, (_, _, gains) in designs.items():
         row = {}
         if name != "paper_rule":

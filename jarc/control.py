@@ -4,6 +4,7 @@ Lyapunov analysis of the one-state error system."""
 
 from ._control import (
     DEFAULT_INDICATOR_KNOTS as DEFAULT_INDICATOR_KNOTS,
+    DEFAULT_SCHEDULE_VALUES as DEFAULT_SCHEDULE_VALUES,
     PAPER_GAMMA as PAPER_GAMMA,
     PAPER_LQ_GAIN as PAPER_LQ_GAIN,
     TAMED_GAMMA as TAMED_GAMMA,
@@ -29,8 +30,10 @@ from ._control import (
     TwoStateARCGains as TwoStateARCGains,
     TwoStateModel as TwoStateModel,
     ValveCancellation as ValveCancellation,
+    check_knots as check_knots,
     design_bandpass as design_bandpass,
     error_system_matrix as error_system_matrix,
+    even_knots as even_knots,
     knot_values as knot_values,
     lqr_gain as lqr_gain,
     lyapunov_rate_grid as lyapunov_rate_grid,
@@ -43,6 +46,7 @@ from ._control import (
 __all__ = [
     "ARCGains",
     "DEFAULT_INDICATOR_KNOTS",
+    "DEFAULT_SCHEDULE_VALUES",
     "AbsoluteThresholdTrigger",
     "AdjustableTrigger",
     "CylinderARC",
@@ -67,8 +71,10 @@ __all__ = [
     "TwoStateARCGains",
     "TwoStateModel",
     "ValveCancellation",
+    "check_knots",
     "design_bandpass",
     "error_system_matrix",
+    "even_knots",
     "knot_values",
     "lqr_gain",
     "lyapunov_rate_grid",

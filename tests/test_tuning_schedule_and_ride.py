@@ -44,6 +44,44 @@ def test_eps_schedule_space_rejects_a_gain_the_controller_does_not_have():
         )
 
 
+def test_eps_schedule_knots_set_the_size_and_start_from_the_same_map():
+    knots = jarc.control.even_knots(11)
+    assert knots == pytest.approx(np.arange(0.0, 22.0, 2.0), abs=1e-12)
+    problem = tuning.quarter_car_problem("eps-schedule", knots=knots, stress_members=1)
+    assert problem.space.size == 12
+    assert problem.space.names[-1] == "eps_increments[9]"
+    assert problem.scenario.controller.knots == knots
+    # every certification runs the same schedule (the loss would not trace otherwise)
+    for certification in problem.objective.certification:
+        assert certification.scenario.controller.knots == knots
+    (main_set, *_) = tuning.quarter_car_heldout_sets(
+        "eps-schedule", key=jax.random.key(0), members=2, test_members=2, knots=knots
+    )
+    assert main_set.scenario.controller.knots == knots
+    problem.scenario.validate(problem.base_gains)
+    # the start: the default map (0, 2.5, 5, 7.5, 10, 20 N -> 15000 ... 100500 N^2/s) read at
+    # the new knots by numpy, each rise at least 10 N^2/s (the space's lower bound)
+    default = tuning.quarter_car_problem("eps-schedule").base_gains
+    default_values = np.asarray(jarc.control.knot_values(default.eps_start, default.eps_increments))
+    want = np.interp(knots, jarc.control.DEFAULT_INDICATOR_KNOTS, default_values)
+    got = np.asarray(
+        jarc.control.knot_values(problem.base_gains.eps_start, problem.base_gains.eps_increments)
+    )
+    assert np.all(np.diff(got) >= 10.0 - 1e-9)
+    np.testing.assert_allclose(got, want, atol=10.0 * len(knots))
+    low, high = problem.space.coordinate_bounds()
+    assert np.all(problem.start >= low) and np.all(problem.start <= high)
+
+
+def test_eps_schedule_knots_bad_input_names_the_knots_and_unit():
+    with pytest.raises(ValueError, match=r"knots.*strictly increasing.*N"):
+        tuning.quarter_car_problem("eps-schedule", knots=(0.0, 5.0, 5.0))
+    with pytest.raises(ValueError, match=r"knots: only the eps-schedule controller"):
+        tuning.quarter_car_problem("one-state", knots=(0.0, 5.0))
+    with pytest.raises(ValueError, match=r"knots: need an integer count >= 2, got 1"):
+        jarc.control.even_knots(1)
+
+
 def test_lq_arc_problem_space_objective_and_heldout_limits():
     problem = tuning.quarter_car_problem("lq-arc")
     assert problem.space.names[:5] == tuple(f"state_weights[{i}]" for i in range(4)) + (
@@ -55,7 +93,7 @@ def test_lq_arc_problem_space_objective_and_heldout_limits():
     metrics = {c.metric for c in problem.objective.constraints}
     assert {"suspension_travel_max", "tyre_load_rms", "force_error_std"} <= metrics
     barriers = {b.metric for b in problem.objective.barriers}
-    assert {"suspension_travel_max", "tyre_load_rms"} <= barriers
+    assert {"suspension_travel_max", "tyre_load_rms", "current_saturation_fraction"} <= barriers
     with_margin = tuning.quarter_car_problem("lq-arc", margin=True)
     assert "stability_margin" in {b.metric for b in with_margin.objective.barriers}
     (main_set, *_) = tuning.quarter_car_heldout_sets(
@@ -90,6 +128,9 @@ TINY = ["--steps", "1", "--members", "4", "--validation-members", "4", "--heldou
         ("eps-schedule", ["--gains", "inner.p1,eta1"], r"unknown gain\(s\) \['eta1'\]"),
         ("lq-arc", ["--gains", "state_weights[4]"], r"unknown gain\(s\) \['state_weights\[4\]'\]"),
         ("eps-schedule", ["--horizon", "0.0005"], r"--horizon"),
+        ("eps-schedule", ["--knots", "1"], r"--knots '1'.*integer count >= 2"),
+        ("eps-schedule", ["--knots", "0,4,3"], r"--knots '0,4,3'.*strictly increasing.*N"),
+        ("one-state", ["--knots", "5"], r"--knots: only --controller eps-schedule"),
     ],
 )
 def test_jarc_tune_new_controllers_bad_input_is_exit_2(tmp_path, capsys, controller, args, message):

@@ -195,6 +195,46 @@ def test_refine_keeps_better_and_stable_points_from_several_starts(tiny_problem,
     assert accepted == sorted(accepted, reverse=True)  # every kept step lowered it
 
 
+def test_compile_first_keeps_the_steps_and_takes_compilation_off_the_clock(tiny_problem):
+    kwargs = dict(steps=2, members=2, validation_members=2, key=3)
+    plain = tuning.refine(tiny_problem, **kwargs)
+    first = tuning.refine(tiny_problem, compile_first=True, **kwargs)
+    np.testing.assert_array_equal(first.z, plain.z)  # the same steps, bit for bit
+    assert [r["val_loss"] for r in first.history] == [r["val_loss"] for r in plain.history]
+    assert first.traces == 1 and plain.compile_time == 0.0
+    # a step at 0.05 s x 2 members takes milliseconds, its compilation seconds
+    assert first.compile_time > 10 * first.times[0]
+    assert plain.times[0] > 0.5 * first.compile_time
+    adam = tuning.tune(tiny_problem, compile_first=True, **kwargs)
+    assert adam.traces == 1 and adam.compile_time > 10 * adam.times[0]
+
+
+def test_a_batched_screen_picks_the_start_the_one_point_screen_picks(tiny_problem):
+    comparison = tuning.compare_designs(
+        tiny_problem,
+        (),
+        steps=1,
+        members=2,
+        validation_members=2,
+        screen=5,
+        screen_batch=4,  # two calls, the second padded
+        baselines=(),
+        compile_first=True,
+    )
+    assert comparison.timing["tuner_compile_s"] > 0.0
+    tuning_key, _ = tuning.experiment_keys(0)  # compare_designs' validation members
+    val_loss = tuning.validation_loss(tiny_problem, key=tuning_key, validation_members=2)
+    one_at_a_time = tuning.random_search(
+        val_loss, tiny_problem.space, candidates=6, key=2, z0=np.asarray(tiny_problem.start)
+    )
+    np.testing.assert_array_equal(comparison.screen.best_z, one_at_a_time.best_z)
+    np.testing.assert_allclose(
+        [h["loss"] for h in comparison.screen.history],
+        [h["loss"] for h in one_at_a_time.history],
+        rtol=1e-9,
+    )
+
+
 def test_the_batched_validation_loss_is_the_scalar_one(tiny_problem):
     one = tuning.validation_loss(tiny_problem, key=1, validation_members=2)
     many = tuning.validation_loss(tiny_problem, key=1, validation_members=2, batch=2)

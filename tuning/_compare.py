@@ -378,12 +378,15 @@ def compare_designs(
     heldout_dir=None,
     callback: Callable[[dict], None] | None = None,
     log: Callable[[str], None] | None = None,
+    compile_first: bool = False,
+    screen_batch: int | None = None,
 ) -> Comparison:
     """Tune `problem`, search it by the `baselines` on the same validation set, and score the
     paper's, the tuned and the baselines' designs on the same held-out members.
 
     1. **The screen**: the paper's gains and `screen` random candidates (`random_search`, key
-       `seed + 2`) on the validation set; the best starts the gradient (0: the paper's).
+       `seed + 2`) on the validation set, one per call or `screen_batch` per call (as the
+       baselines' `baseline_batch`); the best starts the gradient (0: the paper's).
     2. **The gradient run**: `tune` from there (`steps`, `members`, `validation_members`,
        `learning_rate`, `estimator`, `patience`, `checkpoints`; key: `experiment_keys(seed)[0]`;
        Adam), or with `method` (a `tuning.TrustRegion` or `tuning.LevenbergMarquardt`)
@@ -397,7 +400,12 @@ def compare_designs(
        `baseline_evaluations` evaluations each. Over several processes the budget is the
        tuner's rollouts in evaluations (wall clocks differ between hosts). With
        `baseline_batch`, random search and CMA-ES score `baseline_batch` points per call (a
-       population at a time); `cma_restarts` IPOP restarts (CMA-ES at its strongest).
+       population at a time); `cma_restarts` IPOP restarts (CMA-ES at its strongest). With
+       `compile_first`, the tuner's step programs are compiled before its clock starts too
+       (`tune(compile_first=True)`; their seconds in `timing["tuner_compile_s"]`, present only
+       then), so that every search's wall time is its evaluations alone; by default the
+       tuner's clock includes its compilation and the baselines get those seconds as search
+       time.
     4. **Held out**: every design on every set of `heldout` (`score_design`), a summary row per
        design (`design_summary`) and the paired differences of tuned minus each other design
        (`paired_differences`, bootstrap seed `seed`). An empty `heldout` compares the searches
@@ -444,6 +452,15 @@ def compare_designs(
     z0 = np.asarray(problem.start)
     members_per_evaluation = validation_members + per_evaluation
     start_problem, screened = problem, None
+    screen_losses = None
+    if screen_batch is not None:
+        screen_losses = validation_loss(
+            problem, key=tuning_key, validation_members=validation_members, batch=screen_batch
+        )
+    if compile_first:  # the screen's clock on compiled programs too
+        val_loss(z0)
+        if screen_losses is not None:
+            screen_losses(z0[None, :])
     if screen:
         # a global look before the local descent: the best of the paper's gains and `screen`
         # random candidates on the validation set is the gradient's start (own key stream)
@@ -454,6 +471,8 @@ def compare_designs(
             key=seed + 2,
             z0=z0,
             members=members_per_evaluation,
+            val_losses=screen_losses,
+            batch=screen_batch or 1,
         )
         start_problem = problem.replace(base_gains=problem.gains(screened.best_z))
         start = ", ".join(
@@ -474,6 +493,7 @@ def compare_designs(
             patience=patience,
             checkpoints=checkpoints,
             callback=callback,
+            compile_first=compile_first,
         )
     else:
         result = refine(
@@ -489,6 +509,7 @@ def compare_designs(
             resample=resample,
             checkpoints=checkpoints,
             callback=callback,
+            compile_first=compile_first,
         )
     if result.resumed_from is not None:
         log(f"resumed from the checkpoint of step {result.resumed_from}")
@@ -606,6 +627,7 @@ def compare_designs(
     anytime.update({name: _search_curve(search) for name, search in searches.items()})
     timing = {
         "tuner_s": tuner_seconds,
+        **({"tuner_compile_s": result.compile_time} if compile_first else {}),
         **{f"{name}_s": designs[name].seconds for name in baselines},
         "heldout_s": heldout_seconds,
         "total_s": time.perf_counter() - began,
@@ -622,6 +644,8 @@ def compare_designs(
         "baselines": list(baselines),
         "baseline_evaluations": baseline_evaluations,
         "baseline_batch": baseline_batch,
+        "screen_batch": screen_batch,
+        "compile_first": compile_first,
         "cma_restarts": cma_restarts,
         "method": "adam" if method is None else type(method).__name__,
         "starts": 1 if method is None else len(result.starts),

@@ -287,12 +287,13 @@ class GainSpace(eqx.Module):
         )
 
     @classmethod
-    def default_eps_schedule(cls) -> "GainSpace":
+    def default_eps_schedule(cls, knots=None) -> "GainSpace":
         """The learned eps schedule's gains (`jarc.control.EpsilonScheduleGains` around the
         one-state ARC, 1 kHz as the eps adaptation it replaces, the default knots
         `jarc.control.DEFAULT_INDICATOR_KNOTS` = 0, 2.5, 5, 7.5, 10, 20 N of the indicator),
-        7 gains in log coordinates. The inner `eps11`, `eps12` are left out: the schedule
-        overwrites them every sample.
+        7 gains in log coordinates; with `knots` (N, strictly increasing), one increment per
+        segment of those: `len(knots) + 1` gains. The inner `eps11`, `eps12` are left out: the
+        schedule overwrites them every sample.
 
         - `inner.p1` in [20, 1000] 1/s: as `default_eps_adaptive`'s (the dead-beat limit
           $p_1T_s = 1$ at 1 kHz).
@@ -307,8 +308,10 @@ class GainSpace(eqx.Module):
           the paper's 15000), where the robust term is off. The defaults (500, 500, 42000,
           42000, 500) sit inside.
         """
+        knots = jarc.control.DEFAULT_INDICATOR_KNOTS if knots is None else knots
+        knots = jarc.control.check_knots("knots", knots, "N")
         bounds = {"inner.p1": (20.0, 1000.0), "eps_start": (1e3, 1e6)}
-        for i in range(len(jarc.control.DEFAULT_INDICATOR_KNOTS) - 1):
+        for i in range(len(knots) - 1):
             bounds[f"eps_increments[{i}]"] = (10.0, 1e6)
         return cls.from_bounds(bounds, like=jarc.control.EpsilonScheduleGains)
 

@@ -61,6 +61,9 @@ class TuneResult:
     - `times`: wall seconds since the call began when each step of this call ended (its
         validation included), for the anytime curve (not in the checkpoints: a resumed call
         times its own steps).
+    - `compile_time`: with `compile_first`, the seconds spent tracing and compiling the
+        step's programs (one step run and discarded) before the clock started, left out of
+        `wall_time` and `times`; 0 otherwise.
     """
 
     gains: object
@@ -78,6 +81,16 @@ class TuneResult:
     estimator_report: dict | None = None
     starts: list | None = None
     times: list | None = None
+    compile_time: float = 0.0
+
+
+def _compile_first(*calls) -> float:
+    """Run each `(function, args)` once and wait for it: the seconds their compilation (and
+    one discarded evaluation each) takes, which `compile_first` leaves out of the clock."""
+    began = time.perf_counter()
+    for function, args in calls:
+        jax.block_until_ready(function(*args))
+    return time.perf_counter() - began
 
 
 def default_optimizer(steps: int, learning_rate: float = 0.05) -> optax.GradientTransformation:
@@ -131,6 +144,7 @@ def tune(
     max_skipped: int = 5,
     checkpoints: Checkpoints | None = None,
     callback: Callable[[dict], None] | None = None,
+    compile_first: bool = False,
 ) -> TuneResult:
     """Tune the gains of `problem.space` for `problem.objective` over `problem.uncertainty` by
     gradient descent.
@@ -166,6 +180,10 @@ def tune(
         checkpoints.
     - `callback`: called with each step's history record after the step (e.g. progress), in
         every process of a multi-process run.
+    - `compile_first`: compile the step and the validation loss (one step run and discarded)
+        before the clock starts, so that `wall_time` and `times` time the search alone and
+        `compile_time` its compilation (what a race against searches whose programs are
+        compiled before their clocks start needs, `compare_designs(compile_first=True)`).
 
     Under `jax.distributed.initialize` every process calls `tune` with the same arguments: each
     batch is split over all the processes' devices (`jarc.batch_map` over `jax.devices()`), so
@@ -286,6 +304,13 @@ def tune(
             arrays = jax.device_get(arrays)
     elif directory is not None and writer:
         clear_checkpoints(directory)
+    compile_time = 0.0
+    if compile_first:
+        compile_time = _compile_first(
+            (train_step, (arrays["z"], arrays["opt_state"], np.int32(1))),
+            (validation_loss, (arrays["z"],)),
+        )
+        start_time += compile_time
     if loop is None:
         loop = {
             "step": 0,
@@ -342,6 +367,7 @@ def tune(
         estimator=choice,
         estimator_report=report,
         times=times,
+        compile_time=compile_time,
     )
 
 

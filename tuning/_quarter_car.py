@@ -53,17 +53,31 @@ MARGIN_WEIGHT, MARGIN_TEMPERATURE = 0.1, 0.5
 MARGIN_EVERY = 50
 
 
-def quarter_car_scenario(controller: str = "one-state", *, horizon: float = 1.0):
+def _check_knots_for(kind: str, knots):
+    """`knots` as a tuple (None: the default), or `ValueError` for knots given to a controller
+    without a schedule, or knots that are not strictly increasing (naming them, in N)."""
+    if knots is None:
+        return None
+    if kind != "eps_schedule":
+        raise ValueError(f"knots: only the eps-schedule controller has knots, not {kind!r}")
+    return jarc.control.check_knots("knots", knots, "N")
+
+
+def quarter_car_scenario(controller: str = "one-state", *, horizon: float = 1.0, knots=None):
     """The scenario of seed 1's quarter car under `controller` (a `QUARTER_CAR_CONTROLLERS`
     name or its kind) and the design the tuner starts from: `quarter_car.make_scenario`'s for
     the study's controllers; for `"eps-schedule"` the eps adaptation's scenario (1 kHz, the
     sine road) with a `jarc.control.EpsilonSchedule` around its one-state ARC in place of the
-    adaptation, the start its default schedule (15000 N^2/s up to an indicator of 5 N, 100000
-    by 10 N: the paper rule's equilibrium map) with the paper's inner gains.
+    adaptation (at `knots`, N, default `jarc.control.DEFAULT_INDICATOR_KNOTS`), the start its
+    default schedule (15000 N^2/s up to an indicator of 5 N, 100000 by 10 N: the paper rule's
+    equilibrium map) with the paper's inner gains.
 
     **Returns:** `(scenario, gains)`.
+
+    **Raises:** `ValueError` for `knots` with another controller or not strictly increasing.
     """
     kind = QUARTER_CAR_CONTROLLERS.get(controller, controller)
+    knots = _check_knots_for(kind, knots)
     if kind == "lq_arc":
         base, paper = quarter_car.make_scenario("one_state", horizon=horizon)
         controller_for = base.controller_for
@@ -79,11 +93,13 @@ def quarter_car_scenario(controller: str = "one-state", *, horizon: float = 1.0)
         return quarter_car.make_scenario(kind, horizon=horizon)
     base, paper = quarter_car.make_scenario("epsilon_adaptation", horizon=horizon)
     controller_for = base.controller_for
-    schedule = jarc.control.EpsilonSchedule(base.controller.inner)
+    if knots is None:
+        knots = jarc.control.DEFAULT_INDICATOR_KNOTS
+    schedule = jarc.control.EpsilonSchedule(base.controller.inner, knots=knots)
     scenario = dataclasses.replace(
         base,
         controller=schedule,
-        controller_for=lambda p: jarc.control.EpsilonSchedule(controller_for(p).inner),
+        controller_for=lambda p: jarc.control.EpsilonSchedule(controller_for(p).inner, knots=knots),
         name="seed1 eps_schedule",
     )
     return scenario, eqx.tree_at(lambda g: g.inner, schedule.default_gains(), paper.inner)
@@ -144,8 +160,10 @@ def quarter_car_objective(
     margin_limit: float = STABILITY_MARGIN_LIMIT,
     margin_weight: float = MARGIN_WEIGHT,
     stress_members: int = 0,
+    knots=None,
 ) -> Objective:
-    """Seed 1's tuning objective for `controller` (a `QUARTER_CAR_CONTROLLERS` name):
+    """Seed 1's tuning objective for `controller` (a `QUARTER_CAR_CONTROLLERS` name; `knots`:
+    the eps schedule's, as `quarter_car_scenario`'s, for the certifications' scenarios):
 
     - the term: force tracking, `force_error_std` over 100 N, under `risk` over the training
       members (random ISO 8608 roads and the plant's spread, `quarter_car.default_uncertainty`);
@@ -171,7 +189,7 @@ def quarter_car_objective(
     saturated current (0.05-0.9 of the samples, measured) and a force error near its
     indicator, which the saturation limit and the tracking term price.
     """
-    scenario, _ = quarter_car_scenario(controller, horizon=horizon)
+    scenario, _ = quarter_car_scenario(controller, horizon=horizon, knots=knots)
     test = Certification(
         scenario=scenario,
         uncertainty=quarter_car_test_uncertainty(),
@@ -219,7 +237,10 @@ def quarter_car_ride_objective(
       that no member nears either limit; and the hard limits as `Constraint`s on the
       members' CVaR(0.75) (4 members hold a tail of one);
     - the force loop's tracking quality: mean `force_error_std` <= `TRACKING_LIMIT` (150 N),
-      and `current_saturation_fraction` <= `SATURATION_LIMIT` (its mean);
+      and `current_saturation_fraction` <= `SATURATION_LIMIT` (its mean), with a per-member
+      `Barrier` at half that limit (knee 0.2 %, 1 per 1 % above): with the mean alone, 3 of
+      128 held-out members of a tuned design saturated more than 1 % of the time (measured,
+      `benchmarks/lq_arc_heldout.py`, seed 0);
     - with `margin`: the stability margin's `Barrier` as `quarter_car_objective`'s;
     - the paper's sine-road indicator test (`test_members`) and with `stress_members` the
       stress set, as `quarter_car_objective`'s.
@@ -235,6 +256,7 @@ def quarter_car_ride_objective(
     ride = (
         Barrier("suspension_travel_max", 0.9 * SUSPENSION_TRAVEL_LIMIT, 100.0, 0.0025),
         Barrier("tyre_load_rms", 0.9 * TYRE_LOAD_LIMIT, 0.005, 46.0),
+        Barrier("current_saturation_fraction", 0.5 * SATURATION_LIMIT, 100.0, 0.002),
     )
     constraints = (
         Constraint("current_saturation_fraction", SATURATION_LIMIT),
@@ -256,14 +278,15 @@ def _with_margins(scenario):
     return dataclasses.replace(scenario, margins=jarc.stability.Margins(every=MARGIN_EVERY))
 
 
-def quarter_car_space(controller: str = "one-state") -> GainSpace:
+def quarter_car_space(controller: str = "one-state", *, knots=None) -> GainSpace:
     """The default gain space of seed 1's `controller` (a `QUARTER_CAR_CONTROLLERS` name
     or its study kind): `GainSpace.default_one_state()` for the one-state ARC and for the
     valve cancellation (whose gains are the one-state ARC's: the filter's time constant and
     speed-up are leaves of the wrapper, not gains), `GainSpace.default_two_state()` for the
     two-state ARC, `GainSpace.default_eps_adaptive()` for the epsilon adaptation,
     `GainSpace.default_eps_schedule()` for the learned eps schedule,
-    `GainSpace.default_lq_arc()` for the LQ weights with the one-state ARC."""
+    `GainSpace.default_lq_arc()` for the LQ weights with the one-state ARC. `knots`: the
+    eps schedule's (`GainSpace.default_eps_schedule(knots)`)."""
     spaces = {
         "one_state": GainSpace.default_one_state,
         "cancellation": GainSpace.default_one_state,
@@ -279,6 +302,9 @@ def quarter_car_space(controller: str = "one-state") -> GainSpace:
             f"{sorted(QUARTER_CAR_CONTROLLERS)} (or build one with "
             "tuning.GainSpace.from_bounds)"
         )
+    knots = _check_knots_for(kind, knots)
+    if knots is not None:
+        return GainSpace.default_eps_schedule(knots)
     return spaces[kind]()
 
 
@@ -291,6 +317,7 @@ def quarter_car_problem(
     test_members: int = 4,
     margin: bool = False,
     stress_members: int = 0,
+    knots=None,
 ) -> Problem:
     """Seed 1's tuning problem for `controller` (a `QUARTER_CAR_CONTROLLERS` name):
     the scenario of `quarter_car_scenario` over `horizon` s with the paper's gains as the
@@ -302,21 +329,24 @@ def quarter_car_problem(
     margin's barrier, the scenario carrying `jarc.stability.Margins`; with `stress_members`,
     the stress set). For `"lq-arc"` the objective is `quarter_car_ride_objective` (RMS body
     acceleration under `risk`, default `"mean"`, with the ride limits) and the start is
-    Bryson's LQ weights (`jarc.control.LQRDesignGains`) with the paper's ARC gains.
+    Bryson's LQ weights (`jarc.control.LQRDesignGains`) with the paper's ARC gains. For
+    `"eps-schedule"`, `knots` (N) sets the schedule's resolution: `len(knots) + 1` gains (the
+    scaling study's family, `jarc.control.even_knots`).
 
-    **Raises:** `ValueError` naming the controller or the gain: an unknown controller, one
-    without a default space, a gain outside the space or named twice.
+    **Raises:** `ValueError` naming the controller, the gain or the knots: an unknown
+    controller, one without a default space, a gain outside the space or named twice, knots
+    for a controller without a schedule or not strictly increasing.
     """
     if controller not in QUARTER_CAR_CONTROLLERS:
         raise ValueError(
             f"controller: unknown {controller!r}; choose from {', '.join(QUARTER_CAR_CONTROLLERS)}"
         )
-    full = quarter_car_space(controller)
+    full = quarter_car_space(controller, knots=knots)
     try:
         space = full if gains is None else full.select(gains)
     except ValueError as err:
         raise ValueError(f"gains for {controller}: {err}") from None
-    scenario, paper_gains = quarter_car_scenario(controller, horizon=horizon)
+    scenario, paper_gains = quarter_car_scenario(controller, horizon=horizon, knots=knots)
     if QUARTER_CAR_CONTROLLERS[controller] == "lq_arc":
         objective = quarter_car_ride_objective(
             horizon=horizon,
@@ -333,6 +363,7 @@ def quarter_car_problem(
             test_members=test_members,
             margin=margin,
             stress_members=stress_members,
+            knots=knots,
         )
     if margin:
         scenario = _with_margins(scenario)
@@ -347,6 +378,7 @@ def quarter_car_heldout_sets(
     members: int = 512,
     test_members: int = 32,
     stress_members: int = 0,
+    knots=None,
 ) -> tuple[HeldoutSet, ...]:
     """The held-out sets `jarc tune quarter-car` scores every design on, each with its own
     key from `key` (`tuning.experiment_keys(seed)[1]`), over `horizon` s:
@@ -367,8 +399,10 @@ def quarter_car_heldout_sets(
       (`quarter_car_stress_uncertainty`: rough roads, stiff oil, a slower valve), with the
       stability margins (`stress_stability_margin_*`, `stress_spectral_radius_max_*`), the
       paired differences in `force_error_std`, and `stress_failures_where_paper_holds`.
+
+    `knots`: the eps schedule's, as the problem's (`quarter_car_problem(knots=)`).
     """
-    scenario, _ = quarter_car_scenario(controller, horizon=horizon)
+    scenario, _ = quarter_car_scenario(controller, horizon=horizon, knots=knots)
     ride = QUARTER_CAR_CONTROLLERS.get(controller, controller) == "lq_arc"
     metrics = ("force_error_std", "indicator_mean", "current_saturation_fraction")
     paired, limits = ("force_error_std",), {"current_saturation_fraction": SATURATION_LIMIT}

@@ -26,7 +26,13 @@ from ._checkpoint import (
     share_checkpoint,
 )
 from ._estimators import _member_indices, make_loss
-from ._loop import _SMOOTHING_STREAM, Checkpoints, TuneResult, _estimator_choice
+from ._loop import (
+    _SMOOTHING_STREAM,
+    Checkpoints,
+    TuneResult,
+    _compile_first,
+    _estimator_choice,
+)
 from ._smoothing import (
     AbstractEstimator,
     Pathwise,
@@ -168,6 +174,7 @@ def refine(
     resample: bool = True,
     checkpoints: Checkpoints | None = None,
     callback: Callable[[dict], None] | None = None,
+    compile_first: bool = False,
 ) -> TuneResult:
     """Tune `problem` from one or several starts at once with step control by results.
 
@@ -190,7 +197,8 @@ def refine(
     `resample` (default True): draw each step's training members anew; False keeps step 1's
     members for every step (common random numbers across the steps too: every step fits the
     same sample-average loss, the setting Gauss-Newton's model is exact for, while acceptance
-    still judges on the validation members).
+    still judges on the validation members); `compile_first` as in `tune` (the proposal and
+    the validation compiled before the clock starts, their seconds in `compile_time`).
 
     **Returns:** a `TuneResult` of the best start: its `history` records (per step) `loss`
     (the training loss at its point), `grad_norm`, `val_loss` (of its proposal),
@@ -348,6 +356,13 @@ def refine(
             arrays = jax.device_get(arrays)
     elif directory is not None and writer:
         clear_checkpoints(directory)
+    compile_time = 0.0
+    if compile_first:
+        compile_time = _compile_first(
+            (propose, (arrays["z"], arrays["scale"], np.int32(1))),
+            (validate, (arrays["z"],)),
+        )
+        began += compile_time
     if loop is None:
         value, failures, worst, over = jax.device_get(validate(starts))
         loop = {
@@ -433,6 +448,7 @@ def refine(
         estimator_report=report,
         starts=summaries,
         times=times,
+        compile_time=compile_time,
     )
 
 

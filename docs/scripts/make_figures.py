@@ -1,7 +1,7 @@
 """The figures the documentation shows, made by the library's public API.
 
-    python docs/scripts/make_figures.py [--only tour,montecarlo,seed1,seed2] [--work DIR]
-        [--reproduced]
+    python docs/scripts/make_figures.py [--only tour,montecarlo,seed1,seed2,scaling]
+        [--work DIR] [--reproduced]
 
 Writes small PNGs into `docs/figures/` (low dpi, a 128-colour palette), each named in
 `FIGURES` with the page that shows it. `tour` draws the getting-started rollout,
@@ -11,7 +11,10 @@ figures, `seed1` and `seed2` run `jarc.studies.quarter_car.reproduce` and
 the figures the reproduction pages show (`--reproduced`: take them from an earlier `jarc
 reproduce seed1 --out DIR/seed1` and `jarc reproduce seed2 --out DIR/seed2`, `DIR` the
 `--work` directory, instead of running the studies again; their numbers are the reproduction
-pages' tables). About 12 minutes on 2 cores, most of it seed 1's
+pages' tables); `scaling` draws the tuning guide's scaling study from its table
+(`docs/figures/scaling_study.json`, written by `benchmarks/scaling_study.py`, whose figure
+function it uses; the study itself runs 52 minutes and is not run here). About 12 minutes on 2
+cores, most of it seed 1's
 Fig. 16 search; CI does not run it (`tests/test_docs.py` checks that every figure a page shows
 is one of `FIGURES`, and that the file is there).
 """
@@ -44,8 +47,9 @@ FIGURES = {
     "seed2_fig07_exp2_update_frequency.png": ("seed2", "Exp. 2, Fig. 7; reproductions/cylinder.md"),
     "seed2_fig10_theta_hat.png": ("seed2", "the estimates; reproductions/cylinder.md"),
     "seed2_inter_event_times.png": ("seed2", "the Zeno check; reproductions/cylinder.md"),
+    "scaling_study.png": ("scaling", "the tuners against the parameters; guides/tuning.md"),
 }
-SECTIONS = ("tour", "montecarlo", "seed1", "seed2")
+SECTIONS = ("tour", "montecarlo", "seed1", "seed2", "scaling")
 DPI = 60  # the figures the library draws directly
 SCALE = 0.5  # the reproductions' figures (saved at 110 dpi by the studies)
 
@@ -138,6 +142,23 @@ def seed2(work: pathlib.Path, run: bool = True) -> None:
     _reproduced(cylinder, work / "seed2", "seed2", run)
 
 
+def scaling(work: pathlib.Path) -> None:
+    """The scaling study's figure, from the table in `docs/figures/scaling_study.json`."""
+    import importlib.util
+    import json
+    import sys
+
+    benchmarks = FIGURES_DIR.parents[1] / "benchmarks"
+    sys.path.insert(0, str(benchmarks))  # the study imports its sibling anytime_seeds
+    spec = importlib.util.spec_from_file_location("scaling_study", benchmarks / "scaling_study.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    record = json.loads((FIGURES_DIR / "scaling_study.json").read_text())
+    drawn = work / "scaling_study.png"
+    study.draw(record, str(drawn))
+    shrink(drawn, "scaling_study.png", scale=1.0)
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", default=",".join(SECTIONS), help="comma-separated sections")
@@ -168,6 +189,7 @@ def main(argv=None) -> None:
         "montecarlo": lambda: montecarlo(work),
         "seed1": lambda: seed1(work, run=not args.reproduced),
         "seed2": lambda: seed2(work, run=not args.reproduced),
+        "scaling": lambda: scaling(work),
     }
     for section in sections:
         runs[section]()

@@ -51,9 +51,11 @@ from .remedies import (
 )
 from .schedule import (
     DEFAULT_INDICATOR_KNOTS as DEFAULT_INDICATOR_KNOTS,
+    DEFAULT_SCHEDULE_VALUES as DEFAULT_SCHEDULE_VALUES,
     EpsilonSchedule as EpsilonSchedule,
     EpsilonScheduleGains as EpsilonScheduleGains,
     check_knots as check_knots,
+    even_knots as even_knots,
     knot_values as knot_values,
     monotone_schedule as monotone_schedule,
 )

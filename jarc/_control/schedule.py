@@ -28,6 +28,27 @@ from .two_state import TwoStateARCGains
 #: paper's Fig. 16 limit), 5 (where the paper's rule starts raising eps, $F_{offset}/2$), 7.5,
 #: 10 (twice that) and 20 (the study's instability threshold, `QuarterCarSetup.unstable_threshold`).
 DEFAULT_INDICATOR_KNOTS = (0.0, 2.5, 5.0, 7.5, 10.0, 20.0)
+#: The default schedule's values at `DEFAULT_INDICATOR_KNOTS`, N^2/s: 15000 up to 5 N, 100000
+#: by 10 N (the equilibrium map of the paper's rule, which jumps from its eps_min to eps_max at
+#: $F_{offset}/2$ = 5 N), a 500 N^2/s rise on each flat segment.
+DEFAULT_SCHEDULE_VALUES = (15000.0, 15500.0, 16000.0, 58000.0, 100000.0, 100500.0)
+#: The smallest rise per segment of a default schedule, N^2/s (a flat segment: under 0.1 % of
+#: the paper's 15000, and the lower bound of `tuning.GainSpace.default_eps_schedule`).
+FLAT_RISE = 10.0
+
+
+def even_knots(count: int, top: float = 20.0) -> tuple[float, ...]:
+    """`count` knots evenly spaced over [0, `top`] N of the indicator (default: 0 to the
+    study's instability threshold, 20 N): a schedule's resolution as one number (`jarc tune
+    quarter-car --controller eps-schedule --knots COUNT`, the scaling study's problems).
+
+    **Raises:** `ValueError` for fewer than 2 knots or a `top` that is not positive, naming
+    the value and its unit."""
+    if int(count) != count or count < 2:
+        raise ValueError(f"knots: need an integer count >= 2, got {count!r}")
+    if not (math.isfinite(top) and top > 0):
+        raise ValueError(f"knots: the top knot must be positive and finite, got {top!r} N")
+    return tuple(float(v) for v in np.linspace(0.0, top, int(count)))
 
 
 def check_knots(name: str, knots, unit: str) -> tuple[float, ...]:
@@ -81,7 +102,7 @@ class EpsilonScheduleGains(eqx.Module):
     eps_start: ScalarLike = leaf(15000.0, unit="N^2/s")
     eps_increments: Float[Array, " segments"] = unit_field(
         "N^2/s",
-        default_factory=lambda: jnp.asarray([500.0, 500.0, 42000.0, 42000.0, 500.0]),
+        default_factory=lambda: jnp.asarray(np.diff(DEFAULT_SCHEDULE_VALUES)),
         converter=jnp.asarray,
     )
 
@@ -148,14 +169,19 @@ class EpsilonSchedule(AbstractController):
         return design_bandpass(float(low), float(high), 1.0 / self.sample_period, self.order)
 
     def default_gains(self) -> EpsilonScheduleGains:
-        """The inner controller's gains and, for the default knots, the schedule described
-        above; for other knots, a gentle ramp from 15000 to 100000 N^2/s."""
+        """The inner controller's gains and the schedule described above: at the default
+        knots `DEFAULT_SCHEDULE_VALUES`; at other knots, that map sampled there (linear
+        between the default knots, constant beyond them), each rise at least `FLAT_RISE`
+        N^2/s, so that schedules of every resolution start from the same map."""
         gains = EpsilonScheduleGains(inner=self.inner.default_gains())
         if tuple(self.knots) == DEFAULT_INDICATOR_KNOTS:
             return gains
-        n = len(self.knots) - 1
+        values = np.interp(self.knots, DEFAULT_INDICATOR_KNOTS, DEFAULT_SCHEDULE_VALUES)
+        rises = np.maximum(np.diff(values), FLAT_RISE)
         return eqx.tree_at(
-            lambda g: g.eps_increments, gains, jnp.full((n,), 85000.0 / n, dtype=float)
+            lambda g: (g.eps_start, g.eps_increments),
+            gains,
+            (float(values[0]), jnp.asarray(rises)),
         )
 
     def epsilon(self, gains: EpsilonScheduleGains, indicator):

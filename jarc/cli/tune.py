@@ -96,6 +96,12 @@ def register(subparsers, summary: str) -> None:
         default=None,
         help="comma-separated gains to tune (default: the controller's space)",
     )
+    t.add_argument(
+        "--knots",
+        default=None,
+        help="eps-schedule only: the indicator's knots, a count (evenly spaced over 0-20 N, "
+        "count + 1 gains) or comma-separated values in N (default: 0,2.5,5,7.5,10,20)",
+    )
     t.add_argument("--steps", type=int, default=40, help="optimiser steps")
     t.add_argument("--heldout", type=int, default=512, help="held-out members (random roads)")
     t.add_argument(
@@ -499,6 +505,25 @@ def _with_stress(args, held):
     return held + ((("--stress-heldout", args.stress_heldout),) if args.stress_heldout else ())
 
 
+def _parse_knots(text, controller):
+    """`--knots` as a tuple of floats (None when not given): a count, evenly spaced over 0-20
+    N (`jarc.control.even_knots`), or comma-separated values in N; `ValueError` naming the
+    flag for another controller, a count < 2 or knots that are not strictly increasing."""
+    import jarc
+
+    if text is None or isinstance(text, tuple):
+        return text
+    if controller != "eps-schedule":
+        raise ValueError(f"--knots: only --controller eps-schedule has knots, not {controller}")
+    parts = [p.strip() for p in str(text).split(",") if p.strip()]
+    try:
+        if len(parts) == 1:
+            return jarc.control.even_knots(int(parts[0]))
+        return jarc.control.check_knots("--knots", [float(p) for p in parts], "N")
+    except ValueError as err:
+        raise ValueError(f"--knots {text!r}: {err}") from None
+
+
 def _check_quarter_car(args):
     """Everything `jarc tune quarter-car` can check before any JAX work. Returns `(names,
     baselines)`."""
@@ -510,8 +535,9 @@ def _check_quarter_car(args):
             f"--controller: unknown {args.controller!r}; choose from "
             f"{', '.join(tuning.QUARTER_CAR_CONTROLLERS)}"
         )
+    args.knots = _parse_knots(args.knots, args.controller)
     try:
-        full = tuning.quarter_car_space(args.controller)
+        full = tuning.quarter_car_space(args.controller, knots=args.knots)
     except ValueError as err:
         raise ValueError(
             f"--controller {args.controller}: not supported for tuning ({err})"
@@ -682,6 +708,7 @@ def run_quarter_car(args) -> dict:
         risk=args.risk,
         margin=not args.no_margin,
         stress_members=args.stress_members,
+        knots=args.knots,
     )
     _, heldout_key = tuning.experiment_keys(args.seed)
     heldout = tuning.quarter_car_heldout_sets(
@@ -691,6 +718,7 @@ def run_quarter_car(args) -> dict:
         members=args.heldout,
         test_members=args.test_members,
         stress_members=args.stress_heldout,
+        knots=args.knots,
     )
     _check_training(args, problem.scenario, problem.uncertainty, problem.base_gains)
     _check_heldout(args, heldout, problem.base_gains)
@@ -721,6 +749,7 @@ def _run_quarter_car(args, problem, heldout, baselines, names, out) -> dict:
     extra = {
         "system": "quarter-car",
         "controller": args.controller,
+        "knots": None if args.knots is None else list(args.knots),
         "risk": args.risk,
         "uncertainty": quarter_car.default_uncertainty().to_json(),
     }
@@ -752,7 +781,9 @@ def _before_after(out, args, comparison) -> None:
     import tuning
     from jarc.studies import quarter_car
 
-    sine, _ = tuning.quarter_car_scenario(args.controller, horizon=args.heldout_horizon)
+    sine, _ = tuning.quarter_car_scenario(
+        args.controller, horizon=args.heldout_horizon, knots=args.knots
+    )
     key = jax.random.key(args.seed)
     panels = {"the paper's sine road, nominal plant": {}, "a random road (a held-out draw)": {}}
     draws = quarter_car.default_uncertainty()

@@ -19,7 +19,6 @@ Usage: `.venv/bin/python benchmarks/bench_gradient_cost.py [--knots 2,5,11,23] [
 """
 
 import argparse
-import dataclasses
 import statistics
 import time
 
@@ -31,20 +30,6 @@ jax.config.update("jax_enable_x64", True)
 
 import jarc  # noqa: E402
 import tuning  # noqa: E402
-
-
-def with_adjoint(problem, adjoint):
-    """`problem` with every rollout (training and certifications) under `adjoint`
-    (`jarc.AutodiffAdjoint` for forward-mode derivatives, `jax.jacfwd`)."""
-    objective = problem.objective
-    tests = tuple(
-        dataclasses.replace(t, scenario=dataclasses.replace(t.scenario, adjoint=adjoint))
-        for t in objective.certifications
-    )
-    objective = dataclasses.replace(objective, certification=tests)
-    return problem.replace(
-        scenario=dataclasses.replace(problem.scenario, adjoint=adjoint), objective=objective
-    )
 
 
 def timed(fn, *args, repeats: int) -> tuple[float, float]:
@@ -90,7 +75,7 @@ def main():
             knots=jarc.control.even_knots(count),
         )
         checkpoint = {"controller": "controller", "true": True, "false": False}[args.checkpoint]
-        loss = tuning.make_loss(with_adjoint(problem, jarc.DiscreteAdjoint(checkpoint)))
+        loss = tuning.make_loss(problem.with_adjoint(jarc.DiscreteAdjoint(checkpoint)))
 
         def scalar(z, key, members):
             return loss(z, key, members)[0]
@@ -103,7 +88,7 @@ def main():
         )
         line = f"{problem.space.size:6d} {forward:9.3f} {reverse:9.3f} {reverse / forward:6.2f}"
         if not args.no_jacfwd:
-            tangent_loss = tuning.make_loss(with_adjoint(problem, jarc.AutodiffAdjoint(False)))
+            tangent_loss = tuning.make_loss(problem.with_adjoint(jarc.AutodiffAdjoint(False)))
             _, tangents = timed(
                 jax.jit(jax.jacfwd(lambda z, k, m: tangent_loss(z, k, m)[0])),
                 z,

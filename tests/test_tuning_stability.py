@@ -195,6 +195,19 @@ def test_refine_keeps_better_and_stable_points_from_several_starts(tiny_problem,
     assert accepted == sorted(accepted, reverse=True)  # every kept step lowered it
 
 
+def test_with_adjoint_reaches_every_rollout_and_keeps_the_certifications_shape():
+    adjoint = jarc.AutodiffAdjoint(False)
+    one = tuning.quarter_car_problem("one-state", horizon=0.05)  # one certification
+    two = tuning.quarter_car_problem("one-state", horizon=0.05, stress_members=1)  # a tuple
+    for problem in (one, two):
+        swapped = problem.with_adjoint(adjoint)
+        assert swapped.scenario.adjoint is adjoint and problem.scenario.adjoint is None
+        assert type(swapped.objective.certification) is type(problem.objective.certification)
+        assert len(swapped.objective.certifications) == len(problem.objective.certifications)
+        assert all(t.scenario.adjoint is adjoint for t in swapped.objective.certifications)
+        assert swapped.space == problem.space and swapped.uncertainty is problem.uncertainty
+
+
 def test_compile_first_keeps_the_steps_and_takes_compilation_off_the_clock(tiny_problem):
     kwargs = dict(steps=2, members=2, validation_members=2, key=3)
     plain = tuning.refine(tiny_problem, **kwargs)

@@ -543,8 +543,9 @@ def compare_designs(
     if processes > 1 and baseline_evaluations is None:
         # every process must take the same evaluations: equal rollouts, not equal wall time
         cap, budget = max(1, tuning_rollouts // members_per_evaluation), None
-    val_losses = None
-    if baseline_batch is not None:
+    # one compiled batched loss serves the screen and the baselines when their batches agree
+    val_losses = screen_losses if screen_batch == baseline_batch else None
+    if baseline_batch is not None and val_losses is None:
         val_losses = validation_loss(
             problem, key=tuning_key, validation_members=validation_members, batch=baseline_batch
         )

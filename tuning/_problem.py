@@ -61,3 +61,20 @@ class Problem:
     def replace(self, **changes) -> "Problem":
         """The same problem with some fields replaced (e.g. another objective)."""
         return dataclasses.replace(self, **changes)
+
+    def with_adjoint(self, adjoint) -> "Problem":
+        """The same problem with every rollout, the training members' and each
+        certification's, under `adjoint` (a `jarc.extend.AbstractAdjoint`): e.g.
+        `jarc.AutodiffAdjoint(False)` for forward-mode derivatives (`jax.jacfwd`, which the
+        default `jarc.DiscreteAdjoint` does not support), as `tuning.LevenbergMarquardt` runs."""
+        objective = self.objective
+        if objective.certification is not None:
+            tests = tuple(
+                dataclasses.replace(t, scenario=dataclasses.replace(t.scenario, adjoint=adjoint))
+                for t in objective.certifications
+            )
+            single = isinstance(objective.certification, type(tests[0]))
+            objective = dataclasses.replace(objective, certification=tests[0] if single else tests)
+        return self.replace(
+            scenario=dataclasses.replace(self.scenario, adjoint=adjoint), objective=objective
+        )

@@ -243,18 +243,7 @@ def refine(
         # forward-mode derivatives through the rollouts
         import jarc
 
-        forward = jarc.AutodiffAdjoint(False)
-        objective = problem.objective
-        if objective.certification is not None:
-            tests = tuple(
-                dataclasses.replace(t, scenario=dataclasses.replace(t.scenario, adjoint=forward))
-                for t in objective.certifications
-            )
-            single = isinstance(objective.certification, type(tests[0]))
-            objective = dataclasses.replace(objective, certification=tests[0] if single else tests)
-        problem = problem.replace(
-            scenario=dataclasses.replace(problem.scenario, adjoint=forward), objective=objective
-        )
+        problem = problem.with_adjoint(jarc.AutodiffAdjoint(False))
     key = jax.random.key(key) if isinstance(key, int) else key
     train_key, validation_key = jax.random.split(key)
     loss = make_loss(problem)

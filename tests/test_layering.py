@@ -7,7 +7,9 @@ The order, bottom first (a module may import its own layer and the ones below):
 
     jarc._core -> jarc._signals -> jarc._plants -> jarc._control -> jarc._engine
     -> jarc._metrics -> jarc._montecarlo -> jarc._plots -> jarc (the public namespaces)
-    -> jarc.studies -> tuning -> jarc.cli
+    -> jarc.studies -> tuning._core -> tuning.estimators -> tuning.search
+    -> tuning.experiments, tuning.plots, tuning.io, tuning.identify -> tuning.papers
+    -> tuning (its namespace) -> jarc.cli
 """
 
 import ast
@@ -43,6 +45,11 @@ LAYERS = (
         "jarc.stats",
     ),
     ("jarc.studies",),
+    ("tuning._core",),
+    ("tuning.estimators",),
+    ("tuning.search",),
+    ("tuning.experiments", "tuning.plots", "tuning.io", "tuning.identify"),
+    ("tuning.papers",),
     ("tuning",),
     ("jarc.cli", "jarc.__main__"),
 )
@@ -137,6 +144,19 @@ def test_the_layering_check_fails_on_an_upward_import(tmp_path, monkeypatch):
     assert any("jarc._engine" in v and "upward" in v for v in _violations(known))
     fake.write_text("import tuning\n")
     assert any("only the command line imports tuning" in v for v in _violations(known))
+
+
+def test_the_layering_check_covers_tuning_s_own_layers(tmp_path, monkeypatch):
+    """Inside `tuning` the layers point one way too: an estimator importing a search, or the
+    generic core importing a paper, is reported."""
+    known = _modules("jarc", "tuning")
+    fake = tmp_path / "_pathwise.py"
+    fake.write_text("from ..search import Adam\n")
+    monkeypatch.setitem(known, "tuning.estimators._pathwise", fake)
+    assert any("tuning.estimators._pathwise imports tuning.search" in v for v in _violations(known))
+    fake.write_text("from ..papers import quarter_car\n")
+    monkeypatch.setitem(known, "tuning._core.gains", fake)
+    assert any("tuning._core.gains imports tuning.papers" in v for v in _violations(known))
 
 
 @pytest.mark.parametrize("folder", ["examples", "benchmarks"])

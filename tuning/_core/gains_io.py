@@ -10,7 +10,7 @@ import numpy as np
 
 import jarc
 
-from ._gains import _ROUNDING, get_gain, set_gain
+from .gains import _ROUNDING, get_gain, set_gain
 
 
 FORMAT = "jarc-tuned-gains/1"

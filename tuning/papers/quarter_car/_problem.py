@@ -9,23 +9,28 @@ import jax
 import jarc
 from jarc.studies import quarter_car
 
-from ._compare import HeldoutSet
-from ._gains import GainSpace
-from ._objective import Barrier, Certification, Constraint, Objective
-from ._problem import Problem
+from ..._core import Barrier, Certification, Constraint, GainSpace, Objective, Problem
+from ...experiments import HeldoutSet
+from ._spaces import (
+    eps_adaptive_space,
+    eps_schedule_space,
+    lq_arc_space,
+    one_state_space,
+    two_state_space,
+)
 
 
-#: The controllers `quarter_car_problem` tunes, by their command-line names: seed 1's study
+#: The controllers `problem` tunes, by their command-line names: seed 1's study
 #: controllers (`quarter_car.MONTECARLO_CONTROLLERS`), the learned eps schedule
 #: (`jarc.control.EpsilonSchedule` around the one-state ARC at the eps adaptation's 1 kHz) and
 #: the LQ weights with the one-state ARC (`jarc.control.LQRDesign`, 2 kHz), tuned for ride.
-QUARTER_CAR_CONTROLLERS = {
+CONTROLLERS = {
     **quarter_car.MONTECARLO_CONTROLLERS,
     "eps-schedule": "eps_schedule",
     "lq-arc": "lq_arc",
 }
 
-#: The ride problem's limits (`quarter_car_ride_objective`; the paper gives none):
+#: The ride problem's limits (`make_ride_objective`; the paper gives none):
 #: suspension travel, m: a compact car corner's bump-stop clearance (the paper's design reaches
 #: 0.031 m at most on 16 members of the default spread, 2 s); dynamic tyre load RMS, N: a third
 #: of the static load $(m_s + m_u)g$ = 2776 N (for a Gaussian load the tyre then leaves the
@@ -39,6 +44,12 @@ TRACKING_LIMIT = 150.0
 INDICATOR_LIMIT = 2.5
 #: The largest fraction of samples at which the valve current may saturate.
 SATURATION_LIMIT = 0.01
+#: The force-tracking term of seed 1's objectives: `force_error_std` over 100 N, weight 1.
+FORCE_TRACKING = (("force_error_std", 100.0, 1.0),)
+#: The training members' default constraint: a design that saturates the valve current more
+#: than 1 % of the time is not a design (the mean over the batch, weight 10).
+SATURATION = (Constraint("current_saturation_fraction", 0.01),)
+
 #: The stability margin's limit (`jarc.stability.Margins`: the largest log trace of the
 #: truncated Stein solution over a member's operating points, N = 256 samples, every 50th
 #: sample), where its barrier starts. Measured (`benchmarks/margin_agreement.py`: 28 one-state
@@ -63,8 +74,8 @@ def _check_knots_for(kind: str, knots):
     return jarc.control.check_knots("knots", knots, "N")
 
 
-def quarter_car_scenario(controller: str = "one-state", *, horizon: float = 1.0, knots=None):
-    """The scenario of seed 1's quarter car under `controller` (a `QUARTER_CAR_CONTROLLERS`
+def make_scenario(controller: str = "one-state", *, horizon: float = 1.0, knots=None):
+    """The scenario of seed 1's quarter car under `controller` (a `CONTROLLERS`
     name or its kind) and the design the tuner starts from: `quarter_car.make_scenario`'s for
     the study's controllers; for `"eps-schedule"` the eps adaptation's scenario (1 kHz, the
     sine road) with a `jarc.control.EpsilonSchedule` around its one-state ARC in place of the
@@ -76,7 +87,7 @@ def quarter_car_scenario(controller: str = "one-state", *, horizon: float = 1.0,
 
     **Raises:** `ValueError` for `knots` with another controller or not strictly increasing.
     """
-    kind = QUARTER_CAR_CONTROLLERS.get(controller, controller)
+    kind = CONTROLLERS.get(controller, controller)
     knots = _check_knots_for(kind, knots)
     if kind == "lq_arc":
         base, paper = quarter_car.make_scenario("one_state", horizon=horizon)
@@ -105,7 +116,7 @@ def quarter_car_scenario(controller: str = "one-state", *, horizon: float = 1.0,
     return scenario, eqx.tree_at(lambda g: g.inner, schedule.default_gains(), paper.inner)
 
 
-def quarter_car_test_uncertainty() -> jarc.Uncertainty:
+def test_uncertainty() -> jarc.Uncertainty:
     """Seed 1's default uncertainty without its random road: the plant's spread and the
     sensor's noise scale on the paper's own sine road (`quarter_car.make_scenario`'s), the test on
     which the paper set its instability limit."""
@@ -116,7 +127,7 @@ def quarter_car_test_uncertainty() -> jarc.Uncertainty:
     )
 
 
-def quarter_car_shifted_uncertainty() -> jarc.Uncertainty:
+def shifted_uncertainty() -> jarc.Uncertainty:
     """A harsher world than the training's, for a report and never a gate: ISO 8608 classes C
     and D (an average to a poor minor road) at 10-30 m/s, and a valve 20-60 % slower than the
     nominal (the lag that destabilises the one-state ARC), the rest of the plant's spread as
@@ -128,7 +139,7 @@ def quarter_car_shifted_uncertainty() -> jarc.Uncertainty:
     return jarc.Uncertainty(parameters, label="seed1 shifted: ISO C-D roads, slower valve")
 
 
-def quarter_car_stress_uncertainty() -> jarc.Uncertainty:
+def stress_uncertainty() -> jarc.Uncertainty:
     """The stress set a tuned quarter-car design must survive, outside the training
     distribution and at the instability edge measured on the tuned designs: rough roads (ISO
     8608 classes C and D at 15-30 m/s), stiff oil (the bulk modulus 20-30 % above nominal, the
@@ -148,7 +159,7 @@ def quarter_car_stress_uncertainty() -> jarc.Uncertainty:
     )
 
 
-def quarter_car_objective(
+def make_objective(
     controller: str = "one-state",
     *,
     horizon: float = 1.0,
@@ -162,21 +173,21 @@ def quarter_car_objective(
     stress_members: int = 0,
     knots=None,
 ) -> Objective:
-    """Seed 1's tuning objective for `controller` (a `QUARTER_CAR_CONTROLLERS` name; `knots`:
-    the eps schedule's, as `quarter_car_scenario`'s, for the certifications' scenarios):
+    """Seed 1's tuning objective for `controller` (a `CONTROLLERS` name; `knots`:
+    the eps schedule's, as `make_scenario`'s, for the certifications' scenarios):
 
     - the term: force tracking, `force_error_std` over 100 N, under `risk` over the training
       members (random ISO 8608 roads and the plant's spread, `quarter_car.default_uncertainty`);
     - on the training members: `current_saturation_fraction` <= `saturation_limit` (its mean);
     - a `Certification` on the paper's test: `test_members` members of the sine road of
-      `quarter_car.make_scenario` (`horizon` s) under `quarter_car_test_uncertainty`, whose
+      `quarter_car.make_scenario` (`horizon` s) under `test_uncertainty`, whose
       `indicator_mean` must average at most `indicator_limit` (2.5 N, the paper's Fig. 16
       criterion);
     - with `margin`: a `Barrier` on every training member's `stability_margin`
       (`jarc.stability.Margins`) at `margin_limit`, weight `margin_weight` per unit of the
-      margin above it (the scenario must carry `Margins`: `quarter_car_problem(margin=True)`);
+      margin above it (the scenario must carry `Margins`: `make_problem(margin=True)`);
     - with `stress_members` > 0: a second `Certification` of that many members of the stress
-      set (`quarter_car_stress_uncertainty`, `horizon` s) per evaluation: the saturation
+      set (`stress_uncertainty`, `horizon` s) per evaluation: the saturation
       limit, the margin's barrier and a failure price of 10 per failed fraction.
 
     Why the indicator is checked on the sine road and not on the training roads: the paper set
@@ -189,10 +200,10 @@ def quarter_car_objective(
     saturated current (0.05-0.9 of the samples, measured) and a force error near its
     indicator, which the saturation limit and the tracking term price.
     """
-    scenario, _ = quarter_car_scenario(controller, horizon=horizon, knots=knots)
+    scenario, _ = make_scenario(controller, horizon=horizon, knots=knots)
     test = Certification(
         scenario=scenario,
-        uncertainty=quarter_car_test_uncertainty(),
+        uncertainty=test_uncertainty(),
         members=test_members,
         constraints=(Constraint("indicator_mean", indicator_limit),),
     )
@@ -203,7 +214,7 @@ def quarter_car_objective(
     if stress_members:
         stress = Certification(
             scenario=_with_margins(scenario) if margin else scenario,
-            uncertainty=quarter_car_stress_uncertainty(),
+            uncertainty=stress_uncertainty(),
             members=stress_members,
             constraints=(Constraint("current_saturation_fraction", saturation_limit),),
             barriers=barriers,
@@ -211,7 +222,7 @@ def quarter_car_objective(
         )
         certification = (test, stress)
     return Objective(
-        terms=(("force_error_std", 100.0, 1.0),),
+        terms=FORCE_TRACKING,
         risk=risk,
         constraints=(Constraint("current_saturation_fraction", saturation_limit),),
         certification=certification,
@@ -219,7 +230,7 @@ def quarter_car_objective(
     )
 
 
-def quarter_car_ride_objective(
+def make_ride_objective(
     *,
     horizon: float = 1.0,
     risk: str = "mean",
@@ -241,11 +252,11 @@ def quarter_car_ride_objective(
       `Barrier` at half that limit (knee 0.2 %, 1 per 1 % above): with the mean alone, 3 of
       128 held-out members of a tuned design saturated more than 1 % of the time (measured,
       `benchmarks/lq_arc_heldout.py`, seed 0);
-    - with `margin`: the stability margin's `Barrier` as `quarter_car_objective`'s;
+    - with `margin`: the stability margin's `Barrier` as `make_objective`'s;
     - the paper's sine-road indicator test (`test_members`) and with `stress_members` the
-      stress set, as `quarter_car_objective`'s.
+      stress set, as `make_objective`'s.
     """
-    base = quarter_car_objective(
+    base = make_objective(
         "lq-arc",
         horizon=horizon,
         risk=risk,
@@ -273,42 +284,56 @@ def quarter_car_ride_objective(
     )
 
 
+def check_objective(space, objective) -> None:
+    """ValueError for an objective degenerate over `space` (a `GainSpace`): tuning an entry
+    of the LQ gain with force tracking as the only term, where shrinking $K$ shrinks the
+    demanded force, so the optimum is no control at all."""
+    lq = [n for n in space.names if n.split(".")[-1].startswith("lq_gain")]
+    tracked = {metric for metric, _, weight in objective.terms if weight > 0}
+    if lq and tracked <= {"force_error_std"}:
+        raise ValueError(
+            f"tuning {lq} with force_error_std as the only term is degenerate: shrinking "
+            "the LQ gain shrinks the demanded force and its tracking error with it (the "
+            "optimum is no suspension); add a ride or handling term such as "
+            "('body_acceleration_rms', 1.0, 1.0) or leave lq_gain out of the GainSpace"
+        )
+
+
 def _with_margins(scenario):
     """The scenario with the stability margins among its metrics."""
     return dataclasses.replace(scenario, margins=jarc.stability.Margins(every=MARGIN_EVERY))
 
 
-def quarter_car_space(controller: str = "one-state", *, knots=None) -> GainSpace:
-    """The default gain space of seed 1's `controller` (a `QUARTER_CAR_CONTROLLERS` name
-    or its study kind): `GainSpace.default_one_state()` for the one-state ARC and for the
-    valve cancellation (whose gains are the one-state ARC's: the filter's time constant and
-    speed-up are leaves of the wrapper, not gains), `GainSpace.default_two_state()` for the
-    two-state ARC, `GainSpace.default_eps_adaptive()` for the epsilon adaptation,
-    `GainSpace.default_eps_schedule()` for the learned eps schedule,
-    `GainSpace.default_lq_arc()` for the LQ weights with the one-state ARC. `knots`: the
-    eps schedule's (`GainSpace.default_eps_schedule(knots)`)."""
+def make_space(controller: str = "one-state", *, knots=None) -> GainSpace:
+    """The default gain space of seed 1's `controller` (a `CONTROLLERS` name or its study
+    kind): `one_state_space()` for the one-state ARC and for the valve cancellation (whose
+    gains are the one-state ARC's: the filter's time constant and speed-up are leaves of the
+    wrapper, not gains), `two_state_space()` for the two-state ARC, `eps_adaptive_space()` for
+    the epsilon adaptation, `eps_schedule_space()` for the learned eps schedule,
+    `lq_arc_space()` for the LQ weights with the one-state ARC. `knots`: the eps schedule's
+    (`eps_schedule_space(knots)`)."""
     spaces = {
-        "one_state": GainSpace.default_one_state,
-        "cancellation": GainSpace.default_one_state,
-        "two_state": GainSpace.default_two_state,
-        "epsilon_adaptation": GainSpace.default_eps_adaptive,
-        "eps_schedule": GainSpace.default_eps_schedule,
-        "lq_arc": GainSpace.default_lq_arc,
+        "one_state": one_state_space,
+        "cancellation": one_state_space,
+        "two_state": two_state_space,
+        "epsilon_adaptation": eps_adaptive_space,
+        "eps_schedule": eps_schedule_space,
+        "lq_arc": lq_arc_space,
     }
-    kind = QUARTER_CAR_CONTROLLERS.get(controller, controller)
+    kind = CONTROLLERS.get(controller, controller)
     if kind not in spaces:
         raise ValueError(
             f"controller {controller!r}: no default gain space; seed 1's controllers are "
-            f"{sorted(QUARTER_CAR_CONTROLLERS)} (or build one with "
+            f"{sorted(CONTROLLERS)} (or build one with "
             "tuning.GainSpace.from_bounds)"
         )
     knots = _check_knots_for(kind, knots)
     if knots is not None:
-        return GainSpace.default_eps_schedule(knots)
+        return eps_schedule_space(knots)
     return spaces[kind]()
 
 
-def quarter_car_problem(
+def make_problem(
     controller: str = "one-state",
     *,
     gains=None,
@@ -319,15 +344,15 @@ def quarter_car_problem(
     stress_members: int = 0,
     knots=None,
 ) -> Problem:
-    """Seed 1's tuning problem for `controller` (a `QUARTER_CAR_CONTROLLERS` name):
-    the scenario of `quarter_car_scenario` over `horizon` s with the paper's gains as the
+    """Seed 1's tuning problem for `controller` (a `CONTROLLERS` name):
+    the scenario of `make_scenario` over `horizon` s with the paper's gains as the
     start, the training members of `quarter_car.default_uncertainty` (random ISO 8608 A-C
     roads at 10-30 m/s, the plant's spread, sensor noise), the controller's default space
-    (`quarter_car_space`) or the gains of it named in `gains`, and `quarter_car_objective`
+    (`make_space`) or the gains of it named in `gains`, and `make_objective`
     (force tracking under `risk`, default `"cvar:0.75"`, the saturation limit, the paper's
     sine-road test with `test_members` members per evaluation; with `margin`, the stability
     margin's barrier, the scenario carrying `jarc.stability.Margins`; with `stress_members`,
-    the stress set). For `"lq-arc"` the objective is `quarter_car_ride_objective` (RMS body
+    the stress set). For `"lq-arc"` the objective is `make_ride_objective` (RMS body
     acceleration under `risk`, default `"mean"`, with the ride limits) and the start is
     Bryson's LQ weights (`jarc.control.LQRDesignGains`) with the paper's ARC gains. For
     `"eps-schedule"`, `knots` (N) sets the schedule's resolution: `len(knots) + 1` gains (the
@@ -337,18 +362,18 @@ def quarter_car_problem(
     controller, one without a default space, a gain outside the space or named twice, knots
     for a controller without a schedule or not strictly increasing.
     """
-    if controller not in QUARTER_CAR_CONTROLLERS:
+    if controller not in CONTROLLERS:
         raise ValueError(
-            f"controller: unknown {controller!r}; choose from {', '.join(QUARTER_CAR_CONTROLLERS)}"
+            f"controller: unknown {controller!r}; choose from {', '.join(CONTROLLERS)}"
         )
-    full = quarter_car_space(controller, knots=knots)
+    full = make_space(controller, knots=knots)
     try:
         space = full if gains is None else full.select(gains)
     except ValueError as err:
         raise ValueError(f"gains for {controller}: {err}") from None
-    scenario, paper_gains = quarter_car_scenario(controller, horizon=horizon, knots=knots)
-    if QUARTER_CAR_CONTROLLERS[controller] == "lq_arc":
-        objective = quarter_car_ride_objective(
+    scenario, paper_gains = make_scenario(controller, horizon=horizon, knots=knots)
+    if CONTROLLERS[controller] == "lq_arc":
+        objective = make_ride_objective(
             horizon=horizon,
             risk="mean" if risk is None else risk,
             test_members=test_members,
@@ -356,7 +381,7 @@ def quarter_car_problem(
             stress_members=stress_members,
         )
     else:
-        objective = quarter_car_objective(
+        objective = make_objective(
             controller,
             horizon=horizon,
             risk="cvar:0.75" if risk is None else risk,
@@ -367,10 +392,11 @@ def quarter_car_problem(
         )
     if margin:
         scenario = _with_margins(scenario)
+    check_objective(space, objective)
     return Problem(space, objective, scenario, quarter_car.default_uncertainty(), paper_gains)
 
 
-def quarter_car_heldout_sets(
+def make_heldout_sets(
     controller: str = "one-state",
     *,
     key,
@@ -381,7 +407,7 @@ def quarter_car_heldout_sets(
     knots=None,
 ) -> tuple[HeldoutSet, ...]:
     """The held-out sets `jarc tune quarter-car` scores every design on, each with its own
-    key from `key` (`tuning.experiment_keys(seed)[1]`), over `horizon` s:
+    key from `key` (`tuning.experiments.experiment_keys(seed)[1]`), over `horizon` s:
 
     - `heldout` (the main set): `members` draws of the training distribution
       (`quarter_car.default_uncertainty`), reported as `force_error_std_*`,
@@ -391,19 +417,19 @@ def quarter_car_heldout_sets(
       `body_acceleration_rms_*` (paired), `suspension_travel_max_*` and `tyre_load_rms_*`, the
       limits `SUSPENSION_TRAVEL_LIMIT` and `TYRE_LOAD_LIMIT` in `within_limits`;
     - `test`: `test_members` members of the paper's sine-road test
-      (`quarter_car_test_uncertainty`), `test_indicator_mean_*` and `test_within_limits` (the
+      (`test_uncertainty`), `test_indicator_mean_*` and `test_within_limits` (the
       indicator's time-mean at most `INDICATOR_LIMIT`);
-    - `shifted`: `members` members of a harsher world (`quarter_car_shifted_uncertainty`: ISO
+    - `shifted`: `members` members of a harsher world (`shifted_uncertainty`: ISO
       C-D roads, a valve 20-60 % slower), `shifted_force_error_std_*`; reported, never a gate;
     - `stress` (with `stress_members` > 0): members of the stress set
-      (`quarter_car_stress_uncertainty`: rough roads, stiff oil, a slower valve), with the
+      (`stress_uncertainty`: rough roads, stiff oil, a slower valve), with the
       stability margins (`stress_stability_margin_*`, `stress_spectral_radius_max_*`), the
       paired differences in `force_error_std`, and `stress_failures_where_paper_holds`.
 
-    `knots`: the eps schedule's, as the problem's (`quarter_car_problem(knots=)`).
+    `knots`: the eps schedule's, as the problem's (`make_problem(knots=)`).
     """
-    scenario, _ = quarter_car_scenario(controller, horizon=horizon, knots=knots)
-    ride = QUARTER_CAR_CONTROLLERS.get(controller, controller) == "lq_arc"
+    scenario, _ = make_scenario(controller, horizon=horizon, knots=knots)
+    ride = CONTROLLERS.get(controller, controller) == "lq_arc"
     metrics = ("force_error_std", "indicator_mean", "current_saturation_fraction")
     paired, limits = ("force_error_std",), {"current_saturation_fraction": SATURATION_LIMIT}
     if ride:  # the ride problem's own metrics and limits, per member
@@ -429,7 +455,7 @@ def quarter_car_heldout_sets(
         HeldoutSet(
             "test",
             scenario,
-            quarter_car_test_uncertainty(),
+            test_uncertainty(),
             test_members,
             jax.random.fold_in(key, 1),
             metrics=("indicator_mean",),
@@ -440,19 +466,19 @@ def quarter_car_heldout_sets(
         HeldoutSet(
             "shifted",
             scenario,
-            quarter_car_shifted_uncertainty(),
+            shifted_uncertainty(),
             members,
             jax.random.fold_in(key, 2),
             metrics=("force_error_std",),
             prefix="shifted_",
-            description=quarter_car_shifted_uncertainty().label,
+            description=shifted_uncertainty().label,
         ),
     ) + (
         (
             HeldoutSet(
                 "stress",
                 _with_margins(scenario),
-                quarter_car_stress_uncertainty(),
+                stress_uncertainty(),
                 stress_members,
                 jax.random.fold_in(key, 3),
                 metrics=(
@@ -465,7 +491,7 @@ def quarter_car_heldout_sets(
                 prefix="stress_",
                 paired=("force_error_std",),
                 limits={"current_saturation_fraction": SATURATION_LIMIT},
-                description=quarter_car_stress_uncertainty().label,
+                description=stress_uncertainty().label,
             ),
         )
         if stress_members

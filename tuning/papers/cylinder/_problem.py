@@ -13,15 +13,13 @@ import jax.numpy as jnp
 import jarc
 from jarc.studies import cylinder
 
-from ._compare import HeldoutSet, probe_means
-from ._gains import GainSpace, set_gain
-from ._objective import Certification, Constraint, Objective
-from ._problem import Problem
+from ..._core import Certification, Constraint, GainSpace, Objective, Problem, set_gain
+from ...experiments import HeldoutSet, probe_means
 
 
 #: The controllers a cylinder problem can tune (`cylinder.MONTECARLO_CONTROLLERS`): the
 #: time-triggered RC and ARC, the event-triggered ET-ARC, and Exp. 1's C1 and C2.
-CYLINDER_TRIGGERS = tuple(cylinder.MONTECARLO_CONTROLLERS)
+TRIGGERS = tuple(cylinder.MONTECARLO_CONTROLLERS)
 
 # The trigger thresholds each controller's law uses (`jarc.TriggerGains`, the gains' `trigger`):
 # ET-ARC sigma (-) and m (V), Eqs. (33)-(34); C1 and C2 m alone (their sigma is 0 by
@@ -36,8 +34,8 @@ _THRESHOLDS = {
 # The triggers whose thresholds scale with the occupation through Eq. (37) (C2's is static).
 _OCCUPATION_SCALED = ("etarc", "c1")
 
-#: The default bounds of the cylinder's gain space, in the gains' units (`cylinder_space`).
-CYLINDER_BOUNDS: dict[str, tuple[float, float]] = {
+#: The default bounds of the cylinder's gain space, in the gains' units (`make_space`).
+BOUNDS: dict[str, tuple[float, float]] = {
     "k1": (10.0, 300.0),
     "K2": (10.0, 1000.0),
     "K3": (10.0, 1000.0),
@@ -45,17 +43,17 @@ CYLINDER_BOUNDS: dict[str, tuple[float, float]] = {
     "trigger.m": (1e-3, 1.0),
 }
 
-#: The spaces `cylinder_space` builds: `"design"`, the gains $k_1, K_2, K_3$ and the trigger's
+#: The spaces `make_space` builds: `"design"`, the gains $k_1, K_2, K_3$ and the trigger's
 #: thresholds; `"full"`, the whole pragmatic ARC design: also the Lyapunov weight $w_2$ (its
 #: ratio to $w_3 = 1$) and the 7 adaptation rates, the diagonal of $\Gamma$.
-CYLINDER_SPACES = ("design", "full")
+SPACES = ("design", "full")
 #: The full space's bounds of each adaptation rate $\gamma_i$, as multiples of the printed
-#: $\Gamma$'s entry (`cylinder_space`).
+#: $\Gamma$'s entry (`make_space`).
 GAMMA_RELATIVE_BOUNDS = (1e-4, 10.0)
-#: The full space's bounds of $w_2$, N^2 s^2/m^2 (relative to $w_3 = 1$; `cylinder_space`).
+#: The full space's bounds of $w_2$, N^2 s^2/m^2 (relative to $w_3 = 1$; `make_space`).
 W2_BOUNDS = (1e6, 1e10)
 
-#: The tracking term's scale per second of horizon, mm^2 s/s (`cylinder_objective`): the
+#: The tracking term's scale per second of horizon, mm^2 s/s (`make_objective`): the
 #: paper's Exp. 2 design (tamed Gamma, ET-ARC, ideal network) averages about this much
 #: $\\int z_1^2 dt$ per second on the training draws (measured, 32 members: 6.95e-3 at 1 s,
 #: 6.45e-3 at 2 s; the sinusoids 1.5-2x the S-curves).
@@ -67,14 +65,12 @@ RATE_SCALE = 150.0
 
 
 def _check_trigger(trigger) -> str:
-    if trigger not in CYLINDER_TRIGGERS:
-        raise ValueError(
-            f"trigger must be one of {CYLINDER_TRIGGERS} (a controller name), got {trigger!r}"
-        )
+    if trigger not in TRIGGERS:
+        raise ValueError(f"trigger must be one of {TRIGGERS} (a controller name), got {trigger!r}")
     return trigger
 
 
-def cylinder_scenario(
+def make_scenario(
     trigger: str = "etarc",
     *,
     network: str = "ideal",
@@ -88,7 +84,7 @@ def cylinder_scenario(
 
     - The reference is a `jarc.signals.ReferenceFamily` at the Exp. 2 S-curve (shape 1, amplitude,
       speed and dwell 1: the paper's reference, to round-off), so `reference.shape`,
-      `reference.amplitude`, ... are Monte Carlo parameters (`cylinder_training_uncertainty`).
+      `reference.amplitude`, ... are Monte Carlo parameters (`training_uncertainty`).
     - For a trigger whose thresholds scale with the occupation (ET-ARC, C1), on a network that
       reports none (`ideal`, `ratecap:R`), the background occupation is a
       `jarc.signals.ConstantOccupation` of `occupation` % (the parameter
@@ -106,7 +102,7 @@ def cylinder_scenario(
       `tuning.check_estimators` then judges like any other; without it the forward pass blends
       the command too and is no longer the hard trigger's.
 
-    **Arguments:** `trigger` (a `CYLINDER_TRIGGERS` name), `network` (`"ideal"`,
+    **Arguments:** `trigger` (a `TRIGGERS` name), `network` (`"ideal"`,
     `"ratecap:R"` or `"congestion"`, `cylinder.make_network`), `horizon` (s), `gamma` (`"tamed"`,
     default, or `"paper"`: the printed $\\Gamma$), `occupation` (%, in [0, 100]),
     `relaxation` (None: the hard trigger).
@@ -150,10 +146,8 @@ def cylinder_scenario(
     return dataclasses.replace(scenario, name=name), gains
 
 
-def cylinder_training_uncertainty(
-    trigger: str = "etarc", network: str = "ideal"
-) -> jarc.Uncertainty:
-    """The training draws of the cylinder problem, over a `cylinder_scenario(trigger,
+def training_uncertainty(trigger: str = "etarc", network: str = "ideal") -> jarc.Uncertainty:
+    """The training draws of the cylinder problem, over a `make_scenario(trigger,
     network=network)`:
 
     - the true plant inside the ARC's bounds and the load force: `cylinder.default_uncertainty`
@@ -205,7 +199,7 @@ def _full_bounds() -> dict[str, tuple[float, float]]:
     return {"w2": W2_BOUNDS, **gammas}
 
 
-def cylinder_space(
+def make_space(
     trigger: str = "etarc",
     *,
     bounds: Mapping[str, tuple[float, float]] | None = None,
@@ -216,7 +210,7 @@ def cylinder_space(
     gains' `trigger`: $\\sigma$ and $m$ for ET-ARC, $m$ for C1 and C2; none for the
     time-triggered RC and ARC); with `space="full"` also $w_2$ and the 7 adaptation rates
     `Gamma[0]` ... `Gamma[6]` (13 gains for ET-ARC, 11 for ARC). The default bounds
-    (`CYLINDER_BOUNDS`, each holding the paper's 60, 60, 60, 0.02, 0.02):
+    (`BOUNDS`, each holding the paper's 60, 60, 60, 0.02, 0.02):
 
     - `k1` in [10, 300] 1/s: the pole of $z_1 = z_2/(s + k_1)$. Below 10 1/s (a 100 ms time
       constant, the length of the Exp. 2 S-curve's jerk phase) the position error is left to
@@ -254,9 +248,9 @@ def cylinder_space(
       relative to its own printed entry), not a per-parameter measurement. The start, the
       tamed $\\Gamma$, lies inside.
 
-    **Arguments:** `trigger` (a `CYLINDER_TRIGGERS` name), `bounds` (optional `{name: (low,
+    **Arguments:** `trigger` (a `TRIGGERS` name), `bounds` (optional `{name: (low,
     high)}` replacing default bounds, in the gain's unit; only names of this trigger's space),
-    `space` (a `CYLINDER_SPACES` name).
+    `space` (a `SPACES` name).
 
     **Raises:** `ValueError` before any work: an unknown trigger or space, a bound for a gain
     outside the space (a parameter the controller's law does not have, such as the full
@@ -265,12 +259,12 @@ def cylinder_space(
     `trigger.sigma` bound outside (0, 1).
     """
     trigger = _check_trigger(trigger)
-    if space not in CYLINDER_SPACES:
-        raise ValueError(f"space must be one of {CYLINDER_SPACES}, got {space!r}")
+    if space not in SPACES:
+        raise ValueError(f"space must be one of {SPACES}, got {space!r}")
     base = ("k1", "K2", "K3")
     extra = _full_bounds() if space == "full" else {}
     names = base + tuple(extra) + _THRESHOLDS[trigger]
-    chosen = {name: CYLINDER_BOUNDS.get(name, extra.get(name)) for name in names}
+    chosen = {name: BOUNDS.get(name, extra.get(name)) for name in names}
     for name, value in dict(bounds or {}).items():
         if name not in chosen:
             if name in _FULL_ROBUST:
@@ -305,7 +299,7 @@ def cylinder_space(
     )
 
 
-def cylinder_objective(
+def make_objective(
     *,
     horizon: float = 1.0,
     communication_weight: float = 0.0,
@@ -330,7 +324,7 @@ def cylinder_objective(
       also the constraint mean `drop_fraction` <= `drop_limit`.
 
     - `certification`: an optional `Certification` (constraints on a scenario of its own) or
-      a tuple of them (`cylinder_problem`'s stress members add one per network),
+      a tuple of them (`make_problem`'s stress members add one per network),
       e.g. the same rate budget on the paper's Exp. 2 S-curve: a budget met on average over
       the training family need not hold on one reference (measured, 20 smoothed steps at
       2 s: the family's mean rate 194 -> 173/s, the Exp. 2 S-curve's over 30 s 200 -> 272/s;
@@ -387,7 +381,7 @@ def cylinder_objective(
 
 
 #: The cylinder's held-out metrics, each reported as `<metric>_<stat>`.
-CYLINDER_HELDOUT_METRICS = tuple(jarc.metrics.CYLINDER_METRICS)  # every scenario metric
+HELDOUT_METRICS = tuple(jarc.metrics.CYLINDER_METRICS)  # every scenario metric
 #: The reference the training never saw (the `unseen` held-out set): a sinusoid of 0.4 Hz at
 #: amplitude 0.7 (0.21 m of travel, peak 0.26 m/s, inside the valve's 0.3 m/s). The training
 #: family's sinusoids run at 0.25 Hz x speed 0.6-1.0, i.e. 0.15-0.25 Hz.
@@ -401,10 +395,10 @@ STRESS_HORIZON = 10.0
 _TRAINING_PROBE, _EXP2_PROBE = 7, 8
 
 
-# The stress set's default references (`cylinder_stress_uncertainty`, held out): travel as a
+# The stress set's default references (`stress_uncertainty`, held out): travel as a
 # fraction `amplitude` of the 0.30 m stroke, and frequency, Hz.
 _STRESS_AMPLITUDE, _STRESS_FREQUENCY = (0.25, 0.5), (0.6, 1.6)
-#: The stress members in training (`cylinder_problem(stress_members=)`): a travel of 0.10 m at
+#: The stress members in training (`make_problem(stress_members=)`): a travel of 0.10 m at
 #: 1.0-1.4 Hz, peak speeds 0.31-0.44 m/s, 1.0-1.5x the nominal valve's no-load 0.30 m/s: the
 #: edge, where the paper's design holds and a design tuned on the training family alone fails
 #: (measured, 32 held-out stress members over 10 s, paper vs k1 = 292 1/s: below 0.31 m/s
@@ -445,7 +439,7 @@ def _span(value, name: str, unit: str, low: float, high: float):
     return a, b
 
 
-def cylinder_stress_uncertainty(
+def stress_uncertainty(
     amplitude: tuple[float, float] = _STRESS_AMPLITUDE,
     frequency: tuple[float, float] = _STRESS_FREQUENCY,
 ) -> jarc.Uncertainty:
@@ -507,7 +501,7 @@ def _limit(value, name: str, unit: str, high: float | None = None):
     return float(value)
 
 
-def cylinder_problem(
+def make_problem(
     trigger: str = "etarc",
     *,
     network: str = "ideal",
@@ -527,12 +521,13 @@ def cylinder_problem(
     stress_horizon: float = STRESS_TRAINING_HORIZON,
     stress_limit: str = "probe",
     space: str = "design",
+    uncertainty: jarc.Uncertainty | None = None,
 ) -> Problem:
-    """Seed 2's tuning problem as `jarc tune cylinder` runs it: `cylinder_scenario(trigger,
+    """Seed 2's tuning problem as `jarc tune cylinder` runs it: `make_scenario(trigger,
     network=network, horizon=horizon, gamma=gamma, relaxation=relaxation)` from the paper's
-    Exp. 2 gains, over `cylinder_training_uncertainty(trigger, network)`, the space
-    `cylinder_space(trigger, bounds=bounds, space=space)` (`"design"` or `"full"`), and
-    `cylinder_objective`: tracking subject to
+    Exp. 2 gains, over `training_uncertainty(trigger, network)`, the space
+    `make_space(trigger, bounds=bounds, space=space)` (`"design"` or `"full"`), and
+    `make_objective`: tracking subject to
     the budgets.
 
     - `rate_limit`: mean transmissions/s allowed on the training members, a number, None, or
@@ -547,7 +542,7 @@ def cylinder_problem(
     - `rate_weight`: the weight of transmissions_per_s / `RATE_SCALE` in the loss (>= 0).
     - `stress_members`: with > 0, one more `Certification` per network of `STRESS_NETWORKS`
       (ideal and RateCap(250)): that many members per evaluation of the training's stress
-      references (`cylinder_stress_uncertainty(STRESS_TRAINING_AMPLITUDE,
+      references (`stress_uncertainty(STRESS_TRAINING_AMPLITUDE,
       STRESS_TRAINING_FREQUENCY)`: peak speeds 1.0-1.5x the valve's no-load speed) over
       `stress_horizon` s, each holding the mean `l2sq_mm2_s` at most the paper design's mean
       there (probed on `probe_members` draws of `fold_in(key, 9)` and `fold_in(key, 10)`) and
@@ -560,8 +555,11 @@ def cylinder_problem(
       `jax.random.split(key)[1]`), so that where designs are compared the paper's sits exactly
       at its limits: the comparison is paired, where the probe's mean over other members of a
       metric spanning 0.01-3e4 mm^2 s is not.
-    - `key`: the tuning key (`tuning.experiment_keys(seed)[0]`); `probe_dir`: a directory
-      every process can write, needed over several processes (the probes are shared out).
+    - `key`: the tuning key (`tuning.experiments.experiment_keys(seed)[0]`); `probe_dir`: a
+      directory every process can write, needed over several processes (the probes are
+      shared out).
+    - `uncertainty`: the training draws (default `training_uncertainty(trigger, network)`),
+      e.g. a plant spread identified from a rig's logs (`tuning.identify`).
 
     The budgets as measured are in `problem.info`: `rate_limit_per_s`,
     `rate_limit_from_paper`, `certified_rate_per_s`, `drop_limit`, `drop_limit_from_paper`,
@@ -574,139 +572,39 @@ def cylinder_problem(
     """
     rate_limit = _limit(rate_limit, "rate_limit", "transmissions/s")
     drop_limit = _limit(drop_limit, "drop_limit", "fraction of the sent packets", high=1.0)
-    if drop_limit is not None and network == "ideal":
-        raise ValueError(
-            "drop_limit: the ideal network drops no packet; train over a network that drops "
-            "(ratecap:R or congestion) to hold a drop fraction"
-        )
-    if isinstance(certify, bool) or not isinstance(certify, int) or certify < 0:
-        raise ValueError(f"certify must be an integer >= 0 (members), got {certify!r}")
-    if not (
-        isinstance(rate_weight, int | float) and math.isfinite(rate_weight) and rate_weight >= 0
-    ):
-        raise ValueError(
-            f"rate_weight must be a finite number >= 0 (dimensionless, per {RATE_SCALE:g} "
-            f"transmissions/s), got {rate_weight!r}"
-        )
-    if (
-        isinstance(stress_members, bool)
-        or not isinstance(stress_members, int)
-        or stress_members < 0
-    ):
-        raise ValueError(
-            f"stress_members must be an integer >= 0 (members per evaluation and network), got "
-            f"{stress_members!r}"
-        )
-    if not (
-        isinstance(stress_horizon, int | float)
-        and math.isfinite(stress_horizon)
-        and stress_horizon > 0
-    ):
-        raise ValueError(f"stress_horizon must be a finite number > 0 (s), got {stress_horizon!r}")
+    _check_budgets(network, drop_limit, certify, rate_weight, stress_members, stress_horizon)
     if stress_limit not in ("probe", "validation"):
         raise ValueError(f"stress_limit must be 'probe' or 'validation', got {stress_limit!r}")
-    gain_space = cylinder_space(trigger, bounds=bounds, space=space)
-    scenario, paper_gains = cylinder_scenario(
+    gain_space = make_space(trigger, bounds=bounds, space=space)
+    scenario, paper_gains = make_scenario(
         trigger, network=network, horizon=horizon, gamma=gamma, relaxation=relaxation
     )
-    uncertainty = cylinder_training_uncertainty(trigger, network)
-    probe = {"n": probe_members}
-    measured_rate = None
+    if uncertainty is None:
+        uncertainty = training_uncertainty(trigger, network)
+    probe = _Probe(scenario, paper_gains, key, probe_members, probe_dir)
     wanted = [
         m
         for m, limit in (("transmissions_per_s", rate_limit), ("drop_fraction", drop_limit))
         if limit == "paper"
     ]
+    measured_rate = None
     if wanted:
-        paper_means = probe_means(
-            scenario,
-            uncertainty,
-            paper_gains,
-            wanted,
-            key=jax.random.fold_in(key, _TRAINING_PROBE),
-            out=None if probe_dir is None else probe_dir / "training",
-            **probe,
-        )
+        paper_means = probe.means(uncertainty, wanted, _TRAINING_PROBE, "training")
         if rate_limit == "paper":
             measured_rate = rate_limit = paper_means["transmissions_per_s"]
         if drop_limit == "paper":
             drop_limit = paper_means["drop_fraction"]
     certification, certified_rate = None, None
     if rate_limit is not None and certify > 0:
-        # the budget held on the paper's own reference too: the family's nominal member, which
-        # the plant-and-load draws leave so
-        plant_and_load = cylinder.default_uncertainty()
-        certified_rate = rate_limit
-        if measured_rate is not None:
-            certified_rate = probe_means(
-                scenario,
-                plant_and_load,
-                paper_gains,
-                ["transmissions_per_s"],
-                key=jax.random.fold_in(key, _EXP2_PROBE),
-                out=None if probe_dir is None else probe_dir / "exp2",
-                **probe,
-            )["transmissions_per_s"]
-        certification = Certification(
-            scenario=scenario,
-            uncertainty=plant_and_load,
-            members=certify,
-            constraints=(Constraint("transmissions_per_s", certified_rate),),
+        certification, certified_rate = _rate_certification(
+            probe, rate_limit, measured_rate is not None, certify
         )
-    stress, stress_limits = (), {}
-    if stress_members:
-        stress_draws = cylinder_stress_uncertainty(
-            STRESS_TRAINING_AMPLITUDE, STRESS_TRAINING_FREQUENCY
-        )
-        first = 0 if certification is None else 1  # the stress certifications' first index
-        for j, (net, stream) in enumerate(zip(STRESS_NETWORKS, _STRESS_PROBES, strict=True)):
-            stressed, _ = cylinder_scenario(
-                trigger, network=net, horizon=stress_horizon, gamma=gamma, relaxation=relaxation
-            )
-            if stress_limit == "probe":
-                # the paper design's own tracking there (its failed members left out)
-                limit = probe_means(
-                    stressed,
-                    stress_draws,
-                    paper_gains,
-                    ["l2sq_mm2_s"],
-                    key=jax.random.fold_in(key, stream),
-                    out=None if probe_dir is None else probe_dir / f"stress_{net.replace(':', '')}",
-                    **probe,
-                )["l2sq_mm2_s"]
-            else:
-                # the paper design on the validation's own stress members
-                members = Certification(
-                    scenario=stressed,
-                    uncertainty=stress_draws,
-                    members=stress_members,
-                    failure_penalty=1.0,
-                )
-                validation_key = jax.random.split(key)[1]
-                values = jax.jit(lambda g, m=members, i=first + j: m.values(g, validation_key, i))(
-                    paper_gains
-                )
-                ok = jnp.asarray(values["ok"])
-                if not bool(jnp.any(ok)):
-                    raise ValueError(
-                        f"stress_limit='validation': the paper's design fails on all "
-                        f"{stress_members} validation stress members over {net}, so it sets no "
-                        "int z1^2 limit (mm^2 s); give more stress_members or stress_limit='probe'"
-                    )
-                limit = float(jnp.sum(jnp.where(ok, values["l2sq_mm2_s"], 0.0)) / jnp.sum(ok))
-            stress_limits[net] = limit
-            stress += (
-                Certification(
-                    scenario=stressed,
-                    uncertainty=stress_draws,
-                    members=stress_members,
-                    constraints=(Constraint("l2sq_mm2_s", limit),),
-                    failure_penalty=STRESS_FAILURE_PENALTY,
-                    reference=paper_gains,
-                ),
-            )
+    settings = dict(trigger=trigger, gamma=gamma, relaxation=relaxation, horizon=stress_horizon)
+    stress, stress_limits = _stress_certifications(
+        probe, stress_members, stress_limit, settings, first=0 if certification is None else 1
+    )
     certifications = ((certification,) if certification is not None else ()) + stress
-    objective = cylinder_objective(
+    objective = make_objective(
         horizon=horizon,
         communication_weight=rate_weight,
         rate_limit=rate_limit,
@@ -741,7 +639,130 @@ def cylinder_problem(
     return Problem(gain_space, objective, scenario, uncertainty, paper_gains, info=info)
 
 
-def cylinder_heldout_sets(
+def _check_budgets(network, drop_limit, certify, rate_weight, stress_members, stress_horizon):
+    """`make_problem`'s budget arguments, before any work."""
+    if drop_limit is not None and network == "ideal":
+        raise ValueError(
+            "drop_limit: the ideal network drops no packet; train over a network that drops "
+            "(ratecap:R or congestion) to hold a drop fraction"
+        )
+    if isinstance(certify, bool) or not isinstance(certify, int) or certify < 0:
+        raise ValueError(f"certify must be an integer >= 0 (members), got {certify!r}")
+    if not (
+        isinstance(rate_weight, int | float) and math.isfinite(rate_weight) and rate_weight >= 0
+    ):
+        raise ValueError(
+            f"rate_weight must be a finite number >= 0 (dimensionless, per {RATE_SCALE:g} "
+            f"transmissions/s), got {rate_weight!r}"
+        )
+    if (
+        isinstance(stress_members, bool)
+        or not isinstance(stress_members, int)
+        or stress_members < 0
+    ):
+        raise ValueError(
+            f"stress_members must be an integer >= 0 (members per evaluation and network), got "
+            f"{stress_members!r}"
+        )
+    if not (
+        isinstance(stress_horizon, int | float)
+        and math.isfinite(stress_horizon)
+        and stress_horizon > 0
+    ):
+        raise ValueError(f"stress_horizon must be a finite number > 0 (s), got {stress_horizon!r}")
+
+
+class _Probe:
+    """The paper design's means that set a budget: `probe_members` draws of a key stream of
+    the tuning key, shared out through `probe_dir` over several processes."""
+
+    def __init__(self, scenario, paper_gains, key, members, directory):
+        self.scenario, self.paper_gains, self.key = scenario, paper_gains, key
+        self.members, self.directory = members, directory
+
+    def means(self, uncertainty, metrics, stream, name, scenario=None) -> dict:
+        return probe_means(
+            self.scenario if scenario is None else scenario,
+            uncertainty,
+            self.paper_gains,
+            metrics,
+            key=jax.random.fold_in(self.key, stream),
+            out=None if self.directory is None else self.directory / name,
+            n=self.members,
+        )
+
+
+def _rate_certification(probe, rate_limit, from_paper: bool, certify: int):
+    """The rate budget held on the paper's own reference too (the family's nominal member,
+    which the plant-and-load draws leave so): `(certification, its rate limit)`."""
+    plant_and_load = cylinder.default_uncertainty()
+    certified_rate = rate_limit
+    if from_paper:
+        certified_rate = probe.means(plant_and_load, ["transmissions_per_s"], _EXP2_PROBE, "exp2")
+        certified_rate = certified_rate["transmissions_per_s"]
+    certification = Certification(
+        scenario=probe.scenario,
+        uncertainty=plant_and_load,
+        members=certify,
+        constraints=(Constraint("transmissions_per_s", certified_rate),),
+    )
+    return certification, certified_rate
+
+
+def _stress_certifications(probe, members: int, rule: str, settings: dict, *, first: int):
+    """One stress `Certification` per network of `STRESS_NETWORKS` (`make_problem`'s
+    `stress_members`), each limit the paper design's int z1^2 there: `(certifications,
+    {network: limit})`."""
+    stress, limits = (), {}
+    if not members:
+        return stress, limits
+    draws = stress_uncertainty(STRESS_TRAINING_AMPLITUDE, STRESS_TRAINING_FREQUENCY)
+    for j, (net, stream) in enumerate(zip(STRESS_NETWORKS, _STRESS_PROBES, strict=True)):
+        stressed, _ = make_scenario(
+            settings["trigger"],
+            network=net,
+            horizon=settings["horizon"],
+            gamma=settings["gamma"],
+            relaxation=settings["relaxation"],
+        )
+        if rule == "probe":
+            # the paper design's own tracking there (its failed members left out)
+            where = f"stress_{net.replace(':', '')}"
+            limit = probe.means(draws, ["l2sq_mm2_s"], stream, where, scenario=stressed)
+            limit = limit["l2sq_mm2_s"]
+        else:
+            limit = _validation_limit(probe, stressed, draws, members, first + j, net)
+        limits[net] = limit
+        stress += (
+            Certification(
+                scenario=stressed,
+                uncertainty=draws,
+                members=members,
+                constraints=(Constraint("l2sq_mm2_s", limit),),
+                failure_penalty=STRESS_FAILURE_PENALTY,
+                reference=probe.paper_gains,
+            ),
+        )
+    return stress, limits
+
+
+def _validation_limit(probe, stressed, draws, members: int, index: int, net: str) -> float:
+    """The paper design's mean int z1^2 on the validation set's own stress members (those of
+    `tune(key=key)`'s validation key) of the certification at `index`."""
+    test = Certification(scenario=stressed, uncertainty=draws, members=members, failure_penalty=1.0)
+    validation_key = jax.random.split(probe.key)[1]
+    values = jax.jit(lambda g: test.values(g, validation_key, index))(probe.paper_gains)
+    ok = jnp.asarray(values["ok"])
+    if not bool(jnp.any(ok)):
+        raise ValueError(
+            f"stress_limit='validation': the paper's design fails on all {members} validation "
+            f"stress members over {net}, so it sets no int z1^2 limit (mm^2 s); give more "
+            "stress_members or stress_limit='probe'"
+        )
+    return float(jnp.sum(jnp.where(ok, values["l2sq_mm2_s"], 0.0)) / jnp.sum(ok))
+
+
+def make_heldout_sets(
     trigger: str = "etarc",
     *,
     key,
@@ -753,7 +774,7 @@ def cylinder_heldout_sets(
 ) -> tuple[HeldoutSet, ...]:
     """The held-out sets `jarc tune cylinder` scores every design on, all over the plant and
     load spread of `cylinder.default_uncertainty` (the reference fixed per set), `members`
-    members each, each with its own key from `key` (`tuning.experiment_keys(seed)[1]`), with
+    members each, each with its own key from `key` (`tuning.experiments.experiment_keys(seed)[1]`), with
     the hard trigger (no relaxation):
 
     - `heldout` (main): the Exp. 2 S-curve over `network` for `horizon` s; paired in
@@ -765,13 +786,13 @@ def cylinder_heldout_sets(
       $\\Gamma$ than `gamma` put into each design's gains (tuned on the tamed one, reported on
       the printed one: the paper's design as printed);
     - with `stress_members` > 0, `stress` (`stress_*`) and `stress_ratecap250`
-      (`stress_ratecap250_*`): the stress references (`cylinder_stress_uncertainty`, sinusoids
+      (`stress_ratecap250_*`): the stress references (`stress_uncertainty`, sinusoids
       up to and past the valve's speed) for `STRESS_HORIZON` s over the ideal network and over
       RateCap(250), paired in `l2sq_mm2_s`, with `<prefix>failures_where_paper_holds`.
     """
 
     def scenario_on(net):
-        return cylinder_scenario(trigger, network=net, horizon=horizon, gamma=gamma)[0]
+        return make_scenario(trigger, network=net, horizon=horizon, gamma=gamma)[0]
 
     plant_and_load = cylinder.default_uncertainty()
     held = scenario_on(network)
@@ -784,7 +805,7 @@ def cylinder_heldout_sets(
         jarc.control.PAPER_GAMMA if other == "paper" else jarc.control.TAMED_GAMMA
     )
     label = "printed" if other == "paper" else "tamed"
-    metrics = CYLINDER_HELDOUT_METRICS
+    metrics = HELDOUT_METRICS
     sets = [
         HeldoutSet(
             "heldout",
@@ -838,22 +859,27 @@ def cylinder_heldout_sets(
         )
     )
     if stress_members:
-        names = ("stress", "stress_ratecap250")
-        for j, (name, net) in enumerate(zip(names, STRESS_NETWORKS, strict=True)):
-            stressed = cylinder_scenario(trigger, network=net, horizon=STRESS_HORIZON, gamma=gamma)[
-                0
-            ]
-            sets.append(
-                HeldoutSet(
-                    name,
-                    stressed,
-                    cylinder_stress_uncertainty(),
-                    stress_members,
-                    jax.random.fold_in(key, 4 + j),
-                    metrics=metrics,
-                    prefix=f"{name}_",
-                    paired=("l2sq_mm2_s",),
-                    description=f"sinusoids up to and past the valve's speed over {net}",
-                )
-            )
+        sets += _stress_sets(trigger, gamma, stress_members, key)
     return tuple(sets)
+
+
+def _stress_sets(trigger: str, gamma: str, members: int, key) -> list:
+    """The held-out stress sets `stress` and `stress_ratecap250` (`make_heldout_sets`)."""
+    sets = []
+    names = ("stress", "stress_ratecap250")
+    for j, (name, net) in enumerate(zip(names, STRESS_NETWORKS, strict=True)):
+        stressed = make_scenario(trigger, network=net, horizon=STRESS_HORIZON, gamma=gamma)[0]
+        sets.append(
+            HeldoutSet(
+                name,
+                stressed,
+                stress_uncertainty(),
+                members,
+                jax.random.fold_in(key, 4 + j),
+                metrics=HELDOUT_METRICS,
+                prefix=f"{name}_",
+                paired=("l2sq_mm2_s",),
+                description=f"sinusoids up to and past the valve's speed over {net}",
+            )
+        )
+    return sets

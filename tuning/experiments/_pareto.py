@@ -10,6 +10,12 @@ import numpy as np
 
 import jarc
 
+from .._core import get_gain
+from ..estimators import Auto
+from ..search import Checkpoints, tune
+from ._heldout import experiment_keys
+from ._paired import paired_difference
+
 
 def _points(points) -> np.ndarray:
     array = np.asarray(points, dtype=float)
@@ -184,12 +190,6 @@ def pareto_sweep(
 
     **Returns:** a `ParetoResult`.
     """
-    from ._compare import experiment_keys
-    from ._gains import get_gain
-    from ._loop import Checkpoints, tune
-    from ._report import paired_difference
-    from ._smoothing import Auto, PerCoordinate
-
     began = time.perf_counter()
     log = log or (lambda line: None)
     weights = sorted(set(float(w) for w in weights))
@@ -199,80 +199,111 @@ def pareto_sweep(
         isinstance(grid_points, bool) or not isinstance(grid_points, int) or grid_points < 2
     ):
         raise ValueError(f"grid_points must be an integer >= 2, got {grid_points!r}")
-    space = problem.space
-    unknown = [n for n in grid_gains if n not in space.names]
+    unknown = [n for n in grid_gains if n not in problem.space.names]
     if unknown:
-        raise ValueError(f"grid_gains: {unknown} are not gains of the space {space.names}")
-    tuning_key, _ = experiment_keys(seed)
-    metrics = heldout.metrics
+        raise ValueError(f"grid_gains: {unknown} are not gains of the space {problem.space.names}")
+    scorer = _Scorer(heldout, axes, seed, problem)
+    runs = dict(
+        steps=steps,
+        members=members,
+        validation_members=validation_members,
+        key=experiment_keys(seed)[0],
+        patience=patience,
+    )
+    files = (checkpoints_dir, checkpoint_every, resume)
+    rates = (learning_rate, warm_start_rate)
+    points, results = _sweep(
+        problem, weights, objective_for, scorer, runs, rates, estimator, files, log
+    )
+    grid_start = time.perf_counter()
+    grid, grid_runs = _grid(problem, grid_gains, grid_points, scorer)
+    grid_seconds = time.perf_counter() - grid_start
+    others = {
+        label: scorer.point(scorer.run(scenario, gains), gains, names)
+        for label, (scenario, gains, names) in (compared or {}).items()
+    }
+    timing = {
+        "tuning_s": sum(r.wall_time for r in results),
+        "grid_s": grid_seconds,
+        "total_s": None,
+    }
+    front = _front(scorer, points, grid, grid_runs, grid_gains, grid_points, reference_factor)
+    timing["total_s"] = time.perf_counter() - began
+    return ParetoResult(compared=others, results=results, timing=timing, **front)
 
-    def run_on(scenario, gains):
+
+class _Scorer:
+    """A front's held-out scoring: every design on the same members of `heldout`, its point
+    (the axes' means and CVaRs, the failures) and its paired differences from the problem's
+    design."""
+
+    def __init__(self, heldout, axes, seed, problem):
+        self.heldout, self.axes, self.seed = heldout, tuple(axes), seed
+        self.paper_run = self.run(heldout.scenario, problem.base_gains)
+        self.paper = self.point(self.paper_run, problem.base_gains, problem.space.names)
+
+    def run(self, scenario, gains):
+        held = self.heldout
         return jarc.montecarlo(
-            scenario, heldout.uncertainty, gains, n=heldout.members, key=heldout.key, progress=False
+            scenario, held.uncertainty, gains, n=held.members, key=held.key, progress=False
         )
 
-    def point_of(run, gains, names):
+    def point(self, run, gains, names) -> dict:
         s = run.summary
+        metrics = self.heldout.metrics
         return {
             "gains": {n: float(get_gain(gains, n)) for n in names},
             **{f"{m}_{k}": s[f"{m}_{k}"] for m in metrics for k in ("mean", "cvar90")},
             "failure_fraction": s["failure_fraction"],
         }
 
-    paper_run = run_on(heldout.scenario, problem.base_gains)
-    paper = point_of(paper_run, problem.base_gains, space.names)
-
-    def versus_paper(run) -> dict:
+    def versus_paper(self, run) -> dict:
+        paper = self.paper_run
         paired = {
             metric: paired_difference(
-                run.metrics[metric],
-                paper_run.metrics[metric],
-                run.ok,
-                paper_run.ok,
-                seed=seed,
+                run.metrics[metric], paper.metrics[metric], run.ok, paper.ok, seed=self.seed
             )
-            for metric in axes
+            for metric in self.axes
         }
         return {
             "paired_vs_paper": paired,
             "dominates_paper_beyond_intervals": _beyond_intervals(paired),
         }
 
-    points, results, tuning_seconds = [], [], 0.0
+    def coordinates(self, rows) -> list:
+        return [(r[f"{self.axes[0]}_mean"], r[f"{self.axes[1]}_mean"]) for r in rows]
+
+
+def _sweep(problem, weights, objective_for, scorer, runs, rates, estimator, files, log):
+    """One `tune` per weight in increasing order, warm-started from the previous weight's
+    gains, the first run's estimator (resolved) kept for the rest: `(points, results)`."""
+    directory, every, resume = files
+    learning_rate, warm_start_rate = rates
+    points, results = [], []
     current = problem
     estimator = Auto() if estimator is None else estimator
     rate = learning_rate
+    x, y = scorer.axes
     for weight in weights:
-        weighted = current.replace(objective=objective_for(weight))
         checkpoints = None
-        if checkpoints_dir is not None:
-            checkpoints = Checkpoints(
-                pathlib.Path(checkpoints_dir) / f"weight-{weight:g}",
-                every=checkpoint_every,
-                resume=resume,
-            )
+        if directory is not None:
+            where = pathlib.Path(directory) / f"weight-{weight:g}"
+            checkpoints = Checkpoints(where, every=every, resume=resume)
         result = tune(
-            weighted,
-            steps=steps,
-            members=members,
-            validation_members=validation_members,
-            key=tuning_key,
+            current.replace(objective=objective_for(weight)),
             learning_rate=rate,
             estimator=estimator,
-            patience=patience,
             checkpoints=checkpoints,
+            **runs,
         )
         results.append(result)
-        tuning_seconds += result.wall_time
         current = problem.replace(base_gains=result.gains)  # the next weight's warm start
-        pairs = getattr(estimator, "pairs", 8)
-        sigma = getattr(estimator, "sigma", 0.05)
-        estimator = PerCoordinate(result.estimator, pairs, sigma)
-        run = run_on(heldout.scenario, result.gains)
+        estimator = result.estimator  # the first run's choice, resolved, kept for the rest
+        run = scorer.run(scorer.heldout.scenario, result.gains)
         point = {
             "weight": weight,
-            **point_of(run, result.gains, space.names),
-            **versus_paper(run),
+            **scorer.point(run, result.gains, problem.space.names),
+            **scorer.versus_paper(run),
             "best_val_loss": result.best_val_loss,
             "start_val_loss": result.start_val_loss,
             "best_step": result.best_step,
@@ -283,44 +314,49 @@ def pareto_sweep(
         points.append(point)
         rate = learning_rate * warm_start_rate
         log(
-            f"weight {weight:g}: {axes[1]} {point[f'{axes[1]}_mean']:.4g}, {axes[0]} "
-            f"{point[f'{axes[0]}_mean']:.4g} ({result.wall_time:.0f} s)"
+            f"weight {weight:g}: {y} {point[f'{y}_mean']:.4g}, {x} {point[f'{x}_mean']:.4g} "
+            f"({result.wall_time:.0f} s)"
         )
+    return points, results
 
-    grid_start = time.perf_counter()
+
+def _grid(problem, grid_gains, grid_points, scorer):
+    """`grid_points` values per gain of `grid_gains` (over the space's bounds, the others at
+    the problem's), every combination scored: `(points, runs)`."""
     grid, grid_runs = [], []
-    if grid_gains:
-        lower, upper = space.coordinate_bounds()
-        z0 = np.asarray(problem.start)
-        index = [space.names.index(n) for n in grid_gains]
-        values = [np.linspace(lower[i], upper[i], grid_points) for i in index]
-        for combo in np.array(np.meshgrid(*values, indexing="ij")).reshape(len(index), -1).T:
-            z = z0.copy()
-            z[index] = combo
-            gains = problem.gains(z)
-            grid_runs.append(run_on(heldout.scenario, gains))
-            grid.append(point_of(grid_runs[-1], gains, tuple(grid_gains)))
-    grid_seconds = time.perf_counter() - grid_start
-    others = {
-        label: point_of(run_on(scenario, gains), gains, names)
-        for label, (scenario, gains, names) in (compared or {}).items()
-    }
+    if not grid_gains:
+        return grid, grid_runs
+    space = problem.space
+    lower, upper = space.coordinate_bounds()
+    z0 = np.asarray(problem.start)
+    index = [space.names.index(n) for n in grid_gains]
+    values = [np.linspace(lower[i], upper[i], grid_points) for i in index]
+    for combo in np.array(np.meshgrid(*values, indexing="ij")).reshape(len(index), -1).T:
+        z = z0.copy()
+        z[index] = combo
+        gains = problem.gains(z)
+        grid_runs.append(scorer.run(scorer.heldout.scenario, gains))
+        grid.append(scorer.point(grid_runs[-1], gains, tuple(grid_gains)))
+    return grid, grid_runs
 
-    def coordinates(rows):
-        return [(r[f"{axes[0]}_mean"], r[f"{axes[1]}_mean"]) for r in rows]
 
-    coords, grid_coords = coordinates(points), coordinates(grid)
-    paper_xy = (paper[f"{axes[0]}_mean"], paper[f"{axes[1]}_mean"])
+def _front(scorer, points, grid, grid_runs, grid_gains, grid_points, reference_factor) -> dict:
+    """The fronts of the tuned points and of the grid, their hypervolumes and the paired
+    differences of the grid's front points: `ParetoResult`'s fields but `compared`,
+    `results`, `timing`."""
+    paper = scorer.paper
+    coords, grid_coords = scorer.coordinates(points), scorer.coordinates(grid)
+    paper_xy = scorer.coordinates([paper])[0]
     reference = [reference_factor * v for v in paper_xy]
     front = pareto_front(coords)
     grid_front = pareto_front(grid_coords) if grid else []
     for i in grid_front:
-        grid[i].update(versus_paper(grid_runs[i]))
+        grid[i].update(scorer.versus_paper(grid_runs[i]))
     hv = hypervolume_2d(coords, reference)
     grid_hv = hypervolume_2d(grid_coords, reference) if grid else None
     distinct = len({(f"{x:.6g}", f"{y:.6g}") for x, y in (coords[i] for i in front)})
-    return ParetoResult(
-        axes=tuple(axes),
+    return dict(
+        axes=scorer.axes,
         baseline=paper,
         points=points,
         non_dominated=front,
@@ -342,51 +378,4 @@ def pareto_sweep(
             "grid": grid_hv,
             "tuned_over_grid": None if not grid_hv else hv / grid_hv,
         },
-        compared=others,
-        results=results,
-        timing={
-            "tuning_s": tuning_seconds,
-            "grid_s": grid_seconds,
-            "total_s": time.perf_counter() - began,
-        },
     )
-
-
-def plot_front(front: ParetoResult, *, title: str = "", labels: dict | None = None):
-    """The front on log-log axes: the grid's points and front, the tuned points (annotated with
-    their weights) and front, the problem's design, the compared designs and the hypervolume's
-    reference point. `labels`: optional legend names (`paper`, `grid`, a compared design's
-    label). Returns
-    `(fig, ax)`."""
-    import matplotlib.pyplot as plt
-
-    labels = {"paper": "paper design", "grid": "grid", **(labels or {})}
-    coords = front.coordinates()
-    grid_coords = front.coordinates(front.grid["points"])
-    x_name, y_name = front.axes
-    paper_xy = (front.baseline[f"{x_name}_mean"], front.baseline[f"{y_name}_mean"])
-    fig, ax = plt.subplots(figsize=(6.5, 4.8))
-    if grid_coords:
-        side = front.grid["points_per_axis"]
-        ax.plot(*zip(*grid_coords), ".", color="0.75", label=f"{side}x{side} {labels['grid']}")
-        ordered = [grid_coords[i] for i in front.grid["non_dominated"]]
-        ax.step(*zip(*ordered), where="post", color="0.45", ls="--", label="grid front")
-    ax.plot(*zip(*coords), "o", color="C0", alpha=0.4, label="tuned, one per weight")
-    ordered = [coords[i] for i in front.non_dominated]
-    ax.step(*zip(*ordered), "-o", where="post", color="C0", label="tuned front")
-    for point, (x, y) in zip(front.points, coords):
-        ax.annotate(f"{point['weight']:g}", (x, y), textcoords="offset points", xytext=(4, 4))
-    ax.plot(*paper_xy, "s", color="C3", label=labels["paper"])
-    for (label, row), marker in zip(front.compared.items(), "^vD<>p"):
-        ax.plot(
-            row[f"{x_name}_mean"], row[f"{y_name}_mean"], marker, label=labels.get(label, label)
-        )
-    ax.plot(*front.hypervolume["reference"], "x", color="k", label="hypervolume reference")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel(f"mean {x_name} (held-out)")
-    ax.set_ylabel(f"mean {y_name} (held-out)")
-    ax.legend(fontsize=7)
-    ax.set_title(title)
-    fig.tight_layout()
-    return fig, ax

@@ -125,11 +125,6 @@ class Constraint(eqx.Module):
         return jnp.sqrt(self.weight) * violation
 
 
-# The default of seed 1's quarter car on the training members: a design that saturates the valve
-# current more than 1 % of the time is not a design. (The instability indicator's limit of
-# 2.5 N belongs to the paper's own sine-road test: `Certification`, `tuning.quarter_car_objective`.)
-DEFAULT_CONSTRAINTS = (Constraint("current_saturation_fraction", 0.01),)
-
 #: The key stream of a `Certification`'s members: `fold_in(key, CERTIFICATION_STREAM)` of the
 #: training or validation key, so they never coincide with the training members of that key.
 CERTIFICATION_STREAM = zlib.crc32(b"tuning.certification")
@@ -305,28 +300,26 @@ class Objective(eqx.Module):
 
     **Fields** (static):
 
-    - `terms`: `((metric, scale, weight), ...)`, the scale in the metric's unit; default
-        `(("force_error_std", 100.0, 1.0),)` (force tracking, N, over 100 N).
+    - `terms`: `((metric, scale, weight), ...)`, the scale in the metric's unit (e.g.
+        `(("force_error_std", 100.0, 1.0),)`: force tracking, N, over 100 N).
     - `risk`: `"mean"`, `"cvar:A"` (the mean of the worst 1 - A of the members, A in (0, 1);
         the batch must hold a tail of at least one member) or `"blend:W:A"` ((1 - W) mean + W
         CVaR_A). Default `"mean"`.
-    - `constraints`: `Constraint`s on the training members' metrics; default
-        `current_saturation_fraction` <= 0.01 (the mean over the batch, weight 10).
+    - `constraints`: `Constraint`s on the training members' metrics; default none.
     - `failure_penalty`: a failed member's loss, in units of the terms (default 10: ten times
         a member at the scales).
     - `certification`: a `Certification` (constraints on a test scenario of their own, run at
         every evaluation of the loss: `tuning.make_loss`), a tuple of them, or None (default).
     - `barriers`: `Barrier`s on per-member metrics (e.g. the stability margin); default none.
 
-    `tuning.quarter_car_objective` builds seed 1's: force tracking, the saturation limit, and
-    the paper's instability criterion (indicator time-mean < 2.5 N) on the paper's sine road.
+    The objectives of the papers' problems are `tuning.papers.quarter_car.objective` (force
+    tracking, the saturation limit, and the paper's instability criterion on its sine road)
+    and `tuning.papers.cylinder.objective`.
     """
 
-    terms: tuple[tuple[str, float, float], ...] = eqx.field(
-        static=True, default=(("force_error_std", 100.0, 1.0),)
-    )
+    terms: tuple[tuple[str, float, float], ...] = eqx.field(static=True)
     risk: str = eqx.field(static=True, default="mean")
-    constraints: tuple[Constraint, ...] = eqx.field(static=True, default=DEFAULT_CONSTRAINTS)
+    constraints: tuple[Constraint, ...] = eqx.field(static=True, default=())
     failure_penalty: float = eqx.field(static=True, default=10.0)
     certification: "Certification | tuple[Certification, ...] | None" = None
     barriers: tuple[Barrier, ...] = eqx.field(static=True, default=())
@@ -380,20 +373,6 @@ class Objective(eqx.Module):
         if not (math.isfinite(self.failure_penalty) and self.failure_penalty >= 0):
             raise ValueError(
                 f"failure_penalty must be finite and >= 0, got {self.failure_penalty!r}"
-            )
-
-    def check(self, space) -> None:
-        """ValueError for a degenerate objective over `space` (a `GainSpace`): tuning an entry
-        of the LQ gain with force tracking as the only term, where shrinking $K$ shrinks the
-        demanded force, so the optimum is no control at all."""
-        lq = [n for n in space.names if n.split(".")[-1].startswith("lq_gain")]
-        tracked = {metric for metric, _, weight in self.terms if weight > 0}
-        if lq and tracked <= {"force_error_std"}:
-            raise ValueError(
-                f"tuning {lq} with force_error_std as the only term is degenerate: shrinking "
-                "the LQ gain shrinks the demanded force and its tracking error with it (the "
-                "optimum is no suspension); add a ride or handling term such as "
-                "('body_acceleration_rms', 1.0, 1.0) or leave lq_gain out of the GainSpace"
             )
 
     def _check_metrics(self, values) -> None:

@@ -5,6 +5,7 @@ import re
 from collections.abc import Mapping
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -221,7 +222,10 @@ class GainSpace(eqx.Module):
         their size: the round trip through log coordinates lands a gain at a bound up to an ulp
         outside it (`exp(log(20.0))` is 19.999999999999996)."""
         for name, low, high, expected in zip(self.names, self.lows, self.highs, self.units):
-            value = float(get_gain(gains, name))
+            # eager even inside a trace (a problem rebuilt while a step is traced: its base
+            # gains are constants, whose reads JAX would otherwise stage out)
+            with jax.ensure_compile_time_eval():
+                value = float(get_gain(gains, name))
             unit = jarc.extend.unit_of(gains, name)
             if expected and unit and unit != expected:
                 raise ValueError(

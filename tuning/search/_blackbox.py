@@ -98,19 +98,19 @@ class _Scored:
 class RandomSearch(AbstractSearch):
     """Random search: candidates drawn uniformly in the box of the space's bounds, in its
     coordinates (log-uniform for a gain in log coordinates), each scored on the validation
-    members; with `start` the run's start (the problem's design) is candidate 0 and the others
+    members; with `include_start` the run's start (the problem's design) is candidate 0 and the others
     are drawn.
 
     **Fields:** `candidates` (>= 1 evaluations, the start included; None: as many as the run's
     budget of evaluations, or 100000 under a budget of seconds), `seed` (an integer: the draws'
     key `jax.random.key(seed)`, same seed same candidates), `batch` (None: one candidate per
-    call; else that many per compiled call), `start` (default True).
+    call; else that many per compiled call), `include_start` (default True).
     """
 
     candidates: int | None = None
     seed: int = 0
     batch: int | None = None
-    start: bool = True
+    include_start: bool = True
 
     name = "random"
 
@@ -126,7 +126,7 @@ class RandomSearch(AbstractSearch):
         if candidates is None:
             candidates = context.budget.evaluations or 100_000
         z0 = None
-        if self.start:
+        if self.include_start:
             z0 = context.problem.start if starts is None else starts[0]
             z0 = _check_inside(space, z0, "the start")
         lower, upper = space.coordinate_bounds()

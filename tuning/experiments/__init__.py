@@ -5,7 +5,19 @@ held-out sets (`HeldoutSet`, `score_design`, `design_summary`, `paired_differenc
 `paired_difference`), the keys of an experiment (`experiment_keys`) and two-cost fronts
 (`pareto_front`, `hypervolume_2d`, `dominates`)."""
 
+from ._anytime import (
+    AnytimeStudy as AnytimeStudy,
+    anytime_medians as anytime_medians,
+    anytime_study as anytime_study,
+    anytime_table as anytime_table,
+    best_at as best_at,
+    time_to as time_to,
+)
 from ._compare import Comparison as Comparison, Design as Design, compare_designs as compare_designs
+from ._fixed import (
+    HeldoutComparison as HeldoutComparison,
+    compare_fixed_designs as compare_fixed_designs,
+)
 from ._heldout import (
     STATISTICS as STATISTICS,
     HeldoutSet as HeldoutSet,
@@ -27,12 +39,19 @@ from ._pareto import (
 
 
 __all__ = [
+    "AnytimeStudy",
     "Comparison",
     "Design",
+    "HeldoutComparison",
     "HeldoutSet",
     "ParetoResult",
     "STATISTICS",
+    "anytime_medians",
+    "anytime_study",
+    "anytime_table",
+    "best_at",
     "compare_designs",
+    "compare_fixed_designs",
     "design_summary",
     "dominates",
     "experiment_keys",
@@ -44,4 +63,5 @@ __all__ = [
     "pareto_sweep",
     "probe_means",
     "score_design",
+    "time_to",
 ]

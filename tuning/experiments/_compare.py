@@ -171,14 +171,6 @@ def compare_designs(
     )
     result = results["tuned"]
     others = {name: r for name, r in results.items() if name != "tuned"}
-    if result.resumed_from is not None:
-        log(f"resumed from the checkpoint of step {result.resumed_from}")
-    if result.estimator_report is not None:
-        names = problem.space.names
-        log(
-            "estimator per gain (check_estimators): "
-            + ", ".join(f"{n}: {e}" for n, e in zip(names, result.labels))
-        )
     designs = {
         "paper": Design(problem.base_gains),
         "tuned": Design(result.gains, result.rollouts, result.wall_time, len(result.history)),

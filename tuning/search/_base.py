@@ -169,6 +169,7 @@ class Context:
         compile: str = "clock",
         programs: Programs | None = None,
         checkpoints: Checkpoints | None = None,
+        log=None,
     ):
         self.problem = problem
         self.key = as_key(key)
@@ -182,6 +183,7 @@ class Context:
         self.compile_mode = compile
         self.programs = programs or Programs(problem, self.validation_key, self.validation_indices)
         self.checkpoints = checkpoints
+        self.log = log or (lambda line: None)
         self.clock = Clock()
         self.compile_time = 0.0
         self.evaluations = 0

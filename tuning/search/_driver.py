@@ -46,6 +46,7 @@ def run(
     callback: Callable[[dict], None] | None = None,
     compile: str = "clock",
     programs: Programs | None = None,
+    log: Callable[[str], None] | None = None,
 ) -> RunResult:
     """Run `search` on `problem` until it stops on its own or `budget` is spent.
 
@@ -72,6 +73,8 @@ def run(
         `"before"`: every program the search names is compiled (run once and discarded)
         before its clock starts and its seconds are `compile_time`.
     - `programs`: compiled validation programs to share (a race's); default the run's own.
+    - `log`: receives a line at each stage of a search (a screen's end, a resumed checkpoint,
+        the estimator a check chose).
 
     **Returns:** a `RunResult`.
     """
@@ -85,6 +88,7 @@ def run(
         compile=compile,
         programs=programs,
         checkpoints=checkpoints,
+        log=log,
     )
     if starts is not None:
         starts = np.atleast_2d(np.asarray(starts, dtype=float))
@@ -111,6 +115,15 @@ def run(
         raise
     _save_last(context, search.checkpoint(state), saved)
     fields = search.result(context, state)
+    if fields.get("resumed_from") is not None:
+        context.log(f"resumed from the checkpoint of step {fields['resumed_from']}")
+    if fields.get("estimator_report") is not None:
+        names = problem.space.names
+        labels = fields.get("labels", ())
+        context.log(
+            "estimator per gain (check_estimators): "
+            + ", ".join(f"{n}: {e}" for n, e in zip(names, labels))
+        )
     z, best = search.best(state)
     stopped = search.stopped(state) or ("budget" if context.spent() else "steps")
     rollouts = search.rollouts(state) + context.evaluations * context.members_per_evaluation

@@ -108,7 +108,7 @@ def race(
             spent = (
                 f"{budget.seconds:.1f} s" if budget.seconds else f"{budget.evaluations} evaluations"
             )
-            log(f"{name}: {spent} on the validation set")
+            log(f"baseline {name}: {spent} on the validation set")
         results[name] = run(
             searches[name],
             problem,
@@ -119,5 +119,6 @@ def race(
             callback=(callbacks or {}).get(name),
             compile=compile,
             programs=shared,
+            log=log,
         )
     return {name: results[name] for name in searches}

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .._core import ConfigError, check_int
+from .._core import ConfigError, check_int, get_gain
 from ._base import AbstractSearch, Context
 from ._blackbox import RandomSearch
 
@@ -69,10 +69,6 @@ class Screened(AbstractSearch):
 
     def _begin_then(self, context, state):
         screened = self.screen.result(context, state["screen"])
-        points = best_points(screened["history"], state["z0"], self.starts)
-        inner = self.then.init(context, points)
-        context.compile_off_clock(self.then.programs(context, inner))
-        inner = self.then.start(context, inner)
         screen_result = {
             "fields": screened,
             "evaluations": context.evaluations,
@@ -80,6 +76,17 @@ class Screened(AbstractSearch):
             "best": self.screen.best(state["screen"]),
             "rollouts": self.screen.rollouts(state["screen"]),
         }
+        points = best_points(screened["history"], state["z0"], self.starts)
+        problem = context.problem
+        gains = problem.gains(points[0])
+        start = ", ".join(f"{n}={float(get_gain(gains, n)):.5g}" for n in problem.space.names)
+        context.log(
+            f"screened {context.evaluations} candidates in {context.seconds():.1f} s: start at "
+            f"{start}"
+        )
+        inner = self.then.init(context, points)
+        context.compile_off_clock(self.then.programs(context, inner))
+        inner = self.then.start(context, inner)
         return {**state, "phase": "then", "then": inner, "screen_result": screen_result}
 
     def step(self, context, state):

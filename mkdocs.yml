@@ -93,3 +93,11 @@ nav:
       - api/studies_quarter_car.md
       - api/studies_cylinder.md
       - api/tuning.md
+      - api/tuning_estimators.md
+      - api/tuning_search.md
+      - api/tuning_experiments.md
+      - api/tuning_plots.md
+      - api/tuning_io.md
+      - api/tuning_papers.md
+      - api/tuning_papers_quarter_car.md
+      - api/tuning_papers_cylinder.md

@@ -22,9 +22,10 @@ parser.add_argument("--steps", type=int, default=20, help="smoothed-gradient ste
 args = parser.parse_args()
 heldout_horizon = min(30.0, 15 * args.horizon)  # the full Exp. 2 S-curve at the default
 
-scenario, paper = tuning.cylinder_scenario("etarc", horizon=args.horizon)
-heldout, _ = tuning.cylinder_scenario("etarc", horizon=heldout_horizon)
-training = tuning.cylinder_training_uncertainty("etarc")  # plant, load, occupation, references
+seed2 = tuning.papers.cylinder  # the paper's tuning problem
+scenario, paper = seed2.make_scenario("etarc", horizon=args.horizon)
+heldout, _ = seed2.make_scenario("etarc", horizon=heldout_horizon)
+training = seed2.training_uncertainty("etarc")  # plant, load, occupation, references
 space = tuning.GainSpace.from_bounds(
     {"trigger.sigma": (1e-3, 0.9), "trigger.m": (1e-3, 1.0)}, like=paper
 )
@@ -42,24 +43,25 @@ paper_xy = score(paper)
 points = []
 print(f"{'weight':>7} {'sigma':>8} {'m (V)':>8} {'rate (1/s)':>11} {'int z1^2 (mm^2 s)':>18}")
 for weight in (0.0, 0.3, 3.0):
-    objective = tuning.cylinder_objective(horizon=args.horizon, communication_weight=weight)
+    objective = seed2.make_objective(horizon=args.horizon, communication_weight=weight)
     result = tuning.tune(
         tuning.Problem(space, objective, scenario, training, paper),
         steps=args.steps,
         members=4,
-        estimator=tuning.Smoothed(pairs=4),
+        estimator=tuning.estimators.Smoothed(pairs=4),
         learning_rate=0.3,
         key=0,
     )
     points.append(score(result.gains))
-    sigma, m = (float(tuning.get_gain(result.gains, n)) for n in ("trigger.sigma", "trigger.m"))
+    sigma, m = (float(v) for v in space.vector_to_values(result.z))  # trigger.sigma, trigger.m
     print(f"{weight:7.3g} {sigma:8.4g} {m:8.4g} {points[-1][0]:11.4g} {points[-1][1]:18.4g}")
 print(f"{'paper':>7} {0.02:8.4g} {0.02:8.4g} {paper_xy[0]:11.4g} {paper_xy[1]:18.4g}")
 
-front = tuning.pareto_front(points)
+front = tuning.experiments.pareto_front(points)
 reference = [1.1 * paper_xy[0], 1.1 * paper_xy[1]]
 print(f"non-dominated: {[(0.0, 0.3, 3.0)[i] for i in front]}")
 print(
-    f"hypervolume against 1.1x the paper design: {tuning.hypervolume_2d(points, reference):.4g}"
+    "hypervolume against 1.1x the paper design: "
+    f"{tuning.experiments.hypervolume_2d(points, reference):.4g}"
     " (mm^2 s x 1/s)"
 )

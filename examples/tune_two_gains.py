@@ -21,7 +21,7 @@ args = parser.parse_args()
 
 scenario, paper = quarter_car.make_scenario("one-state", horizon=args.horizon)
 space = tuning.GainSpace.from_bounds({"p1": (20.0, 2000.0), "eps11": (1e3, 1e6)}, like=paper)
-objective = tuning.quarter_car_objective(horizon=args.horizon)  # tracking + the paper's test
+objective = tuning.papers.quarter_car.make_objective(horizon=args.horizon)  # + the paper's test
 result = tuning.tune(
     tuning.Problem(space, objective, scenario, quarter_car.default_uncertainty(), paper),
     steps=args.steps,
@@ -33,8 +33,7 @@ print(
     f"validation loss {result.start_val_loss:.4g} -> {result.best_val_loss:.4g} "
     f"(step {result.best_step} of {len(result.history)}, {result.wall_time:.0f} s)"
 )
-for name, unit in zip(space.names, space.units):  # each unit as its gain's field declares it
-    print(
-        f"{name}: {float(tuning.get_gain(paper, name)):.5g} -> "
-        f"{float(tuning.get_gain(result.gains, name)):.5g} {unit}"
-    )
+before = space.vector_to_values(space.to_vector(paper))  # the gains, in their own units
+after = space.vector_to_values(result.z)
+for name, unit, old, new in zip(space.names, space.units, before, after):
+    print(f"{name}: {float(old):.5g} -> {float(new):.5g} {unit}")  # each unit as its field's

@@ -35,9 +35,20 @@ STUDIES = {
 NOT_RUN = ("api", "models")
 
 
+def sub_namespaces(name: str) -> list[str]:
+    """The modules in `name`'s `__all__`, and theirs, depth first."""
+    module = importlib.import_module(name)
+    found = []
+    for n in getattr(module, "__all__", ()):
+        if isinstance(getattr(module, n), types.ModuleType):
+            found += [f"{name}.{n}", *sub_namespaces(f"{name}.{n}")]
+    return found
+
+
 def namespaces() -> dict[str, str]:
     """Every namespace -> its page in `docs/api/`: `jarc`, each module in `jarc.__all__`, the
-    two studies and `tuning`."""
+    two studies, `tuning` and its sub-namespaces (`tuning.search` on `tuning_search.md`,
+    `tuning.papers.quarter_car` on `tuning_papers_quarter_car.md`, ...)."""
     import jarc
 
     modules = [n for n in jarc.__all__ if isinstance(getattr(jarc, n), types.ModuleType)]
@@ -46,6 +57,7 @@ def namespaces() -> dict[str, str]:
         **{f"jarc.{n}": f"{n}.md" for n in modules},
         **STUDIES,
         "tuning": "tuning.md",
+        **{n: n.replace(".", "_") + ".md" for n in sub_namespaces("tuning")},
     }
 
 
@@ -61,16 +73,16 @@ def public_names(name: str) -> set[str]:
 
 def documented(name: str, page: pathlib.Path) -> set[str]:
     """The names a reference page documents: `::: <name>.<x>` directives, and for a
-    sub-namespace the cross-references `[`x`][jarc.x]` to the same object documented on the
-    `jarc` page."""
-    import jarc
-
+    sub-namespace the cross-references `[`x`][jarc.x]` (`[`x`][tuning.x]` in `tuning`'s) to the
+    same object documented on the top-level page."""
+    root = name.split(".")[0]
+    top = importlib.import_module(root)
     text = page.read_text(encoding="utf-8")
     found = set(re.findall(rf"^::: {re.escape(name)}\.([A-Za-z_]\w*)\s*$", text, flags=re.M))
     module = importlib.import_module(name)
-    for short, target in re.findall(r"\[`([A-Za-z_]\w*)`\]\[jarc\.([A-Za-z_]\w*)\]", text):
+    for short, target in re.findall(rf"\[`([A-Za-z_]\w*)`\]\[{root}\.([A-Za-z_]\w*)\]", text):
         assert short == target, (page.name, short, target)
-        assert getattr(module, short, None) is getattr(jarc, target), (page.name, short)
+        assert getattr(module, short, None) is getattr(top, target), (page.name, short)
         found.add(short)
     return found
 
@@ -90,11 +102,13 @@ def test_the_reference_lists_exactly_the_public_names(name):
     assert listed == exported, (name, sorted(listed ^ exported))
 
 
-def test_the_jarc_page_links_every_sub_namespace():
-    text = (API / "jarc.md").read_text(encoding="utf-8")
+def test_the_top_level_pages_link_every_sub_namespace():
+    # the jarc page links jarc's namespaces and the tuning page; the tuning page links tuning's
+    texts = {root: (API / f"{root}.md").read_text(encoding="utf-8") for root in ("jarc", "tuning")}
     for name, page in namespaces().items():
-        if name != "jarc":
-            assert f"]({page})" in text, name
+        if name not in texts:
+            root = "tuning" if name.startswith("tuning.") else "jarc"
+            assert f"]({page})" in texts[root], (root, name)
 
 
 # --- the pages' Python blocks ----------------------------------------------------------------
@@ -119,10 +133,11 @@ QUICK = {
     "guides/tuning.md": (
         ("horizon=1.0", "horizon=0.05"),
         ("steps=20)", "steps=2, members=2, validation_members=2)"),
-        ("key=heldout_key)", "key=heldout_key, horizon=0.05, members=4, test_members=2)"),
         (
             "seed=0)",
-            "seed=0, steps=1, members=4, validation_members=4, screen=0, baselines=())",
+            "seed=0, steps=1, members=4, validation_members=4, screen=0, baselines=(), "
+            "heldout_horizon=0.05, heldout=4, test_members=2, stress_heldout=0, "
+            "stress_members=0, margin=False)",
         ),
     ),
     "guides/pareto.md": (),
@@ -140,7 +155,7 @@ CHECKS = {
         "assert bool(fast.ok) and bool(tight.ok)",
     ),
     "concepts/scenarios.md": ("assert set(draws) == set(uncertainty.names)",),
-    "concepts/estimators.md": ("assert len(tuning.choose(report)) == space.size",),
+    "concepts/estimators.md": ("assert len(tuning.estimators.choose(report)) == space.size",),
     "guides/differentiable-plant.md": (
         "assert jnp.isfinite(cost) and jnp.isfinite(grad) and grad != 0",
     ),

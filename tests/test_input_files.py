@@ -17,6 +17,8 @@ import jarc
 import tuning
 from jarc.distributions import Choice, Fixed, LogNormal, Normal, RelativeUniform, Uniform
 from jarc.studies import cylinder, quarter_car
+from tuning._core import get_gain, set_gain
+from tuning.papers import cylinder as seed2, quarter_car as seed1
 
 
 HORIZON = 0.05
@@ -326,8 +328,8 @@ def test_python_distributions_are_checked_like_files(qc, dist, match):
 def test_the_default_uncertainties_pass(qc, cyl):
     quarter_car.default_uncertainty().validate(qc[0])
     cylinder.default_uncertainty().validate(cyl[0])
-    scenario, _ = tuning.cylinder_scenario("etarc", horizon=HORIZON)
-    tuning.cylinder_training_uncertainty("etarc").validate(scenario)
+    scenario, _ = seed2.make_scenario("etarc", horizon=HORIZON)
+    seed2.training_uncertainty("etarc").validate(scenario)
 
 
 # --- tuned-gains files ----------------------------------------------------------------------
@@ -336,8 +338,8 @@ def test_the_default_uncertainties_pass(qc, cyl):
 @pytest.fixture(scope="module")
 def saved(tmp_path_factory):
     _, paper = quarter_car.make_scenario("one_state", horizon=HORIZON)
-    space = tuning.quarter_car_space("one-state")
-    tuned = tuning.set_gain(paper, "p1", jnp.asarray(321.0))
+    space = seed1.make_space("one-state")
+    tuned = set_gain(paper, "p1", jnp.asarray(321.0))
     path = tuning.save_gains(tmp_path_factory.mktemp("gains") / "gains.json", tuned, space, paper)
     return json.loads(path.read_text()), paper, space
 
@@ -347,8 +349,8 @@ def test_saved_gains_load_back_exactly(tmp_path, saved):
     path = _write(tmp_path, document, name="gains.json")
     for kwargs in ({}, {"space": space}):
         loaded = tuning.load_gains(path, like=paper, **kwargs)
-        assert float(tuning.get_gain(loaded, "p1")) == 321.0
-        assert float(tuning.get_gain(loaded, "eps11")) == float(paper.eps11)
+        assert float(get_gain(loaded, "p1")) == 321.0
+        assert float(get_gain(loaded, "eps11")) == float(paper.eps11)
 
 
 def _gain_mutations():

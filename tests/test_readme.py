@@ -41,10 +41,10 @@ def test_readme_is_short_and_links_into_the_site():
 
 def test_no_example_benchmark_or_docs_script_imports_a_private_module():
     # examples, benchmarks and the docs' figure script use public names only (tests may import
-    # private modules); a private module of jarc or of one of its packages (dunder names such as
-    # __all__ are fine)
+    # private modules); a private module of jarc or tuning or of one of their packages (dunder
+    # names such as __all__ are fine)
     root = README.parent
-    pattern = re.compile(r"\bjarc(?:\.[A-Za-z]\w*)*\._(?!_)")
+    pattern = re.compile(r"\b(?:jarc|tuning)(?:\.[A-Za-z]\w*)*\._(?!_)")
     offenders = [
         f"{path.relative_to(root)}:{i}"
         for folder in ("benchmarks", "examples", "docs/scripts")

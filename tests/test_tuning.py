@@ -12,6 +12,8 @@ import pytest
 import jarc
 import tuning
 from jarc.studies import quarter_car
+from tuning._core import get_gain
+from tuning.papers.quarter_car import FORCE_TRACKING, SATURATION, check_objective, one_state_space
 
 
 HORIZON = 0.25  # s: settled metrics over the last half
@@ -44,7 +46,7 @@ def test_gain_space_round_trip_and_projection(setup):
     far = space.project(z + jnp.array([10.0, -10.0, 1e6]))
     np.testing.assert_allclose(far, [np.log(600.0), np.log(1e3), 1e4], rtol=1e-12)
     np.testing.assert_array_equal(space.project(z), z)
-    default = tuning.GainSpace.default_one_state()
+    default = one_state_space()
     assert default.names == ("p1", "eps11", "eps12") and all(default.log)
     default.check(gains)
 
@@ -70,19 +72,25 @@ def test_gain_space_bad_input(setup):
 
 def test_objective_bad_input():
     with pytest.raises(ValueError, match="alpha must be in"):
-        tuning.Objective(risk="cvar:1.5")
+        tuning.Objective(terms=FORCE_TRACKING, risk="cvar:1.5")
     with pytest.raises(ValueError, match="risk must be"):
-        tuning.Objective(risk="worst")
+        tuning.Objective(terms=FORCE_TRACKING, risk="worst")
     with pytest.raises(ValueError, match="scale must be finite and > 0"):
         tuning.Objective(terms=(("force_error_std", 0.0, 1.0),))
     with pytest.raises(ValueError, match="at least one member"):
         jarc.stats.cvar(jnp.arange(4.0), 0.9)
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 600.0), "lq_gain[0]": (1e3, 1e6)})
     with pytest.raises(ValueError, match="degenerate"):
-        tuning.Objective().check(space)
-    tuning.Objective(
-        terms=(("force_error_std", 100.0, 1.0), ("body_acceleration_rms", 1.0, 1.0))
-    ).check(space)
+        check_objective(space, tuning.Objective(terms=FORCE_TRACKING, constraints=SATURATION))
+    check_objective(
+        space,
+        tuning.Objective(
+            terms=(("force_error_std", 100.0, 1.0), ("body_acceleration_rms", 1.0, 1.0)),
+            constraints=SATURATION,
+        ),
+    )
+    with pytest.raises(ValueError, match="at least one metric term"):
+        tuning.Objective(terms=())
 
 
 def _rockafellar_uryasev(x, alpha):
@@ -119,15 +127,17 @@ def test_objective_on_values():
         "current_saturation_fraction": jnp.array([0.0, 0.0, 0.0, 1.0], dtype=jnp.float32),
         "ok": jnp.array([True, True, True, False]),
     }
-    objective = tuning.Objective(risk="cvar:0.5")
-    # member losses 1, 2, 3 and the failure's 10; CVaR_0.5 = mean(10, 3) = 6.5; the default
+    objective = tuning.Objective(terms=FORCE_TRACKING, risk="cvar:0.5", constraints=SATURATION)
+    # member losses 1, 2, 3 and the failure's 10; CVaR_0.5 = mean(10, 3) = 6.5; the paper's
     # saturation constraint counts the failure at its limit: (0 + 0 + 0 + 0.01) / 4 < 0.01, no
     # penalty
     assert float(objective(values)) == pytest.approx(6.5, rel=1e-12)
     report = objective.report(values)
     assert report["failures"] == 1 and report["failure_fraction"] == 0.25
     assert report["force_error_std"] == pytest.approx(200.0)
-    loose = tuning.Objective(constraints=(tuning.Constraint("indicator_mean", 2.0, weight=4.0),))
+    loose = tuning.Objective(
+        terms=FORCE_TRACKING, constraints=(tuning.Constraint("indicator_mean", 2.0, weight=4.0),)
+    )
     # the failure now sits at the limit 2: indicator mean (2 + 3 + 2 + 2) / 4 = 2.25, so the
     # mean loss 4 plus the penalty 4 ((2.25 - 2) / 2)^2
     assert float(loose(values)) == pytest.approx((1 + 2 + 3 + 10) / 4 + 4 * (0.25 / 2) ** 2)
@@ -150,8 +160,10 @@ def test_pathwise_gradient_matches_finite_differences(setup):
     scenario, gains, uncertainty = setup
     scenario = dataclasses.replace(scenario, sensor=dataclasses.replace(scenario.sensor, bits=48))
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 600.0), "eps11": (1e3, 1e6)})
-    check = tuning.check_gradient(
-        tuning.Problem(space, tuning.Objective(constraints=()), scenario, uncertainty, gains), 0, 4
+    check = tuning.estimators.check_gradient(
+        tuning.Problem(space, tuning.Objective(terms=FORCE_TRACKING), scenario, uncertainty, gains),
+        0,
+        4,
     )
     print(check)
     for name, error in zip(check["names"], check["relative_error"]):
@@ -163,7 +175,7 @@ def test_failed_member_gets_the_fixed_penalty_and_no_gradient(setup):
     # a 3 m sine road amplitude saturates the valve and fails the member within 5 ms
     uncertainty = jarc.Uncertainty({"exogenous.amplitude": jarc.distributions.Choice([0.01, 3.0])})
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 600.0)})
-    objective = tuning.Objective(constraints=(), failure_penalty=7.0)
+    objective = tuning.Objective(terms=FORCE_TRACKING, failure_penalty=7.0)
     loss = tuning.make_loss(tuning.Problem(space, objective, scenario, uncertainty, gains))
     z = space.to_vector(gains)
     key = jax.random.key(0)
@@ -193,7 +205,7 @@ def test_failed_member_gets_the_fixed_penalty_and_no_gradient(setup):
 def test_tune_lowers_the_loss_compiles_once_and_saves(setup, tmp_path):
     scenario, gains, uncertainty = setup
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 600.0), "eps11": (1e3, 1e6)})
-    objective = tuning.Objective(constraints=())
+    objective = tuning.Objective(terms=FORCE_TRACKING)
     result = tuning.tune(
         tuning.Problem(space, objective, scenario, uncertainty, gains),
         steps=4,
@@ -212,7 +224,7 @@ def test_tune_lowers_the_loss_compiles_once_and_saves(setup, tmp_path):
     path = tuning.save_gains(tmp_path / "gains.json", result.gains, space, gains)
     loaded = tuning.load_gains(path, like=gains)
     for name in space.names:
-        assert float(tuning.get_gain(loaded, name)) == float(tuning.get_gain(result.gains, name))
+        assert float(get_gain(loaded, name)) == float(get_gain(result.gains, name))
     assert float(loaded.eps12) == float(gains.eps12)
     with pytest.raises(ValueError, match="not a tuned-gains file"):
         (tmp_path / "other.json").write_text('{"format": "x"}')
@@ -223,7 +235,7 @@ def test_tune_stops_after_non_finite_steps(setup):
     scenario, gains, uncertainty = setup
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 600.0)})
     # failure_time is inf for every member that did not fail: every step's loss is infinite
-    objective = tuning.Objective(terms=(("failure_time", 1.0, 1.0),), constraints=())
+    objective = tuning.Objective(terms=(("failure_time", 1.0, 1.0),))
     with pytest.raises(RuntimeError, match="3 tuning steps in a row"):
         tuning.tune(
             tuning.Problem(space, objective, scenario, uncertainty, gains),

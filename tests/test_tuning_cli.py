@@ -16,6 +16,8 @@ import pytest
 import tuning
 from jarc.cli import main
 from jarc.studies import quarter_car
+from tuning._core import get_gain
+from tuning.papers.quarter_car import FORCE_TRACKING, one_state_space
 
 
 HORIZON = 0.25  # s
@@ -27,9 +29,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 def problem():
     scenario, gains = quarter_car.make_scenario("one_state", horizon=HORIZON)
     space = tuning.GainSpace.from_bounds({"p1": (20.0, 600.0), "eps11": (1e3, 1e6)})
-    return tuning.Problem(
-        space, tuning.Objective(constraints=()), scenario, quarter_car.default_uncertainty(), gains
-    )
+    objective = tuning.Objective(terms=FORCE_TRACKING)
+    return tuning.Problem(space, objective, scenario, quarter_car.default_uncertainty(), gains)
 
 
 def _tune(problem, checkpoint_dir=None, resume=False, checkpoint_every=5, **kwargs):
@@ -105,7 +106,7 @@ def test_resuming_a_different_problem_is_refused(problem, tmp_path):
     with pytest.raises(ValueError, match=r"different tuning problem: members \(2 in the"):
         _tune(problem, steps=1, members=3, checkpoint_dir=tmp_path, resume=True)
     with pytest.raises(ValueError, match=r"objective.risk \('mean' .*'cvar:0.5' now\)"):
-        other = tuning.Objective(risk="cvar:0.5", constraints=())
+        other = tuning.Objective(terms=FORCE_TRACKING, risk="cvar:0.5")
         tuning.tune(
             tuning.Problem(space, other, scenario, uncertainty, gains),
             steps=1,
@@ -246,10 +247,10 @@ def test_jarc_tune_quarter_car_writes_its_files(tmp_path):
         samples["baseline/draw/plant.sprung_mass"], samples["tuned/draw/plant.sprung_mass"]
     )
     _, paper = quarter_car.make_scenario("one_state", horizon=0.2)
-    space = tuning.GainSpace.default_one_state()
+    space = one_state_space()
     loaded = tuning.load_gains(out / "gains.json", like=paper)
     for name in space.names:
-        assert float(tuning.get_gain(loaded, name)) == summary["tuned"]["gains"][name]
+        assert float(get_gain(loaded, name)) == summary["tuned"]["gains"][name]
 
 
 @pytest.mark.parametrize(

@@ -10,6 +10,9 @@ import pytest
 
 import tuning
 from jarc.studies import quarter_car
+from tuning._core import get_gain
+from tuning.estimators import check_estimators, choose
+from tuning.papers import quarter_car as seed1
 
 
 HORIZON = 0.25  # s: settled metrics over the last half
@@ -32,8 +35,8 @@ NAMES = {
 
 def _problem(controller, **objective_options):
     scenario, gains = quarter_car.make_scenario(controller, horizon=HORIZON)
-    space = tuning.quarter_car_space(controller)
-    objective = tuning.quarter_car_objective(controller, horizon=HORIZON, **objective_options)
+    space = seed1.make_space(controller)
+    objective = seed1.make_objective(controller, horizon=HORIZON, **objective_options)
     return scenario, gains, space, objective
 
 
@@ -43,15 +46,15 @@ def _problem(controller, **objective_options):
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_space_resolves_and_holds_the_paper_gains(controller):
     scenario, gains = quarter_car.make_scenario(controller, horizon=HORIZON)
-    space = tuning.quarter_car_space(controller)
+    space = seed1.make_space(controller)
     kind = quarter_car.MONTECARLO_CONTROLLERS[controller]
-    assert tuning.quarter_car_space(kind) == space  # the study's kind names it too
+    assert seed1.make_space(kind) == space  # the study's kind names it too
     assert space.names == NAMES[controller]
     assert all(space.log) and all(space.units), space.units
     space.check(gains)  # every name reaches one number, and the paper's value is inside
     z = space.to_vector(gains)
     for name, value in zip(space.names, space.vector_to_values(z)):
-        assert float(value) == pytest.approx(float(tuning.get_gain(gains, name)), rel=1e-12)
+        assert float(value) == pytest.approx(float(get_gain(gains, name)), rel=1e-12)
     # the paper's values lie within the box (eps0's 15000 is its lower bound: the clip's)
     lower, upper = space.coordinate_bounds()
     assert np.all(lower <= np.asarray(z)) and np.all(np.asarray(z) <= upper)
@@ -67,11 +70,11 @@ def test_space_resolves_and_holds_the_paper_gains(controller):
 
 def test_cancellation_has_the_one_state_space_and_unknown_controllers_raise():
     scenario, gains = quarter_car.make_scenario("cancellation", horizon=HORIZON)
-    space = tuning.quarter_car_space("cancellation")
-    assert space == tuning.GainSpace.default_one_state()
+    space = seed1.make_space("cancellation")
+    assert space == seed1.one_state_space()
     space.check(gains)
     with pytest.raises(ValueError, match="no default gain space.*'two-state'"):
-        tuning.quarter_car_space("three-state")
+        seed1.make_space("three-state")
 
 
 # -- the loop ----------------------------------------------------------------------------
@@ -129,10 +132,10 @@ def test_pathwise_gradient_follows_the_slopes_where_the_loss_has_one(controller)
     loss = tuning.make_loss(
         tuning.Problem(space, objective, scenario, quarter_car.default_uncertainty(), gains)
     )
-    report = tuning.check_estimators(
+    report = check_estimators(
         loss, space.to_vector(gains), 0, 4, names=space.names, tolerance=TOLERANCE
     )
-    choice = dict(zip(space.names, tuning.choose(report)))
+    choice = dict(zip(space.names, choose(report)))
     errors = dict(zip(space.names, report["relative_error"]["pathwise"]))
     for key in ("loss", "pathwise", "smoothed", "slopes", "reasons"):
         print(key, report[key])

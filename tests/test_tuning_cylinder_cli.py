@@ -12,6 +12,9 @@ import pytest
 
 import tuning
 from jarc.cli import main
+from tuning._core import get_gain
+from tuning.experiments import hypervolume_2d
+from tuning.papers import cylinder as seed2
 
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -97,7 +100,7 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
             assert summary[label][f"{prefix}failures_where_paper_holds"] >= 0
         assert summary["baseline"][f"{prefix}failures_where_paper_holds"] == 0
         assert f"{prefix}l2sq_mm2_s_max" in summary["tuned"]
-    assert summary["heldout"]["stress"]["horizon_s"] == tuning.STRESS_HORIZON
+    assert summary["heldout"]["stress"]["horizon_s"] == seed2.STRESS_HORIZON
     assert "stress RateCap(250): failed where paper holds" in done.stdout
     assert summary["objective"]["certified_rate_per_s"] > 0
     assert summary["estimator"] == ["smoothed"] * 5
@@ -131,7 +134,7 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
     np.testing.assert_array_equal(
         samples["baseline/draw/plant.mass"], samples["tuned/draw/plant.mass"]
     )
-    _, paper = tuning.cylinder_scenario("etarc", horizon=0.1)
+    _, design = seed2.make_scenario("etarc", horizon=0.1)
     # the printed-Gamma set is the paper's design as printed: seed 2's own gains with the
     # printed Gamma on the same members (the set's key is the held-out key's stream 3)
     import jax
@@ -140,7 +143,7 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
     from jarc.studies import cylinder
 
     jax.config.update("jax_enable_x64", True)
-    scenario, printed = tuning.cylinder_scenario("etarc", horizon=0.2, gamma="paper")
+    scenario, printed = seed2.make_scenario("etarc", horizon=0.2, gamma="paper")
     heldout_key = jax.random.split(jax.random.key(0))[1]
     direct = jarc.montecarlo(
         scenario,
@@ -156,9 +159,9 @@ def test_jarc_tune_cylinder_writes_its_files(tmp_path):
     assert not np.allclose(
         samples["baseline/other_gamma/metric/l2sq_mm2_s"], samples["baseline/metric/l2sq_mm2_s"]
     )
-    loaded = tuning.load_gains(out / "gains.json", like=paper)
-    for name in tuning.cylinder_space("etarc").names:
-        assert float(tuning.get_gain(loaded, name)) == summary["tuned"]["gains"][name]
+    loaded = tuning.load_gains(out / "gains.json", like=design)
+    for name in seed2.make_space("etarc").names:
+        assert float(get_gain(loaded, name)) == summary["tuned"]["gains"][name]
 
 
 @pytest.mark.slow  # ~60 s on 2 cores
@@ -220,11 +223,14 @@ def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path):
         # the cylinder's own
         (
             ["--rate-weight", "-0.1"],
-            r"--rate-weight must be a finite number >= 0 \(dimensionless, per 150 "
-            r"transmissions/s\), got -0.1",
+            r"--rate-weight must be finite and >= 0, got -0.1 \(dimensionless, per 150 "
+            r"transmissions/s\)",
         ),
-        (["--rate-limit", "0"], r"--rate-limit must be finite and > 0, got 0.0 transmissions/s"),
-        (["--rate-limit", "-250"], r"--rate-limit must be finite and > 0, got -250.0 trans"),
+        (
+            ["--rate-limit", "0"],
+            r"--rate-limit must be finite and > 0, got 0 \(a number of transmissions/s\)",
+        ),
+        (["--rate-limit", "-250"], r"--rate-limit must be finite and > 0, got -250 \(a number"),
         (["--rate-limit", "fast"], r"--rate-limit must be a number of transmissions/s, paper"),
         (
             ["--bounds", "trigger.sigma=0.01:1.5"],
@@ -262,7 +268,7 @@ def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path):
         (["--drop-limit", "0.05"], r"--drop-limit 0.05: the ideal network drops no packet"),
         (
             ["--network", "ratecap:250", "--drop-limit", "1.5"],
-            r"--drop-limit must be a fraction of the sent packets in \(0, 1\], got 1.5",
+            r"--drop-limit must be in \(0, 1\], got 1.5 \(a fraction of the sent packets\)",
         ),
         (
             ["--network", "ratecap:250", "--drop-limit", "lots"],
@@ -280,8 +286,8 @@ def test_jarc_tune_cylinder_over_the_drop_network_itself(tmp_path):
             r"bounds of 'Gamma\[1\]' must be positive.*got \(0.0, 0.001\) theta_i/\(s tau_i\)",
         ),
         (["--bounds", "w2=1e6:1e9"], r"'w2', not a gain of the etarc design space.*space='full'"),
-        (["--stress-members", "-1"], r"--stress-members and --stress-heldout must be integers"),
-        (["--stress-heldout", "-2"], r"--stress-members and --stress-heldout .*got 1 and -2"),
+        (["--stress-members", "-1"], r"--stress-members must be an integer >= 0, got -1 members"),
+        (["--stress-heldout", "-2"], r"--stress-heldout must be an integer >= 0, got -2 members"),
         (["--stress-horizon", "0"], r"--stress-horizon must be finite and > 0, got 0.0 s"),
         (["--stress-limit", "paper"], r"--stress-limit must be probe or validation, got 'paper'"),
     ],
@@ -362,10 +368,8 @@ def test_jarc_tune_cylinder_pareto_writes_the_front(tmp_path):
     reference = front["hypervolume"]["reference"]
     assert reference == pytest.approx([1.1 * paper[0], 1.1 * paper[1]])
     grid_coords = [(g["transmissions_per_s_mean"], g["l2sq_mm2_s_mean"]) for g in grid]
-    assert front["hypervolume"]["tuned"] == pytest.approx(tuning.hypervolume_2d(coords, reference))
-    assert front["hypervolume"]["grid"] == pytest.approx(
-        tuning.hypervolume_2d(grid_coords, reference)
-    )
+    assert front["hypervolume"]["tuned"] == pytest.approx(hypervolume_2d(coords, reference))
+    assert front["hypervolume"]["grid"] == pytest.approx(hypervolume_2d(grid_coords, reference))
     for i in front["non_dominated"]:
         paired = front["points"][i]["paired_vs_paper"]
         assert set(paired) == {"transmissions_per_s", "l2sq_mm2_s"}

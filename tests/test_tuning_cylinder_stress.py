@@ -11,14 +11,16 @@ import pytest
 
 import jarc
 import tuning
+from tuning.papers import cylinder as seed2
+from tuning.search import Context
 
 
 def test_the_training_stress_references_run_at_the_valve_edge():
     # the peak speed of each drawn reference, from its own velocity over two periods, against
     # the nominal valve's no-load speed 0.30 m/s: 1.0-1.5x it
-    scenario, _ = tuning.cylinder_scenario("etarc", horizon=4.0)
-    draws = tuning.cylinder_stress_uncertainty(
-        tuning.STRESS_TRAINING_AMPLITUDE, tuning.STRESS_TRAINING_FREQUENCY
+    scenario, _ = seed2.make_scenario("etarc", horizon=4.0)
+    draws = seed2.stress_uncertainty(
+        seed2.STRESS_TRAINING_AMPLITUDE, seed2.STRESS_TRAINING_FREQUENCY
     )
     draws.validate(scenario)
     key = jax.random.key(2)
@@ -37,30 +39,30 @@ def test_the_training_stress_references_run_at_the_valve_edge():
         assert speeds[-1] == pytest.approx(math.pi * f * 0.10, rel=1e-3)
     assert 0.30 <= min(speeds) and max(speeds) <= 1.5 * 0.30
     # the held-out default spans from inside to well past it
-    held = tuning.cylinder_stress_uncertainty()
+    held = seed2.stress_uncertainty()
     assert "0.14-0.75 m/s" in held.label
 
 
 def test_stress_set_bad_input_names_the_field_the_value_and_the_unit():
     with pytest.raises(ValueError, match=r"stress set: amplitude must satisfy 0 < low <= high"):
-        tuning.cylinder_stress_uncertainty(amplitude=(0.5, 0.25))
+        seed2.stress_uncertainty(amplitude=(0.5, 0.25))
     with pytest.raises(ValueError, match=r"amplitude .*fraction of the 0.30 m stroke.*1\.5"):
-        tuning.cylinder_stress_uncertainty(amplitude=(0.5, 1.5))
+        seed2.stress_uncertainty(amplitude=(0.5, 1.5))
     with pytest.raises(ValueError, match=r"frequency must satisfy 0 < low .*\(Hz\), got \(0"):
-        tuning.cylinder_stress_uncertainty(frequency=(0.0, 1.0))
+        seed2.stress_uncertainty(frequency=(0.0, 1.0))
     with pytest.raises(ValueError, match=r"frequency must be a \(low, high\) pair in Hz"):
-        tuning.cylinder_stress_uncertainty(frequency=1.0)
+        seed2.stress_uncertainty(frequency=1.0)
     key = jax.random.key(0)
     with pytest.raises(ValueError, match=r"stress_members must be an integer >= 0 .*got -1"):
-        tuning.cylinder_problem(stress_members=-1, key=key)
+        seed2.make_problem(stress_members=-1, key=key)
     with pytest.raises(ValueError, match=r"stress_horizon must be a finite number > 0 \(s\)"):
-        tuning.cylinder_problem(stress_members=2, stress_horizon=0.0, key=key)
+        seed2.make_problem(stress_members=2, stress_horizon=0.0, key=key)
 
 
 @pytest.fixture(scope="module")
 def stressed_problem():
     key = jax.random.key(4)
-    problem = tuning.cylinder_problem(
+    problem = seed2.make_problem(
         horizon=0.1,
         rate_limit=None,
         certify=0,
@@ -76,20 +78,20 @@ def stressed_problem():
 def test_a_problem_with_stress_members_holds_them_to_the_paper_design(stressed_problem):
     key, problem = stressed_problem
     tests = problem.objective.certifications
-    assert len(tests) == len(tuning.STRESS_NETWORKS) == 2
+    assert len(tests) == len(seed2.STRESS_NETWORKS) == 2
     info = problem.info
     assert info["stress_members"] == 2 and info["stress_horizon_s"] == 0.3
     assert set(info["stress_l2sq_limit_mm2_s"]) == {"ideal", "ratecap:250"}
-    draws = tuning.cylinder_stress_uncertainty(
-        tuning.STRESS_TRAINING_AMPLITUDE, tuning.STRESS_TRAINING_FREQUENCY
+    draws = seed2.stress_uncertainty(
+        seed2.STRESS_TRAINING_AMPLITUDE, seed2.STRESS_TRAINING_FREQUENCY
     )
-    for net, test, stream in zip(tuning.STRESS_NETWORKS, tests, (9, 10), strict=True):
+    for net, test, stream in zip(seed2.STRESS_NETWORKS, tests, (9, 10), strict=True):
         assert test.members == 2
-        assert test.failure_penalty == tuning.STRESS_FAILURE_PENALTY
+        assert test.failure_penalty == seed2.STRESS_FAILURE_PENALTY
         (constraint,) = test.constraints
         assert constraint.metric == "l2sq_mm2_s"
         # the limit is the paper design's own mean there: its montecarlo on the probe's key
-        scenario, paper = tuning.cylinder_scenario("etarc", network=net, horizon=0.3)
+        scenario, paper = seed2.make_scenario("etarc", network=net, horizon=0.3)
         run = jarc.montecarlo(
             scenario, draws, paper, n=2, key=jax.random.fold_in(key, stream), progress=False
         )
@@ -107,7 +109,7 @@ def test_a_problem_with_stress_members_holds_them_to_the_paper_design(stressed_p
     }
     penalty = float(tests[0].penalty(worse))
     # the failed member enters the mean at the limit: (2 + 1) / 2 = 1.5x the limit
-    expected = 10.0 * 0.5**2 + tuning.STRESS_FAILURE_PENALTY * 0.5
+    expected = 10.0 * 0.5**2 + seed2.STRESS_FAILURE_PENALTY * 0.5
     assert penalty == pytest.approx(expected)
     held = {"l2sq_mm2_s": jnp.array([0.5, 1.0]) * constraint.limit, "ok": jnp.array([True, True])}
     assert float(tests[0].penalty(held)) == 0.0
@@ -116,7 +118,7 @@ def test_a_problem_with_stress_members_holds_them_to_the_paper_design(stressed_p
 @pytest.mark.slow  # ~270 s on 2 busy cores
 def test_the_stress_loss_is_the_plain_loss_plus_its_stress_penalties(stressed_problem):
     key, problem = stressed_problem
-    plain = tuning.cylinder_problem(horizon=0.1, rate_limit=None, certify=0, key=key)
+    plain = seed2.make_problem(horizon=0.1, rate_limit=None, certify=0, key=key)
     z = problem.space.to_vector(problem.base_gains)
     members = jnp.arange(2)
     value, values = tuning.make_loss(problem)(z, jax.random.key(1), members)
@@ -136,20 +138,20 @@ def test_a_validation_stress_limit_puts_the_paper_design_exactly_at_it():
     # select by, the paper design's stress penalties are 0 and each limit is its own mean
     key = jax.random.key(6)
     common = dict(horizon=0.1, rate_limit=None, certify=0, key=key, probe_members=2)
-    paired = tuning.cylinder_problem(
+    paired = seed2.make_problem(
         **common, stress_members=2, stress_horizon=0.3, stress_limit="validation"
     )
-    plain = tuning.cylinder_problem(**common)
+    plain = seed2.make_problem(**common)
     assert paired.info["stress_limit_from"] == "validation"
     z = paired.space.to_vector(paired.base_gains)
-    validation = tuning.validation_loss(paired, key=key, validation_members=2)(z)
+    validation = Context(paired, key=key, validation_members=2).programs.one()(z)
     assert validation == pytest.approx(
-        tuning.validation_loss(plain, key=key, validation_members=2)(z), rel=1e-12
+        Context(plain, key=key, validation_members=2).programs.one()(z), rel=1e-12
     )
     limits = paired.info["stress_l2sq_limit_mm2_s"]
     assert set(limits) == {"ideal", "ratecap:250"} and all(v > 0 for v in limits.values())
     with pytest.raises(ValueError, match=r"stress_limit must be 'probe' or 'validation'"):
-        tuning.cylinder_problem(**common, stress_members=2, stress_limit="paper")
+        seed2.make_problem(**common, stress_members=2, stress_limit="paper")
 
 
 def test_a_reference_excuses_only_the_failures_it_shares():
@@ -169,9 +171,9 @@ def test_a_reference_excuses_only_the_failures_it_shares():
 
 
 def test_the_stress_certifications_run_the_paper_design_on_the_same_members():
-    scenario, paper = tuning.cylinder_scenario("etarc", horizon=0.05)
-    draws = tuning.cylinder_stress_uncertainty(
-        tuning.STRESS_TRAINING_AMPLITUDE, tuning.STRESS_TRAINING_FREQUENCY
+    scenario, paper = seed2.make_scenario("etarc", horizon=0.05)
+    draws = seed2.stress_uncertainty(
+        seed2.STRESS_TRAINING_AMPLITUDE, seed2.STRESS_TRAINING_FREQUENCY
     )
     test = tuning.Certification(
         scenario=scenario, uncertainty=draws, members=2, failure_penalty=10.0, reference=paper

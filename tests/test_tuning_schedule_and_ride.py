@@ -14,10 +14,11 @@ import pytest
 import jarc
 import tuning
 from jarc.cli import main
+from tuning.papers import quarter_car as seed1
 
 
 def test_eps_schedule_space_is_monotone_over_its_whole_box():
-    problem = tuning.quarter_car_problem("eps-schedule")
+    problem = seed1.make_problem("eps-schedule")
     space = problem.space
     assert space.names[:2] == ("inner.p1", "eps_start")
     assert space.units == ("1/s",) + ("N^2/s",) * 6
@@ -34,12 +35,12 @@ def test_eps_schedule_space_is_monotone_over_its_whole_box():
 
 def test_eps_schedule_space_rejects_a_gain_the_controller_does_not_have():
     with pytest.raises(ValueError, match=r"unknown gain\(s\) \['eta1'\]"):
-        tuning.quarter_car_problem("eps-schedule", gains=["inner.p1", "eta1"])
+        seed1.make_problem("eps-schedule", gains=["inner.p1", "eta1"])
     with pytest.raises(ValueError, match=r"EpsilonScheduleGains.*no field 'eps_knots'"):
         tuning.GainSpace.from_bounds(
             {"eps_knots[0]": (1.0, 2.0)},
             like=jarc.control.EpsilonSchedule(
-                tuning.quarter_car_scenario("eps-schedule")[0].controller.inner
+                seed1.make_scenario("eps-schedule")[0].controller.inner
             ).default_gains(),
         )
 
@@ -47,21 +48,21 @@ def test_eps_schedule_space_rejects_a_gain_the_controller_does_not_have():
 def test_eps_schedule_knots_set_the_size_and_start_from_the_same_map():
     knots = jarc.control.even_knots(11)
     assert knots == pytest.approx(np.arange(0.0, 22.0, 2.0), abs=1e-12)
-    problem = tuning.quarter_car_problem("eps-schedule", knots=knots, stress_members=1)
+    problem = seed1.make_problem("eps-schedule", knots=knots, stress_members=1)
     assert problem.space.size == 12
     assert problem.space.names[-1] == "eps_increments[9]"
     assert problem.scenario.controller.knots == knots
     # every certification runs the same schedule (the loss would not trace otherwise)
     for certification in problem.objective.certification:
         assert certification.scenario.controller.knots == knots
-    (main_set, *_) = tuning.quarter_car_heldout_sets(
+    (main_set, *_) = seed1.make_heldout_sets(
         "eps-schedule", key=jax.random.key(0), members=2, test_members=2, knots=knots
     )
     assert main_set.scenario.controller.knots == knots
     problem.scenario.validate(problem.base_gains)
     # the start: the default map (0, 2.5, 5, 7.5, 10, 20 N -> 15000 ... 100500 N^2/s) read at
     # the new knots by numpy, each rise at least 10 N^2/s (the space's lower bound)
-    default = tuning.quarter_car_problem("eps-schedule").base_gains
+    default = seed1.make_problem("eps-schedule").base_gains
     default_values = np.asarray(jarc.control.knot_values(default.eps_start, default.eps_increments))
     want = np.interp(knots, jarc.control.DEFAULT_INDICATOR_KNOTS, default_values)
     got = np.asarray(
@@ -75,15 +76,15 @@ def test_eps_schedule_knots_set_the_size_and_start_from_the_same_map():
 
 def test_eps_schedule_knots_bad_input_names_the_knots_and_unit():
     with pytest.raises(ValueError, match=r"knots.*strictly increasing.*N"):
-        tuning.quarter_car_problem("eps-schedule", knots=(0.0, 5.0, 5.0))
+        seed1.make_problem("eps-schedule", knots=(0.0, 5.0, 5.0))
     with pytest.raises(ValueError, match=r"knots: only the eps-schedule controller"):
-        tuning.quarter_car_problem("one-state", knots=(0.0, 5.0))
+        seed1.make_problem("one-state", knots=(0.0, 5.0))
     with pytest.raises(ValueError, match=r"knots: need an integer count >= 2, got 1"):
         jarc.control.even_knots(1)
 
 
 def test_lq_arc_problem_space_objective_and_heldout_limits():
-    problem = tuning.quarter_car_problem("lq-arc")
+    problem = seed1.make_problem("lq-arc")
     assert problem.space.names[:5] == tuple(f"state_weights[{i}]" for i in range(4)) + (
         "force_weight",
     )
@@ -94,18 +95,18 @@ def test_lq_arc_problem_space_objective_and_heldout_limits():
     assert {"suspension_travel_max", "tyre_load_rms", "force_error_std"} <= metrics
     barriers = {b.metric for b in problem.objective.barriers}
     assert {"suspension_travel_max", "tyre_load_rms", "current_saturation_fraction"} <= barriers
-    with_margin = tuning.quarter_car_problem("lq-arc", margin=True)
+    with_margin = seed1.make_problem("lq-arc", margin=True)
     assert "stability_margin" in {b.metric for b in with_margin.objective.barriers}
-    (main_set, *_) = tuning.quarter_car_heldout_sets(
+    (main_set, *_) = seed1.make_heldout_sets(
         "lq-arc", key=jax.random.key(0), members=4, test_members=2
     )
     assert main_set.paired[0] == "body_acceleration_rms"
-    assert main_set.limits["suspension_travel_max"] == tuning.SUSPENSION_TRAVEL_LIMIT
-    assert main_set.limits["tyre_load_rms"] == tuning.TYRE_LOAD_LIMIT
+    assert main_set.limits["suspension_travel_max"] == seed1.SUSPENSION_TRAVEL_LIMIT
+    assert main_set.limits["tyre_load_rms"] == seed1.TYRE_LOAD_LIMIT
 
 
 def test_lq_arc_start_is_brysons_weights_and_ill_posed_weights_fail_before_work():
-    problem = tuning.quarter_car_problem("lq-arc")
+    problem = seed1.make_problem("lq-arc")
     k = np.asarray(problem.scenario.controller.lq_gain(problem.base_gains))
     assert k[3] == pytest.approx(2980.6, rel=1e-3)  # the skyhook gain near the paper's 3e3
     bad = eqx.tree_at(lambda g: g.force_weight, problem.base_gains, jnp.asarray(-1e-5))

@@ -9,12 +9,26 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import AnalyticPrograms
 
 import jarc
 import tuning
 from jarc.studies import quarter_car
-from tuning._objective import risk_weights
-from tuning._refine import _held, _levenberg_step, _one_step, _step_key
+from tuning._core import risk_statistic, risk_weights, set_gain
+from tuning.experiments import experiment_keys
+from tuning.papers.quarter_car import FORCE_TRACKING, SATURATION
+from tuning.search import (
+    CMAES,
+    IPOP,
+    Adam,
+    Budget,
+    Context,
+    LevenbergMarquardt,
+    RandomSearch,
+    Screened,
+    TrustRegion,
+)
+from tuning.search._refine import _held, _levenberg_step, _one_step, _step_key
 
 
 def _values(n=6, seed=0):
@@ -39,6 +53,7 @@ def test_the_residuals_square_to_the_loss(risk):
         failure_penalty=5.0,
     )
     objective = tuning.Objective(
+        terms=FORCE_TRACKING,
         risk=risk,
         constraints=(tuning.Constraint("current_saturation_fraction", 0.01),),
         barriers=(tuning.Barrier("stability_margin", 8.0, 0.1, 0.5),),
@@ -50,12 +65,16 @@ def test_the_residuals_square_to_the_loss(risk):
     assert float(jnp.sum(r**2)) == pytest.approx(float(loss), rel=1e-12)
     x = jax.random.normal(jax.random.key(3), (8,)) ** 2
     assert float(risk_weights(x, risk) @ x) == pytest.approx(
-        float(tuning.risk_statistic(x, risk)), rel=1e-12
+        float(risk_statistic(x, risk)), rel=1e-12
     )
 
 
 def test_a_failed_members_barrier_gradient_points_away_from_failure():
-    objective = tuning.Objective(barriers=(tuning.Barrier("stability_margin", 8.0, 0.1, 0.5),))
+    objective = tuning.Objective(
+        terms=FORCE_TRACKING,
+        constraints=SATURATION,
+        barriers=(tuning.Barrier("stability_margin", 8.0, 0.1, 0.5),),
+    )
     values = _values()
 
     def loss(margins):
@@ -65,7 +84,7 @@ def test_a_failed_members_barrier_gradient_points_away_from_failure():
     assert np.all(np.isfinite(grad))
     assert float(grad[2]) > 0.0  # the failed member: a lower margin lowers the loss
     # without the barrier its loss is the failure price alone, with no gradient at all
-    plain = tuning.Objective()
+    plain = tuning.Objective(terms=FORCE_TRACKING, constraints=SATURATION)
     assert (
         float(
             jax.grad(lambda f: plain({**values, "force_error_std": f}))(values["force_error_std"])[
@@ -145,37 +164,40 @@ def test_a_step_is_kept_only_when_it_is_better_and_stable():
         worst=[7.6, 7.6, 7.6, 9.0],
         over=[0, 0, 0, 1],
     )
-    method = tuning.TrustRegion(radius=0.2)
-    arrays, loop = _one_step(arrays, _loop(4), propose, validate, method, False, 3, ("m", 8.0))
+    method = TrustRegion(radius=0.2, patience=3)
+    step = {"propose": propose, "validate": validate, "margin": ("m", 8.0)}
+    arrays, loop = _one_step({**step, "arrays": arrays, "loop": _loop(4)}, method)
     assert loop["history"][0]["accepted"] == [True, False, False, False]
     np.testing.assert_array_equal(arrays["z"][0], proposals[0])
     np.testing.assert_array_equal(arrays["z"][1:], z[1:])
     assert loop["current_val"] == [0.5, 1.0, 1.0, 1.0]
     np.testing.assert_allclose(arrays["scale"], [0.3, 0.1, 0.1, 0.1])
     # Levenberg-Marquardt: the damping falls on acceptance, rises on rejection
-    lm = tuning.LevenbergMarquardt(damping=1e-2)
+    lm = LevenbergMarquardt(damping=1e-2, patience=3)
     arrays = {"z": z, "best_z": z, "scale": np.full(4, 1e-2)}
-    arrays, loop = _one_step(arrays, _loop(4), propose, validate, lm, True, 3, ("m", 8.0))
+    arrays, loop = _one_step({**step, "arrays": arrays, "loop": _loop(4)}, lm)
     np.testing.assert_allclose(arrays["scale"], [1e-2 / 3, 4e-2, 4e-2, 4e-2])
     with pytest.raises(ValueError, match=r"TrustRegion.radius must be a finite number > 0"):
-        tuning.TrustRegion(radius=0.0)
+        TrustRegion(radius=0.0)
     with pytest.raises(ValueError, match=r"increase and decrease must be > 1"):
-        tuning.LevenbergMarquardt(increase=1.0)
+        LevenbergMarquardt(increase=1.0)
 
 
 @pytest.fixture(scope="module")
 def tiny_problem():
     # the CVaR (weights 0 outside the tail: the Jacobian's 0/0 the default run once hit); the
     # margin's acceptance is `test_a_step_is_kept_only_when_it_is_better_and_stable`'s
-    return tuning.quarter_car_problem("one-state", horizon=0.05, risk="cvar:0.5", test_members=2)
+    return tuning.papers.quarter_car.make_problem(
+        "one-state", horizon=0.05, risk="cvar:0.5", test_members=2
+    )
 
 
 @pytest.mark.parametrize(
     "method",
     [
-        tuning.LevenbergMarquardt(),
+        LevenbergMarquardt(),
         # the trust region's compile is the gradient's (tested by tune); ~2 min on 2 cores
-        pytest.param(tuning.TrustRegion(radius=0.3), marks=pytest.mark.slow),
+        pytest.param(TrustRegion(radius=0.3), marks=pytest.mark.slow),
     ],
     ids=["lm", "trust"],
 )
@@ -189,7 +211,7 @@ def test_refine_keeps_better_and_stable_points_from_several_starts(tiny_problem,
         assert start["best_val_loss"] <= start["start_val_loss"]
         assert start["validation_failures"] == 0
     # the kept point's validation loss is the validation loss of its gains
-    val_loss = tuning.validation_loss(tiny_problem, key=0, validation_members=2)
+    val_loss = Context(tiny_problem, key=0, validation_members=2).programs.one()
     assert val_loss(result.z) == pytest.approx(result.best_val_loss, rel=1e-9)
     accepted = [r["val_loss"] for r in result.history if r["accepted"]]
     assert accepted == sorted(accepted, reverse=True)  # every kept step lowered it
@@ -197,8 +219,8 @@ def test_refine_keeps_better_and_stable_points_from_several_starts(tiny_problem,
 
 def test_with_adjoint_reaches_every_rollout_and_keeps_the_certifications_shape():
     adjoint = jarc.AutodiffAdjoint(False)
-    one = tuning.quarter_car_problem("one-state", horizon=0.05)  # one certification
-    two = tuning.quarter_car_problem("one-state", horizon=0.05, stress_members=1)  # a tuple
+    one = tuning.papers.quarter_car.make_problem("one-state", horizon=0.05)  # one certification
+    two = tuning.papers.quarter_car.make_problem("one-state", horizon=0.05, stress_members=1)
     for problem in (one, two):
         swapped = problem.with_adjoint(adjoint)
         assert swapped.scenario.adjoint is adjoint and problem.scenario.adjoint is None
@@ -223,24 +245,20 @@ def test_compile_first_keeps_the_steps_and_takes_compilation_off_the_clock(tiny_
 
 
 def test_a_batched_screen_picks_the_start_the_one_point_screen_picks(tiny_problem):
+    screen = RandomSearch(candidates=6, seed=2, batch=4)  # two calls, the second padded
     comparison = tuning.compare_designs(
         tiny_problem,
         (),
-        steps=1,
-        members=2,
+        searches={"tuned": Screened(Adam(steps=1, members=2, learning_rate=0.2), screen=screen)},
         validation_members=2,
-        screen=5,
-        screen_batch=4,  # two calls, the second padded
-        baselines=(),
-        compile_first=True,
+        compile="before",
     )
     assert comparison.timing["tuner_compile_s"] > 0.0
-    tuning_key, _ = tuning.experiment_keys(0)  # compare_designs' validation members
-    val_loss = tuning.validation_loss(tiny_problem, key=tuning_key, validation_members=2)
-    one_at_a_time = tuning.random_search(
-        val_loss, tiny_problem.space, candidates=6, key=2, z0=np.asarray(tiny_problem.start)
+    tuning_key, _ = experiment_keys(0)  # compare_designs' validation members
+    one_at_a_time = tuning.run(
+        RandomSearch(candidates=6, seed=2), tiny_problem, key=tuning_key, validation_members=2
     )
-    np.testing.assert_array_equal(comparison.screen.best_z, one_at_a_time.best_z)
+    np.testing.assert_array_equal(comparison.screen.z, one_at_a_time.z)
     np.testing.assert_allclose(
         [h["loss"] for h in comparison.screen.history],
         [h["loss"] for h in one_at_a_time.history],
@@ -249,47 +267,42 @@ def test_a_batched_screen_picks_the_start_the_one_point_screen_picks(tiny_proble
 
 
 def test_the_batched_validation_loss_is_the_scalar_one(tiny_problem):
-    one = tuning.validation_loss(tiny_problem, key=1, validation_members=2)
-    many = tuning.validation_loss(tiny_problem, key=1, validation_members=2, batch=2)
+    programs = Context(tiny_problem, key=1, validation_members=2).programs
+    one, many = programs.one(), programs.batched(2)
     Z = np.stack([tiny_problem.start, tiny_problem.start + 0.3, tiny_problem.start - 0.2])
     np.testing.assert_allclose(many(Z), [one(z) for z in Z], rtol=1e-10)
 
 
 def test_cma_restarts_widen_the_population_and_use_the_batch():
-    space = tuning.GainSpace.from_bounds({"a": (0.1, 10.0), "b": (0.1, 10.0), "c": (0.1, 10.0)})
+    # the analytic loss of three gains in (0.1, 10) scores the candidates (the problem's
+    # rollouts never run), from gains of 5
+    names = ("p1", "eps11", "eps12")
+    space = tuning.GainSpace.from_bounds({n: (0.1, 10.0) for n in names})
+    scenario, gains = quarter_car.make_scenario("one_state", horizon=0.05)
+    for name in names:
+        gains = set_gain(gains, name, jnp.asarray(5.0))
+    objective = tuning.Objective(terms=FORCE_TRACKING)
+    problem = tuning.Problem(space, objective, scenario, quarter_car.default_uncertainty(), gains)
     target = np.log([2.0, 0.5, 3.0])
 
-    def rastrigin(Z):
-        Z = np.atleast_2d(Z) - target
-        return np.sum(Z**2 + 3.0 * (1.0 - np.cos(6.0 * np.pi * Z)), axis=1)
+    def rastrigin(z):
+        z = np.asarray(z) - target
+        return float(np.sum(z**2 + 3.0 * (1.0 - np.cos(6.0 * np.pi * z))))
 
-    calls = []
-
-    def batched(Z):
-        calls.append(len(Z))
-        return rastrigin(Z)
-
-    z0 = np.log([5.0, 5.0, 5.0])
-    plain = tuning.cma_search(
-        lambda z: float(rastrigin(z)[0]), space, z0, budget_evaluations=3000, seed=3
-    )
-    strong = tuning.cma_search(
-        lambda z: float(rastrigin(z)[0]),
-        space,
-        z0,
-        budget_evaluations=3000,
-        seed=3,
-        val_losses=batched,
-        restarts=5,
+    budget = Budget(evaluations=3000)
+    plain = tuning.run(CMAES(seed=3), problem, budget=budget, programs=AnalyticPrograms(rastrigin))
+    batched = AnalyticPrograms(rastrigin)
+    strong = tuning.run(
+        CMAES(seed=3, restart=IPOP(restarts=5), batch=16), problem, budget=budget, programs=batched
     )
     # a deceptive landscape: the first run stops on pycma's tolerances in a local minimum,
     # well inside the budget, and the restarts use the rest
     assert plain.evaluations < 3000 and strong.evaluations == 3000
     # pycma's first population in 3 dimensions is 4 + 3 ln 3 -> 7; a restart doubles it
-    assert max(calls) >= 14
+    assert max(batched.calls) >= 14
     assert all("seconds" in h for h in strong.history)
-    assert strong.best_loss <= plain.best_loss + 1e-12
-    assert math.isfinite(strong.best_loss)
+    assert strong.best_val_loss <= plain.best_val_loss + 1e-12
+    assert math.isfinite(strong.best_val_loss)
 
 
 @pytest.mark.parametrize("risk", ["mean", "cvar:0.75", "blend:0.3:0.5"])
@@ -298,7 +311,10 @@ def test_the_residuals_jacobian_is_finite_where_the_tail_weights_are_zero(risk):
     barriers far below their limits give zero rows, not NaN (a Levenberg-Marquardt step
     takes this Jacobian)."""
     objective = tuning.Objective(
-        risk=risk, barriers=(tuning.Barrier("stability_margin", 8.0, 0.1, 0.05),)
+        terms=FORCE_TRACKING,
+        risk=risk,
+        constraints=SATURATION,
+        barriers=(tuning.Barrier("stability_margin", 8.0, 0.1, 0.05),),
     )
     base = _values(8)
 
@@ -327,7 +343,7 @@ def test_levenberg_marquardt_holds_a_coordinate_pressed_against_its_bound():
     lower, upper = np.full(3, -1.0), np.full(3, 1.0)
     z = np.array([1.0, 0.2, -0.4])  # coordinate 0 at its upper bound
     r = J @ z - b
-    method = tuning.LevenbergMarquardt(floor=1e-12, max_step=10.0)
+    method = LevenbergMarquardt(floor=1e-12, max_step=10.0)
     step = np.asarray(_levenberg_step(J, r, z, 1e-12, lower, upper, method))
     assert step[0] == 0.0
     reduced, *_ = np.linalg.lstsq(J[:, 1:], b - J[:, 0] * z[0], rcond=None)

@@ -13,6 +13,7 @@ import pytest
 import jarc
 import tuning
 from jarc.studies import cylinder, quarter_car
+from tuning.papers import cylinder as seed2, quarter_car as seed1
 
 
 def _default_spaces():
@@ -20,10 +21,10 @@ def _default_spaces():
     spaces = []
     for controller, kind in quarter_car.MONTECARLO_CONTROLLERS.items():
         _, gains = quarter_car.make_scenario(kind, horizon=0.1)
-        spaces.append((f"quarter car {controller}", tuning.quarter_car_space(controller), gains))
-    for trigger in tuning.CYLINDER_TRIGGERS:
-        _, gains = tuning.cylinder_scenario(trigger, horizon=0.1)
-        spaces.append((f"cylinder {trigger}", tuning.cylinder_space(trigger), gains))
+        spaces.append((f"quarter car {controller}", seed1.make_space(controller), gains))
+    for trigger in seed2.TRIGGERS:
+        _, gains = seed2.make_scenario(trigger, horizon=0.1)
+        spaces.append((f"cylinder {trigger}", seed2.make_space(trigger), gains))
     return spaces
 
 
@@ -38,8 +39,8 @@ def test_every_tuned_name_of_every_default_space_has_its_unit(label, space, gain
 
 
 def test_the_units_of_the_default_spaces():
-    assert tuning.GainSpace.default_one_state().units == ("1/s", "N^2/s", "N^2/s")
-    assert tuning.GainSpace.default_two_state().units == (
+    assert seed1.one_state_space().units == ("1/s", "N^2/s", "N^2/s")
+    assert seed1.two_state_space().units == (
         "1/s",
         "N^2/s",
         "N^2/s",
@@ -48,8 +49,8 @@ def test_the_units_of_the_default_spaces():
         "N^2/s",
     )
     # eta of d(eps)/dt = +-eta s_k^2 with eps in N^2/s and s_k in N: 1/s^2
-    assert tuning.GainSpace.default_eps_adaptive().units == ("1/s", "1/s^2", "1/s^2", "N", "N^2/s")
-    assert tuning.cylinder_space("etarc").units == ("1/s", "1/s", "1/s", "-", "V")
+    assert seed1.eps_adaptive_space().units == ("1/s", "1/s^2", "1/s^2", "N", "N^2/s")
+    assert seed2.make_space("etarc").units == ("1/s", "1/s", "1/s", "-", "V")
 
 
 def test_unit_of_reads_dotted_names_and_entries():
@@ -102,9 +103,9 @@ def test_the_default_spaces_start_no_jax_computation():
         "import tuning, jarc\n"
         "from jarc.studies import quarter_car\n"
         "for c in quarter_car.MONTECARLO_CONTROLLERS:\n"
-        "    tuning.quarter_car_space(c)\n"
-        "for t in tuning.CYLINDER_TRIGGERS:\n"
-        "    tuning.cylinder_space(t)\n"
+        "    tuning.papers.quarter_car.make_space(c)\n"
+        "for t in tuning.papers.cylinder.TRIGGERS:\n"
+        "    tuning.papers.cylinder.make_space(t)\n"
         "jarc.use_cpu_devices(2)\n"
         "print('ok')\n"
     )
@@ -156,7 +157,7 @@ def test_a_space_for_other_gains_and_a_file_of_another_controller_are_refused(tm
     with pytest.raises(ValueError, match=r"'k1': the space's bounds are in m\^4, but .* 1/s"):
         space.check(jarc.CylinderARCGains())
     cylinder_gains = jarc.CylinderARCGains.exp2()
-    cylinder_space = tuning.cylinder_space("etarc")
+    cylinder_space = seed2.make_space("etarc")
     path = tuning.save_gains(
         tmp_path / "gains.json", cylinder_gains, cylinder_space, cylinder_gains
     )

@@ -41,7 +41,8 @@ class Auto(AbstractEstimator):
     confidence: float = 3.0
 
     def __post_init__(self):
-        Smoothed(self.pairs, self.sigma)  # the same checks
+        check_int("pairs", self.pairs, 1, "antithetic pairs", "Auto")
+        check_positive("sigma", self.sigma, "smoothing scale in units of z", "Auto")
         object.__setattr__(self, "windows", tuple(self.windows))
         check_int("points", self.points, 2, "offsets per window", "Auto")
         check_positive("tolerance", self.tolerance, "relative error", "Auto")

@@ -9,7 +9,7 @@ import warnings
 import jax
 import numpy as np
 
-from .._core import ConfigError, as_key, check_int, check_positive
+from .._core import ConfigError, check_int, check_positive
 from ._base import AbstractSearch, Context
 
 
@@ -27,6 +27,18 @@ def _check_inside(space, z, name: str) -> np.ndarray:
             f"gain in log coordinates) at {outside}; project it with space.project first"
         )
     return z
+
+
+#: Random search's candidates under a budget of seconds alone (no count given), and the block
+#: they are drawn by.
+_UNBOUNDED, _BLOCK = 100_000, 4096
+
+
+def _draw(space, key, count: int) -> np.ndarray:
+    """`count` points uniform in the box of `space`, in its coordinates."""
+    lower, upper = space.coordinate_bounds()
+    unit = np.asarray(jax.random.uniform(key, (count, space.size)), dtype=float)
+    return lower[None, :] + unit * (upper - lower)[None, :]
 
 
 def _check_batch(owner: str, batch) -> None:
@@ -102,7 +114,8 @@ class RandomSearch(AbstractSearch):
     are drawn.
 
     **Fields:** `candidates` (>= 1 evaluations, the start included; None: as many as the run's
-    budget of evaluations, or 100000 under a budget of seconds), `seed` (an integer: the draws'
+    budget of evaluations, or under a budget of seconds as many as time allows, drawn 4096 at
+    a time from `fold_in(key, block)`), `seed` (an integer: the draws'
     key `jax.random.key(seed)`, same seed same candidates), `batch` (None: one candidate per
     call; else that many per compiled call), `include_start` (default True).
     """
@@ -123,30 +136,42 @@ class RandomSearch(AbstractSearch):
     def init(self, context, starts):
         space = context.problem.space
         candidates = self.candidates
+        lazy = candidates is None and context.budget.evaluations is None
         if candidates is None:
-            candidates = context.budget.evaluations or 100_000
+            candidates = context.budget.evaluations or _UNBOUNDED
         z0 = None
         if self.include_start:
             z0 = context.problem.start if starts is None else starts[0]
             z0 = _check_inside(space, z0, "the start")
-        lower, upper = space.coordinate_bounds()
         drawn = candidates if z0 is None else candidates - 1
-        unit = np.asarray(jax.random.uniform(as_key(self.seed), (drawn, space.size)), dtype=float)
-        points = lower[None, :] + unit * (upper - lower)[None, :]
+        if lazy:  # a budget of seconds alone: the candidates drawn a block at a time
+            drawn = min(drawn, _BLOCK)
+        points = _draw(space, jax.random.key(self.seed), drawn)
         if z0 is not None:
             points = np.concatenate([z0[None, :], points])
-        return {"points": points, "next": 0, "scored": _Scored(context, self.batch)}
+        scored = _Scored(context, self.batch)
+        return {"points": points, "next": 0, "scored": scored, "lazy": lazy, "blocks": 1}
 
     def programs(self, context, state):
         return state["scored"].programs(state["points"][0])
 
     def step(self, context, state):
         width = 1 if self.batch is None else self.batch
+        left = context.evaluations_left()
+        width = width if left is None else max(1, min(width, left))
         start = state["next"]
+        if state["lazy"] and start + width > len(state["points"]):
+            space = context.problem.space
+            key = jax.random.fold_in(jax.random.key(self.seed), state["blocks"])
+            more = _draw(space, key, _BLOCK)
+            state = {**state, "points": np.concatenate([state["points"], more])}
+            state["blocks"] += 1
         state["scored"].score(state["points"][start : start + width])
         return {**state, "next": start + width}
 
     def stopped(self, state):
+        if state["lazy"]:
+            return None
         return "candidates" if state["next"] >= len(state["points"]) else None
 
     def finite(self) -> bool:

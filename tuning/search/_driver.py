@@ -107,14 +107,20 @@ def run(
             if callback is not None and record is not None:
                 callback(record)
             found = search.checkpoint(state)
-            if found is not None and every is not None and found[0] % every == 0:
+            due = found is not None and every is not None and found[0] % every == 0
+            if due and found[0] > 0 and found[0] != saved:
                 context.save(*found)
                 saved = found[0]
     except KeyboardInterrupt:
         _save_last(context, search.checkpoint(state), saved)
         raise
     _save_last(context, search.checkpoint(state), saved)
-    fields = search.result(context, state)
+    fields = {
+        "start_val_loss": None,
+        "best_step": 0,
+        "history": [],
+        **search.result(context, state),
+    }
     if fields.get("resumed_from") is not None:
         context.log(f"resumed from the checkpoint of step {fields['resumed_from']}")
     if fields.get("estimator_report") is not None:
@@ -147,6 +153,6 @@ def _step_of(found):
 
 
 def _save_last(context, found, saved) -> None:
-    """The checkpoint of the last step, unless it was just written."""
-    if found is not None and found[0] != saved:
+    """The checkpoint of the last step, unless it was just written (or no step was taken)."""
+    if found is not None and found[0] != saved and found[0] > 0:
         context.save(*found)

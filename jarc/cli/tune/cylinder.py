@@ -35,14 +35,14 @@ def run(args) -> dict:
     from jarc.studies import cylinder as study
     from tuning.papers import cylinder
 
-    check_out(args.out, resume=args.resume, overwrite=args.overwrite)
-    network = parse_network(args.network, study.CylinderSetup().sample_period)
-    config = make_config(cylinder.Config, args, network=network)
-    if config.pareto and (args.coordinator or (args.num_processes or 1) > 1):
+    if args.pareto and (args.coordinator or (args.num_processes or 1) > 1):
         raise ValueError(
             "--pareto runs in one process: drop --coordinator / --num-processes (a single "
             "jarc tune cylinder run can use several)"
         )
+    check_out(args.out, resume=args.resume, overwrite=args.overwrite)
+    network = parse_network(args.network, study.CylinderSetup().sample_period)
+    config = make_config(cylinder.Config, args, network=network)
     start_runtime(args)
     enable_x64()
     import jax

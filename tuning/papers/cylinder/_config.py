@@ -36,7 +36,9 @@ GAMMAS = ("tamed", "paper")
 #: The steps and the patience of each front point's run (`pareto`) unless given: a front's
 #: warm-started runs adjust a neighbour's optimum through a noisy validation (measured: 6
 #: weights, 50 steps and patience 10 gave 4 distinct front points, 80 and 25 gave 5).
-PARETO_STEPS, PARETO_PATIENCE = 80, 25
+PARETO_STEPS = 80
+#: The patience of each front point's run (`pareto`) unless given (see `PARETO_STEPS`).
+PARETO_PATIENCE = 25
 #: The controllers a front is drawn beside, each with the paper's design on the same held-out
 #: members: ET-ARC (when the front is another trigger's), Exp. 1's C1 and C2, and the
 #: time-triggered ARC (every sample sent).
@@ -285,11 +287,12 @@ class Config(Study):
             raise ConfigError(
                 owner, "space", f"must be one of {', '.join(SPACES)}, got {self.space!r}"
             )
-        self._set("bounds", parse_bounds(owner, self.bounds))
+        given = self.bounds
+        self._set("bounds", parse_bounds(owner, given))
         try:
             space = make_space(self.trigger, bounds=self.bounds, space=self.space)
         except ValueError as err:
-            raise ConfigError(owner, "bounds", f"{self.bounds}: {err}") from None
+            raise ConfigError(owner, "bounds", f"{given}: {err}") from None
         return space
 
     def _check_budgets(self) -> None:
